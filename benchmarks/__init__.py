@@ -1,0 +1,1 @@
+"""Speed comparisons that print ratios measured in one run (not part of the test suite)."""

@@ -1,0 +1,146 @@
+"""Episodes of a ``TabularMDP`` for many seeds at once, as padded arrays with a mask.
+
+Random numbers follow one documented protocol, shared with the gymnasium wrapper in
+``rvf_tabular.envs`` so that both sample the same trajectory from the same ``Generator``:
+
+* each episode starts by drawing a block ``u = rng.random(UNIFORM_BLOCK)``;
+* ``u[0]`` picks the start state, ``u[k]`` picks the outcome of the k-th transition, by inverse CDF
+  over ``(P[s, 0], ..., P[s, n-1], p_terminal[s])``;
+* when a block runs out, the next block is drawn from the same stream; leftovers are discarded at
+  the end of the episode.
+
+Each seed owns one stream (``seed_streams``), so a seed's trajectories do not depend on which other
+seeds run beside it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mdp import TabularMDP
+
+__all__ = ["UNIFORM_BLOCK", "Episodes", "seed_streams", "sample_episodes", "inverse_cdf"]
+
+UNIFORM_BLOCK = 64
+
+
+def seed_streams(seed: int, n: int) -> list[np.random.Generator]:
+    """``n`` independent generators spawned from one integer seed (``SeedSequence(seed).spawn(n)``).
+
+    Stream ``i`` is the same whatever ``n`` is, so seed ``i`` of a batch can be rerun alone.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"seeds must be a positive integer, got {n!r}")
+    return [np.random.Generator(np.random.PCG64(s)) for s in np.random.SeedSequence(int(seed)).spawn(int(n))]
+
+
+def inverse_cdf(cdf_rows: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Index of the first entry of each CDF row that exceeds ``u``: ``#{j : cdf[j] <= u}``."""
+    return (cdf_rows <= u[..., None]).sum(axis=-1)
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """A batch of episodes, ``B`` seeds by ``E`` episodes, padded to ``T`` transitions.
+
+    Index ``n`` (``n_states``) marks the terminal state and the padding in ``states``; ``n_obs`` does
+    the same in ``observations``. For ``t < lengths[b, e]``:
+
+    * ``states[b, e, t]`` is ``s_t`` and ``states[b, e, t + 1]`` is ``s_{t+1}`` (``n`` if terminal);
+    * ``rewards[b, e, t]`` is ``r_{t+1}``, the reward of the transition ``s_t -> s_{t+1}``;
+    * ``discounts[b, e, t]`` is ``gamma`` if ``s_{t+1}`` is non-terminal, else 0;
+    * ``mask[b, e, t]`` is True. Padded steps have mask False, reward 0 and discount 0.
+    """
+
+    states: np.ndarray        # (B, E, T + 1) int64
+    observations: np.ndarray  # (B, E, T + 1) int64
+    rewards: np.ndarray       # (B, E, T) float64
+    discounts: np.ndarray     # (B, E, T) float64
+    mask: np.ndarray          # (B, E, T) bool
+    lengths: np.ndarray       # (B, E) int64
+    n_states: int
+    n_obs: int
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """``(seeds, episodes, T)``."""
+        return self.rewards.shape
+
+    def select(self, seeds) -> "Episodes":
+        """The same episodes for a subset of seeds (keeps ``T``)."""
+        idx = np.atleast_1d(np.asarray(seeds))
+        return Episodes(self.states[idx], self.observations[idx], self.rewards[idx],
+                        self.discounts[idx], self.mask[idx], self.lengths[idx],
+                        self.n_states, self.n_obs)
+
+
+def sample_episodes(mdp: TabularMDP, rngs: list[np.random.Generator], episodes: int,
+                    max_steps: int = 100_000) -> Episodes:
+    """Sample ``episodes`` episodes for every generator in ``rngs`` (one generator per seed).
+
+    All seeds advance in lock-step; each draws uniforms only from its own stream, following the
+    protocol in the module docstring. An episode longer than ``max_steps`` raises ``RuntimeError``.
+    """
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}")
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    if len(rngs) == 0:
+        raise ValueError("rngs must hold at least one numpy.random.Generator")
+    n, B = mdp.n_states, len(rngs)
+    cdf = mdp.cumulative_transitions()
+    start_cdf = np.cumsum(mdp.start)
+    start_cdf[-1] = 1.0
+    reward_table = np.concatenate([mdp.R, mdp.r_terminal[:, None]], axis=1)  # (n, n + 1)
+    per_episode = []
+    for e in range(episodes):
+        per_episode.append(_sample_one_episode(mdp, rngs, cdf, start_cdf, reward_table, n, B,
+                                               max_steps, e))
+    T = max(len(ep[1][0]) for ep in per_episode)
+    states = np.full((B, episodes, T + 1), n, dtype=np.int64)
+    rewards = np.zeros((B, episodes, T))
+    discounts = np.zeros((B, episodes, T))
+    lengths = np.zeros((B, episodes), dtype=np.int64)
+    for e, (s_arr, r_arr, L) in enumerate(per_episode):
+        states[:, e, : s_arr.shape[1]] = s_arr
+        rewards[:, e, : r_arr.shape[1]] = r_arr
+        lengths[:, e] = L
+    mask = np.arange(T)[None, None, :] < lengths[..., None]
+    discounts[mask] = np.where(states[:, :, 1:][mask] < n, mdp.gamma, 0.0)
+    obs_table = np.append(mdp.obs, mdp.n_obs)
+    return Episodes(states, obs_table[states], rewards, discounts, mask, lengths, n, mdp.n_obs)
+
+
+def _sample_one_episode(mdp, rngs, cdf, start_cdf, reward_table, n, B, max_steps, episode):
+    """One episode per seed: returns states ``(B, L_max + 1)``, rewards ``(B, L_max)``, lengths."""
+    blocks = np.stack([rng.random(UNIFORM_BLOCK) for rng in rngs])  # (B, K)
+    state = inverse_cdf(start_cdf, blocks[:, 0])
+    states, rewards = [state], []
+    lengths = np.zeros(B, dtype=np.int64)
+    active = np.ones(B, dtype=bool)
+    pos = 1
+    while active.any():
+        if pos == blocks.shape[1]:
+            # Only running episodes consume their stream, exactly as a seed running alone would.
+            fresh = np.zeros((B, UNIFORM_BLOCK))
+            for b in np.flatnonzero(active):
+                fresh[b] = rngs[b].random(UNIFORM_BLOCK)
+            blocks = np.concatenate([blocks, fresh], axis=1)
+        s = np.where(active, state, 0)
+        nxt = inverse_cdf(cdf[s], blocks[:, pos])
+        reward = np.where(active, reward_table[s, nxt], 0.0)
+        nxt = np.where(active, nxt, n)
+        lengths += active
+        active = active & (nxt < n)
+        state = nxt
+        states.append(state)
+        rewards.append(reward)
+        pos += 1
+        if lengths.max() > max_steps:
+            b = int(np.argmax(lengths))
+            raise RuntimeError(f"episode {episode} of seed {b} exceeded max_steps={max_steps}; "
+                               "raise max_steps or check that the process terminates")
+    return np.stack(states, axis=1), np.stack(rewards, axis=1), lengths

@@ -1,0 +1,13 @@
+"""Shared test configuration.
+
+Hypothesis runs derandomized and without deadlines so that the suite depends only on the repository:
+the same examples on every machine, and no failure because a 2-core CI box is slower than a laptop.
+"""
+import matplotlib
+
+matplotlib.use("Agg")
+
+from hypothesis import settings
+
+settings.register_profile("rvf", deadline=None, derandomize=True, database=None, print_blob=True)
+settings.load_profile("rvf")

@@ -1,0 +1,1 @@
+"""Checks of the paper's convergence section: the threshold C and the T^beta contraction claim."""

@@ -20,7 +20,7 @@ import numpy as np
 
 from .mdp import TabularMDP
 
-__all__ = ["UNIFORM_BLOCK", "Episodes", "seed_streams", "sample_episodes", "inverse_cdf"]
+__all__ = ["UNIFORM_BLOCK", "Episodes", "TransitionStreams", "seed_streams", "sample_episodes", "inverse_cdf"]
 
 UNIFORM_BLOCK = 64
 
@@ -69,12 +69,63 @@ class Episodes:
         """``(seeds, episodes, T)``."""
         return self.rewards.shape
 
+    def as_streams(self) -> "TransitionStreams":
+        """Each seed's episodes laid end to end (see ``TransitionStreams``)."""
+        return TransitionStreams.from_episodes(self)
+
     def select(self, seeds) -> "Episodes":
         """The same episodes for a subset of seeds (keeps ``T``)."""
         idx = np.atleast_1d(np.asarray(seeds))
         return Episodes(self.states[idx], self.observations[idx], self.rewards[idx],
                         self.discounts[idx], self.mask[idx], self.lengths[idx],
                         self.n_states, self.n_obs)
+
+
+@dataclass(frozen=True)
+class TransitionStreams:
+    """A batch of episodes with each seed's transitions laid end to end, padded at the end only.
+
+    Online learners step through index ``k`` of every seed at once; since a seed does not wait for
+    the longest episode of the batch at every episode boundary, the number of lock-step iterations is
+    ``max_b sum_e L[b, e]`` instead of ``sum_e max_b L[b, e]``. Arrays are ``(B, K)``:
+    ``states``/``next_states`` (``s_t``, ``s_{t+1}``; index ``n`` is terminal), ``rewards``,
+    ``discounts``, ``valid`` (a real transition), ``first`` (``s_t`` starts an episode), ``last``
+    (the transition ends one) and ``episode`` (its episode index).
+    """
+
+    states: np.ndarray
+    next_states: np.ndarray
+    rewards: np.ndarray
+    discounts: np.ndarray
+    valid: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    episode: np.ndarray
+    n_episodes: int
+
+    @classmethod
+    def from_episodes(cls, ep: Episodes) -> "TransitionStreams":
+        B, E, T = ep.shape
+        m = ep.mask.reshape(B, E * T)
+        K = int(m.sum(axis=1).max())
+        rows, cols = np.nonzero(m)
+        k = (np.cumsum(m, axis=1) - 1)[rows, cols]
+        t_idx = np.broadcast_to(np.arange(T), (B, E, T)).reshape(B, E * T)
+        e_idx = np.broadcast_to(np.arange(E)[:, None], (B, E, T)).reshape(B, E * T)
+
+        def lay(src, fill, dtype):
+            out = np.full((B, K), fill, dtype=dtype)
+            out[rows, k] = src.reshape(B, E * T)[rows, cols]
+            return out
+
+        t = lay(t_idx, -1, np.int64)
+        e = lay(e_idx, -1, np.int64)
+        lengths = ep.lengths[np.arange(B)[:, None], np.maximum(e, 0)]
+        return cls(states=lay(ep.states[:, :, :-1], ep.n_states, np.int64),
+                   next_states=lay(ep.states[:, :, 1:], ep.n_states, np.int64),
+                   rewards=lay(ep.rewards, 0.0, np.float64), discounts=lay(ep.discounts, 0.0, np.float64),
+                   valid=t >= 0, first=t == 0, last=(t >= 0) & (t == lengths - 1), episode=e,
+                   n_episodes=E)
 
 
 def sample_episodes(mdp: TabularMDP, rngs: list[np.random.Generator], episodes: int,

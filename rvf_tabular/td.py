@@ -71,7 +71,7 @@ def td0_step(w, x, r, discount, x_next, alpha, active):
     ``delta = r + discount * w.x' - w.x``;  ``w <- w + alpha * delta * x`` on active rows.
     """
     delta = r + discount * _dot(w, x_next) - _dot(w, x)
-    return w + (alpha * np.where(active, delta, 0.0))[:, None] * x
+    return np.where(active[:, None], w + (alpha * delta)[:, None] * x, w)
 
 
 def td_lambda_step(w, z, x, r, discount, x_next, alpha, decay, active, replacing=False):
@@ -83,7 +83,7 @@ def td_lambda_step(w, z, x, r, discount, x_next, alpha, decay, active, replacing
     """
     z = np.where(x != 0.0, x, decay[:, None] * z) if replacing else decay[:, None] * z + x
     delta = r + discount * _dot(w, x_next) - _dot(w, x)
-    return w + (alpha * np.where(active, delta, 0.0))[:, None] * z, z
+    return np.where(active[:, None], w + (alpha * delta)[:, None] * z, w), z
 
 
 def true_online_td_lambda_step(w, z, v_old, x, r, discount, x_next, alpha, decay, active):
@@ -97,28 +97,73 @@ def true_online_td_lambda_step(w, z, v_old, x, r, discount, x_next, alpha, decay
     v, v_next = _dot(w, x), _dot(w, x_next)
     delta = r + discount * v_next - v
     z = decay[:, None] * z + (1.0 - alpha * decay * _dot(z, x))[:, None] * x
-    a = np.where(active, alpha, 0.0)
-    w = w + (a * (delta + v - v_old))[:, None] * z - (a * (v - v_old))[:, None] * x
-    return w, z, v_next
+    w_new = w + (alpha * (delta + v - v_old))[:, None] * z - (alpha * (v - v_old))[:, None] * x
+    return np.where(active[:, None], w_new, w), z, v_next
 
 
-def _episode_arrays(episodes: Episodes, phi, e):
-    X = phi[episodes.states[:, e]]  # (B, T + 1, F)
-    return X, episodes.rewards[:, e], episodes.discounts[:, e], episodes.mask[:, e]
+def _episode_arrays(episodes: Episodes, e):
+    """Episode ``e`` cut to its longest length ``L``: states ``(B, L + 1)``, rewards, discounts, mask."""
+    L = int(episodes.lengths[:, e].max())
+    return (episodes.states[:, e, : L + 1], episodes.rewards[:, e, :L], episodes.discounts[:, e, :L],
+            episodes.mask[:, e, :L], L)
+
+
+def _run_online(name, episodes: Episodes, phi, w, W, step, decay, on_divergence, check_every=32):
+    """Drive an online learner over each seed's episodes laid end to end (``TransitionStreams``).
+
+    ``step(w, trace_state, x, r, discount, x_next, decay_k, first_k, active) -> (w, trace_state)``;
+    ``decay_k`` is ``gamma * lambda`` inside an episode and 0 on its first step (so traces restart),
+    ``first_k`` marks rows whose episode starts at this step. After each episode a seed's weights go
+    into ``W[:, e + 1]``. Finiteness is checked every ``check_every`` steps and at the end; a row
+    found non-finite is attributed to the first episode whose recorded weights are non-finite.
+    """
+    streams = episodes.as_streams()
+    B, K = streams.states.shape
+    monitor = DivergenceMonitor(name, B, on_divergence)
+    decay_k = decay[:, None] * ~streams.first  # (B, K)
+    end_rows = [np.flatnonzero(streams.last[:, k]) for k in range(K)]
+    end_eps = [streams.episode[rows, k] + 1 for k, rows in enumerate(end_rows)]
+    state = None
+    active = streams.valid.copy()
+    with np.errstate(over="ignore", invalid="ignore"):
+        x = phi[streams.states[:, 0]]
+        for k in range(K):
+            x_next = phi[streams.next_states[:, k]]
+            w, state = step(w, state, x, streams.rewards[:, k], streams.discounts[:, k], x_next,
+                            decay_k[:, k], streams.first[:, k], active[:, k])
+            W[end_rows[k], end_eps[k]] = w[end_rows[k]]
+            if k + 1 < K:
+                # Within an episode s_{t+1} is the next s_t; only rows starting anew need a gather.
+                x = np.where(streams.first[:, k + 1, None], phi[streams.states[:, k + 1]], x_next)
+            if (k + 1) % check_every == 0 or k + 1 == K:
+                _check_divergence(monitor, w, W, streams, k, active)
+    return LearnerOutput(W, monitor.diverged_at)
+
+
+def _check_divergence(monitor, w, W, streams, k, active):
+    bad = ~np.isfinite(w).all(axis=1)
+    if not bad.any():
+        return
+    rows = np.flatnonzero(bad)
+    # The episode in which each bad row diverged: its first non-finite snapshot, or the current one.
+    finite_snap = np.isfinite(W[rows]).all(axis=2)  # (rows, E + 1)
+    first_bad = np.where(finite_snap.all(axis=1), streams.episode[rows, k] + 1, np.argmin(finite_snap, axis=1))
+    episodes = first_bad - 1
+    monitor.check_rows(rows, episodes, w, W[rows, episodes])
+    # policy "mark": freeze the row, keep its last finite weights for the rest of the history.
+    for b, e in zip(rows, episodes):
+        W[b, e + 1:] = W[b, e]
+        active[b, k + 1:] = False
 
 
 def td0(episodes: Episodes, phi, w0=0.0, *, alpha, on_divergence="raise") -> LearnerOutput:
     """TD(0) over every episode of the batch, online (one update per transition)."""
     phi, w, alpha, _, W = _setup(episodes, phi, w0, alpha)
-    monitor = DivergenceMonitor("td0", w.shape[0], on_divergence)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for e in range(episodes.shape[1]):
-            X, R, D, M = _episode_arrays(episodes, phi, e)
-            for t in range(int(episodes.lengths[:, e].max())):
-                w = td0_step(w, X[:, t], R[:, t], D[:, t], X[:, t + 1], alpha, M[:, t])
-            monitor.check(e, w)
-            W[:, e + 1] = w
-    return LearnerOutput(W, monitor.diverged_at)
+
+    def step(w, _, x, r, d, x_next, decay_k, first_k, active):
+        return td0_step(w, x, r, d, x_next, alpha, active), None
+
+    return _run_online("td0", episodes, phi, w, W, step, np.zeros(w.shape[0]), on_divergence)
 
 
 def td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma, trace="accumulating",
@@ -127,36 +172,27 @@ def td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma, trace="accu
     if trace not in ("accumulating", "replacing"):
         raise ValueError(f"trace must be 'accumulating' or 'replacing', got {trace!r}")
     phi, w, alpha, lam, W = _setup(episodes, phi, w0, alpha, lam)
-    decay = gamma * lam
-    monitor = DivergenceMonitor("td_lambda", w.shape[0], on_divergence)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for e in range(episodes.shape[1]):
-            X, R, D, M = _episode_arrays(episodes, phi, e)
-            z = np.zeros_like(w)
-            for t in range(int(episodes.lengths[:, e].max())):
-                w, z = td_lambda_step(w, z, X[:, t], R[:, t], D[:, t], X[:, t + 1], alpha, decay,
-                                      M[:, t], replacing=trace == "replacing")
-            monitor.check(e, w)
-            W[:, e + 1] = w
-    return LearnerOutput(W, monitor.diverged_at)
+    replacing = trace == "replacing"
+
+    def step(w, z, x, r, d, x_next, decay_k, first_k, active):
+        z = np.zeros_like(w) if z is None else z
+        return td_lambda_step(w, z, x, r, d, x_next, alpha, decay_k, active, replacing=replacing)
+
+    return _run_online("td_lambda", episodes, phi, w, W, step, gamma * lam, on_divergence)
 
 
 def true_online_td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma,
                           on_divergence="raise") -> LearnerOutput:
     """True online TD(lambda); ``z = 0`` and ``v_old = 0`` at every episode start."""
     phi, w, alpha, lam, W = _setup(episodes, phi, w0, alpha, lam)
-    decay = gamma * lam
-    monitor = DivergenceMonitor("true_online_td_lambda", w.shape[0], on_divergence)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for e in range(episodes.shape[1]):
-            X, R, D, M = _episode_arrays(episodes, phi, e)
-            z, v_old = np.zeros_like(w), np.zeros(w.shape[0])
-            for t in range(int(episodes.lengths[:, e].max())):
-                w, z, v_old = true_online_td_lambda_step(w, z, v_old, X[:, t], R[:, t], D[:, t],
-                                                         X[:, t + 1], alpha, decay, M[:, t])
-            monitor.check(e, w)
-            W[:, e + 1] = w
-    return LearnerOutput(W, monitor.diverged_at)
+
+    def step(w, state, x, r, d, x_next, decay_k, first_k, active):
+        z, v_old = (np.zeros_like(w), np.zeros(w.shape[0])) if state is None else state
+        v_old = np.where(first_k, 0.0, v_old)
+        w, z, v_old = true_online_td_lambda_step(w, z, v_old, x, r, d, x_next, alpha, decay_k, active)
+        return w, (z, v_old)
+
+    return _run_online("true_online_td_lambda", episodes, phi, w, W, step, gamma * lam, on_divergence)
 
 
 def lambda_return_targets(w, X, R, D, lam):
@@ -178,11 +214,12 @@ def lambda_return(episodes: Episodes, phi, w0=0.0, *, alpha, lam, on_divergence=
     monitor = DivergenceMonitor("lambda_return", w.shape[0], on_divergence)
     with np.errstate(over="ignore", invalid="ignore"):
         for e in range(episodes.shape[1]):
-            X, R, D, M = _episode_arrays(episodes, phi, e)
+            S, R, D, M, L = _episode_arrays(episodes, e)
+            X = phi[S]
             G = lambda_return_targets(w, X, R, D, lam)
-            for t in range(int(episodes.lengths[:, e].max())):
-                err = np.where(M[:, t], G[:, t] - _dot(w, X[:, t]), 0.0)
-                w = w + (alpha * err)[:, None] * X[:, t]
-            monitor.check(e, w)
+            for t in range(L):
+                w_new = w + (alpha * (G[:, t] - _dot(w, X[:, t])))[:, None] * X[:, t]
+                w = np.where((M[:, t] & monitor.alive)[:, None], w_new, w)
+            monitor.check(e, w, W[:, e])
             W[:, e + 1] = w
     return LearnerOutput(W, monitor.diverged_at)

@@ -1,0 +1,83 @@
+"""Speed of the NumPy PPO against the bare simulator, measured in one run.
+
+Prints (1) the bare env's steps/s with uniformly random actions (``gymnasium.make(ENV)`` with its
+default wrappers, resets included), (2) PPO's training steps/s over ``--iterations`` full iterations
+(rollout of 2048 steps + 10 x 32 minibatch updates, end to end through ``ppo.train``, logging and
+per-iteration checkpoints included), their ratio (goal >= 0.6), the rollout / update split, and the
+wall time of a 1M-step run extrapolated from the measured rate.
+
+    python -m benchmarks.bench_ppo [--env Hopper-v4] [--iterations 10] [--bare-steps 20000]
+
+The two measurements alternate (bare, train, bare) and the bare rate is the mean of its two runs,
+so a load change on a shared machine affects both sides alike.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def bare_env_sps(env_id: str, steps: int, seed: int = 0) -> float:
+    from rvf_tabular.deep.envs import make_env
+
+    env = make_env(env_id)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    actions = rng.uniform(low, high, size=(steps, low.shape[0])).astype(env.action_space.dtype)
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
+def train_sps(env_id: str, iterations: int, seed: int = 0):
+    from rvf_tabular.deep.ppo import PPOConfig, train
+
+    cfg = PPOConfig(total_steps=iterations * 2048)
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        res = train(env_id, cfg, seed, checkpoint_path=os.path.join(d, "ckpt.npz"), log=None)
+        dt = time.perf_counter() - t0
+    curve = res["curve"]
+    rollout = sum(r["rollout_s"] for r in curve)
+    update = sum(r["update_s"] for r in curve)
+    return cfg.total_steps / dt, rollout, update, dt, cfg.total_steps
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="Hopper-v4")
+    p.add_argument("--iterations", type=int, default=10, help="PPO iterations of 2048 steps to time")
+    p.add_argument("--bare-steps", type=int, default=20000, help="random-action steps per bare run")
+    args = p.parse_args(argv)
+    if args.iterations < 1 or args.bare_steps < 1:
+        p.error("--iterations and --bare-steps must be >= 1")
+    try:
+        b1 = bare_env_sps(args.env, args.bare_steps)
+    except ValueError as e:
+        p.error(str(e))
+    sps, rollout, update, wall, steps = train_sps(args.env, args.iterations)
+    b2 = bare_env_sps(args.env, args.bare_steps, seed=1)
+    bare = 0.5 * (b1 + b2)
+    print(f"env {args.env}: bare env with random actions {bare:.0f} steps/s (runs: {b1:.0f}, {b2:.0f})")
+    print(f"PPO training: {sps:.0f} steps/s over {steps} steps ({args.iterations} iterations, "
+          f"{wall:.1f} s; rollout {rollout:.1f} s = {1e6 * rollout / steps:.0f} us/step, "
+          f"update {update:.1f} s = {1e6 * update / steps:.0f} us/step)")
+    print(f"ratio training / bare env: {sps / bare:.2f}  (goal >= 0.6)")
+    print(f"1M-step run, extrapolated: {1e6 / sps / 60:.1f} min "
+          f"(CleanRL, PyTorch on CPU: about 25 min)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

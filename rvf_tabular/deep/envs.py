@@ -1,0 +1,90 @@
+"""Environment helpers for the deep experiments: validated construction and exact state snapshots.
+
+A MuJoCo task's whole simulator state (the ``MjData`` struct, including derived quantities that some
+rewards read, e.g. Ant's body positions), the TimeLimit step counter and the env's random generator
+are enough to continue an episode bit for bit. ``env_state`` / ``set_env_state`` capture and restore
+them, so a resumed training run continues the same episode instead of starting a fresh one. For a
+non-MuJoCo env ``env_state`` returns None and a resume starts a fresh episode.
+
+The ``MjData`` struct is serialised with pickle (MuJoCo's own serialisation); a checkpoint is
+therefore a trusted file, like a ``torch.save`` file.
+"""
+from __future__ import annotations
+
+import pickle
+import warnings
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["make_env", "env_state", "set_env_state", "is_mujoco_env"]
+
+
+def make_env(env_id: str):
+    """gymnasium.make(env_id) with its default wrappers; ValueError (one line) if it cannot be used.
+
+    Requires a Box observation space of rank 1 and a bounded Box action space (continuous control).
+    """
+    import gymnasium as gym
+
+    if not isinstance(env_id, str) or not env_id:
+        raise ValueError(f"env must be a gymnasium environment id such as 'Hopper-v4', got {env_id!r}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")           # "Hopper-v4 is out of date": v4 is deliberate
+            env = gym.make(env_id)
+    except Exception as e:                           # NameNotFound, VersionNotFound, missing mujoco...
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(f"env must be a registered gymnasium environment id, got {env_id!r} ({msg})") from None
+    obs_sp, act_sp = env.observation_space, env.action_space
+    if not (isinstance(obs_sp, gym.spaces.Box) and len(obs_sp.shape) == 1):
+        env.close()
+        raise ValueError(f"env must have a 1-D Box observation space, got {env_id!r} with {obs_sp}")
+    if not (isinstance(act_sp, gym.spaces.Box) and len(act_sp.shape) == 1
+            and np.all(np.isfinite(act_sp.low)) and np.all(np.isfinite(act_sp.high))):
+        env.close()
+        raise ValueError(f"env must have a bounded 1-D Box action space (continuous control), "
+                         f"got {env_id!r} with {act_sp}")
+    return env
+
+
+def is_mujoco_env(env) -> bool:
+    u = env.unwrapped
+    return hasattr(u, "model") and hasattr(u, "data") and type(u.data).__name__ == "MjData"
+
+
+def _time_limit(env):
+    from gymnasium.wrappers import TimeLimit
+
+    e = env
+    while True:
+        if isinstance(e, TimeLimit):
+            return e
+        if not hasattr(e, "env"):
+            return None
+        e = e.env
+
+
+def env_state(env) -> Optional[tuple[dict, np.ndarray]]:
+    """Snapshot (meta, blob) of a MuJoCo env mid-episode, or None if the env is not MuJoCo."""
+    if not is_mujoco_env(env):
+        return None
+    u = env.unwrapped
+    tl = _time_limit(env)
+    meta = {"elapsed_steps": None if tl is None else tl._elapsed_steps,
+            "np_random": u.np_random.bit_generator.state}
+    blob = np.frombuffer(pickle.dumps(u.data, protocol=pickle.HIGHEST_PROTOCOL), dtype=np.uint8)
+    return meta, blob
+
+
+def set_env_state(env, meta: dict, blob: np.ndarray) -> None:
+    """Restore a snapshot from ``env_state`` into an env of the same id (after one reset)."""
+    import mujoco
+
+    u = env.unwrapped
+    data = pickle.loads(np.asarray(blob, dtype=np.uint8).tobytes())
+    mujoco.mj_copyData(u.data, u.model, data)
+    tl = _time_limit(env)
+    if tl is not None:
+        tl._elapsed_steps = meta["elapsed_steps"]
+    u.np_random.bit_generator.state = meta["np_random"]

@@ -1,0 +1,136 @@
+"""PPO end to end: it learns InvertedPendulum, resume is bit-identical, checkpoints are atomic."""
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from rvf_tabular.deep import ppo as P
+from rvf_tabular.deep.envs import make_env
+from rvf_tabular.deep.ppo import PPOConfig, load_checkpoint, save_checkpoint, train
+
+TIMING_KEYS = {"wall_time", "sps", "rollout_s", "update_s"}
+
+
+def random_policy_return(env_id, episodes=20, seed=0):
+    env = make_env(env_id)
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    rets = []
+    for i in range(episodes):
+        env.reset(seed=seed + i)
+        total, done = 0.0, False
+        while not done:
+            _, r, term, trunc, _ = env.step(rng.uniform(low, high))
+            total += r
+            done = term or trunc
+        rets.append(total)
+    return float(np.mean(rets))
+
+
+def test_ppo_learns_inverted_pendulum_well_above_the_random_policy():
+    # 8 iterations of CleanRL's defaults (16384 steps, lr annealed over them): a few seconds.
+    random_ret = random_policy_return("InvertedPendulum-v4")
+    res = train("InvertedPendulum-v4", PPOConfig(total_steps=8 * 2048), seed=0, log=None, eval_episodes=5)
+    last10 = np.mean([e[1] for e in res["episodes"][-10:]])
+    first10 = np.mean([e[1] for e in res["episodes"][:10]])
+    assert first10 < 3 * random_ret                    # it starts out as a random-like policy
+    assert last10 > 10 * random_ret, (last10, random_ret)
+    assert np.mean(res["eval_returns"]) > 10 * random_ret
+    curve = res["curve"]
+    assert len(curve) == 8 and curve[-1]["global_step"] == 8 * 2048
+    for key in ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac"):
+        assert all(np.isfinite(row[key]) for row in curve)
+    # the learning rate is annealed linearly to 0: iteration i uses lr * (1 - (i-1)/N)
+    np.testing.assert_allclose([row["lr"] for row in curve], 3e-4 * (1 - np.arange(8) / 8), rtol=1e-12)
+
+
+def _short_cfg(**kw):
+    return PPOConfig(total_steps=4 * 512, num_steps=512, num_minibatches=8, update_epochs=3, **kw)
+
+
+def _strip(curve):
+    return [{k: v for k, v in row.items() if k not in TIMING_KEYS} for row in curve]
+
+
+def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(tmp_path):
+    cfg = _short_cfg(noise=0.1)
+    env_id = "InvertedPendulum-v4"
+    full = train(env_id, cfg, 7, checkpoint_path=str(tmp_path / "a.npz"), log=None, eval_episodes=2)
+
+    ck = str(tmp_path / "b.npz")
+    part = train(env_id, cfg, 7, checkpoint_path=ck, log=None, stop_after_iterations=2)
+    assert not part["finished"] and len(part["curve"]) == 2
+    meta, _ = load_checkpoint(ck)
+    assert meta["iteration"] == 2
+    assert meta["runner"]["env_exact"] and meta["runner"]["ep_length"] > 0   # killed mid-episode
+    resumed = train(env_id, cfg, 7, checkpoint_path=ck, resume=True, log=None, eval_episodes=2)
+
+    assert resumed["finished"]
+    np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
+    np.testing.assert_array_equal(resumed["obs_norm"].rms.mean, full["obs_norm"].rms.mean)
+    np.testing.assert_array_equal(resumed["obs_norm"].rms.var, full["obs_norm"].rms.var)
+    assert resumed["episodes"] == full["episodes"]
+    assert _strip(resumed["curve"]) == _strip(full["curve"])
+    assert resumed["eval_returns"] == full["eval_returns"]
+
+
+def test_same_seed_is_bit_identical_and_another_seed_differs():
+    cfg = PPOConfig(total_steps=2 * 512, num_steps=512, num_minibatches=8, update_epochs=2)
+    a = train("InvertedPendulum-v4", cfg, 3, log=None)
+    b = train("InvertedPendulum-v4", cfg, 3, log=None)
+    c = train("InvertedPendulum-v4", cfg, 4, log=None)
+    np.testing.assert_array_equal(a["agent"].params.data, b["agent"].params.data)
+    assert _strip(a["curve"]) == _strip(b["curve"])
+    assert not np.array_equal(a["agent"].params.data, c["agent"].params.data)
+
+
+def test_resume_refuses_a_checkpoint_of_another_configuration(tmp_path):
+    ck = str(tmp_path / "c.npz")
+    train("InvertedPendulum-v4", _short_cfg(), 1, checkpoint_path=ck, log=None, stop_after_iterations=1)
+    with pytest.raises(P.CheckpointMismatch, match="noise"):
+        train("InvertedPendulum-v4", _short_cfg(noise=0.1), 1, checkpoint_path=ck, resume=True, log=None)
+    with pytest.raises(P.CheckpointMismatch, match="seed"):
+        train("InvertedPendulum-v4", _short_cfg(), 2, checkpoint_path=ck, resume=True, log=None)
+
+
+def test_a_crash_while_saving_leaves_the_previous_checkpoint_intact(tmp_path, monkeypatch):
+    path = str(tmp_path / "ck.npz")
+    save_checkpoint(path, {"iteration": 1}, {"params": np.arange(3.0)})
+
+    def broken_savez(f, **arrays):
+        f.write(b"partial garbage")
+        raise KeyboardInterrupt("killed while saving")
+
+    monkeypatch.setattr(P.np, "savez", broken_savez)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(path, {"iteration": 2}, {"params": np.arange(5.0)})
+    monkeypatch.undo()
+    meta, arrays = load_checkpoint(path)
+    assert meta == {"iteration": 1}
+    np.testing.assert_array_equal(arrays["params"], np.arange(3.0))
+
+
+def test_truncated_episode_bootstraps_from_the_final_observation():
+    """A rollout that crosses a time limit stores V(final obs) for the truncated step."""
+    gym = pytest.importorskip("gymnasium")
+    cfg = PPOConfig(total_steps=64, num_steps=64, num_minibatches=2)
+    env = make_env("InvertedPendulum-v4")
+    env = gym.wrappers.TimeLimit(env.unwrapped, max_episode_steps=5)   # every episode truncates at 5
+    rng = np.random.default_rng(0)
+    agent = P.make_agent(4, 1, cfg, rng)
+    agent.actor.log_std[...] = -20.0          # near-deterministic, near-zero actions keep it balanced
+    agent.actor.mean.W[-1][...] = 0.0
+    runner = P.EnvRunner(env, cfg, 0, np.random.default_rng(1))
+    ro = runner.collect(agent, 64, rng)
+    assert ro.truncated.sum() >= 10 and not ro.terminated.any()
+    t = int(np.flatnonzero(ro.truncated)[0])
+    assert ro.episode_start[t + 1]
+    # next_heads[t] is the critic at the final observation, not at the next episode's first one
+    assert ro.next_heads[t, 0] != ro.heads[t + 1, 0]
+    nt = int(np.flatnonzero(~ro.truncated)[0])
+    assert ro.next_heads[nt, 0] == ro.heads[nt + 1, 0]
+    adv, ret, pred = agent.critic.targets(ro, cfg)
+    delta_t = ro.rewards[t] + cfg.gamma * float(ro.next_heads[t, 0]) - float(ro.heads[t, 0])
+    assert adv[t] == pytest.approx(delta_t, rel=1e-12)   # trace cut, bootstrap kept

@@ -1,1 +1,19 @@
-"""Checks of the paper's convergence section: the threshold C and the T^beta contraction claim."""
+"""Checks of the paper's convergence section: the threshold C and the T^beta contraction claim.
+
+Modules (each maps to a piece of the paper's "Asymptotic convergence" section and its appendix):
+
+* ``theory.select_c``  Theorem 1's V_min, V_max and the threshold C: closed forms for the printed
+  inequality of "Selecting C" and for Theorem 1's own condition in the worst case of Assumption 2
+  (``python -m theory.select_c --gamma G --D D [--json]``).
+* ``theory.operator``  T^beta V = b + M V, the mean update of tabular RTD(0) with fixed beta and
+  eligibility threshold C: exact (closed form / path enumeration) and Monte Carlo.
+* ``theory.simulate``  RTD(0) itself as a stochastic approximation, many chains in lock-step.
+* ``theory.checks``    per-instance checks of Theorem 1 and the adversarial search.
+* ``theory.verify``    ``python -m theory.verify``: the checks on random and adversarial chains.
+* ``theory.markov``    ergodicity checks, stationary and time-reversed chains, sampling.
+
+Needs only NumPy and SciPy (no dependency on ``rvf_tabular``).
+"""
+from .operator import RTDOperator, rtd_operator
+
+__all__ = ["RTDOperator", "rtd_operator"]

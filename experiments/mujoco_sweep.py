@@ -1,0 +1,344 @@
+"""The paper's MuJoCo comparison: {ppo, rppo} x {noise 0, 0.1} x environments x seeds.
+
+    python -m experiments.mujoco_sweep --envs Hopper-v4 Walker2d-v4 --seeds 3 --steps 1000000 \\
+        --workers 2 --out runs/sweep
+    python -m experiments.mujoco_sweep ... --scheduler tcp://HOST:8786     # on a Dask cluster
+
+Every run is one ``python -m experiments.mujoco`` run (same code path, same output files), in
+``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes, or, with
+``--scheduler``, to a Dask distributed cluster through its ``concurrent.futures`` executor (install
+the ``dask`` extra). The sweep is resumable: a run whose ``results.json`` says it finished is not
+redone, and a local run that was killed continues from its checkpoint. A remote run trains in a
+temporary folder on its worker and sends its output files back, so the folder layout is the same
+either way. A run that fails or diverges is recorded in the sweep's ``results.json`` and the others
+go on.
+
+Outputs: ``OUT/results.json`` (per run: final return, status; per (env, algo, noise): mean, std,
+n of the final return), ``OUT/sweep.png`` (the paper's two-row figure: top without noise, bottom with
+noise; mean over seeds with a 68% confidence band, i.e. +- one standard error) and ``OUT/beta.png``
+(mean and standard deviation of beta over training, R-PPO runs).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rvf_tabular.cli import OneLineParser
+
+from .output import save_figure_atomic, write_json_atomic
+
+RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")
+
+
+def run_name(spec: dict) -> str:
+    return f"{spec['env']}_{spec['algo']}_noise{spec['noise']:g}_seed{spec['seed']}"
+
+
+def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
+    """The ``experiments.mujoco`` command line of one run."""
+    argv = ["--env", spec["env"], "--algo", spec["algo"], "--steps", str(spec["steps"]),
+            "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
+            "--eval-episodes", str(spec["eval_episodes"])]
+    if spec["algo"] == "rppo":
+        argv += ["--backprop-steps", str(spec["backprop_steps"])]
+    return argv + (["--resume"] if resume else [])
+
+
+def execute_run(spec: dict, workdir: str | None = None) -> dict:
+    """Run one configuration; the function a worker (local process or Dask worker) executes.
+
+    With ``workdir`` (a local sweep) the run writes there directly and resumes a checkpoint it finds.
+    Without it (a remote worker) it trains in a temporary folder and returns its output files as
+    bytes, for the client to write into the sweep folder. Never raises: failures come back as a
+    status with the message.
+    """
+    from experiments import mujoco
+
+    t0 = time.time()
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="rvf_sweep_")
+        out = tmp.name
+    else:
+        out = workdir
+    resume = os.path.exists(os.path.join(out, "checkpoint.npz"))
+    status, message = "finished", ""
+    try:
+        code = mujoco.main(run_argv(spec, out, resume))
+        if code != 0:
+            status, message = "failed", f"experiments.mujoco exited with status {code}"
+    except SystemExit as exc:  # argparse rejected the arguments
+        status, message = "failed", f"bad arguments (exit status {exc.code})"
+    except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
+        status, message = "failed", f"{type(exc).__name__}: {exc}"
+    files = {}
+    if workdir is None:
+        for name in RUN_FILES:
+            path = os.path.join(out, name)
+            if os.path.exists(path):
+                files[name] = Path(path).read_bytes()
+        tmp.cleanup()
+    return dict(name=run_name(spec), status=status, message=message, wall_time_s=time.time() - t0,
+                files=files)
+
+
+def run_finished(run_dir: Path) -> bool:
+    path = run_dir / "results.json"
+    if not path.exists():
+        return False
+    try:
+        return bool(json.loads(path.read_text()).get("finished"))
+    except (json.JSONDecodeError, OSError):
+        return False
+
+
+def _write_bytes_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def make_executor(workers: int, scheduler: str | None):
+    """A ``concurrent.futures`` executor: local processes, or a Dask cluster's executor."""
+    if scheduler is None:
+        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")), None
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ValueError("--scheduler needs Dask: pip install -e '.[dask]'") from exc
+    client = Client(scheduler, timeout="20s")
+    return client.get_executor(pure=False), client
+
+
+def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,
+              log=lambda msg: print(msg, file=sys.stderr, flush=True)) -> list[dict]:
+    """Run every spec not yet finished; returns one status record per spec."""
+    records, todo = {}, []
+    for spec in specs:
+        run_dir = out / "runs" / run_name(spec)
+        if run_finished(run_dir):
+            records[run_name(spec)] = dict(name=run_name(spec), status="finished", message="already done")
+        else:
+            todo.append(spec)
+    log(f"[sweep] {len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to run")
+    if todo:
+        executor, client = make_executor(workers, scheduler)
+        try:
+            futures = {}
+            for spec in todo:
+                workdir = None if scheduler else str(out / "runs" / run_name(spec))
+                if workdir:
+                    os.makedirs(workdir, exist_ok=True)
+                futures[executor.submit(execute_run, spec, workdir)] = spec
+            for k, fut in enumerate(cf.as_completed(futures), 1):
+                rec = fut.result()
+                for fname, data in rec.pop("files", {}).items():
+                    _write_bytes_atomic(out / "runs" / rec["name"] / fname, data)
+                records[rec["name"]] = rec
+                log(f"[sweep] {k}/{len(todo)} {rec['name']}: {rec['status']} "
+                    f"({rec['wall_time_s']:.0f}s){' ' + rec['message'] if rec['message'] else ''}")
+        finally:
+            executor.shutdown(wait=True)
+            if client is not None:
+                client.close()
+    return [records[run_name(s)] for s in specs]
+
+
+# ------------------------------------------------------------------------------------ summary
+def load_run(run_dir: Path) -> dict | None:
+    path = run_dir / "results.json"
+    if not path.exists():
+        return None
+    return json.loads(path.read_text())
+
+
+def return_curve(res: dict, grid: np.ndarray, last: int = 10) -> np.ndarray:
+    """Mean raw return of the last ``last`` training episodes finished by each step of ``grid``."""
+    steps = np.asarray(res["episodes"]["global_step"], dtype=float)
+    rets = np.asarray(res["episodes"]["return"], dtype=float)
+    out = np.full(grid.shape, np.nan)
+    for i, g in enumerate(grid):
+        done = rets[steps <= g]
+        if done.size:
+            out[i] = done[-last:].mean()
+    return out
+
+
+def summarise(specs: list[dict], records: list[dict], out: Path) -> dict:
+    runs, groups = [], {}
+    for spec, rec in zip(specs, records):
+        res = load_run(out / "runs" / run_name(spec))
+        final = None
+        if res is not None and res.get("finished"):
+            final = res["summary"].get("return_last10")
+        runs.append(dict(spec, name=run_name(spec), status=rec["status"], message=rec.get("message", ""),
+                         final_return=final,
+                         eval_mean=None if res is None else res["summary"].get("eval_mean")))
+        if final is not None:
+            groups.setdefault((spec["env"], spec["algo"], spec["noise"]), []).append(final)
+    table = []
+    for (env, algo, noise), vals in sorted(groups.items()):
+        v = np.asarray(vals, dtype=float)
+        table.append(dict(env=env, algo=algo, noise=noise, n=int(v.size), mean=float(v.mean()),
+                          std=float(v.std(ddof=1)) if v.size > 1 else None,
+                          stderr=float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else None))
+    return dict(runs=runs, final_return=table)
+
+
+def plot_sweep(specs: list[dict], out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = sorted({s["env"] for s in specs}, key=[s["env"] for s in specs].index)
+    noises = sorted({s["noise"] for s in specs})
+    algos = sorted({s["algo"] for s in specs})
+    steps = max(s["steps"] for s in specs)
+    grid = np.linspace(0, steps, 101)[1:]
+    fig, axes = plt.subplots(len(noises), len(envs), figsize=(4.2 * len(envs), 3.2 * len(noises)),
+                             squeeze=False)
+    colours = {"ppo": "tab:blue", "rppo": "tab:red"}
+    for (i, noise), (j, env) in itertools.product(enumerate(noises), enumerate(envs)):
+        ax = axes[i, j]
+        for algo in algos:
+            curves = []
+            for s in specs:
+                if (s["env"], s["algo"], s["noise"]) == (env, algo, noise):
+                    res = load_run(out / "runs" / run_name(s))
+                    if res is not None:
+                        curves.append(return_curve(res, grid))
+            if not curves:
+                continue
+            c = np.vstack(curves)
+            n = np.sum(np.isfinite(c), axis=0)
+            mean = np.nanmean(c, axis=0) if c.size else c
+            se = np.where(n > 1, np.nanstd(c, axis=0, ddof=min(1, len(curves) - 1)) / np.sqrt(np.maximum(n, 1)), 0.0)
+            label = {"ppo": "PPO", "rppo": "R-PPO"}.get(algo, algo) + f" (n={len(curves)})"
+            ax.plot(grid, mean, color=colours.get(algo), label=label)
+            ax.fill_between(grid, mean - se, mean + se, color=colours.get(algo), alpha=0.25)
+        ax.set_title(f"{env}, noise {noise:g}", fontsize=9)
+        ax.set_xlabel("environment steps")
+        if j == 0:
+            ax.set_ylabel("episodic return")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = save_figure_atomic(fig, out / "sweep.png", dpi=100)
+    plt.close(fig)
+    return path
+
+
+def plot_beta(specs: list[dict], out: Path) -> Path | None:
+    """Mean and standard deviation of beta over training, from the R-PPO runs' ``curve``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rppo = [s for s in specs if s["algo"] == "rppo"]
+    series = {}
+    for s in rppo:
+        res = load_run(out / "runs" / run_name(s))
+        if res is None or "beta_mean" not in res.get("curve", {}):
+            continue
+        c = res["curve"]
+        series.setdefault((s["env"], s["noise"]), []).append(
+            (np.asarray(c["global_step"], float), np.asarray(c["beta_mean"], float), np.asarray(c["beta_std"], float)))
+    if not series:
+        return None
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    for (env, noise), runs in sorted(series.items()):
+        L = min(len(r[0]) for r in runs)
+        x = runs[0][0][:L]
+        for ax, k in zip(axes, (1, 2)):
+            ax.plot(x, np.mean([r[k][:L] for r in runs], axis=0), label=f"{env}, noise {noise:g}")
+    axes[0].set_title("mean of beta over the rollout")
+    axes[1].set_title("standard deviation of beta over the rollout")
+    for ax in axes:
+        ax.set_xlabel("environment steps")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = save_figure_atomic(fig, out / "beta.png", dpi=100)
+    plt.close(fig)
+    return path
+
+
+def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes) -> list[dict]:
+    return [dict(env=e, algo=a, noise=float(n), seed=int(s), steps=int(steps),
+                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes))
+            for e, n, a, s in itertools.product(envs, noises, algos, seeds)]
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
+    p.add_argument("--envs", nargs="+", default=["Hopper-v4"], help="gymnasium MuJoCo ids (default Hopper-v4)")
+    p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], choices=["ppo", "rppo"])
+    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help="sensor noise sigmas (default 0 0.1)")
+    p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per configuration (default 3)")
+    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--steps", type=int, default=1_000_000, help="environment steps per run (default 1M)")
+    p.add_argument("--backprop-steps", type=int, default=5, help="R-PPO's truncation window N (default 5)")
+    p.add_argument("--eval-episodes", type=int, default=10, help="deterministic evaluation episodes per run")
+    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)), help="local worker processes")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address (e.g. tcp://host:8786): run on that cluster instead")
+    p.add_argument("--out", type=Path, default=Path("runs/mujoco_sweep"), help="sweep folder")
+    return p
+
+
+def main(argv=None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    for name in ("seeds", "workers", "backprop_steps"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
+    if args.first_seed < 0:
+        p.error(f"--first-seed must be >= 0, got {args.first_seed}")
+    if args.eval_episodes < 0:
+        p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
+    if args.steps < 2048:
+        p.error(f"--steps must be >= 2048 (one rollout), got {args.steps}")
+    bad = [n for n in args.noises if not (math.isfinite(n) and n >= 0)]
+    if bad:
+        p.error(f"--noises must be finite sigmas >= 0, got {bad}")
+    import gymnasium
+
+    for env in args.envs:
+        if env not in gymnasium.registry:
+            p.error(f"--envs: unknown gymnasium id {env!r}")
+    specs = build_specs(args.envs, args.algos, args.noises,
+                        range(args.first_seed, args.first_seed + args.seeds), args.steps,
+                        args.backprop_steps, args.eval_episodes)
+    t0 = time.time()
+    try:
+        records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
+    except (ValueError, OSError) as exc:
+        p.error(str(exc))
+    summary = summarise(specs, records, args.out)
+    summary["config"] = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    summary["wall_time_s"] = time.time() - t0
+    fig = plot_sweep(specs, args.out)
+    beta = plot_beta(specs, args.out)
+    js = write_json_atomic(args.out / "results.json", summary)
+    for row in summary["final_return"]:
+        std = "" if row["std"] is None else f" +- {row['std']:.1f}"
+        print(f"{row['env']:>24s} {row['algo']:>5s} noise {row['noise']:<4g} final return "
+              f"{row['mean']:8.1f}{std} (n={row['n']})")
+    print(f"wrote {js}, {fig}" + (f" and {beta}" if beta else ""))
+    failed = [r for r in summary["runs"] if r["status"] != "finished"]
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""The MuJoCo sweep: local worker processes, resume, and a Dask LocalCluster giving the same layout."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from experiments import mujoco_sweep as sweep
+
+TINY = dict(envs=["InvertedPendulum-v4"], noises=[0.0], steps=2048, backprop_steps=5, eval_episodes=0)
+
+
+def _specs(algos, seeds):
+    return sweep.build_specs(TINY["envs"], algos, TINY["noises"], seeds, TINY["steps"],
+                             TINY["backprop_steps"], TINY["eval_episodes"])
+
+
+def test_local_sweep_runs_each_config_and_resume_skips_finished_runs(tmp_path):
+    specs = _specs(["ppo"], [0, 1])
+    records = sweep.run_sweep(specs, tmp_path, workers=2, log=lambda m: None)
+    assert [r["status"] for r in records] == ["finished", "finished"]
+    for s in specs:
+        res = json.loads((tmp_path / "runs" / sweep.run_name(s) / "results.json").read_text())
+        assert res["finished"] and res["seed"] == s["seed"]
+    logs = []
+    again = sweep.run_sweep(specs, tmp_path, workers=2, log=logs.append)
+    assert [r["message"] for r in again] == ["already done", "already done"]
+    assert "0 to run" in logs[0]
+    summary = sweep.summarise(specs, again, tmp_path)
+    assert summary["final_return"][0]["n"] == 2
+    assert sweep.plot_sweep(specs, tmp_path).stat().st_size > 0
+
+
+def test_dask_local_cluster_writes_the_same_folder_layout_as_a_local_sweep(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    specs = _specs(["ppo"], [0])
+    local = tmp_path / "local"
+    sweep.run_sweep(specs, local, workers=1, log=lambda m: None)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = tmp_path / "remote"
+        records = sweep.run_sweep(specs, remote, scheduler=cluster.scheduler_address, log=lambda m: None)
+    assert records[0]["status"] == "finished"
+    name = sweep.run_name(specs[0])
+    want = {p.name for p in (local / "runs" / name).iterdir()} - {"checkpoint.npz"}
+    got = {p.name for p in (remote / "runs" / name).iterdir()}
+    assert got == want
+    a = json.loads((local / "runs" / name / "results.json").read_text())
+    b = json.loads((remote / "runs" / name / "results.json").read_text())
+    assert a["episodes"] == b["episodes"]  # same seed, same run, wherever it ran
+
+
+def test_a_failing_run_is_recorded_and_does_not_stop_the_others(tmp_path):
+    specs = _specs(["ppo"], [0]) + [dict(_specs(["ppo"], [1])[0], env="NoSuchEnv-v0")]
+    records = sweep.run_sweep(specs, tmp_path, workers=1, log=lambda m: None)
+    assert [r["status"] for r in records] == ["finished", "failed"]
+
+
+@pytest.mark.parametrize("args", [["--seeds", "0"], ["--noises", "-1"], ["--envs", "Nope-v9"],
+                                  ["--backprop-steps", "0"]])
+def test_bad_arguments_give_one_line_and_status_2(args):
+    proc = subprocess.run([sys.executable, "-m", "experiments.mujoco_sweep", *args], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr

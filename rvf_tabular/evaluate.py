@@ -134,3 +134,12 @@ def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 
                   lam=kwargs.get("lam"), v0=np.asarray(v0).tolist(), **hyper)
     return EvaluationResult(method, values, out.weights, mdp.true_values(), batch, config,
                             out.diverged_at, out.extras)
+
+
+# Recurrent learners (issue 3): RTD with a learned beta, O-RTD with a fixed beta, the GRU baseline.
+from . import rtd as _rtd  # noqa: E402  (registered after the core methods)
+from . import gru as _gru  # noqa: E402
+
+register_method("rtd", _rtd.rtd)
+register_method("ortd", _rtd.ortd)
+register_method("gru", _gru.gru)

@@ -1,0 +1,238 @@
+"""GRU value predictor with manual backpropagation through time: the Y-chain's recurrent baseline.
+
+A GRU (Cho et al. 2014; Chung et al. 2014) reads the one-hot observations ``x_t`` of an episode and a
+linear head predicts the value at each step:
+
+    z_t = sigmoid(W_z x_t + U_z h_{t-1} + b_z)          update gate
+    r_t = sigmoid(W_r x_t + U_r h_{t-1} + b_r)          reset gate
+    n_t = tanh(W_n x_t + U_n (r_t * h_{t-1}) + b_n)     candidate
+    h_t = (1 - z_t) * h_{t-1} + z_t * n_t,   h_{-1} = 0
+    v_t = w . h_t + c
+
+Training (paper, "Hyper-parameter TOY MDP": 10 hidden units, learning rate 0.5, lambda 0.9): after
+each episode, the lambda-returns ``G_t`` are computed from the GRU's own predictions of that episode
+(``returns.lambda_returns``), held fixed (semi-gradient), and one SGD step is taken on
+``1/2 mean_t (G_t - v_t)^2`` over the episode's steps (``loss="mean"``, the default reduction of
+PyTorch's ``MSELoss``) or on ``1/2 sum_t (G_t - v_t)^2`` (``loss="sum"``, the per-transition scale of
+the tabular learners), with the gradient from ``gru_backward``. With the paper's learning rate 0.5 the
+summed loss diverges on the Y-chain (the head's step ``lr * T * |h|^2`` exceeds 2 for T = 6), so the
+paper's rate must refer to a mean; ``"mean"`` is the default for that reason.
+
+Every batch row (seed) has its own parameters; all rows run at once. Parameters are a dict of arrays
+with a leading batch axis ``B``: ``W_* (B, H, I)``, ``U_* (B, H, H)``, ``b_* (B, H)``, ``w (B, H)``,
+``c (B,)``; initialised as PyTorch does, uniform in ``[-1/sqrt(H), 1/sqrt(H)]``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import DivergenceMonitor
+from .returns import lambda_returns
+from .sampling import Episodes
+from .td import LearnerOutput, check_rate
+
+__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_backward", "gru_loss_and_grad", "gru"]
+
+PARAM_NAMES = ("W_z", "W_r", "W_n", "U_z", "U_r", "U_n", "b_z", "b_r", "b_n", "w", "c")
+_INIT_KEY = 0x475255  # separates the GRU's initialisation streams from the episode streams of a seed
+
+
+def gru_init(rngs, n_in: int, hidden: int) -> dict:
+    """Parameters for ``len(rngs)`` rows, row ``b`` drawn from ``rngs[b]`` only (PyTorch's uniform init)."""
+    if isinstance(hidden, bool) or not isinstance(hidden, (int, np.integer)) or hidden < 1:
+        raise ValueError(f"hidden must be a positive integer, got {hidden!r}")
+    k = 1.0 / np.sqrt(hidden)
+    shapes = dict(W_z=(hidden, n_in), W_r=(hidden, n_in), W_n=(hidden, n_in), U_z=(hidden, hidden),
+                  U_r=(hidden, hidden), U_n=(hidden, hidden), b_z=(hidden,), b_r=(hidden,), b_n=(hidden,),
+                  w=(hidden,), c=())
+    rows = []
+    for rng in rngs:
+        rows.append({name: rng.uniform(-k, k, size=shapes[name]) for name in PARAM_NAMES})
+    return {name: np.stack([row[name] for row in rows]) for name in PARAM_NAMES}
+
+
+def _sig(x):
+    ex = np.exp(-np.abs(x))
+    return np.where(x >= 0, 1.0 / (1.0 + ex), ex / (1.0 + ex))
+
+
+def _input_columns(W, obs):
+    """``W x_t`` for one-hot ``x_t``: the column ``obs`` of each row's ``W`` -> ``(B, N, H)``."""
+    B = W.shape[0]
+    return W.transpose(0, 2, 1)[np.arange(B)[:, None], obs]
+
+
+def gru_forward(params: dict, obs: np.ndarray):
+    """Forward pass over ``obs (B, N, T)`` observation ids (``N`` sequences per row, each row with its
+    own parameters). Returns ``(values (B, N, T), cache)``."""
+    B, N, T = obs.shape
+    H = params["b_z"].shape[1]
+    h = np.zeros((B, N, H))
+    cache = dict(obs=obs, h=[h], z=[], r=[], n=[])
+    values = np.empty((B, N, T))
+    for t in range(T):
+        o = obs[:, :, t]
+        hp = h
+        z = _sig(_input_columns(params["W_z"], o) + np.einsum("bhk,bnk->bnh", params["U_z"], hp) + params["b_z"][:, None])
+        r = _sig(_input_columns(params["W_r"], o) + np.einsum("bhk,bnk->bnh", params["U_r"], hp) + params["b_r"][:, None])
+        n = np.tanh(_input_columns(params["W_n"], o) + np.einsum("bhk,bnk->bnh", params["U_n"], r * hp)
+                    + params["b_n"][:, None])
+        h = (1.0 - z) * hp + z * n
+        values[:, :, t] = np.einsum("bh,bnh->bn", params["w"], h) + params["c"][:, None]
+        cache["h"].append(h)
+        cache["z"].append(z)
+        cache["r"].append(r)
+        cache["n"].append(n)
+    return values, cache
+
+
+def gru_backward(params: dict, cache: dict, g_values: np.ndarray) -> dict:
+    """Backpropagation through time: given ``g_values = dL/dv (B, N, T)``, return ``dL/dparam`` for
+    every parameter (same shapes as ``params``)."""
+    obs = cache["obs"]
+    B, N, T = obs.shape
+    grads = {name: np.zeros_like(p) for name, p in params.items()}
+    H = params["b_z"].shape[1]
+    dh_next = np.zeros((B, N, H))
+    rows = np.arange(B)
+    grads["c"] = g_values.sum(axis=(1, 2))
+    for t in range(T - 1, -1, -1):
+        hp, h = cache["h"][t], cache["h"][t + 1]
+        z, r, n = cache["z"][t], cache["r"][t], cache["n"][t]
+        gv = g_values[:, :, t]
+        grads["w"] += np.einsum("bn,bnh->bh", gv, h)
+        dh = dh_next + gv[:, :, None] * params["w"][:, None, :]
+        dn = dh * z
+        dz = dh * (n - hp)
+        dhp = dh * (1.0 - z)
+        da_n = dn * (1.0 - n * n)
+        d_rh = np.einsum("bhk,bnh->bnk", params["U_n"], da_n)
+        dr = d_rh * hp
+        dhp += d_rh * r
+        da_z = dz * z * (1.0 - z)
+        da_r = dr * r * (1.0 - r)
+        dhp += np.einsum("bhk,bnh->bnk", params["U_z"], da_z) + np.einsum("bhk,bnh->bnk", params["U_r"], da_r)
+        o = obs[:, :, t]
+        for gate, da in (("z", da_z), ("r", da_r), ("n", da_n)):
+            # W x_t reads column obs of W: scatter-add the pre-activation gradient into that column.
+            gW = grads["W_" + gate].transpose(0, 2, 1)  # view (B, I, H)
+            for j in range(N):
+                gW[rows, o[:, j]] += da[:, j]
+            grads["b_" + gate] += da.sum(axis=1)
+        grads["U_z"] += np.einsum("bnh,bnk->bhk", da_z, hp)
+        grads["U_r"] += np.einsum("bnh,bnk->bhk", da_r, hp)
+        grads["U_n"] += np.einsum("bnh,bnk->bhk", da_n, r * hp)
+        dh_next = dhp
+    return grads
+
+
+def gru_loss_and_grad(params: dict, obs: np.ndarray, targets: np.ndarray, mask: np.ndarray):
+    """``L_b = 1/2 sum_{n,t} mask (G - v)^2`` per row, with fixed ``targets``; returns ``(L (B,), grads, values)``."""
+    values, cache = gru_forward(params, obs)
+    err = np.where(mask, targets - values, 0.0)
+    grads = gru_backward(params, cache, -err)
+    return 0.5 * (err ** 2).sum(axis=(1, 2)), grads, values
+
+
+def _pack(params):
+    B = params["c"].shape[0]
+    return np.concatenate([params[name].reshape(B, -1) for name in PARAM_NAMES], axis=1)
+
+
+def _unpack(flat, like):
+    out, i = {}, 0
+    for name in PARAM_NAMES:
+        size = int(np.prod(like[name].shape[1:]))
+        out[name] = flat[:, i:i + size].reshape(like[name].shape)
+        i += size
+    return out
+
+
+def _init_streams(init_seed, rows):
+    if isinstance(init_seed, bool) or not isinstance(init_seed, (int, np.integer)) or init_seed < 0:
+        raise ValueError(f"init_seed must be a non-negative integer, got {init_seed!r}")
+    children = np.random.SeedSequence([int(init_seed), _INIT_KEY]).spawn(int(rows.max()) + 1)
+    return [np.random.Generator(np.random.PCG64(children[i])) for i in rows]
+
+
+def gru(episodes: Episodes, phi=None, w0=0.0, *, alpha, lam, hidden=10, loss="mean", init_seed=0,
+        init_rows=None, probe=None, mdp=None, on_divergence="raise") -> LearnerOutput:
+    """The GRU baseline: one SGD step per episode on the lambda-return loss, by BPTT (module docstring).
+
+    Args:
+        episodes: the episode batch; the GRU reads ``episodes.observations`` (``phi`` and ``w0`` are
+            accepted for ``evaluate``'s interface and ignored: the GRU has no per-state weights).
+        alpha, lam: learning rate (>= 0) and lambda of the targets, scalar or one per row.
+        hidden: number of hidden units.
+        loss: ``"mean"`` (default) or ``"sum"`` over the episode's steps (module docstring).
+        init_seed, init_rows: row ``b``'s parameters come from child ``init_rows[b]`` (default ``b``) of
+            ``SeedSequence([init_seed, key])``: seed ``i`` is initialised the same whatever the batch.
+        probe: optional ``(P, L)`` state paths from an episode start (needs ``mdp`` for their
+            observations); extras ``probe_values (B, E + 1, P, L)``: the prediction at every step of
+            each path, before the first episode and after each.
+
+    Returns ``LearnerOutput``: ``weights`` is ``(B, E + 1, F)`` of NaN (no value table exists, so
+    ``evaluate``'s ``values`` are NaN); extras ``predictions (B, E, T)`` (the predictions of each episode
+    used for its update, 0 on padded steps), ``probe_values``, ``params`` (final parameters).
+    """
+    if not isinstance(episodes, Episodes):
+        raise TypeError(f"episodes must be an Episodes batch, got {type(episodes).__name__}")
+    B, E, T = episodes.shape
+    if loss not in ("mean", "sum"):
+        raise ValueError(f"loss must be 'mean' or 'sum', got {loss!r}")
+    alpha = check_rate("alpha", alpha, B)
+    lam = check_rate("lam", lam, B, upper=1.0)
+    rows = np.arange(B) if init_rows is None else np.asarray(init_rows)
+    if rows.shape != (B,) or not np.issubdtype(rows.dtype, np.integer) or rows.min() < 0:
+        raise ValueError(f"init_rows must be {B} non-negative integers, got {init_rows!r}")
+    params = gru_init(_init_streams(init_seed, rows), episodes.n_obs, hidden)
+    probe_obs = None
+    if probe is not None:
+        p = np.asarray(probe)
+        if p.ndim != 2 or not np.issubdtype(p.dtype, np.integer) or p.min() < 0 or p.max() >= episodes.n_states:
+            raise ValueError(f"probe must be an integer (paths, length) array of states in [0, {episodes.n_states}), got {p!r}")
+        if mdp is None:
+            raise ValueError("probe needs mdp= (the observation of each probe state)")
+        probe_obs = np.broadcast_to(np.asarray(mdp.obs)[p], (B,) + p.shape)
+    F = 1 if phi is None else np.asarray(phi).shape[1]
+    n_obs = episodes.n_obs
+    monitor = DivergenceMonitor("gru", B, on_divergence)
+    preds = np.zeros((B, E, T))
+    probe_vals = None if probe is None else np.empty((B, E + 1) + probe_obs.shape[1:])
+
+    def record(k):
+        if probe_obs is not None:
+            probe_vals[:, k] = gru_forward(params, probe_obs)[0]
+
+    record(0)
+    last = _pack(params)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for e in range(E):
+            L = int(episodes.lengths[:, e].max())
+            # Padded / terminal steps read observation 0: they come after the episode's last step, so
+            # they cannot change its predictions, and their loss is masked out.
+            obs = np.minimum(episodes.observations[:, e, :L], n_obs - 1)[:, None, :]
+            R, D, M = episodes.rewards[:, e, :L], episodes.discounts[:, e, :L], episodes.mask[:, e, :L]
+            values, cache = gru_forward(params, obs)
+            v = values[:, 0]
+            v_next = np.concatenate([v[:, 1:], np.zeros((B, 1))], axis=1)
+            G = lambda_returns(R, D, v_next, lam.reshape(-1, 1))
+            err = np.where(M & monitor.alive[:, None], G - v, 0.0)  # a diverged row is frozen
+            if loss == "mean":
+                err = err / np.maximum(episodes.lengths[:, e], 1)[:, None]
+            grads = gru_backward(params, cache, -err[:, None, :])
+            for name in PARAM_NAMES:
+                a = alpha.reshape((B,) + (1,) * (params[name].ndim - 1))
+                params[name] = params[name] - a * grads[name]
+            # One check over every parameter: a diverged row gets its pre-episode parameters back.
+            state = _pack(params)
+            monitor.check(e, state, last)
+            params = _unpack(state, params)
+            last = state
+            preds[:, e, :L] = np.where(M, v, 0.0)
+            record(e + 1)
+    W = np.full((B, E + 1, F), np.nan)
+    extras = {"predictions": preds, "params": params}
+    if probe_vals is not None:
+        extras["probe_values"] = probe_vals
+    return LearnerOutput(W, monitor.diverged_at, extras)

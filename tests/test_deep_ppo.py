@@ -134,3 +134,76 @@ def test_truncated_episode_bootstraps_from_the_final_observation():
     adv, ret, pred = agent.critic.targets(ro, cfg)
     delta_t = ro.rewards[t] + cfg.gamma * float(ro.next_heads[t, 0]) - float(ro.heads[t, 0])
     assert adv[t] == pytest.approx(delta_t, rel=1e-12)   # trace cut, bootstrap kept
+
+
+def test_sensor_noise_is_added_after_normalisation_with_its_own_stream():
+    cfg0, cfg1 = PPOConfig(), PPOConfig(noise=0.1)
+    clean = P.EnvRunner(make_env("Hopper-v4"), cfg0, 5, np.random.default_rng(9))
+    noisy = P.EnvRunner(make_env("Hopper-v4"), cfg1, 5, np.random.default_rng(9))
+    expected = (0.1 * np.random.default_rng(9).standard_normal((1, 11)))[0]
+    # same normalised first observation, plus sigma * N(0, 1) drawn from the noise stream
+    np.testing.assert_allclose(noisy.obs - clean.obs, expected, atol=1e-6)
+    np.testing.assert_array_equal(noisy.obs_norm.rms.mean, clean.obs_norm.rms.mean)
+    with pytest.raises(ValueError, match="noise"):
+        PPOConfig(noise=-0.1)
+
+
+class _CriticWithBeta(P.MLPCritic):
+    """A critic shaped like R-PPO's: an extra same-shape network in its own Adam group."""
+
+    def __init__(self, layout, obs_dim, cfg, beta_lr=1e-3):
+        super().__init__(layout, obs_dim, cfg)
+        self.beta = P.MLP(layout, "beta", [obs_dim, *cfg.hidden, 1], group="beta")
+        self.beta_lr = beta_lr
+
+    def bind(self, params):
+        super().bind(params)
+        self.beta.bind(params)
+
+    def init(self, rng):
+        super().init(rng)
+        self.beta.init(rng, [np.sqrt(2), np.sqrt(2), 1.0])
+
+    @property
+    def nets(self):
+        return [self.v, self.beta]
+
+    def param_groups(self, params, cfg):
+        return [P.ParamGroup("beta", params.group_slices["beta"], self.beta_lr, max_grad_norm=0.5)]
+
+    def value_loss_and_grad(self, ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale):
+        loss = super().value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale)
+        for g in self.beta.gW + self.beta.gb:
+            g[...] = 0.0
+        return loss
+
+
+def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
+    cfg = PPOConfig(total_steps=512, num_steps=512, num_minibatches=4, update_epochs=1)
+    agent = P.make_agent(4, 1, cfg, np.random.default_rng(0), _CriticWithBeta, beta_lr=1e-3)
+    opt = P.make_optimizer(agent, cfg)
+    assert [g.name for g in opt.groups] == ["main", "beta"]
+    assert opt.groups[1].lr == 1e-3 and opt.groups[1].max_grad_norm == 0.5
+    assert opt.groups[0].sl.stop == opt.groups[1].sl.start == agent.params.prefix_slice("beta/").start
+    assert agent.n_heads == 2                       # V and beta both evaluated in the rollout
+    obs_dim = make_env("InvertedPendulum-v4").observation_space.shape[0]
+    twin = P.make_agent(obs_dim, 1, cfg, P.seed_streams(0)["init"], _CriticWithBeta)   # train's init
+    before = twin.critic.beta.W[0].copy()
+    res = train("InvertedPendulum-v4", cfg, 0, critic_cls=_CriticWithBeta, critic_kwargs={"beta_lr": 1e-3},
+                checkpoint_path=str(tmp_path / "ck.npz"), log=None)
+    np.testing.assert_array_equal(res["agent"].critic.beta.W[0], before)   # zero grads: untouched
+    agent2, norm, meta = P.restore_agent(str(tmp_path / "ck.npz"), _CriticWithBeta, {"beta_lr": 1e-3})
+    np.testing.assert_array_equal(agent2.params.data, res["agent"].params.data)
+    assert norm.update is False and meta["iteration"] == 1
+
+
+def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_episode(monkeypatch):
+    import gymnasium as gym
+    from rvf_tabular.errors import DivergenceError
+
+    real_make_env = P.make_env
+    monkeypatch.setattr(P, "make_env", lambda env_id: gym.wrappers.TransformReward(
+        real_make_env(env_id), lambda r: float("nan")))
+    cfg = PPOConfig(total_steps=1024, num_steps=512, num_minibatches=4, update_epochs=1)
+    with pytest.raises(DivergenceError, match=r"ppo diverged .* seed 3 in episode \d+: .*iteration 1"):
+        train("InvertedPendulum-v4", cfg, 3, log=None)

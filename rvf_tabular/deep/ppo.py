@@ -26,7 +26,6 @@ gradient. See ``MLPCritic``'s docstring for the interface.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import os
 import sys
@@ -36,6 +35,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .checkpoint import (CHECKPOINT_VERSION, CheckpointMismatch, describe_mismatch, join_arrays,
+                         load_checkpoint, save_checkpoint, split_arrays)
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .envs import env_state, make_env, set_env_state
 from .nn import MLP, FlatParams, FusedMLPs, ParamLayout
@@ -46,6 +47,7 @@ __all__ = [
     "PPOConfig", "gae_advantages", "clipped_surrogate_loss", "clipped_value_loss",
     "GaussianActor", "MLPCritic", "Agent", "make_agent", "Rollout", "EnvRunner",
     "ppo_loss_and_grad", "ppo_update", "train", "evaluate_policy", "CheckpointMismatch",
+    "make_optimizer", "save_checkpoint", "load_checkpoint", "restore_agent", "explained_variance",
 ]
 
 SQRT2 = math.sqrt(2.0)
@@ -209,8 +211,9 @@ class MLPCritic:
       value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale)
                                         -> value loss of minibatch ``idx``; writes scale * dL/dtheta into
                                         the critic's grad views (all of them, every call)
-      state() / load(d)                 carried state for checkpoints (JSON-able dict of arrays/floats)
+      state() / load(d)                 carried state for checkpoints (dict of floats / lists / arrays)
       config()                          dict that must match on --resume
+      iteration_stats()                 optional: extra columns for the per-iteration curve
     """
     algo = "ppo"
 
@@ -547,36 +550,6 @@ def evaluate_policy(env_id: str, agent: Agent, obs_norm: ObservationNormalizer, 
     return returns, lengths
 
 
-# ------------------------------------------------------------------------------ checkpointing
-class CheckpointMismatch(ValueError):
-    """--resume with a checkpoint written by another configuration."""
-
-
-CHECKPOINT_VERSION = 1
-
-
-def save_checkpoint(path: str, meta: dict, arrays: dict) -> None:
-    """Atomically write arrays + JSON meta to ``path`` (np.savez into a temp file, fsync, os.replace)."""
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    tmp = os.path.join(d, f".{os.path.basename(path)}.{os.getpid()}.tmp")
-    payload = dict(arrays)
-    payload["meta_json"] = np.array(json.dumps(meta))
-    with open(tmp, "wb") as f:
-        np.savez(f, **payload)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def load_checkpoint(path: str) -> tuple[dict, dict]:
-    """(meta, arrays) of a checkpoint written by ``save_checkpoint``."""
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files if k != "meta_json"}
-        meta = json.loads(str(z["meta_json"]))
-    return meta, arrays
-
-
 def run_signature(env_id: str, algo: str, seed: int, cfg: PPOConfig, critic) -> dict:
     """What must be identical for a checkpoint to be resumed."""
     c = dataclasses.asdict(cfg)
@@ -589,6 +562,14 @@ def _default_log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+STREAMS = ("init", "act", "noise", "shuffle", "env", "eval")
+
+
+def seed_streams(seed: int) -> dict:
+    """One independent Generator per use, from SeedSequence(seed).spawn (see ``STREAMS``)."""
+    return dict(zip(STREAMS, map(np.random.default_rng, np.random.SeedSequence(int(seed)).spawn(len(STREAMS)))))
+
+
 def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_cls=MLPCritic,
           critic_kwargs: Optional[dict] = None, checkpoint_path: Optional[str] = None,
           checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
@@ -599,14 +580,16 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_c
 
     Random streams (SeedSequence(seed).spawn): init, actions, sensor noise, minibatch shuffle, env,
     evaluation. ``stop_after_iterations`` ends the run early (as if killed after a checkpoint), for
-    tests of --resume; ``after_checkpoint(curve, episodes)`` is called after each checkpoint. Returns a dict with the curve (one row per iteration), the finished episodes,
-    the evaluation returns and the final agent / normaliser.
+    tests of --resume; ``after_checkpoint(curve, episodes)`` is called after each checkpoint.
+    Returns a dict with the curve (one row per iteration), the finished episodes, the evaluation
+    returns and the final agent / normaliser.
     """
     from ..errors import DivergenceError
 
     critic_kwargs = critic_kwargs or {}
-    streams = np.random.SeedSequence(int(seed)).spawn(6)
-    init_rng, act_rng, noise_rng, shuffle_rng, env_rng, eval_rng = map(np.random.default_rng, streams)
+    rs = seed_streams(seed)
+    init_rng, act_rng, noise_rng, shuffle_rng, env_rng, eval_rng = (
+        rs["init"], rs["act"], rs["noise"], rs["shuffle"], rs["env"], rs["eval"])
 
     env = make_env(env_id)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
@@ -622,11 +605,11 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_c
         if meta.get("version") != CHECKPOINT_VERSION or meta.get("signature") != signature:
             raise CheckpointMismatch(
                 f"checkpoint {checkpoint_path} was written by another configuration "
-                f"({_diff(meta.get('signature'), signature)}); use another --out or drop --resume")
+                f"({describe_mismatch(meta.get('signature'), signature)}); use another --out or drop --resume")
         agent.params.data[...] = arrays["params"]
         opt.load_state_dict({"m": arrays["adam_m"], "v": arrays["adam_v"], "t": meta["adam_t"],
                              "lr": meta["adam_lr"]})
-        agent.critic.load(_unjson(meta["critic_state"], arrays, "critic_"))
+        agent.critic.load(join_arrays(meta["critic_state"], arrays, "critic_"))
         for k, g in rngs.items():
             g.bit_generator.state = meta["rng"][k]
         runner.load(meta["runner"], arrays)
@@ -638,7 +621,7 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_c
 
     def checkpoint(iteration: int, wall: float) -> None:
         rmeta, rarrays = runner.state()
-        cstate, carrays = _json_split(agent.critic.state(), "critic_")
+        cstate, carrays = split_arrays(agent.critic.state(), "critic_")
         adam = opt.state_dict()
         meta = {"version": CHECKPOINT_VERSION, "signature": signature, "iteration": iteration,
                 "global_step": global_step, "wall_time": wall, "adam_t": adam["t"], "adam_lr": adam["lr"],
@@ -675,6 +658,8 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_c
                "lr": opt.groups[0].lr, "episodes": len(episodes),
                "return_recent": float(np.mean(recent)) if recent else float("nan"),
                "explained_variance": explained_variance(pred_old, ret), **stats}
+        if hasattr(agent.critic, "iteration_stats"):           # e.g. R-PPO's mean / std of beta
+            row.update(agent.critic.iteration_stats())
         curve.append(row)
         if log:
             log(f"[{algo} {env_id} seed {seed}] iter {iteration}/{n_iter} step {global_step} "
@@ -700,32 +685,24 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_c
             "obs_norm": runner.obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
 
 
-def _diff(a, b) -> str:
-    if not isinstance(a, dict):
-        return "not a checkpoint of this tool"
-    keys = []
-    for k in sorted(set(a) | set(b)):
-        if a.get(k) != b.get(k):
-            if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
-                keys += [f"{k}.{kk}: {a[k].get(kk)!r} != {b[k].get(kk)!r}"
-                         for kk in sorted(set(a[k]) | set(b[k])) if a[k].get(kk) != b[k].get(kk)]
-            else:
-                keys.append(f"{k}: {a.get(k)!r} != {b.get(k)!r}")
-    return "; ".join(keys[:3])
+def restore_agent(checkpoint_path: str, critic_cls=MLPCritic, critic_kwargs: Optional[dict] = None):
+    """(agent, obs_normaliser, meta) rebuilt from a checkpoint of ``train``, e.g. to analyse a trained policy.
 
-
-def _json_split(state: dict, prefix: str) -> tuple[dict, dict]:
-    """Split a critic state into JSON-able values and arrays (stored under prefix+name)."""
-    js, arrays = {}, {}
-    for k, v in state.items():
-        if isinstance(v, np.ndarray):
-            arrays[prefix + k] = v
-            js[k] = {"__array__": prefix + k}
-        else:
-            js[k] = v
-    return js, arrays
-
-
-def _unjson(js: dict, arrays: dict, prefix: str) -> dict:
-    return {k: (arrays[v["__array__"]] if isinstance(v, dict) and "__array__" in v else v)
-            for k, v in js.items()}
+    The env id and config come from the checkpoint's signature; the normaliser is frozen (update=False).
+    """
+    meta, arrays = load_checkpoint(checkpoint_path)
+    sig = meta["signature"]
+    c = dict(sig["config"])
+    c["hidden"] = tuple(c["hidden"])
+    cfg = PPOConfig(**c)
+    env = make_env(sig["env_id"])
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    agent = make_agent(obs_dim, act_dim, cfg, np.random.default_rng(0), critic_cls, **(critic_kwargs or {}))
+    agent.params.data[...] = arrays["params"]
+    agent.critic.load(join_arrays(meta["critic_state"], arrays, "critic_"))
+    agent.fused.refresh()
+    norm = ObservationNormalizer((obs_dim,), clip=cfg.obs_clip)
+    norm.rms.load({"mean": arrays["obs_mean"], "var": arrays["obs_var"], "count": meta["runner"]["obs_count"]})
+    norm.update = False
+    return agent, norm, meta

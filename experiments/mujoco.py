@@ -26,6 +26,8 @@ from typing import Optional
 
 import numpy as np
 
+from rvf_tabular.cli import OneLineParser
+
 ALGOS = ("ppo", "rppo")
 
 
@@ -227,8 +229,8 @@ def run_experiment(env_id: str, algo: str = "ppo", steps: int = 1_000_000, seed:
     return results
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
+    p = OneLineParser(
         prog="python -m experiments.mujoco",
         description="Train PPO (CleanRL's ppo_continuous_action, in NumPy) on a gymnasium MuJoCo task.")
     p.add_argument("--env", default="Hopper-v4", help="gymnasium id of a MuJoCo task, v4 or v5 (default Hopper-v4)")

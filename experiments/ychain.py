@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rvf_tabular.cli import OneLineParser
+
 from rvf_tabular import __version__
 from rvf_tabular.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
 from rvf_tabular.evaluate import METHODS, initial_weights
@@ -329,8 +331,8 @@ def _seed(text):
     return v
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m experiments.ychain", description=__doc__.split("\n\n")[0],
+def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
+    p = OneLineParser(prog="python -m experiments.ychain", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="Defaults follow FACTS.md / the paper's appendix "
                                        "(RTD: lr 0.5, beta lr 1.0, lambda 0.9; GRU: 10 units, lr 0.5, lambda 0.9).")

@@ -1,25 +1,14 @@
-"""Small helpers shared by the theory CLIs: a one-line-error argparse parser and atomic writes."""
+"""Small helpers shared by the theory CLIs: argparse types and atomic writes (the one-line-error
+parser is the toolkit's shared ``rvf_tabular.cli.OneLineParser``)."""
 from __future__ import annotations
 
 import argparse
 import json
 import math
 import os
-import sys
 import tempfile
 
-
-class OneLineParser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` whose errors are a single stderr line and exit status 2.
-
-    The stock ``error`` prints the (multi-line) usage first; here the usage stays on ``--help`` so that
-    a bad argument gives exactly one line, ``prog: error: message``, and no traceback.
-    """
-
-    def error(self, message: str):  # noqa: D401 - argparse API
-        message = " ".join(str(message).split())
-        sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
-        sys.exit(2)
+from rvf_tabular.cli import OneLineParser  # noqa: F401  (re-exported for the theory CLIs)
 
 
 def finite_float(text: str) -> float:

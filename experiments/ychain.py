@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.cli import OneLineParser, nonnegative_float, nonnegative_int, positive_int, unit_float
 
 from rvf_tabular import __version__
 from rvf_tabular.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
@@ -297,83 +297,49 @@ def hyper_parameters(args) -> dict:
     )
 
 
-def _nonneg(text):
-    v = float(text)
-    if not np.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return v
-
-
-def _unit(text):
-    v = float(text)
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text!r}")
-    return v
-
-
-def _posint(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return v
-
-
-def _seed(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
     p = OneLineParser(prog="python -m experiments.ychain", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="Defaults follow FACTS.md / the paper's appendix "
                                        "(RTD: lr 0.5, beta lr 1.0, lambda 0.9; GRU: 10 units, lr 0.5, lambda 0.9).")
-    p.add_argument("--seeds", type=_posint, default=20, help="number of seeds (default 20)")
-    p.add_argument("--episodes", type=_posint, default=500, help="episodes per seed (default 500)")
+    p.add_argument("--seeds", type=positive_int, default=20, help="number of seeds (default 20)")
+    p.add_argument("--episodes", type=positive_int, default=500, help="episodes per seed (default 500)")
     p.add_argument("--methods", default=",".join(ALL_METHODS),
                    help=f"comma-separated subset of {','.join(ALL_METHODS)} (default all)")
-    p.add_argument("--seed", type=_seed, default=0, help="the one integer seed (default 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="the one integer seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/ychain"), help="output folder (default runs/ychain)")
     p.add_argument("--search", action="store_true",
                    help="also run the appendix's grid (lr, lambda, beta lr, GRU cells) and report the best settings")
     p.add_argument("--no-plot", action="store_true", help="write results.json only")
     g = p.add_argument_group("TD(0) / TD(lambda)")
-    g.add_argument("--td0-alpha", type=_nonneg, default=0.5, help="TD(0) step size (default 0.5)")
-    g.add_argument("--td-lambda-alpha", type=_nonneg, default=0.5, help="TD(lambda) step size (default 0.5)")
-    g.add_argument("--td-lambda-lam", type=_unit, default=0.9, help="TD(lambda) lambda (default 0.9)")
+    g.add_argument("--td0-alpha", type=nonnegative_float, default=0.5, help="TD(0) step size (default 0.5)")
+    g.add_argument("--td-lambda-alpha", type=nonnegative_float, default=0.5, help="TD(lambda) step size (default 0.5)")
+    g.add_argument("--td-lambda-lam", type=unit_float, default=0.9, help="TD(lambda) lambda (default 0.9)")
     g = p.add_argument_group("GRU")
-    g.add_argument("--gru-alpha", type=_nonneg, default=0.5, help="learning rate (default 0.5)")
-    g.add_argument("--gru-lam", type=_unit, default=0.9, help="lambda of the targets (default 0.9)")
-    g.add_argument("--gru-hidden", type=_posint, default=10, help="hidden units (default 10)")
+    g.add_argument("--gru-alpha", type=nonnegative_float, default=0.5, help="learning rate (default 0.5)")
+    g.add_argument("--gru-lam", type=unit_float, default=0.9, help="lambda of the targets (default 0.9)")
+    g.add_argument("--gru-hidden", type=positive_int, default=10, help="hidden units (default 10)")
     g.add_argument("--gru-loss", choices=("mean", "sum"), default="mean",
                    help="reduction of the squared error over an episode (default mean)")
     g = p.add_argument_group("RTD(0) with learned beta")
-    g.add_argument("--rtd-alpha", type=_nonneg, default=0.5, help="value step size (default 0.5)")
-    g.add_argument("--rtd-alpha-beta", type=_nonneg, default=1.0, help="beta step size (default 1.0)")
-    g.add_argument("--rtd-lam", type=_unit, default=0.9, help="lambda of the target, 0 = TD(0) (default 0.9)")
+    g.add_argument("--rtd-alpha", type=nonnegative_float, default=0.5, help="value step size (default 0.5)")
+    g.add_argument("--rtd-alpha-beta", type=nonnegative_float, default=1.0, help="beta step size (default 1.0)")
+    g.add_argument("--rtd-lam", type=unit_float, default=0.9, help="lambda of the target, 0 = TD(0) (default 0.9)")
     g.add_argument("--rtd-grad", choices=("trace", "exact"), default="trace", help="gradient of V^beta (default trace)")
     g.add_argument("--rtd-view", choices=("online", "offline"), default="offline",
                    help="online backward view or offline forward view (default offline: the lambda-return as target)")
     g.add_argument("--rtd-bootstrap", choices=("vbeta", "v"), default="vbeta", help="bootstrap on V^beta or V (default vbeta)")
-    g.add_argument("--rtd-threshold", type=_unit, default=0.0, help="skip updates with eligibility below C (default 0)")
-    g.add_argument("--rtd-beta-reg", type=_nonneg, default=0.0, help="beta regulariser coefficient (default 0)")
+    g.add_argument("--rtd-threshold", type=unit_float, default=0.0, help="skip updates with eligibility below C (default 0)")
+    g.add_argument("--rtd-beta-reg", type=nonnegative_float, default=0.0, help="beta regulariser coefficient (default 0)")
     g.add_argument("--rtd-reward-adjust", action="store_true", help="reward-adjusted recursion (default off)")
     g.add_argument("--rtd-omega0", type=float, default=0.0, help="initial omega (default 0: beta = 0.5)")
     g = p.add_argument_group("O-RTD(0) with beta fixed to Y_CHAIN_ORTD_BETA")
-    g.add_argument("--ortd-alpha", type=_nonneg, default=0.5, help="value step size (default 0.5)")
-    g.add_argument("--ortd-lam", type=_unit, default=0.9, help="lambda of the target (default 0.9)")
+    g.add_argument("--ortd-alpha", type=nonnegative_float, default=0.5, help="value step size (default 0.5)")
+    g.add_argument("--ortd-lam", type=unit_float, default=0.9, help="lambda of the target (default 0.9)")
     g.add_argument("--ortd-grad", choices=("trace", "exact"), default="trace", help="default trace")
     g.add_argument("--ortd-view", choices=("online", "offline"), default="offline", help="default offline")
     g.add_argument("--ortd-bootstrap", choices=("vbeta", "v"), default="vbeta", help="default vbeta")
-    g.add_argument("--ortd-threshold", type=_unit, default=0.0, help="default 0")
+    g.add_argument("--ortd-threshold", type=unit_float, default=0.0, help="default 0")
     g.add_argument("--ortd-reward-adjust", action="store_true", help="default off")
     return p
 

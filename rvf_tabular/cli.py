@@ -1,10 +1,13 @@
-"""Shared command-line plumbing: an argparse parser whose errors are one line and exit status 2."""
+"""Shared command-line plumbing: an argparse parser whose errors are one line and exit status 2,
+and argparse types for the usual ranges."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
-__all__ = ["OneLineParser"]
+__all__ = ["OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
+           "nonnegative_int"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -22,3 +25,50 @@ class OneLineParser(argparse.ArgumentParser):
         message = " ".join(str(message).split())
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
         sys.exit(2)
+
+
+def _number(text: str, kind):
+    try:
+        value = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite float."""
+    return _number(text, float)
+
+
+def nonnegative_float(text: str) -> float:
+    """argparse type: a finite float >= 0."""
+    value = _number(text, float)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
+def unit_float(text: str) -> float:
+    """argparse type: a float in [0, 1]."""
+    value = _number(text, float)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    value = _number(text, int)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    value = _number(text, int)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value

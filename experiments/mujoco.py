@@ -1,4 +1,4 @@
-"""PPO (and, from the next issue, R-PPO) on a gymnasium MuJoCo task, with sensor noise and resume.
+"""PPO and R-PPO on a gymnasium MuJoCo task, with sensor noise and resume.
 
     python -m experiments.mujoco --env Hopper-v4 --algo ppo --steps 1000000 --seed 0 \\
         [--out DIR] [--resume] [--eval-episodes K] [--noise SIGMA] [--checkpoint-every ITERS]
@@ -41,7 +41,15 @@ def critic_for(algo: str, args: Optional[argparse.Namespace] = None):
 
     if algo == "ppo":
         return MLPCritic, {}
-    raise NotImplementedError(f"--algo {algo} is not implemented yet (allowed now: ppo)")
+    if algo == "rppo":
+        from rvf_tabular.deep.rppo import RecurrentCritic, check_rppo_args
+
+        kw = {} if args is None else {"backprop_steps": args.backprop_steps, "beta_lr": args.beta_lr,
+                                      "beta_max_grad_norm": args.beta_max_grad_norm}
+        if kw:
+            check_rppo_args(**kw)
+        return RecurrentCritic, kw
+    raise NotImplementedError(f"--algo {algo} is not implemented (allowed: {ALGOS})")
 
 
 # ------------------------------------------------------------------------------------ writing
@@ -234,7 +242,8 @@ def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
         prog="python -m experiments.mujoco",
         description="Train PPO (CleanRL's ppo_continuous_action, in NumPy) on a gymnasium MuJoCo task.")
     p.add_argument("--env", default="Hopper-v4", help="gymnasium id of a MuJoCo task, v4 or v5 (default Hopper-v4)")
-    p.add_argument("--algo", default="ppo", choices=ALGOS, help="ppo, or rppo (next issue)")
+    p.add_argument("--algo", default="ppo", choices=ALGOS,
+                   help="ppo, or rppo (PPO with the recurrent value function critic V^beta)")
     p.add_argument("--steps", type=int, default=1_000_000, help="environment steps (default 1000000)")
     p.add_argument("--seed", type=int, default=0, help="one integer seed for everything (default 0)")
     p.add_argument("--out", default=None, help="output folder (default results/mujoco/ENV_ALGO_noiseS_seedN)")
@@ -248,6 +257,13 @@ def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
     p.add_argument("--truncation", choices=("bootstrap", "terminate"), default="bootstrap",
                    help="time-limit truncation: bootstrap from V(final obs) (default) or treat as "
                         "termination like CleanRL")
+    r = p.add_argument_group("R-PPO (--algo rppo)")
+    r.add_argument("--backprop-steps", type=int, default=5, metavar="N",
+                   help="truncation window N of the V^beta recursion in the update (default 5)")
+    r.add_argument("--beta-lr", type=float, default=3e-4,
+                   help="Adam learning rate of beta's parameter group, annealed like lr (default 3e-4)")
+    r.add_argument("--beta-max-grad-norm", type=float, default=0.5,
+                   help="gradient-norm clip of beta's parameter group (default 0.5)")
     return p
 
 
@@ -267,10 +283,19 @@ def main(argv=None) -> int:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.checkpoint_every < 1:
         p.error(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
+    if args.backprop_steps < 1:
+        p.error(f"--backprop-steps must be an integer >= 1, got {args.backprop_steps}")
+    if not (math.isfinite(args.beta_lr) and args.beta_lr > 0):
+        p.error(f"--beta-lr must be a finite number > 0, got {args.beta_lr}")
+    if not (math.isfinite(args.beta_max_grad_norm) and args.beta_max_grad_norm > 0):
+        p.error(f"--beta-max-grad-norm must be a finite number > 0, got {args.beta_max_grad_norm}")
     try:
         critic = critic_for(args.algo, args)
-    except NotImplementedError as e:
+    except (NotImplementedError, ValueError) as e:
         p.error(str(e))
+    from rvf_tabular.deep.blas import set_blas_threads
+
+    set_blas_threads(1)      # small matrices: a BLAS thread pool only slows them down (see blas.py)
     run_args = (args.env, args.algo, args.steps, args.seed, args.out, args.resume, args.eval_episodes,
                 args.noise, args.checkpoint_every, args.truncation == "bootstrap", critic)
     try:

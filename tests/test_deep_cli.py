@@ -35,7 +35,6 @@ def test_help_exits_zero():
     (["--env", "CartPole-v1"], ["CartPole-v1", "continuous"]),
     (["--noise", "-0.1"], ["--noise", "-0.1"]),
     (["--steps", "100"], ["--steps", "100"]),
-    (["--algo", "rppo"], ["rppo", "not implemented yet"]),
     (["--algo", "sac"], ["sac"]),
     (["--seed", "-1"], ["--seed"]),
 ])

@@ -1,0 +1,259 @@
+"""R-PPO: PPO whose critic estimates the recurrent value function V^beta (paper, "Deep Reinforcement Learning").
+
+The critic follows the authors' public code as ``FACTS.md`` ("R-PPO, as the authors' public code does
+it") describes it:
+
+* two separate tanh MLPs of the same shape (64-64): the value net V(s) and the emphasis net beta(s),
+  beta = sigmoid(linear output), output bias 0. Output-layer init gain: 1.0, the value head's gain, so
+  the beta net is initialised exactly like the value net (the paper: "a separate network with the same
+  architecture as the value function"); at init beta(s) is spread around 0.5 (about 0.3..0.7 on Hopper).
+* V^beta online along the rollout, Eq. (value): V^beta_t = beta_t V_t + (1 - beta_t) V^beta_{t-1},
+  reset V^beta_t = V_t at an episode start, the last V^beta of a rollout carried into the next one.
+* GAE (lambda-returns G_t) from the plain V; advantages A_t = G_t - V^beta_t; the clipped value loss on
+  V^beta, clipped around the rollout's (old) V^beta.
+* In the update, V^beta_t of each minibatch index is recomputed with the current parameters over the
+  window of the N steps t-N+1..t, starting from the stored (detached) V^beta_{t-N}; a reset inside the
+  window cuts it, and at the start of the rollout the window starts from the carried V^beta.
+  Gradients flow through the window into both nets by hand (truncated BPTT, Eq. (grad_rvf)).
+* beta's parameters are their own Adam group ("beta", lr 3e-4 by default) with their own grad-norm
+  clip (0.5); V stays in the "main" group with the actor and its joint clip.
+
+Choices where FACTS.md is silent (documented here and in /work/brief/README_rppo.md):
+* beta's learning rate is annealed linearly to 0 like the main group's (``Adam.set_lr_fraction``
+  scales every group by the same fraction); the authors' code builds on pytorch-a2c-ppo-acktr, whose
+  schedule also walks every parameter group.
+* the main group's joint clip covers actor + V only (beta is clipped on its own). The public
+  ``PPO.update`` seen in the authors' repository first clips *all* parameters jointly and then beta
+  again; FACTS.md describes separate clips, which is what we do.
+* advantages are computed as A^GAE_t + (V_t - V^beta_t), algebraically G_t - V^beta_t, so that with
+  beta = 1 they are bit-identical to PPO's (tested).
+* advantage normalisation stays per minibatch (CleanRL), as in our PPO.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .nn import MLP, FlatParams, ParamLayout
+from .optim import ParamGroup
+from .ppo import SQRT2, PPOConfig, clipped_value_loss, gae_advantages
+
+__all__ = ["RecurrentCritic", "sigmoid", "rvf_online", "rvf_window_forward", "rvf_window_backward",
+           "rvf_window_coefficients", "window_indices", "BETA_OUTPUT_GAIN"]
+
+BETA_OUTPUT_GAIN = 1.0
+
+
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    """beta = 1 / (1 + exp(-x)), stable for large |x| (never overflows)."""
+    x = np.asarray(x)
+    e = np.exp(-np.abs(x))
+    return np.where(x >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+
+
+# ------------------------------------------------------------------------------ pure functions
+def rvf_online(v, beta, episode_start, vb_prev: float) -> np.ndarray:
+    """Eq. (value) along one stream: V^beta_t = beta_t V_t + (1 - beta_t) V^beta_{t-1}, V^beta_t = V_t at a start.
+
+    ``vb_prev`` is V^beta_{-1}, carried from the previous rollout (ignored if step 0 starts an
+    episode). Returns V^beta[T] in float64.
+    """
+    vl = np.asarray(v, dtype=np.float64).tolist()   # Python floats: the loop is ~10x faster
+    bl = np.asarray(beta, dtype=np.float64).tolist()
+    sl = np.asarray(episode_start, dtype=bool).tolist()
+    out = [0.0] * len(vl)
+    vb = float(vb_prev)
+    for t in range(len(vl)):
+        vb = vl[t] if sl[t] else bl[t] * vl[t] + (1.0 - bl[t]) * vb
+        out[t] = vb
+    return np.asarray(out, dtype=np.float64)
+
+
+def window_indices(idx: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rollout steps of each index's window, K[j, i] = idx_i - (n-1) + j (j = 0..n-1), and K >= 0.
+
+    Returns (K clipped at 0, active mask) of shape [n, B]; row n-1 is idx itself.
+    """
+    K = idx[None, :] + np.arange(-(n - 1), 1)[:, None]
+    return np.maximum(K, 0), K >= 0
+
+
+def rvf_window_coefficients(beta, start, active):
+    """Per-step coefficients of the truncated Eq. (value): V^beta_j = a_j V_j + c_j V^beta_{j-1}.
+
+    a_j = beta_j, c_j = 1 - beta_j inside an episode; a_j = 1, c_j = 0 at an episode start (the reset
+    V^beta = V); a_j = 0, c_j = 1 at an inactive step (before the rollout). All arrays [n, B].
+    """
+    a = np.where(active, np.where(start, 1.0, beta), 0.0).astype(beta.dtype, copy=False)
+    c = np.where(active, np.where(start, 0.0, 1.0 - beta), 1.0).astype(beta.dtype, copy=False)
+    return a, c
+
+
+def rvf_window_forward(v, a, c, vb_init):
+    """Truncated recursion of Eq. (value) over a window, vectorised over the batch (loop over n steps).
+
+    V^beta_j = a_j V_j + c_j V^beta_{j-1} for j = 0..n-1 (rows of the [n, B] inputs, coefficients from
+    ``rvf_window_coefficients``), from V^beta_{-1} = ``vb_init`` [B] (detached). Returns (V^beta after
+    the last step [B], the value before each step [n, B], needed for dL/dbeta).
+    """
+    av = a * v
+    prev = np.empty_like(v)
+    vb = vb_init
+    for j in range(v.shape[0]):
+        prev[j] = vb
+        vb = av[j] + c[j] * vb
+    return vb, prev
+
+
+def rvf_window_backward(g, v, a, c, beta, start, active, prev):
+    """Backward of ``rvf_window_forward`` (Eq. (grad_rvf), truncated), g = dL/dV^beta_t [B].
+
+    With P_j = prod_{k>j} c_k (how V^beta_j reaches V^beta_t): dL/dV_j = g P_j a_j and
+    dL/dbeta_j = g P_j (V_j - V^beta_{j-1}) inside an episode (0 at a start or an inactive step).
+    The gradient reaching the detached initial V^beta is dropped. Returns (dL/dV [n, B], dL/dbeta [n, B]).
+    """
+    n = v.shape[0]
+    P = np.empty_like(c)
+    P[n - 1] = 1.0
+    if n > 1:
+        P[:n - 1] = np.cumprod(c[:0:-1], axis=0)[::-1]     # P_j = c_{j+1} ... c_{n-1}
+    gP = g * P
+    live = active & ~start
+    return gP * a, np.where(live, gP * (v - prev), 0.0).astype(v.dtype, copy=False)
+
+
+# ---------------------------------------------------------------------------------- the critic
+class RecurrentCritic:
+    """R-PPO's critic: V(s), beta(s) and the recurrent value V^beta (see the module docstring).
+
+    Implements ``ppo.MLPCritic``'s interface. ``backprop_steps`` is N (the truncation window),
+    ``beta_lr`` / ``beta_max_grad_norm`` the beta group's Adam learning rate and grad-norm clip.
+    """
+    algo = "rppo"
+
+    def __init__(self, layout: ParamLayout, obs_dim: int, cfg: PPOConfig, backprop_steps: int = 5,
+                 beta_lr: float = 3e-4, beta_max_grad_norm: float = 0.5):
+        check_rppo_args(backprop_steps, beta_lr, beta_max_grad_norm)
+        self.n = int(backprop_steps)
+        self.beta_lr = float(beta_lr)
+        self.beta_max_grad_norm = float(beta_max_grad_norm)
+        self.v = MLP(layout, "critic", [obs_dim, *cfg.hidden, 1], group="main")
+        self.beta = MLP(layout, "beta", [obs_dim, *cfg.hidden, 1], group="beta")
+        self.vb_last = 0.0              # V^beta of the previous rollout's last step
+        self._vb_ext = None             # [T+1]: V^beta_{-1}, V^beta_0..V^beta_{T-1} of the current rollout
+        self._stats = {}
+
+    def bind(self, params: FlatParams):
+        self.v.bind(params)
+        self.beta.bind(params)
+        self._grad = params.grad
+
+    def init(self, rng: np.random.Generator):
+        self.v.init(rng, [SQRT2] * (self.v.n_layers - 1) + [1.0])
+        self.beta.init(rng, [SQRT2] * (self.beta.n_layers - 1) + [BETA_OUTPUT_GAIN], bias=0.0)
+
+    @property
+    def nets(self) -> list:
+        return [self.v, self.beta]      # heads[:, 0] = V(s), heads[:, 1] = beta's logit
+
+    def param_groups(self, params: FlatParams, cfg: PPOConfig) -> list:
+        return [ParamGroup("beta", params.group_slices["beta"], self.beta_lr, self.beta_max_grad_norm)]
+
+    def targets(self, ro, cfg: PPOConfig):
+        """V^beta online (Eq. (value)); G = GAE(V) + V; A = G - V^beta; predictions = V^beta.
+
+        Stores V^beta for the update's windows and carries its last value to the next rollout.
+        """
+        v = ro.heads[:, 0].astype(np.float64)
+        beta = sigmoid(ro.heads[:, 1].astype(np.float64))
+        vb = rvf_online(v, beta, ro.episode_start, self.vb_last)
+        if not np.all(np.isfinite(vb)):
+            raise FloatingPointError("non-finite V^beta in the rollout")
+        adv = gae_advantages(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
+                             cfg.gamma, cfg.gae_lambda, cfg.bootstrap_truncated)
+        self._vb_ext = np.concatenate([[self.vb_last], vb])
+        self.vb_last = float(vb[-1])
+        self._stats = {"beta_mean": float(beta.mean()), "beta_std": float(beta.std()),
+                       "vbeta_minus_v_abs": float(np.abs(vb - v).mean())}
+        return adv + (v - vb), adv + v, vb
+
+    def window_loss_and_grads(self, obs, starts, vb_ext, idx, ret_mb, pred_old_mb, cfg: PPOConfig,
+                              scale: float):
+        """Clipped value loss on V^beta_t recomputed over the window (truncated BPTT), and its gradients.
+
+        L = ``clipped_value_loss``(V^beta_t(theta, omega), V^beta_old_t, G_t), V^beta_t from
+        ``rvf_window_forward`` starting at the stored V^beta_{t-N} (V^beta_{-1} before the rollout);
+        writes scale * dL/dtheta and scale * dL/domega into the grad views. One forward / backward of
+        each net over all N*B window states. Returns (L, V^beta_t).
+        """
+        n, B = self.n, idx.shape[0]
+        K, active = window_indices(idx, n)
+        x = obs[K.reshape(-1)]                               # [n*B, obs_dim], block j = window step j
+        split = (n - 1) * B                                  # the last block is the minibatch itself
+        # V runs separately on the earlier steps and on the minibatch, so that its products on the
+        # minibatch have exactly PPO's shapes: with beta = 1 the update is then PPO's bit for bit
+        vout_c, vhs_c = self.v.forward(x[split:])
+        if n > 1:
+            vout_p, vhs_p = self.v.forward(x[:split])
+            v = np.concatenate([vout_p[:, 0], vout_c[:, 0]]).reshape(n, B)
+        else:
+            v = vout_c[:, 0].reshape(1, B)
+        bout, bhs = self.beta.forward(x)
+        beta = sigmoid(bout[:, 0]).reshape(n, B)
+        start = starts[K]
+        k0 = np.maximum(idx - (n - 1), 0)
+        vb_init = vb_ext[k0].astype(v.dtype)                 # stored V^beta_{k0-1}, detached
+        a, c = rvf_window_coefficients(beta, start, active)
+        vb, prev = rvf_window_forward(v, a, c, vb_init)
+        loss, g = clipped_value_loss(vb, pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)
+        dv, dbeta = rvf_window_backward(g, v, a, c, beta, start, active, prev)
+        dlogit = dbeta * beta * (1.0 - beta)                 # sigmoid' = beta (1 - beta)
+        self.beta.backward(bhs, dlogit.reshape(-1, 1), scale=scale)
+        gv = self._grad[self.v.slice]
+        if n > 1:
+            self.v.backward(vhs_p, dv[:-1].reshape(-1, 1), scale=scale)
+            g_prev = gv.copy()
+        self.v.backward(vhs_c, dv[-1].reshape(-1, 1), scale=scale)
+        if n > 1:
+            gv += g_prev
+        return loss, vb
+
+    def value_loss_and_grad(self, ro, idx, obs_mb, ret_mb, pred_old_mb, cfg: PPOConfig, scale: float):
+        """L^V of the minibatch on V^beta (``window_loss_and_grads``); grads into V and beta."""
+        vb_ext = self._vb_ext
+        if vb_ext is None or vb_ext.shape[0] != ro.obs.shape[0] + 1:
+            raise RuntimeError("RecurrentCritic.targets must run on this rollout before the update")
+        loss, _ = self.window_loss_and_grads(ro.obs, ro.episode_start, vb_ext, np.asarray(idx),
+                                             ret_mb, pred_old_mb, cfg, scale)
+        return loss
+
+    def iteration_stats(self) -> dict:
+        """Mean and standard deviation of beta over the rollout (and mean |V^beta - V|)."""
+        return dict(self._stats)
+
+    def state(self) -> dict:
+        return {"vb_last": self.vb_last}
+
+    def load(self, d: dict) -> None:
+        self.vb_last = float(d.get("vb_last", 0.0))
+
+    def config(self) -> dict:
+        return {"critic": "rvf", "backprop_steps": self.n, "beta_lr": self.beta_lr,
+                "beta_max_grad_norm": self.beta_max_grad_norm, "beta_output_gain": BETA_OUTPUT_GAIN}
+
+
+def check_rppo_args(backprop_steps, beta_lr, beta_max_grad_norm) -> None:
+    """ValueError (one line, naming the argument) unless N >= 1 and the beta lr / clip are finite and > 0."""
+    if isinstance(backprop_steps, bool) or not isinstance(backprop_steps, (int, np.integer)) or backprop_steps < 1:
+        raise ValueError(f"backprop_steps must be an integer >= 1, got {backprop_steps!r}")
+    for name, val in (("beta_lr", beta_lr), ("beta_max_grad_norm", beta_max_grad_norm)):
+        if not (isinstance(val, (int, float, np.floating)) and math.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
+
+
+def critic_kwargs_from_signature(sig: dict) -> dict:
+    """RecurrentCritic kwargs recorded in a run signature's ``critic`` entry (for restore_agent)."""
+    c = sig.get("critic", {})
+    return {"backprop_steps": int(c["backprop_steps"]), "beta_lr": float(c["beta_lr"]),
+            "beta_max_grad_norm": float(c["beta_max_grad_norm"])}

@@ -85,6 +85,7 @@ def test_normalisers_reproduce_gymnasium_wrappers_along_a_hopper_trajectory():
     the first update by a rounding error.
     """
     gym = pytest.importorskip("gymnasium")
+    pytest.importorskip("mujoco")
     from gymnasium.wrappers import NormalizeObservation, NormalizeReward
 
     with warnings.catch_warnings():

@@ -1,0 +1,287 @@
+"""The beta analysis (paper, "Qualitative interpretation of the emphasis function"): beta along one trajectory.
+
+    python -m experiments.mujoco_beta --run DIR [--out DIR/beta_trajectory] [--seed 0] [--noise SIGMA]
+                                      [--window 300]
+
+``DIR`` is the output folder of a finished (or checkpointed) ``--algo rppo`` run of
+``experiments.mujoco``: the agent, its observation statistics and its critic are restored from
+``DIR/checkpoint.npz``. One episode of the deterministic policy a = clip(mu(s)) is played (sensor
+noise as in training unless ``--noise`` says otherwise), and at every step we record beta(s_t), V(s_t),
+V^beta_t (Eq. (value), reset at the start), and the gait from the MuJoCo simulator: which geoms touch
+the floor (``MjData.contact``), the foot height and the torso height / angle. A step is *stance* when a
+foot touches the floor and *flight* otherwise; take-off and landing are the switches between them.
+
+The paper claims beta is high when the agent must make an important decision, at take-off and at
+landing, and low in the air. The analysis reports, without any fitting: mean beta in stance and in
+flight, mean beta within +-``--event-radius`` steps of a take-off or a landing against the rest, and the
+mean beta as a function of the step relative to landings and take-offs (event-aligned averages).
+
+Writes ``OUT/beta_trajectory.json`` (per-step arrays and the summary) and ``OUT/beta_trajectory.png``
+(beta against time with stance shaded and events marked, the foot and torso heights, V and V^beta,
+and the event-aligned averages).
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+import numpy as np
+
+from rvf_tabular.cli import OneLineParser
+from rvf_tabular.output import save_figure_atomic, write_json_atomic
+
+
+# ------------------------------------------------------------------------------------- gait
+def floor_contacts(model, data, floor_id: int) -> set:
+    """Ids of the geoms touching the floor geom in this simulator state (``MjData.contact``)."""
+    out = set()
+    for i in range(data.ncon):
+        c = data.contact[i]
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 == floor_id:
+            out.add(g2)
+        elif g2 == floor_id:
+            out.add(g1)
+    return out
+
+
+def gait_events(contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(take-off steps, landing steps) of a boolean stance sequence: t where contact switches off / on."""
+    c = np.asarray(contact, dtype=bool)
+    sw = np.flatnonzero(c[1:] != c[:-1]) + 1
+    return sw[~c[sw]], sw[c[sw]]
+
+
+def event_aligned_mean(x: np.ndarray, events: np.ndarray, radius: int):
+    """Mean (and count) of x[e + k] over events e, for k = -radius..radius (out-of-range terms skipped)."""
+    ks = np.arange(-radius, radius + 1)
+    sums, counts = np.zeros(ks.size), np.zeros(ks.size, dtype=int)
+    for e in events:
+        idx = e + ks
+        ok = (idx >= 0) & (idx < x.size)
+        sums[ok] += x[idx[ok]]
+        counts[ok] += 1
+    with np.errstate(invalid="ignore"):
+        return ks, np.where(counts > 0, sums / np.maximum(counts, 1), np.nan), counts
+
+
+def near_events(n: int, events: np.ndarray, radius: int) -> np.ndarray:
+    """Boolean mask of the steps within +-radius of any event."""
+    m = np.zeros(n, dtype=bool)
+    for e in events:
+        m[max(0, e - radius):min(n, e + radius + 1)] = True
+    return m
+
+
+# ------------------------------------------------------------------------------------- rollout
+def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000) -> dict:
+    """One deterministic episode of a trained R-PPO agent, with beta, V, V^beta and the gait per step."""
+    import mujoco
+
+    from rvf_tabular.deep.checkpoint import load_checkpoint
+    from rvf_tabular.deep.envs import is_mujoco_env, make_env
+    from rvf_tabular.deep.ppo import restore_agent
+    from rvf_tabular.deep.rppo import RecurrentCritic, critic_kwargs_from_signature, sigmoid
+
+    ckpt = os.path.join(run_dir, "checkpoint.npz")
+    if not os.path.isfile(ckpt):
+        raise ValueError(f"run must be an experiments.mujoco output folder with checkpoint.npz, got {run_dir!r}")
+    meta, _ = load_checkpoint(ckpt)
+    sig = meta["signature"]
+    if sig.get("algo") != "rppo":
+        raise ValueError(f"run must be an --algo rppo run, got {sig.get('algo')!r} in {run_dir!r}")
+    agent, norm, meta = restore_agent(ckpt, RecurrentCritic, critic_kwargs_from_signature(sig))
+    env_id = sig["env_id"]
+    sigma = float(sig["config"]["noise"]) if noise is None else float(noise)
+    env = make_env(env_id)
+    if not is_mujoco_env(env):
+        raise ValueError(f"run must be on a MuJoCo task, got {env_id!r}")
+    model, data = env.unwrapped.model, env.unwrapped.data
+    name = lambda i: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) or f"geom{i}"
+    geoms = [name(i) for i in range(model.ngeom)]
+    floor_id = geoms.index("floor") if "floor" in geoms else -1
+    feet = [i for i, g in enumerate(geoms) if "foot" in g]
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
+    A = agent.act_dim
+    dt = agent.params.dtype
+    low, high = env.action_space.low, env.action_space.high
+
+    rec = {k: [] for k in ("beta", "v", "vbeta", "reward", "contact", "foot_height", "torso_height",
+                           "torso_angle", "contact_geoms")}
+    raw, _ = env.reset(seed=int(seed))
+    vb, done, total = 0.0, False, 0.0
+    while not done and len(rec["beta"]) < max_steps:
+        z = norm(raw)
+        if sigma > 0:
+            z = z + sigma * rng.standard_normal(z.shape)
+        out = agent.fused.forward1(z.astype(dt))
+        v, beta = float(out[A]), float(sigmoid(np.float64(out[A + 1])))
+        vb = v if not rec["beta"] else beta * v + (1.0 - beta) * vb
+        touching = floor_contacts(model, data, floor_id) if floor_id >= 0 else set()
+        rec["beta"].append(beta)
+        rec["v"].append(v)
+        rec["vbeta"].append(vb)
+        rec["contact"].append(bool(touching & set(feet)) if feet else bool(touching))
+        rec["contact_geoms"].append(sorted(geoms[i] for i in touching))
+        rec["foot_height"].append(float(min(data.geom_xpos[i, 2] - model.geom_size[i, 0] for i in feet))
+                                  if feet else float("nan"))
+        rec["torso_height"].append(float(data.qpos[1]))
+        rec["torso_angle"].append(float(data.qpos[2]))
+        raw, r, term, trunc, _ = env.step(np.clip(out[:A], low, high))
+        rec["reward"].append(float(r))
+        total += r
+        done = term or trunc
+    env.close()
+    rec.update(env_id=env_id, noise=sigma, seed=int(seed), episode_return=total,
+               length=len(rec["beta"]), terminated=bool(done and term), geoms=geoms,
+               feet=[geoms[i] for i in feet], checkpoint_iteration=int(meta["iteration"]),
+               checkpoint_step=int(meta["global_step"]))
+    return rec
+
+
+def analyse(rec: dict, radius: int) -> dict:
+    """Summary numbers of beta against the gait (see the module docstring)."""
+    beta = np.asarray(rec["beta"])
+    contact = np.asarray(rec["contact"], dtype=bool)
+    take_off, landing = gait_events(contact)
+    near = near_events(beta.size, np.r_[take_off, landing].astype(int), radius)
+
+    def stat(mask):
+        return {"mean": float(beta[mask].mean()) if mask.any() else None, "n": int(mask.sum())}
+
+    ks, to_mean, to_n = event_aligned_mean(beta, take_off, radius)
+    _, la_mean, la_n = event_aligned_mean(beta, landing, radius)
+    # the hop period: median distance between consecutive landings
+    period = float(np.median(np.diff(landing))) if landing.size > 1 else None
+    corr = (float(np.corrcoef(beta, contact.astype(float))[0, 1])
+            if 0 < contact.sum() < contact.size and beta.std() > 0 else None)
+    return {
+        "beta_mean": float(beta.mean()), "beta_std": float(beta.std()),
+        "beta_min": float(beta.min()), "beta_max": float(beta.max()),
+        "stance": stat(contact), "flight": stat(~contact),
+        "near_events": stat(near), "away_from_events": stat(~near), "event_radius": int(radius),
+        "n_take_offs": int(take_off.size), "n_landings": int(landing.size), "hop_period_steps": period,
+        "corr_beta_contact": corr,
+        "take_off_aligned": {"offset": ks.tolist(), "beta_mean": to_mean.tolist(), "n": to_n.tolist()},
+        "landing_aligned": {"offset": ks.tolist(), "beta_mean": la_mean.tolist(), "n": la_n.tolist()},
+        "take_off_steps": take_off.tolist(), "landing_steps": landing.tolist(),
+    }
+
+
+def plot(rec: dict, summary: dict, path: str, window: int) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    beta = np.asarray(rec["beta"])
+    contact = np.asarray(rec["contact"], dtype=bool)
+    T = beta.size
+    w = min(window, T) if window > 0 else T
+    t = np.arange(T)
+    fig = plt.figure(figsize=(14, 10))
+    gs = fig.add_gridspec(3, 2, height_ratios=[1.3, 1, 1])
+    ax_b = fig.add_subplot(gs[0, :])
+    ax_h = fig.add_subplot(gs[1, :], sharex=ax_b)
+    ax_v = fig.add_subplot(gs[2, 0])
+    ax_e = fig.add_subplot(gs[2, 1])
+
+    def shade(ax):
+        sw = np.flatnonzero(np.diff(np.r_[0, contact[:w].astype(int), 0]))
+        for a, b in zip(sw[::2], sw[1::2]):
+            ax.axvspan(a - 0.5, b - 0.5, color="tab:brown", alpha=0.18, lw=0)
+        for s in summary["take_off_steps"]:
+            if s < w:
+                ax.axvline(s - 0.5, color="tab:green", lw=0.8, ls="--")
+        for s in summary["landing_steps"]:
+            if s < w:
+                ax.axvline(s - 0.5, color="tab:red", lw=0.8, ls=":")
+
+    shade(ax_b)
+    ax_b.plot(t[:w], beta[:w], color="k", lw=1.2, label="beta(s_t)")
+    ax_b.set_ylabel("beta")
+    ax_b.set_ylim(-0.02, 1.02)
+    st, fl = summary["stance"]["mean"], summary["flight"]["mean"]
+    fmt = lambda x: "n/a" if x is None else f"{x:.3f}"
+    ax_b.set_title(f"{rec['env_id']}: beta along one deterministic episode (noise {rec['noise']:g}, return "
+                   f"{rec['episode_return']:.0f}, {T} steps; first {w} shown). Shaded: foot on the ground; "
+                   f"green dashed: take-off, red dotted: landing.\nmean beta stance {fmt(st)}, flight {fmt(fl)}; "
+                   f"within +-{summary['event_radius']} steps of an event {fmt(summary['near_events']['mean'])}, "
+                   f"elsewhere {fmt(summary['away_from_events']['mean'])}", fontsize=9)
+    shade(ax_h)
+    ax_h.plot(t[:w], np.asarray(rec["foot_height"])[:w], label="foot height (m)")
+    ax_h.plot(t[:w], np.asarray(rec["torso_height"])[:w], label="torso height (m)")
+    ax_h.plot(t[:w], np.asarray(rec["torso_angle"])[:w], label="torso angle (rad)", alpha=0.7)
+    ax_h.legend(loc="upper right", fontsize=8)
+    ax_h.set_xlabel("time step")
+    ax_v.plot(t[:w], np.asarray(rec["v"])[:w], label="V(s_t)")
+    ax_v.plot(t[:w], np.asarray(rec["vbeta"])[:w], label="V^beta_t")
+    ax_v.legend(fontsize=8)
+    ax_v.set_xlabel("time step")
+    ax_v.set_title("value (normalised-reward units)", fontsize=9)
+    for key, col, lab in (("take_off_aligned", "tab:green", "take-off"), ("landing_aligned", "tab:red", "landing")):
+        d = summary[key]
+        ax_e.plot(d["offset"], d["beta_mean"], color=col, marker=".", label=f"around {lab} (n={max(d['n'], default=0)})")
+    ax_e.axvline(0, color="gray", lw=0.8)
+    ax_e.axhline(summary["beta_mean"], color="k", lw=0.8, ls="--", label="episode mean")
+    ax_e.set_xlabel("steps relative to the event")
+    ax_e.set_ylabel("mean beta")
+    ax_e.legend(fontsize=8)
+    ax_e.set_title("event-aligned mean of beta", fontsize=9)
+    fig.tight_layout()
+    out = save_figure_atomic(fig, path, dpi=100)
+    plt.close(fig)
+    return str(out)
+
+
+def build_parser() -> OneLineParser:
+    p = OneLineParser(prog="python -m experiments.mujoco_beta", description=__doc__)
+    p.add_argument("--run", required=True, help="output folder of an experiments.mujoco --algo rppo run")
+    p.add_argument("--out", default=None, help="output folder (default RUN/beta_trajectory)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episode and its noise (default 0)")
+    p.add_argument("--noise", type=float, default=None, help="sensor noise sigma (default: the run's)")
+    p.add_argument("--window", type=int, default=300, help="steps shown in the time plots (default 300; 0 = all)")
+    p.add_argument("--event-radius", type=int, default=3, help="steps around take-off/landing counted as near (default 3)")
+    p.add_argument("--max-steps", type=int, default=1000, help="episode length cap (default 1000)")
+    return p
+
+
+def main(argv=None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.seed < 0:
+        p.error(f"--seed must be >= 0, got {args.seed}")
+    if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
+        p.error(f"--noise must be a finite sigma >= 0, got {args.noise}")
+    for name in ("window", "event_radius"):
+        if getattr(args, name) < 0:
+            p.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    if args.max_steps < 2:
+        p.error(f"--max-steps must be >= 2, got {args.max_steps}")
+    from rvf_tabular.deep.blas import set_blas_threads
+
+    set_blas_threads(1)
+    try:
+        rec = play_episode(args.run, args.seed, args.noise, args.max_steps)
+    except ValueError as e:
+        p.error(str(e))
+    summary = analyse(rec, args.event_radius)
+    out = args.out or os.path.join(args.run, "beta_trajectory")
+    os.makedirs(out, exist_ok=True)
+    png = plot(rec, summary, os.path.join(out, "beta_trajectory.png"), args.window)
+    js = write_json_atomic(os.path.join(out, "beta_trajectory.json"),
+                           {"experiment": "mujoco_beta", "run": os.path.abspath(args.run),
+                            "summary": summary, "trajectory": rec,
+                            "config": {k: v for k, v in vars(args).items()}})
+    fmt = lambda x: "n/a" if x is None else f"{x:.3f}"
+    print(f"{rec['env_id']} return {rec['episode_return']:.1f} over {rec['length']} steps: mean beta "
+          f"{summary['beta_mean']:.3f} (std {summary['beta_std']:.3f}); stance {fmt(summary['stance']['mean'])} "
+          f"(n={summary['stance']['n']}), flight {fmt(summary['flight']['mean'])} (n={summary['flight']['n']}); "
+          f"near take-off/landing {fmt(summary['near_events']['mean'])}, elsewhere "
+          f"{fmt(summary['away_from_events']['mean'])}; wrote {js} and {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -62,6 +62,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.iterations < 1 or args.bare_steps < 1:
         p.error("--iterations and --bare-steps must be >= 1")
+    from rvf_tabular.deep.blas import set_blas_threads
+
+    set_blas_threads(1)                      # as experiments.mujoco does (both sides of the ratio)
     try:
         b1 = bare_env_sps(args.env, args.bare_steps)
     except ValueError as e:

@@ -1,0 +1,200 @@
+"""Fixed features of the CartPole state for a linear value function ``V(s) = theta . x(s)``.
+
+Every feature map is a frozen dataclass, called on ``(..., 4)`` float64 states and returning
+``(..., F)`` float64 features, with ``n_features`` and ``config()``. All start from the normalised
+state ``z = clip((s + b) / 2b, 0, 1)`` in ``[0, 1]^4`` (``normalise_state``), with half-widths ``b``
+(``STATE_BOUNDS``): the track and angle limits at which CartPole terminates for ``x`` and
+``theta``, and for the velocities about the 0.1% / 99.9% quantiles of the default policy's
+on-policy states (beyond them the state is clipped).
+
+* ``FourierBasis(order)``: ``x_c(s) = cos(pi c . z)`` for every ``c`` in ``{0..order}^4`` (Konidaris
+  et al. 2011), ``(order + 1)^4`` features in ``[-1, 1]``, the first (``c = 0``) the constant 1.
+* ``TileCoding(tilings, tiles)``: ``tilings`` grids of ``tiles`` intervals per dimension, offset by
+  ``(1, 3, 5, 7) / tilings`` of a tile (Sutton & Barto, section 9.5.4); binary, exactly ``tilings``
+  ones per state, ``tilings (tiles + 1)^4`` features.
+* ``MLPFeatures``: the last hidden layer (plus a constant 1) of a small tanh MLP trained to regress
+  Monte Carlo returns on separate data and then frozen (``train_mlp_features``), in the spirit of the
+  paper's "pretrained network"; features in ``(-1, 1)``.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import mlp as mlp_lib
+
+__all__ = ["STATE_BOUNDS", "MAX_FEATURES", "FEATURE_KINDS", "normalise_state", "FourierBasis",
+           "TileCoding", "MLPFeatures", "OneHotFeatures", "train_mlp_features", "make_features"]
+
+STATE_BOUNDS = (2.4, 2.5, 12 * 2 * np.pi / 360, 2.0)  # half-widths for x, x_dot, theta, theta_dot
+MAX_FEATURES = 8192  # beyond this the dense (samples, F) learner updates get slow and memory-hungry
+FEATURE_KINDS = ("fourier", "tiles", "mlp")
+_TILE_DISPLACEMENT = np.array([1, 3, 5, 7])
+
+
+def normalise_state(states: np.ndarray, bounds=STATE_BOUNDS) -> np.ndarray:
+    """``z = clip((s + b) / (2 b), 0, 1)`` per state variable: ``(..., 4)`` -> ``(..., 4)`` in ``[0, 1]``."""
+    states = np.asarray(states, dtype=np.float64)
+    if states.shape[-1] != 4:
+        raise ValueError(f"states must have a last axis of length 4, got shape {states.shape}")
+    b = np.asarray(bounds, dtype=np.float64)
+    return np.clip((states + b) / (2.0 * b), 0.0, 1.0)
+
+
+def _check_int(name, value, lo, hi=None):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo or (hi is not None and value > hi):
+        rng = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+        raise ValueError(f"{name} must be an integer in {rng}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class FourierBasis:
+    """Full Fourier basis of order ``n``: ``x_c(s) = cos(pi c . z(s))``, ``c in {0..n}^4``."""
+
+    order: int = 3
+    coefficients: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        max_order = 1
+        while (max_order + 2) ** 4 <= MAX_FEATURES:
+            max_order += 1
+        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)) \
+                or not 1 <= self.order <= max_order:
+            raise ValueError(f"order must be an integer in [1, {max_order}] (the Fourier basis has "
+                             f"(order + 1)^4 features, at most {MAX_FEATURES}), got {self.order!r}")
+        C = np.array(list(itertools.product(range(self.order + 1), repeat=4)), dtype=np.float64)
+        object.__setattr__(self, "coefficients", C)
+
+    @property
+    def n_features(self) -> int:
+        return self.coefficients.shape[0]
+
+    def __call__(self, states):
+        return np.cos(np.pi * (normalise_state(states) @ self.coefficients.T))
+
+    def config(self) -> dict:
+        return {"kind": "fourier", "order": self.order, "n_features": self.n_features,
+                "state_bounds": list(STATE_BOUNDS)}
+
+
+@dataclass(frozen=True)
+class TileCoding:
+    """``tilings`` offset grids over ``z in [0, 1]^4``; one active (binary) tile per tiling.
+
+    Tiling ``i`` is the grid of width ``w = 1 / tiles`` shifted by ``-(i d mod tilings) w / tilings``
+    with ``d = (1, 3, 5, 7)`` per dimension; each needs ``tiles + 1`` cells per dimension to cover
+    the shift. Feature ``i (tiles + 1)^4 + flat(cell)`` is 1 when the state is in that cell.
+    """
+
+    tilings: int = 8
+    tiles: int = 4
+
+    def __post_init__(self):
+        _check_int("tilings", self.tilings, 1)
+        _check_int("tiles", self.tiles, 1)
+        n = self.tilings * (self.tiles + 1) ** 4
+        if n > MAX_FEATURES:
+            raise ValueError(f"tilings * (tiles + 1)^4 must be at most {MAX_FEATURES} features, got "
+                             f"tilings={self.tilings}, tiles={self.tiles}: {n}")
+
+    @property
+    def n_features(self) -> int:
+        return self.tilings * (self.tiles + 1) ** 4
+
+    def active_tiles(self, states) -> np.ndarray:
+        """``(..., tilings)`` index of the active feature of each tiling."""
+        z = normalise_state(states)
+        i = np.arange(self.tilings)
+        offsets = ((i[:, None] * _TILE_DISPLACEMENT[None, :]) % self.tilings) / (self.tilings * self.tiles)
+        cells = np.floor((z[..., None, :] + offsets) * self.tiles).astype(np.int64)   # (..., tilings, 4)
+        cells = np.clip(cells, 0, self.tiles)
+        side = self.tiles + 1
+        flat = ((cells[..., 0] * side + cells[..., 1]) * side + cells[..., 2]) * side + cells[..., 3]
+        return i * side**4 + flat
+
+    def __call__(self, states):
+        idx = self.active_tiles(states)
+        out = np.zeros(idx.shape[:-1] + (self.n_features,))
+        np.put_along_axis(out, idx, 1.0, axis=-1)
+        return out
+
+    def config(self) -> dict:
+        return {"kind": "tiles", "tilings": self.tilings, "tiles": self.tiles,
+                "n_features": self.n_features, "state_bounds": list(STATE_BOUNDS)}
+
+
+@dataclass(frozen=True, eq=False)
+class MLPFeatures:
+    """``x(s) = (h_L(s), 1)``: the last hidden layer of a frozen tanh MLP on ``2 z(s) - 1``, and a 1."""
+
+    params: dict
+    training: dict = field(default_factory=dict)
+
+    @property
+    def n_features(self) -> int:
+        return self.params["b2"].shape[0] + 1
+
+    def __call__(self, states):
+        z = 2.0 * normalise_state(states) - 1.0
+        flat = z.reshape(-1, 4)
+        h = mlp_lib.hidden(self.params, flat)
+        out = np.concatenate([h, np.ones((flat.shape[0], 1))], axis=1)
+        return out.reshape(z.shape[:-1] + (self.n_features,))
+
+    def config(self) -> dict:
+        return {"kind": "mlp", "hidden": [int(self.params["b1"].shape[0]), int(self.params["b2"].shape[0])],
+                "n_features": self.n_features, "state_bounds": list(STATE_BOUNDS),
+                "training": dict(self.training)}
+
+
+@dataclass(frozen=True, eq=False)
+class OneHotFeatures:
+    """Rows of a feature table indexed by an integer state stored as a float (``(..., 1)`` states):
+    the tabular case, e.g. ``TabularMDP.one_hot_features()`` whose last row (terminal) is zero."""
+
+    table: np.ndarray
+
+    @property
+    def n_features(self) -> int:
+        return self.table.shape[1]
+
+    def __call__(self, states):
+        return np.asarray(self.table, dtype=np.float64)[np.asarray(states)[..., 0].astype(np.int64)]
+
+    def config(self) -> dict:
+        return {"kind": "one_hot", "n_features": self.n_features}
+
+
+def train_mlp_features(states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, *,
+                       hidden: int = 32, steps: int = 3000, batch: int = 256, lr: float = 3e-3) -> MLPFeatures:
+    """Fit a 4 -> hidden -> hidden -> 1 tanh MLP to ``targets`` (Monte Carlo returns) by minibatch
+    Adam on the squared error (manual backprop, ``rvf_tabular.linear.mlp``), then freeze its hidden
+    layers as features. Targets are standardised for training; the head is discarded."""
+    states = np.asarray(states, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64)
+    if states.ndim != 2 or states.shape[1] != 4 or targets.shape != (states.shape[0],):
+        raise ValueError(f"states must be (n, 4) and targets (n,), got {states.shape} and {targets.shape}")
+    _check_int("hidden", hidden, 1)
+    z = 2.0 * normalise_state(states) - 1.0
+    mu, sd = targets.mean(), targets.std() + 1e-12
+    params, losses = mlp_lib.fit(z, (targets - mu) / sd, rng, hidden_units=hidden, steps=steps,
+                                 batch=batch, lr=lr)
+    training = {"n_states": int(states.shape[0]), "steps": steps, "batch": batch, "lr": lr,
+                "initial_loss": float(losses[0]), "final_loss": float(losses[-1]),
+                "loss": "mean squared error on standardised Monte Carlo returns (fraction of variance)"}
+    return MLPFeatures(params, training)
+
+
+def make_features(kind: str, **kw):
+    """``"fourier"`` (``order``), ``"tiles"`` (``tilings``, ``tiles``); ``"mlp"`` needs training data
+    and is built with ``train_mlp_features``."""
+    if kind == "fourier":
+        return FourierBasis(kw.get("order", 3))
+    if kind == "tiles":
+        return TileCoding(kw.get("tilings", 8), kw.get("tiles", 4))
+    if kind == "mlp":
+        raise ValueError("kind 'mlp' needs training data: use train_mlp_features(states, targets, rng)")
+    raise ValueError(f"features kind must be one of {', '.join(FEATURE_KINDS)}, got {kind!r}")

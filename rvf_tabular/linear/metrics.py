@@ -1,0 +1,59 @@
+"""Root mean squared value error (RMSVE) against Monte Carlo ground truth.
+
+``RMSVE(w) = sqrt(mean_i (V_w(s_i) - V_MC(s_i))^2)`` over the ground-truth states ``s_i``, which are
+drawn from the on-policy distribution, so the plain mean is the on-policy weighting ``mu``.
+
+``V^beta`` is not a function of the state but of the path to it, so its error is measured along
+trajectories: for each ground-truth state, Eq. (value) is run with the current (theta, omega) over
+the last ``L`` states of the on-policy episode that led to it (``OnPolicyStates.history``), starting
+with ``V^beta = V`` at the episode start, or at the window's first state when the episode began
+earlier (a truncation whose weight, ``prod (1 - beta)`` over the window, is reported).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import expit
+
+from .rtd_linear import rvf_recursion
+
+__all__ = ["rmsve", "rmsve_vbeta", "mean_and_stderr"]
+
+
+def rmsve(weights: np.ndarray, X: np.ndarray, v_true: np.ndarray) -> np.ndarray:
+    """``(B, K)`` RMSVE of the linear values ``weights (B, K, F) @ X (N, F).T`` against ``v_true (N,)``."""
+    pred = np.einsum("bkf,nf->bkn", weights, X)
+    return np.sqrt(np.mean((pred - v_true) ** 2, axis=-1))
+
+
+def rmsve_vbeta(theta: np.ndarray, omega: np.ndarray, features, history: np.ndarray,
+                history_valid: np.ndarray, ages: np.ndarray, v_true: np.ndarray, chunk: int = 250):
+    """RMSVE of ``V^beta`` along the trajectories that end at the ground-truth states.
+
+    ``theta, omega (B, K, F)``; ``history (N, L, 4)``, ``history_valid (N, L)``, ``ages (N,)``.
+    Returns ``(rmsve (B, K), truncated_weight (B, K))``, the second the mean over states of the weight
+    ``V^beta`` puts on a window start that is not the episode start.
+    """
+    B, K, F = theta.shape
+    N, L = history_valid.shape
+    Th = theta.reshape(B * K, F).T   # (F, B K)
+    Om = omega.reshape(B * K, F).T
+    sq = np.zeros((B * K,))
+    trunc = np.zeros((B * K,))
+    for lo in range(0, N, chunk):
+        hi = min(N, lo + chunk)
+        Xh = features(history[lo:hi]).reshape((hi - lo) * L, F)
+        v = (Xh @ Th).reshape(hi - lo, L, B * K).transpose(2, 0, 1)          # (BK, n, L)
+        beta = expit(Xh @ Om).reshape(hi - lo, L, B * K).transpose(2, 0, 1)
+        vb, w0 = rvf_recursion(v, beta, history_valid[lo:hi][None])
+        sq += ((vb - v_true[lo:hi]) ** 2).sum(axis=1)
+        trunc += (w0 * (ages[lo:hi] >= L)).sum(axis=1)
+    return np.sqrt(sq / N).reshape(B, K), (trunc / N).reshape(B, K)
+
+
+def mean_and_stderr(values: np.ndarray, axis: int = 0):
+    """Mean and standard error (sample std with ddof=1 over ``sqrt(n)``) along ``axis``."""
+    values = np.asarray(values, dtype=np.float64)
+    n = values.shape[axis]
+    mean = values.mean(axis=axis)
+    se = values.std(axis=axis, ddof=1) / np.sqrt(n) if n > 1 else np.full(mean.shape, np.nan)
+    return mean, se

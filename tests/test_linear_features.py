@@ -1,0 +1,118 @@
+"""Feature maps of the CartPole state: shapes, ranges, exact values; the MLP's manual backprop."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rvf_tabular.linear import mlp
+from rvf_tabular.linear.features import (MAX_FEATURES, STATE_BOUNDS, FourierBasis, TileCoding,
+                                         make_features, normalise_state, train_mlp_features)
+
+B = np.asarray(STATE_BOUNDS)
+
+
+def states(rng, shape):
+    return rng.uniform(-1.3 * B, 1.3 * B, shape + (4,))   # beyond the bounds too: clipped
+
+
+def test_normalise_state_maps_the_bounds_to_the_unit_box_and_clips():
+    np.testing.assert_allclose(normalise_state(-B), 0.0)
+    np.testing.assert_allclose(normalise_state(B), 1.0)
+    np.testing.assert_allclose(normalise_state(np.zeros(4)), 0.5)
+    np.testing.assert_allclose(normalise_state(3 * B), 1.0)
+
+
+@settings(max_examples=10)
+@given(order=st.integers(1, 4), seed=st.integers(0, 1000))
+def test_fourier_basis_shape_range_and_values(order, seed):
+    f = FourierBasis(order)
+    S = states(np.random.default_rng(seed), (3, 5))
+    X = f(S)
+    assert X.shape == (3, 5, (order + 1) ** 4) == (3, 5, f.n_features)
+    assert np.all(np.abs(X) <= 1.0)
+    np.testing.assert_array_equal(X[..., 0], 1.0)                # c = 0: the constant feature
+    z = normalise_state(S[1, 2])
+    c = f.coefficients[-1]                                        # (order, order, order, order)
+    np.testing.assert_allclose(X[1, 2, -1], np.cos(np.pi * order * z.sum()), atol=1e-12)
+    np.testing.assert_allclose(f(-B), 1.0)                        # z = 0: every cosine is 1
+    assert c.tolist() == [order] * 4
+
+
+def test_fourier_order_that_would_explode_the_basis_is_rejected():
+    with pytest.raises(ValueError, match=r"order must be an integer in \[1, 8\].*\(order \+ 1\)\^4"):
+        FourierBasis(12)
+    with pytest.raises(ValueError, match="order"):
+        FourierBasis(0)
+    assert FourierBasis(8).n_features <= MAX_FEATURES
+
+
+@settings(max_examples=10)
+@given(tilings=st.integers(1, 8), tiles=st.integers(1, 4), seed=st.integers(0, 1000))
+def test_tile_coding_is_binary_with_one_active_tile_per_tiling(tilings, tiles, seed):
+    f = TileCoding(tilings, tiles)
+    S = states(np.random.default_rng(seed), (7,))
+    X = f(S)
+    assert X.shape == (7, tilings * (tiles + 1) ** 4) == (7, f.n_features)
+    assert set(np.unique(X)) <= {0.0, 1.0}
+    np.testing.assert_array_equal(X.sum(axis=1), tilings)
+    side = (tiles + 1) ** 4
+    idx = f.active_tiles(S)
+    np.testing.assert_array_equal(idx // side, np.broadcast_to(np.arange(tilings), idx.shape))  # one per tiling
+
+
+def test_tile_coding_generalises_locally():
+    f = TileCoding(8, 4)
+    s = np.array([0.3, 0.2, 0.01, -0.2])
+    near = f(s + 1e-4) @ f(s)
+    far = f(-s * 5) @ f(s)
+    assert near >= 7 and far == 0
+
+
+def test_tile_coding_too_many_features_is_rejected():
+    with pytest.raises(ValueError, match="tilings \\* \\(tiles \\+ 1\\)\\^4 must be at most"):
+        TileCoding(8, 20)
+    with pytest.raises(ValueError, match="tilings"):
+        TileCoding(0, 4)
+
+
+def test_make_features_rejects_unknown_kinds():
+    with pytest.raises(ValueError, match="features kind must be one of fourier, tiles, mlp, got 'rbf'"):
+        make_features("rbf")
+    assert make_features("fourier", order=2).n_features == 81
+
+
+def test_mlp_gradients_match_central_finite_differences():
+    rng = np.random.default_rng(0)
+    params = mlp.init_params(rng, 4, 5)
+    params = {k: v + 0.1 * rng.standard_normal(np.shape(v)) for k, v in params.items()}
+    z, t = rng.uniform(-1, 1, (9, 4)), rng.standard_normal(9)
+    _, g = mlp.loss_and_gradients(params, z, t)
+    h = 1e-6
+    for k, v in params.items():
+        flat = np.asarray(v, dtype=np.float64).ravel()
+        num = np.zeros_like(flat)
+        for i in range(flat.size):
+            for sign in (1, -1):
+                p2 = dict(params)
+                w = flat.copy()
+                w[i] += sign * h
+                p2[k] = w.reshape(np.shape(v))
+                num[i] += sign * mlp.loss_and_gradients(p2, z, t)[0] / (2 * h)
+        np.testing.assert_allclose(np.ravel(g[k]), num, rtol=1e-6, atol=1e-8, err_msg=k)
+
+
+def test_mlp_features_are_a_frozen_hidden_layer_that_fits_its_targets():
+    rng = np.random.default_rng(1)
+    S = states(rng, (600,)) / 1.3
+    target = 10 + 5 * np.tanh(3 * normalise_state(S)[:, 0] - 1.5)   # a smooth function of x
+    f = train_mlp_features(S, target, np.random.default_rng(2), hidden=8, steps=800)
+    assert f.training["final_loss"] < 0.1 * f.training["initial_loss"]
+    X = f(S)
+    assert X.shape == (600, 9) == (600, f.n_features)
+    np.testing.assert_array_equal(X[:, -1], 1.0)
+    assert np.all(np.abs(X[:, :-1]) < 1.0)
+    w = np.linalg.lstsq(X, target, rcond=None)[0]                  # a linear head on the frozen layer
+    assert np.sqrt(np.mean((X @ w - target) ** 2)) < 0.3 * target.std()
+    np.testing.assert_array_equal(f(S[:3]), X[:3])                 # frozen: same features every call
+    with pytest.raises(ValueError, match="targets"):
+        train_mlp_features(S, target[:-1], rng)

@@ -13,13 +13,13 @@ so a load change on a shared machine affects both sides alike.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tempfile
 import time
 
 import numpy as np
+from rvf_tabular.cli import OneLineParser
 
 
 def bare_env_sps(env_id: str, steps: int, seed: int = 0) -> float:
@@ -55,7 +55,7 @@ def train_sps(env_id: str, iterations: int, seed: int = 0):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="python -m benchmarks.bench_ppo", description=__doc__.splitlines()[0])
     p.add_argument("--env", default="Hopper-v4")
     p.add_argument("--iterations", type=int, default=10, help="PPO iterations of 2048 steps to time")
     p.add_argument("--bare-steps", type=int, default=20000, help="random-action steps per bare run")

@@ -11,7 +11,6 @@
 """
 from __future__ import annotations
 
-import argparse
 import statistics
 import subprocess
 import sys
@@ -23,6 +22,7 @@ import numpy as np
 from experiments import ychain
 from rvf_tabular.envs import y_chain
 from rvf_tabular.sampling import sample_episodes, seed_streams
+from rvf_tabular.cli import OneLineParser
 
 
 def time_cli(repeats: int) -> list[float]:
@@ -58,7 +58,7 @@ def time_batched_vs_one_by_one(seeds=20, episodes=500):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_ychain", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="python -m benchmarks.bench_ychain", description=__doc__.split("\n\n")[0])
     p.add_argument("--repeats", type=int, default=3, help="runs of the whole CLI (default 3)")
     args = p.parse_args(argv)
     times = time_cli(max(1, args.repeats))

@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, nonnegative_float, nonnegative_int, positive_int, unit_float
-
 from rvf_tabular import __version__
+from rvf_tabular.cli import OneLineParser, nonnegative_float, nonnegative_int, positive_int, unit_float
 from rvf_tabular.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
 from rvf_tabular.evaluate import METHODS, initial_weights
 from rvf_tabular.sampling import sample_episodes, seed_streams

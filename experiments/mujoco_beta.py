@@ -14,7 +14,8 @@ foot touches the floor and *flight* otherwise; take-off and landing are the swit
 The paper claims beta is high when the agent must make an important decision, at take-off and at
 landing, and low in the air. The analysis reports, without any fitting: mean beta in stance and in
 flight, mean beta within +-``--event-radius`` steps of a take-off or a landing against the rest, and the
-mean beta as a function of the step relative to landings and take-offs (event-aligned averages).
+mean beta as a function of the step relative to landings and take-offs (event-aligned averages over
++-``--aligned-radius`` steps, with the offsets of their maximum and minimum).
 
 Writes ``OUT/beta_trajectory.json`` (per-step arrays and the summary) and ``OUT/beta_trajectory.png``
 (beta against time with stance shaded and events marked, the foot and torso heights, V and V^beta,
@@ -140,8 +141,12 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     return rec
 
 
-def analyse(rec: dict, radius: int) -> dict:
-    """Summary numbers of beta against the gait (see the module docstring)."""
+def analyse(rec: dict, radius: int, aligned_radius: int = 30) -> dict:
+    """Summary numbers of beta against the gait (see the module docstring).
+
+    ``radius``: steps around an event that count as "near" it; ``aligned_radius``: the offsets of the
+    event-aligned averages.
+    """
     beta = np.asarray(rec["beta"])
     contact = np.asarray(rec["contact"], dtype=bool)
     take_off, landing = gait_events(contact)
@@ -150,8 +155,10 @@ def analyse(rec: dict, radius: int) -> dict:
     def stat(mask):
         return {"mean": float(beta[mask].mean()) if mask.any() else None, "n": int(mask.sum())}
 
-    ks, to_mean, to_n = event_aligned_mean(beta, take_off, radius)
-    _, la_mean, la_n = event_aligned_mean(beta, landing, radius)
+    ks, to_mean, to_n = event_aligned_mean(beta, take_off, aligned_radius)
+    _, la_mean, la_n = event_aligned_mean(beta, landing, aligned_radius)
+    ks_arr = np.asarray(ks)
+    peak = lambda m: (int(ks_arr[np.nanargmax(m)]) if np.isfinite(m).any() else None)
     # the hop period: median distance between consecutive landings
     period = float(np.median(np.diff(landing))) if landing.size > 1 else None
     corr = (float(np.corrcoef(beta, contact.astype(float))[0, 1])
@@ -163,8 +170,10 @@ def analyse(rec: dict, radius: int) -> dict:
         "near_events": stat(near), "away_from_events": stat(~near), "event_radius": int(radius),
         "n_take_offs": int(take_off.size), "n_landings": int(landing.size), "hop_period_steps": period,
         "corr_beta_contact": corr,
-        "take_off_aligned": {"offset": ks.tolist(), "beta_mean": to_mean.tolist(), "n": to_n.tolist()},
-        "landing_aligned": {"offset": ks.tolist(), "beta_mean": la_mean.tolist(), "n": la_n.tolist()},
+        "take_off_aligned": {"offset": ks.tolist(), "beta_mean": to_mean.tolist(), "n": to_n.tolist(),
+                             "argmax_offset": peak(to_mean), "argmin_offset": peak(-to_mean)},
+        "landing_aligned": {"offset": ks.tolist(), "beta_mean": la_mean.tolist(), "n": la_n.tolist(),
+                            "argmax_offset": peak(la_mean), "argmin_offset": peak(-la_mean)},
         "take_off_steps": take_off.tolist(), "landing_steps": landing.tolist(),
     }
 
@@ -243,6 +252,8 @@ def build_parser() -> OneLineParser:
     p.add_argument("--noise", type=float, default=None, help="sensor noise sigma (default: the run's)")
     p.add_argument("--window", type=int, default=300, help="steps shown in the time plots (default 300; 0 = all)")
     p.add_argument("--event-radius", type=int, default=3, help="steps around take-off/landing counted as near (default 3)")
+    p.add_argument("--aligned-radius", type=int, default=30,
+                   help="offsets -R..R of the event-aligned averages of beta (default 30)")
     p.add_argument("--max-steps", type=int, default=1000, help="episode length cap (default 1000)")
     return p
 
@@ -254,7 +265,7 @@ def main(argv=None) -> int:
         p.error(f"--seed must be >= 0, got {args.seed}")
     if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
         p.error(f"--noise must be a finite sigma >= 0, got {args.noise}")
-    for name in ("window", "event_radius"):
+    for name in ("window", "event_radius", "aligned_radius"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     if args.max_steps < 2:
@@ -266,7 +277,7 @@ def main(argv=None) -> int:
         rec = play_episode(args.run, args.seed, args.noise, args.max_steps)
     except ValueError as e:
         p.error(str(e))
-    summary = analyse(rec, args.event_radius)
+    summary = analyse(rec, args.event_radius, args.aligned_radius)
     out = args.out or os.path.join(args.run, "beta_trajectory")
     os.makedirs(out, exist_ok=True)
     png = plot(rec, summary, os.path.join(out, "beta_trajectory.png"), args.window)
@@ -275,11 +286,14 @@ def main(argv=None) -> int:
                             "summary": summary, "trajectory": rec,
                             "config": {k: v for k, v in vars(args).items()}})
     fmt = lambda x: "n/a" if x is None else f"{x:.3f}"
+    off = lambda x: "n/a" if x is None else f"{x:+d}"
     print(f"{rec['env_id']} return {rec['episode_return']:.1f} over {rec['length']} steps: mean beta "
           f"{summary['beta_mean']:.3f} (std {summary['beta_std']:.3f}); stance {fmt(summary['stance']['mean'])} "
           f"(n={summary['stance']['n']}), flight {fmt(summary['flight']['mean'])} (n={summary['flight']['n']}); "
           f"near take-off/landing {fmt(summary['near_events']['mean'])}, elsewhere "
-          f"{fmt(summary['away_from_events']['mean'])}; wrote {js} and {png}")
+          f"{fmt(summary['away_from_events']['mean'])}; aligned peak of beta at landing "
+          f"{off(summary['landing_aligned']['argmax_offset'])} and take-off {off(summary['take_off_aligned']['argmax_offset'])} "
+          f"steps (minimum at landing {off(summary['landing_aligned']['argmin_offset'])}); wrote {js} and {png}")
     return 0
 
 

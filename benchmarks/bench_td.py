@@ -6,8 +6,9 @@ episodes (common random numbers).
 
 * vectorised: the whole sweep, 8800 learner rows, as one call of ``rvf_tabular.td.td_lambda`` with
   per-row ``alpha`` and ``lam`` and ``rows=`` pointing every row at its run's episodes; one-hot
-  features take the index-based path (the same floats as the feature-vector step), which touches
-  only the rows whose stream has not ended.
+  features take the index-based path (the same floats as the feature-vector step): rows that share
+  a run and a lambda share one trace (``td.trace_groups``; the trace does not depend on alpha), and a
+  step touches only the runs whose stream has not ended.
 * textbook: the book's own style, one run at a time, a Python loop per transition over NumPy arrays
   of values and traces (``loop_td_lambda``). It costs the same per transition whatever the run, so
   its throughput is measured on the first ``--baseline-runs`` runs of every (lambda, alpha) (the full

@@ -188,15 +188,20 @@ def _run_online(name, episodes: Episodes, phi, w, W, step, decay, on_divergence,
                 # Within an episode s_{t+1} is the next s_t; only rows starting anew need a gather.
                 x = np.where(streams.first[:, k + 1, None], phi[streams.states[:, k + 1]], x_next)
             if (k + 1) % check_every == 0 or k + 1 == K:
-                _check_divergence(monitor, w, W, lambda rows: streams.episode[rows, k], k, active)
+                frozen = _check_divergence(monitor, w, W, lambda rows: streams.episode[rows, k], k)
+                active[frozen, k + 1:] = False
     return LearnerOutput(W, monitor.diverged_at)
 
 
-def _check_divergence(monitor, w, W, episode_now, k, active):
-    """Check ``w`` after stream step ``k``; ``episode_now(rows)`` gives the rows' current episodes."""
+def _check_divergence(monitor, w, W, episode_now, k):
+    """Check ``w`` after stream step ``k``; ``episode_now(rows)`` gives the rows' current episodes.
+
+    A bad row (policy "mark") is restored in ``w`` to its last finite weights, and its history in ``W``
+    keeps them from the episode it diverged in; returns the rows so frozen, which the caller stops
+    updating."""
     bad = monitor.bad_rows(w)                       # non-finite, or beyond the monitor's bound
     if not bad.any():
-        return
+        return np.empty(0, dtype=np.int64)
     rows = np.flatnonzero(bad)
     # The episode in which each bad row diverged: its first bad snapshot, or the current one.
     E1 = W.shape[1]
@@ -204,10 +209,9 @@ def _check_divergence(monitor, w, W, episode_now, k, active):
     first_bad = np.where(finite_snap.all(axis=1), episode_now(rows) + 1, np.argmin(finite_snap, axis=1))
     episodes = first_bad - 1
     monitor.check_rows(rows, episodes, w, W[rows, episodes])
-    # policy "mark": freeze the row, keep its last finite weights for the rest of the history.
     for b, e in zip(rows, episodes):
         W[b, e + 1:] = W[b, e]
-        active[b, k + 1:] = False
+    return rows
 
 
 def one_hot_columns(phi: np.ndarray) -> np.ndarray | None:
@@ -234,8 +238,32 @@ def _check_rows(rows, episodes: Episodes):
     return r.astype(np.int64)
 
 
+def trace_groups(run, decay):
+    """Lay learner rows out on a grid ``(U, L, A)`` of episode rows x trace groups x rows per group.
+
+    A trace depends on the episode and on ``gamma * lambda`` only, not on the step size, so learner
+    rows that read the same episode row (``run``) with the same ``decay`` share one trace: the grid
+    of an S&B-style parameter study (every lambda x every alpha on every run) has ``U`` runs, ``L``
+    lambdas and ``A`` alphas. ``decay`` None (TD(0)) puts every row of a run in one group. Returns
+    ``(runs (U,), slot (B,), L, A)``: row ``b`` sits at flat position ``slot[b]`` of ``U * L * A``;
+    positions no row uses are padding (step size 0, so they learn nothing and are never reported).
+    """
+    runs, u = np.unique(run, return_inverse=True)
+    d = np.zeros(run.size) if decay is None else decay
+    pairs, g = np.unique(np.column_stack([u, d]), axis=0, return_inverse=True)   # sorted by run, then decay
+    g = g.reshape(-1)
+    first_group = np.searchsorted(pairs[:, 0], np.arange(runs.size))
+    lpos = np.arange(pairs.shape[0]) - first_group[pairs[:, 0].astype(np.int64)]
+    order = np.argsort(g, kind="stable")
+    starts = np.searchsorted(g[order], np.arange(pairs.shape[0]))
+    apos = np.empty(run.size, dtype=np.int64)
+    apos[order] = np.arange(run.size) - starts[g[order]]
+    L, A = int(lpos.max()) + 1, int(apos.max()) + 1
+    return runs, (u * L + lpos[g]) * A + apos, L, A
+
+
 def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, trace, on_divergence,
-                      check_every=32, block=2048):
+                      check_every=32, cache_floats=45_000):
     """``_run_online`` for one-hot features, by state index: ``V(s) = w[col(s)]``.
 
     Same updates and the same floats as the feature-vector steps (``td0_step``, ``td_lambda_step``):
@@ -243,67 +271,85 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
     ``z <- gamma lambda z``, then ``z[s] += 1`` (accumulating) or ``z[s] = 1`` (replacing), and
     ``w <- w + alpha delta z``. Learner row ``b`` reads episode row ``rows[b]``, so a grid of step
     sizes and lambdas runs on shared episodes without copying them. ``trace`` is None for TD(0).
-    Rows are processed longest stream first, in blocks of ``block`` rows (small enough for the
-    arrays of a block to stay in cache; rows are independent, so this changes no number), and step
-    ``k`` touches only the rows whose stream is longer than ``k``, so finished rows cost nothing.
+
+    Rows are laid out by ``trace_groups``: rows sharing an episode row and a lambda share one trace,
+    so the trace costs one update per lambda, not per (lambda, alpha). Episode rows are processed
+    longest stream first, in blocks small enough (``cache_floats`` weights) to stay in cache; rows
+    are independent, so this changes no number, and step ``k`` touches only the episode rows whose
+    stream is longer than ``k``, so finished ones cost nothing.
     """
     streams = episodes.as_streams()
-    run0 = np.arange(episodes.shape[0]) if rows is None else rows
+    run = np.arange(episodes.shape[0]) if rows is None else rows
     B, F = w.shape
-    K = streams.states.shape[1]
-    Fp = F + 1                                                # column F: the terminal state, always 0
-    length = streams.valid.sum(axis=1)[run0]
-    order = np.argsort(-length, kind="stable")                # sorted position -> learner row
-    run, alpha, decay = run0[order], alpha[order], None if decay is None else decay[order]
-    live = np.searchsorted(-length[order], -np.arange(K), side="right")   # rows with length > k
-    St, S1t = cols[streams.states].T.copy(), cols[streams.next_states].T.copy()   # (K, B_episodes)
-    Rt, Dt, first_t = streams.rewards.T.copy(), streams.discounts.T.copy(), streams.first.T.copy()
-    last_t, ep_t = streams.last.T.copy(), streams.episode.T.copy()
-    active = streams.valid[run]                               # (B, K), a copy, sorted rows
-    Ws = W[order]
-    diverged_s = np.empty(B, dtype=np.int64)
-    tmp = np.empty((min(B, block), Fp))
+    Fp, E1 = F + 1, W.shape[1]                                # column F: the terminal state, always 0
+    runs, slot, L, A = trace_groups(run, decay)
+    G = L * A
+    length = streams.valid.sum(axis=1)[runs]
+    by_len = np.argsort(-length, kind="stable")               # processing order of the episode rows
+    runs, length = runs[by_len], length[by_len]
+    U = runs.size
+    pos = np.empty(U, dtype=np.int64)
+    pos[by_len] = np.arange(U)
+    cell = pos[slot // G] * G + slot % G                       # learner row -> (sorted run, group) cell
+    a_grid, d_grid, w_grid = np.zeros(U * G), np.zeros(U * G), np.zeros((U * G, F))
+    a_grid[cell], w_grid[cell] = alpha, w
+    if decay is not None:
+        d_grid[cell] = decay
+    a_grid, d_grid = a_grid.reshape(U, G), d_grid.reshape(U, L, A)[:, :, 0]
+    w_grid = w_grid.reshape(U, G, F)
+    W_grid = np.zeros((U, G, E1, F))
+    W_grid.reshape(U * G, E1, F)[cell] = W
+    St, S1t = cols[streams.states[runs]].T.copy(), cols[streams.next_states[runs]].T.copy()   # (K, U)
+    Rt, Dt, first_t = streams.rewards[runs].T.copy(), streams.discounts[runs].T.copy(), streams.first[runs].T.copy()
+    last_t, ep_t = streams.last[runs].T.copy(), streams.episode[runs].T.copy()
+    live = np.searchsorted(-length, -np.arange(int(length[0]) if U else 0), side="right")   # runs with length > k
+    diverged = np.full(U * G, -1, dtype=np.int64)
+    block = max(1, cache_floats // (G * Fp))
     try:
-        for lo in range(0, B, block):                         # row blocks small enough to stay in cache
-            hi = min(B, lo + block)
-            monitor = DivergenceMonitor(name, hi - lo, on_divergence)
-            wx = np.zeros((hi - lo, Fp))
-            wx[:, :F] = w[order[lo:hi]]
-            wf = wx.reshape(-1)
-            base = np.arange(hi - lo) * Fp
-            z = np.zeros((hi - lo, Fp)) if trace is not None else None
-            Wb, act_b, run_b = Ws[lo:hi], active[lo:hi], run[lo:hi]
-            Kb = int(length[order[lo]]) if hi > lo else 0
+        for lo in range(0, U, block):
+            hi = min(U, lo + block)
+            n, sl = hi - lo, slice(lo, hi)
+            monitor = DivergenceMonitor(name, n * G, on_divergence)
+            wx = np.zeros((n, G, Fp))                  # (run, (lambda, alpha), state): states innermost
+            wx[:, :, :F] = w_grid[sl]
+            Wb, ab, alive = W_grid[sl], a_grid[sl], np.ones((n, G), dtype=bool)
+            z = np.zeros((n, L, 1, Fp)) if trace is not None else None
+            tmp = np.empty((n, L, A, Fp))
+            ar = np.arange(n)
             with np.errstate(over="ignore", invalid="ignore"):
-                for k in range(Kb):
+                for k in range(int(length[lo])):
                     m = min(live[k], hi) - lo
-                    rk = run_b[:m]
-                    s, s1 = base[:m] + St[k][rk], base[:m] + S1t[k][rk]
-                    delta = Rt[k][rk] + Dt[k][rk] * wf[s1] - wf[s]
-                    ad = np.where(act_b[:m, k], alpha[lo:lo + m] * delta, 0.0)
+                    a, s, s1 = ar[:m], St[k, lo:lo + m], S1t[k, lo:lo + m]
+                    delta = Rt[k, lo:lo + m, None] + Dt[k, lo:lo + m, None] * wx[a, :, s1] - wx[a, :, s]
+                    ad = ab[:m] * delta
+                    if not alive.all():
+                        ad = np.where(alive[:m], ad, 0.0)
                     if z is None:
-                        wf[s] += ad
+                        wx[a, :, s] += ad
                     else:
                         zm = z[:m]
-                        zm *= np.where(first_t[k][rk], 0.0, decay[lo:lo + m])[:, None]
-                        zf = z.reshape(-1)
+                        zm *= np.where(first_t[k, lo:lo + m, None], 0.0, d_grid[lo:lo + m])[:, :, None, None]
                         if trace == "replacing":
-                            zf[s] = 1.0
+                            z[a, :, 0, s] = 1.0
                         else:
-                            zf[s] += 1.0
-                        np.multiply(zm, ad[:, None], out=tmp[:m])
-                        wx[:m] += tmp[:m]
-                    ends = np.flatnonzero(last_t[k][rk])
-                    Wb[ends, ep_t[k][run_b[ends]] + 1] = wx[ends, :F]
-                    if (k + 1) % check_every == 0 or k + 1 == Kb:
-                        _check_divergence(monitor, wx[:, :F], Wb, lambda r: ep_t[k][run_b[r]], k, act_b)
-            diverged_s[lo:hi] = monitor.diverged_at
-    except DivergenceError as exc:                            # name the learner row, not the sorted position
-        raise DivergenceError(exc.method, int(order[lo + exc.seed]), exc.episode) from None
-    W[order] = Ws
-    diverged = np.empty(B, dtype=np.int64)
-    diverged[order] = diverged_s
-    return LearnerOutput(W, diverged)
+                            z[a, :, 0, s] += 1.0
+                        np.multiply(zm, ad.reshape(m, L, A, 1), out=tmp[:m])
+                        wx[:m] += tmp[:m].reshape(m, G, Fp)
+                    ends = np.flatnonzero(last_t[k, lo:lo + m])
+                    if ends.size:
+                        Wb[ends, :, ep_t[k, lo + ends] + 1] = wx[ends, :, :F]
+                    if (k + 1) % check_every == 0 or k + 1 == int(length[lo]):
+                        wr = wx[:, :, :F].reshape(n * G, F)
+                        frozen = _check_divergence(monitor, wr, Wb.reshape(n * G, E1, F),
+                                                   lambda r: ep_t[k, lo + r // G], k)
+                        if frozen.size:
+                            wx[frozen // G, frozen % G, :F] = wr[frozen]
+                            alive.reshape(-1)[frozen] = False
+            diverged[lo * G:hi * G] = monitor.diverged_at
+    except DivergenceError as exc:                            # name the learner row, not the grid cell
+        raise DivergenceError(exc.method, int(np.flatnonzero(cell == lo * G + exc.seed)[0]), exc.episode) from None
+    W[...] = W_grid.reshape(U * G, E1, F)[cell]
+    return LearnerOutput(W, diverged[cell])
 
 
 def _index_setup(episodes, phi, w0, alpha, lam, rows):

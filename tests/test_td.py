@@ -199,3 +199,53 @@ def test_one_hot_index_path_gives_the_same_floats_as_the_feature_vector_path(met
                                                               "alpha": hyper["alpha"][6],
                                                               **({"lam": hyper["lam"][6]} if "lam" in hyper else {})})
     np.testing.assert_array_equal(alone.weights[0], slow.weights[6])
+
+
+def test_trace_groups_lay_rows_sharing_an_episode_and_a_lambda_on_one_trace():
+    from rvf_tabular.td import trace_groups
+    run = np.array([3, 0, 3, 0, 3, 1])
+    decay = np.array([0.5, 0.5, 0.5, 0.9, 0.9, 0.5])
+    runs, slot, L, A = trace_groups(run, decay)
+    assert runs.tolist() == [0, 1, 3] and (L, A) == (2, 2)
+    # run 0: lambda 0.5 -> group 0, 0.9 -> group 1; run 1: one group; run 3: 0.5 twice, 0.9 once
+    assert slot.tolist() == [(2 * L + 0) * A + 0, (0 * L + 0) * A, (2 * L + 0) * A + 1, (0 * L + 1) * A,
+                             (2 * L + 1) * A, (1 * L + 0) * A]
+    assert np.unique(slot).size == run.size
+    runs, slot, L, A = trace_groups(run, None)              # TD(0): one group per run
+    assert (L, A) == (1, 3) and np.unique(slot).size == run.size
+
+
+@pytest.mark.parametrize("method", ["td0", "td_lambda"])
+def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method, monkeypatch):
+    """Runs with different numbers of learner rows and lambdas (padding in the trace grid)."""
+    from rvf_tabular import td as td_mod
+    mdp = random_walk(7)
+    ep = sample_episodes(mdp, seed_streams(11, 5), 5)
+    phi = mdp.one_hot_features()
+    rows = np.array([4, 0, 0, 2, 2, 2, 2, 0, 4, 1])
+    hyper = dict(alpha=np.array([0.1, 0.2, 0.3, 0.05, 0.4, 0.4, 1e150, 0.1, 0.7, 0.3]), on_divergence="mark", rows=rows)
+    if method == "td_lambda":
+        hyper.update(lam=np.array([0.9, 0.0, 0.9, 0.5, 0.5, 0.8, 0.5, 0.9, 1.0, 0.3]), gamma=0.95)
+    fast = getattr(td_mod, method)(ep, phi, **hyper)
+    monkeypatch.setattr(td_mod, "one_hot_columns", lambda phi: None)
+    slow = getattr(td_mod, method)(ep, phi, **hyper)
+    np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)
+    np.testing.assert_array_equal(fast.weights, slow.weights)
+    if method == "td_lambda":
+        assert (fast.diverged_at >= 0).any()                # the step size 1e150 row overflows, the rest learn
+        assert (fast.diverged_at < 0).sum() >= 8
+
+
+def test_index_path_names_the_learner_row_that_diverged(monkeypatch):
+    from rvf_tabular import td as td_mod
+    mdp = random_walk(7)
+    ep = sample_episodes(mdp, seed_streams(2, 3), 20)
+    rows = np.array([2, 0, 1, 2, 0])
+    hyper = dict(alpha=np.array([0.1, 0.1, 0.1, 30.0, 0.1]), lam=np.full(5, 0.9), gamma=1.0, rows=rows)
+    with pytest.raises(DivergenceError) as fast:
+        td_mod.td_lambda(ep, mdp.one_hot_features(), **hyper)
+    monkeypatch.setattr(td_mod, "one_hot_columns", lambda phi: None)
+    with pytest.raises(DivergenceError) as slow:
+        td_mod.td_lambda(ep, mdp.one_hot_features(), **hyper)
+    assert fast.value.seed == slow.value.seed == 3
+    assert fast.value.episode == slow.value.episode

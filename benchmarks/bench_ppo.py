@@ -3,7 +3,7 @@
 Prints (1) the bare env's steps/s with uniformly random actions (``gymnasium.make(ENV)`` with its
 default wrappers, resets included), (2) PPO's training steps/s over ``--iterations`` full iterations
 (rollout of 2048 steps + 10 x 32 minibatch updates, end to end through ``ppo.train``, logging and
-per-iteration checkpoints included), their ratio (goal >= 0.6), the rollout / update split, and the
+per-iteration checkpoints included), their ratio (goal >= 0.8), the rollout / update split, and the
 wall time of a 1M-step run extrapolated from the measured rate.
 
     python -m benchmarks.bench_ppo [--env Hopper-v4] [--iterations 10] [--bare-steps 20000]
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     print(f"PPO training: {sps:.0f} steps/s over {steps} steps ({args.iterations} iterations, "
           f"{wall:.1f} s; rollout {rollout:.1f} s = {1e6 * rollout / steps:.0f} us/step, "
           f"update {update:.1f} s = {1e6 * update / steps:.0f} us/step)")
-    print(f"ratio training / bare env: {sps / bare:.2f}  (goal >= 0.6)")
+    print(f"ratio training / bare env: {sps / bare:.2f}  (goal >= 0.8)")
     print(f"1M-step run, extrapolated: {1e6 / sps / 60:.1f} min "
           f"(CleanRL, PyTorch on CPU: about 25 min)")
     return 0

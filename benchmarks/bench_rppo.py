@@ -2,7 +2,7 @@
 
 Prints the training steps/s of PPO and of R-PPO (end to end through ``ppo.train``: rollouts, the
 10 x 32 minibatch updates, logging and per-iteration checkpoints), their ratio R-PPO / PPO (the paper
-reports R-PPO 2x slower, i.e. 0.5; our goal is >= 0.75), and the rollout / update split of each.
+reports R-PPO 2x slower, i.e. 0.5; our goal is >= 0.8), and the rollout / update split of each.
 
     python -m benchmarks.bench_rppo [--env Hopper-v4] [--iterations 5] [--backprop-steps 5] [--rounds 2]
 
@@ -65,7 +65,7 @@ def main(argv=None) -> int:
         print(f"{algo.upper():5s} on {args.env}: {sps[algo]:.0f} steps/s over {t['steps']} steps "
               f"(rollout {1e6 * t['rollout'] / t['steps']:.0f} us/step, update {1e6 * t['update'] / t['steps']:.0f} us/step)")
     ratio = sps["rppo"] / sps["ppo"]
-    print(f"ratio R-PPO / PPO steps/s: {ratio:.2f}  (N = {args.backprop_steps}; paper: 0.5; goal >= 0.75)")
+    print(f"ratio R-PPO / PPO steps/s: {ratio:.2f}  (N = {args.backprop_steps}; paper: 0.5; goal >= 0.8)")
     return 0
 
 

@@ -11,7 +11,8 @@ of its last 10 training episodes.
 Writes into OUT:
   results.json   per (task, noise, method): mean, standard error, std, n, the seeds and each run's
                  score and file (paths relative to where the command ran); Welch's t-tests of R-PPO
-                 against PPO and of the joint against the separate clip; beta at the end of training
+                 against PPO and of the joint against the separate clip; beta at the end of
+                 training, with Welch's tests of it between the two clips
   table.md       the same as Markdown tables (the README's tables are copied from it)
   figure.png     the paper's layout: tasks in columns, noise 0 / 0.1 in rows, every method
   beta.png       mean and standard deviation of beta over training (R-PPO runs), one panel per task
@@ -34,6 +35,7 @@ from rvf_tabular.output import run_header, save_figure_atomic, write_bytes_atomi
 
 COMPARISONS = (("rppo", "ppo"), ("rppo", "rppo-separate"), ("rppo-separate", "ppo"), ("rppo", "ppo_large"),
                ("rppo", "gru_ppo_window"), ("rppo", "gru_ppo_episode"), ("ra2c", "a2c"))
+BETA_COMPARISONS = (("rppo", "rppo-separate"),)     # beta at the end of training: joint against separate clip
 
 
 # ------------------------------------------------------------------------------------- loading
@@ -107,6 +109,7 @@ def report(groups: dict) -> dict:
             betas.append({"env": env, "noise": noise, "method": method, "n": len(fb),
                           "beta_mean": stats.summary([b[0] for b in fb]),
                           "beta_std": stats.summary([b[1] for b in fb])})
+            betas[-1]["per_seed"] = fb
     for env, noise in sorted({(r["env"], r["noise"]) for r in rows}):
         cell = {r["method"]: r for r in rows if (r["env"], r["noise"]) == (env, noise)}
         for a, b in COMPARISONS:
@@ -114,7 +117,18 @@ def report(groups: dict) -> dict:
                 w = stats.welch_test(cell[a]["scores"], cell[b]["scores"])
                 tests.append({"env": env, "noise": noise, "a": a, "b": b, "n_a": cell[a]["n"],
                               "n_b": cell[b]["n"], **w})
-    return {"rows": rows, "welch_tests": tests, "beta": betas}
+    beta_tests = []
+    for env, noise in sorted({(b["env"], b["noise"]) for b in betas}):
+        cell = {b["method"]: b for b in betas if (b["env"], b["noise"]) == (env, noise)}
+        for a, b in BETA_COMPARISONS:
+            if a in cell and b in cell:
+                for i, stat in enumerate(("beta_mean", "beta_std")):
+                    w = stats.welch_test([x[i] for x in cell[a]["per_seed"]], [x[i] for x in cell[b]["per_seed"]])
+                    beta_tests.append({"env": env, "noise": noise, "statistic": stat, "a": a, "b": b,
+                                       "n_a": cell[a]["n"], "n_b": cell[b]["n"], **w})
+    for b in betas:
+        del b["per_seed"]
+    return {"rows": rows, "welch_tests": tests, "beta": betas, "beta_welch_tests": beta_tests}
 
 
 # ------------------------------------------------------------------------------------- output
@@ -149,6 +163,14 @@ def markdown(rep: dict) -> str:
         for b in rep["beta"]:
             lines.append(f"| {b['env']} | {b['noise']:g} | {b['method']} | {_pm(b['beta_mean']['mean'], b['beta_mean']['se'], 3)} | "
                          f"{_pm(b['beta_std']['mean'], b['beta_std']['se'], 3)} | {b['n']} |")
+    if rep.get("beta_welch_tests"):
+        lines += ["", "Welch's t-test of beta over the last rollout (per-seed mean and std of beta)", "",
+                  "| task | noise | statistic | comparison | difference | t | dof | p |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for t in rep["beta_welch_tests"]:
+            f = lambda x, d=2: "n/a" if x is None else f"{x:.{d}f}"
+            lines.append(f"| {t['env']} | {t['noise']:g} | {t['statistic']} | {t['a']} − {t['b']} (n={t['n_a']}, "
+                         f"{t['n_b']}) | {f(t['diff'], 3)} | {f(t['t'])} | {f(t['dof'], 1)} | {f(t['p'], 3)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -13,13 +13,13 @@ from experiments import mujoco_report as R
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64), beta=None):
+def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64), beta=None, beta_std=0.2):
     """A results.json shaped like experiments.mujoco's, with a last-10 score of ``score``."""
     steps = [1000 * (i + 1) for i in range(20)]
     rets = list(np.linspace(0, score, 10)) + [score] * 10
     curve = {"global_step": [5000, 10000, 20000]}
     if beta is not None:
-        curve.update(beta_mean=[0.5, 0.5, beta], beta_std=[0.1, 0.1, 0.2])
+        curve.update(beta_mean=[0.5, 0.5, beta], beta_std=[0.1, 0.1, beta_std])
     res = {"experiment": "mujoco", "env_id": env, "algo": algo, "seed": seed, "noise": noise,
            "finished": True, "steps_trained": 20000,
            "signature": {"algo": algo, "config": {"hidden": list(hidden)}, "critic": {"clip": clip} if algo == "rppo" else {}},
@@ -58,6 +58,24 @@ def test_report_pools_seeds_and_welch_matches_scipy(tmp_path):
     assert beta["beta_mean"]["mean"] == pytest.approx(0.315) and beta["n"] == 4
     md = R.markdown(rep)
     assert "| Hopper-v4 | 0.1 | 1033 ± 88 (n=3) |" in md and "rppo − ppo" in md
+
+
+def test_beta_of_the_two_clips_is_compared_with_welch(tmp_path):
+    joint, separate = [0.20, 0.22, 0.19], [0.30, 0.33, 0.29, 0.31]
+    joint_std, separate_std = [0.05, 0.06, 0.04], [0.05, 0.07, 0.06, 0.06]
+    for s, b in enumerate(joint):
+        fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, s, 1000.0 + s, beta=b, beta_std=joint_std[s])
+    for s, b in enumerate(separate):
+        fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, s, 900.0 + s, clip="separate", beta=b, beta_std=separate_std[s])
+    rep = R.report(R.pool(R.find_runs([tmp_path])))
+    t = next(t for t in rep["beta_welch_tests"] if t["statistic"] == "beta_mean")
+    ref = st.ttest_ind(joint, separate, equal_var=False)
+    assert (t["a"], t["b"], t["n_a"], t["n_b"]) == ("rppo", "rppo-separate", 3, 4)
+    assert t["p"] == pytest.approx(ref.pvalue, rel=1e-12) and t["diff"] == pytest.approx(np.mean(joint) - np.mean(separate))
+    std_test = next(t for t in rep["beta_welch_tests"] if t["statistic"] == "beta_std")
+    assert std_test["p"] == pytest.approx(st.ttest_ind(joint_std, separate_std, equal_var=False).pvalue, rel=1e-12)
+    assert "beta_mean | rppo − rppo-separate (n=3, 4)" in R.markdown(rep)
+    assert all("per_seed" not in b for b in rep["beta"])
 
 
 def test_the_same_run_twice_is_an_error_not_counted_twice(tmp_path):

@@ -314,10 +314,15 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
             wx[:, :, :F] = w_grid[sl]
             Wb, ab, alive = W_grid[sl], a_grid[sl], np.ones((n, G), dtype=bool)
             z = np.zeros((n, L, 1, Fp)) if trace is not None else None
+            Kb = int(length[lo])
+            if z is not None:   # the trace's decay at each step: gamma lambda, 0 where an episode starts
+                zdecay = np.where(first_t[:Kb, lo:hi, None], 0.0, d_grid[lo:hi])[..., None, None]   # (Kb, n, L, 1, 1)
+            end_steps = {int(k): np.flatnonzero(last_t[k, lo:hi][:min(live[k], hi) - lo])
+                         for k in np.flatnonzero(last_t[:Kb, lo:hi].any(axis=1))}
             tmp = np.empty((n, L, A, Fp))
             ar = np.arange(n)
             with np.errstate(over="ignore", invalid="ignore"):
-                for k in range(int(length[lo])):
+                for k in range(Kb):
                     m = min(live[k], hi) - lo
                     a, s, s1 = ar[:m], St[k, lo:lo + m], S1t[k, lo:lo + m]
                     delta = Rt[k, lo:lo + m, None] + Dt[k, lo:lo + m, None] * wx[a, :, s1] - wx[a, :, s]
@@ -328,17 +333,17 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
                         wx[a, :, s] += ad
                     else:
                         zm = z[:m]
-                        zm *= np.where(first_t[k, lo:lo + m, None], 0.0, d_grid[lo:lo + m])[:, :, None, None]
+                        zm *= zdecay[k, :m]
                         if trace == "replacing":
                             z[a, :, 0, s] = 1.0
                         else:
                             z[a, :, 0, s] += 1.0
                         np.multiply(zm, ad.reshape(m, L, A, 1), out=tmp[:m])
                         wx[:m] += tmp[:m].reshape(m, G, Fp)
-                    ends = np.flatnonzero(last_t[k, lo:lo + m])
-                    if ends.size:
+                    ends = end_steps.get(k)
+                    if ends is not None:
                         Wb[ends, :, ep_t[k, lo + ends] + 1] = wx[ends, :, :F]
-                    if (k + 1) % check_every == 0 or k + 1 == int(length[lo]):
+                    if (k + 1) % check_every == 0 or k + 1 == Kb:
                         wr = wx[:, :, :F].reshape(n * G, F)
                         frozen = _check_divergence(monitor, wr, Wb.reshape(n * G, E1, F),
                                                    lambda r: ep_t[k, lo + r // G], k)

@@ -249,3 +249,24 @@ def test_index_path_names_the_learner_row_that_diverged(monkeypatch):
         td_mod.td_lambda(ep, mdp.one_hot_features(), **hyper)
     assert fast.value.seed == slow.value.seed == 3
     assert fast.value.episode == slow.value.episode
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_rows=st.integers(1, 12), trace=st.sampled_from(["accumulating", "replacing"]))
+def test_index_path_equals_the_feature_path_on_any_row_layout(seed, n_rows, trace):
+    """Any assignment of learner rows to episode rows, lambdas (with repeats) and step sizes."""
+    from rvf_tabular import td as td_mod
+    rng = np.random.default_rng(seed)
+    mdp = random_walk(5)
+    ep = sample_episodes(mdp, seed_streams(seed, 3), 3)
+    rows = rng.integers(0, 3, n_rows)
+    lam = rng.choice([0.0, 0.5, 0.9, 1.0], n_rows)
+    alpha = rng.choice([0.0, 0.05, 0.3, 1.0], n_rows)
+    fast = td_mod.td_lambda(ep, mdp.one_hot_features(), alpha=alpha, lam=lam, gamma=0.9, trace=trace,
+                            rows=rows, on_divergence="mark")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(td_mod, "one_hot_columns", lambda phi: None)
+        slow = td_mod.td_lambda(ep, mdp.one_hot_features(), alpha=alpha, lam=lam, gamma=0.9, trace=trace,
+                                rows=rows, on_divergence="mark")
+    np.testing.assert_array_equal(fast.weights, slow.weights)
+    np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)

@@ -98,7 +98,7 @@ def final_beta(res: dict) -> tuple[float, float] | None:
 
 def report(groups: dict) -> dict:
     """The table rows, the Welch tests and the beta statistics."""
-    rows, tests, betas = [], [], []
+    rows, tests, betas, per_seed_beta = [], [], [], {}
     for (env, noise, method), rs in groups.items():
         s = stats.summary([r[1] for r in rs])
         rows.append({"env": env, "noise": noise, "method": method, **s, "seeds": [r[0] for r in rs],
@@ -109,7 +109,7 @@ def report(groups: dict) -> dict:
             betas.append({"env": env, "noise": noise, "method": method, "n": len(fb),
                           "beta_mean": stats.summary([b[0] for b in fb]),
                           "beta_std": stats.summary([b[1] for b in fb])})
-            betas[-1]["per_seed"] = fb
+            per_seed_beta[(env, noise, method)] = fb
     for env, noise in sorted({(r["env"], r["noise"]) for r in rows}):
         cell = {r["method"]: r for r in rows if (r["env"], r["noise"]) == (env, noise)}
         for a, b in COMPARISONS:
@@ -123,11 +123,10 @@ def report(groups: dict) -> dict:
         for a, b in BETA_COMPARISONS:
             if a in cell and b in cell:
                 for i, stat in enumerate(("beta_mean", "beta_std")):
-                    w = stats.welch_test([x[i] for x in cell[a]["per_seed"]], [x[i] for x in cell[b]["per_seed"]])
+                    w = stats.welch_test([x[i] for x in per_seed_beta[(env, noise, a)]],
+                                         [x[i] for x in per_seed_beta[(env, noise, b)]])
                     beta_tests.append({"env": env, "noise": noise, "statistic": stat, "a": a, "b": b,
                                        "n_a": cell[a]["n"], "n_b": cell[b]["n"], **w})
-    for b in betas:
-        del b["per_seed"]
     return {"rows": rows, "welch_tests": tests, "beta": betas, "beta_welch_tests": beta_tests}
 
 

@@ -188,13 +188,13 @@ def _run_online(name, episodes: Episodes, phi, w, W, step, decay, on_divergence,
                 # Within an episode s_{t+1} is the next s_t; only rows starting anew need a gather.
                 x = np.where(streams.first[:, k + 1, None], phi[streams.states[:, k + 1]], x_next)
             if (k + 1) % check_every == 0 or k + 1 == K:
-                frozen = _check_divergence(monitor, w, W, lambda rows: streams.episode[rows, k], k)
+                frozen = _check_divergence(monitor, w, W, lambda rows: streams.episode[rows, k])
                 active[frozen, k + 1:] = False
     return LearnerOutput(W, monitor.diverged_at)
 
 
-def _check_divergence(monitor, w, W, episode_now, k):
-    """Check ``w`` after stream step ``k``; ``episode_now(rows)`` gives the rows' current episodes.
+def _check_divergence(monitor, w, W, episode_now):
+    """Check ``w`` (rows x weights); ``episode_now(rows)`` gives the rows' current episodes.
 
     A bad row (policy "mark") is restored in ``w`` to its last finite weights, and its history in ``W``
     keeps them from the episode it diverged in; returns the rows so frozen, which the caller stops
@@ -312,7 +312,7 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
             monitor = DivergenceMonitor(name, n * G, on_divergence)
             wx = np.zeros((n, G, Fp))                  # (run, (lambda, alpha), state): states innermost
             wx[:, :, :F] = w_grid[sl]
-            Wb, ab, alive = W_grid[sl], a_grid[sl], np.ones((n, G), dtype=bool)
+            Wb, ab = W_grid[sl], a_grid[sl]              # a frozen row gets step size 0
             z = np.zeros((n, L, 1, Fp)) if trace is not None else None
             Kb = int(length[lo])
             if z is not None:   # the trace's decay at each step: gamma lambda, 0 where an episode starts
@@ -327,8 +327,6 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
                     a, s, s1 = ar[:m], St[k, lo:lo + m], S1t[k, lo:lo + m]
                     delta = Rt[k, lo:lo + m, None] + Dt[k, lo:lo + m, None] * wx[a, :, s1] - wx[a, :, s]
                     ad = ab[:m] * delta
-                    if not alive.all():
-                        ad = np.where(alive[:m], ad, 0.0)
                     if z is None:
                         wx[a, :, s] += ad
                     else:
@@ -346,10 +344,10 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
                     if (k + 1) % check_every == 0 or k + 1 == Kb:
                         wr = wx[:, :, :F].reshape(n * G, F)
                         frozen = _check_divergence(monitor, wr, Wb.reshape(n * G, E1, F),
-                                                   lambda r: ep_t[k, lo + r // G], k)
+                                                   lambda r: ep_t[k, lo + r // G])
                         if frozen.size:
                             wx[frozen // G, frozen % G, :F] = wr[frozen]
-                            alive.reshape(-1)[frozen] = False
+                            ab[frozen // G, frozen % G] = 0.0
             diverged[lo * G:hi * G] = monitor.diverged_at
     except DivergenceError as exc:                            # name the learner row, not the grid cell
         raise DivergenceError(exc.method, int(np.flatnonzero(cell == lo * G + exc.seed)[0]), exc.episode) from None

@@ -14,7 +14,9 @@ episodes (common random numbers).
   its throughput is measured on the first ``--baseline-runs`` runs of every (lambda, alpha) (the full
   sweep would take about a minute); both give the same values there (checked).
 
-Prints transitions/s of both and their ratio, in one run on this machine:
+The two measurements alternate for ``--rounds`` rounds (a load change on a shared machine then hits
+both alike) and the median of the per-round ratios is reported with every round's. Prints
+transitions/s of both and their ratio, in one run on this machine:
 
     python -m benchmarks.bench_td
 """
@@ -62,8 +64,36 @@ def parse_args(argv=None):
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per run (default 10)")
     p.add_argument("--baseline-runs", type=positive_int, default=3,
                    help="runs per (lambda, alpha) timed for the textbook loop (default 3)")
+    p.add_argument("--rounds", type=positive_int, default=5,
+                   help="alternating rounds of both measurements; the median ratio is reported (default 5)")
     p.add_argument("--seed", type=int, default=0, help="integer seed (default 0)")
     return p.parse_args(argv)
+
+
+def time_vectorised(ep, phi, alpha_rows, lam_rows, rows, gamma):
+    """One call of the whole sweep; returns (seconds, LearnerOutput)."""
+    t0 = time.perf_counter()
+    out = td_lambda(ep, phi, alpha=alpha_rows, lam=lam_rows, gamma=gamma, rows=rows, on_divergence="mark")
+    return time.perf_counter() - t0, out
+
+
+def time_loop(ep, grid, nb, per_run, n_states, check=None):
+    """The textbook loop on the first ``nb`` runs of every setting; returns (seconds, transitions).
+    ``check = (out, bounded, runs)`` compares its values with the vectorised sweep's."""
+    n_loop, t_loop = 0, 0.0
+    for g, (lam, alpha) in enumerate(grid):
+        for run in range(nb):
+            t0 = time.perf_counter()
+            v = loop_td_lambda(ep.states[run], ep.rewards[run], ep.discounts[run], ep.lengths[run], n_states,
+                               alpha, lam, 1.0)
+            t_loop += time.perf_counter() - t0
+            n_loop += int(per_run[run])
+            if check is not None:
+                out, bounded, runs = check
+                i = g * runs + run
+                if bounded[i]:  # a run that blows up amplifies the rounding of the loop's other operation order
+                    np.testing.assert_allclose(v, out.weights[i, 1:], rtol=1e-9, atol=1e-9)
+    return t_loop, n_loop
 
 
 def main(argv=None) -> int:
@@ -77,31 +107,26 @@ def main(argv=None) -> int:
     rows = np.tile(np.arange(a.runs), len(grid))
     per_run = ep.lengths.sum(axis=1)
     n_vec = int(per_run.sum()) * len(grid)
-
-    t0 = time.perf_counter()
-    out = td_lambda(ep, phi, alpha=alpha_rows, lam=lam_rows, gamma=mdp.gamma, rows=rows, on_divergence="mark")
-    t_vec = time.perf_counter() - t0
-    bounded = (np.abs(out.weights).max(axis=(1, 2)) < 1e3) & (out.diverged_at < 0)
-
     nb = min(a.baseline_runs, a.runs)
-    n_loop, t_loop = 0, 0.0
-    for g, (lam, alpha) in enumerate(grid):
-        for run in range(nb):
-            t0 = time.perf_counter()
-            v = loop_td_lambda(ep.states[run], ep.rewards[run], ep.discounts[run], ep.lengths[run], 19, alpha, lam, 1.0)
-            t_loop += time.perf_counter() - t0
-            n_loop += int(per_run[run])
-            i = g * a.runs + run
-            if bounded[i]:  # a run that blows up amplifies the rounding of the loop's other operation order
-                np.testing.assert_allclose(v, out.weights[i, 1:], rtol=1e-9, atol=1e-9)
-    vec_tps, loop_tps = n_vec / t_vec, n_loop / t_loop
+
+    vec_tps, loop_tps = [], []
+    for r in range(a.rounds):              # the two sides alternate, so a load change hits both alike
+        t_vec, out = time_vectorised(ep, phi, alpha_rows, lam_rows, rows, mdp.gamma)
+        if r == 0:
+            bounded = (np.abs(out.weights).max(axis=(1, 2)) < 1e3) & (out.diverged_at < 0)
+            diverged = int((out.diverged_at >= 0).sum())
+        t_loop, n_loop = time_loop(ep, grid, nb, per_run, 19, (out, bounded, a.runs) if r == 0 else None)
+        vec_tps.append(n_vec / t_vec)
+        loop_tps.append(n_loop / t_loop)
+    ratios = np.array(vec_tps) / np.array(loop_tps)
     print(f"S&B Figure 12.6 sweep: TD(lambda), {len(LAMBDAS)} lambdas x {len(ALPHAS)} alphas x {a.runs} runs x "
-          f"{a.episodes} episodes, 19-state random walk ({n_vec} transitions; {int((out.diverged_at >= 0).sum())} "
+          f"{a.episodes} episodes, 19-state random walk ({n_vec} transitions; {diverged} "
           f"of {rows.size} runs overflowed and were frozen, {int(bounded.sum())} kept |V| < 1e3)")
-    print(f"  vectorised, one batch, index path  {t_vec:8.2f} s   {vec_tps:12,.0f} transitions/s")
-    print(f"  textbook loop, {nb} runs per setting  {t_loop:8.2f} s   {loop_tps:12,.0f} transitions/s "
+    print(f"  vectorised, one batch, index path   median {np.median(vec_tps):12,.0f} transitions/s")
+    print(f"  textbook loop, {nb} runs per setting   median {np.median(loop_tps):12,.0f} transitions/s "
           f"({n_loop} transitions)")
-    print(f"  throughput ratio: {vec_tps / loop_tps:.1f}x")
+    print(f"  throughput ratio, {a.rounds} alternating rounds: median {np.median(ratios):.1f}x "
+          f"(rounds: {', '.join(f'{x:.1f}' for x in ratios)})")
     return 0
 
 

@@ -81,18 +81,19 @@ def time_loop(ep, grid, nb, per_run, n_states, check=None):
     """The textbook loop on the first ``nb`` runs of every setting; returns (seconds, transitions).
     ``check = (out, bounded, runs)`` compares its values with the vectorised sweep's."""
     n_loop, t_loop = 0, 0.0
-    for g, (lam, alpha) in enumerate(grid):
-        for run in range(nb):
-            t0 = time.perf_counter()
-            v = loop_td_lambda(ep.states[run], ep.rewards[run], ep.discounts[run], ep.lengths[run], n_states,
-                               alpha, lam, 1.0)
-            t_loop += time.perf_counter() - t0
-            n_loop += int(per_run[run])
-            if check is not None:
-                out, bounded, runs = check
-                i = g * runs + run
-                if bounded[i]:  # a run that blows up amplifies the rounding of the loop's other operation order
-                    np.testing.assert_allclose(v, out.weights[i, 1:], rtol=1e-9, atol=1e-9)
+    with np.errstate(over="ignore", invalid="ignore"):    # large step sizes overflow, as in the sweep
+        for g, (lam, alpha) in enumerate(grid):
+            for run in range(nb):
+                t0 = time.perf_counter()
+                v = loop_td_lambda(ep.states[run], ep.rewards[run], ep.discounts[run], ep.lengths[run], n_states,
+                                   alpha, lam, 1.0)
+                t_loop += time.perf_counter() - t0
+                n_loop += int(per_run[run])
+                if check is not None:
+                    out, bounded, runs = check
+                    i = g * runs + run
+                    if bounded[i]:  # a run that blows up amplifies the rounding of the loop's other operation order
+                        np.testing.assert_allclose(v, out.weights[i, 1:], rtol=1e-9, atol=1e-9)
     return t_loop, n_loop
 
 

@@ -11,7 +11,8 @@ of its last 10 training episodes.
 Writes into OUT:
   results.json   per (task, noise, method): mean, standard error, std, n, the seeds and each run's
                  score and file (paths relative to where the command ran); Welch's t-tests of R-PPO
-                 against PPO and of the joint against the separate clip; beta at the end of
+                 against PPO and of the joint against the separate clip (each flagged ``more_seeds`` when it is
+                 not significant but within one s.e. of being so); beta at the end of
                  training, with Welch's tests of it between the two clips
   table.md       the same as Markdown tables (the README's tables are copied from it)
   figure.png     the paper's layout: tasks in columns, noise 0 / 0.1 in rows, every method
@@ -28,6 +29,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy import stats as _st
 
 from rvf_tabular import stats
 from rvf_tabular.cli import OneLineParser
@@ -36,6 +38,7 @@ from rvf_tabular.output import run_header, save_figure_atomic, write_bytes_atomi
 COMPARISONS = (("rppo", "ppo"), ("rppo", "rppo-separate"), ("rppo-separate", "ppo"), ("rppo", "ppo_large"),
                ("rppo", "gru_ppo_window"), ("rppo", "gru_ppo_episode"), ("ra2c", "a2c"))
 BETA_COMPARISONS = (("rppo", "rppo-separate"),)     # beta at the end of training: joint against separate clip
+LEVEL = 0.05                                          # significance level of the Welch tests
 
 
 # ------------------------------------------------------------------------------------- loading
@@ -96,6 +99,19 @@ def final_beta(res: dict) -> tuple[float, float] | None:
     return float(c["beta_mean"][-1]), float(c["beta_std"][-1])
 
 
+def more_seeds(test: dict, level: float = LEVEL) -> bool | None:
+    """Whether a comparison needs more seeds: not significant, but within one s.e. of being so.
+
+    The s.e. is that of the difference of the two means, so the difference is within one s.e. of the
+    smallest significant one when ``t_crit - 1 <= |t| < t_crit``, with ``t_crit`` the two-sided
+    critical value of Student's t at Welch's degrees of freedom. None when the test is undefined.
+    """
+    if test.get("t") is None:
+        return None
+    t_crit = float(_st.t.ppf(1.0 - level / 2.0, test["dof"]))
+    return bool(t_crit - 1.0 <= abs(test["t"]) < t_crit)
+
+
 def report(groups: dict) -> dict:
     """The table rows, the Welch tests and the beta statistics."""
     rows, tests, betas, per_seed_beta = [], [], [], {}
@@ -116,7 +132,7 @@ def report(groups: dict) -> dict:
             if a in cell and b in cell:
                 w = stats.welch_test(cell[a]["scores"], cell[b]["scores"])
                 tests.append({"env": env, "noise": noise, "a": a, "b": b, "n_a": cell[a]["n"],
-                              "n_b": cell[b]["n"], **w})
+                              "n_b": cell[b]["n"], **w, "more_seeds": more_seeds(w)})
     beta_tests = []
     for env, noise in sorted({(b["env"], b["noise"]) for b in betas}):
         cell = {b["method"]: b for b in betas if (b["env"], b["noise"]) == (env, noise)}
@@ -151,11 +167,15 @@ def markdown(rep: dict) -> str:
         lines.append(f"| {env} | {noise:g} | " + " | ".join(vals) + " |")
     if rep["welch_tests"]:
         lines += ["", "Welch's t-test (unequal variances) of the final returns", "",
-                  "| task | noise | comparison | difference | t | dof | p |", "|---|---|---|---|---|---|---|"]
+                  "| task | noise | comparison | difference | t | dof | p | more seeds? |",
+                  "|---|---|---|---|---|---|---|---|"]
         for t in rep["welch_tests"]:
             f = lambda x, d=2: "n/a" if x is None else f"{x:.{d}f}"
+            more = {True: "yes", False: "no", None: "n/a"}[t.get("more_seeds")]
             lines.append(f"| {t['env']} | {t['noise']:g} | {t['a']} − {t['b']} (n={t['n_a']}, {t['n_b']}) | "
-                         f"{f(t['diff'], 0)} | {f(t['t'])} | {f(t['dof'], 1)} | {f(t['p'], 3)} |")
+                         f"{f(t['diff'], 0)} | {f(t['t'])} | {f(t['dof'], 1)} | {f(t['p'], 3)} | {more} |")
+        lines += ["", f"more seeds?: yes where the difference is not significant at p < {LEVEL:g} but "
+                  "within one standard error (of the difference) of being so."]
     if rep["beta"]:
         lines += ["", "beta over the last rollout (mean ± s.e. over seeds)", "",
                   "| task | noise | method | mean of beta | std of beta | n |", "|---|---|---|---|---|---|"]

@@ -84,6 +84,9 @@ def current_bound() -> float:
 
 def _bad(flat: np.ndarray, bound: float) -> np.ndarray:
     """``(rows,)`` True where a row of ``flat (rows, n)`` has a non-finite entry or one above ``bound``."""
+    peak = np.abs(flat).max(initial=0.0)                                # NaN if any entry is NaN
+    if peak <= bound and peak < np.inf:                                  # the common case: no bad row
+        return np.zeros(flat.shape[0], dtype=bool)
     return ~(np.isfinite(flat) & (np.abs(flat) <= bound)).all(axis=1)   # inf is caught with bound = inf too
 
 

@@ -317,6 +317,8 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
             Kb = int(length[lo])
             if z is not None:   # the trace's decay at each step: gamma lambda, 0 where an episode starts
                 zdecay = np.where(first_t[:Kb, lo:hi, None], 0.0, d_grid[lo:hi])[..., None, None]   # (Kb, n, L, 1, 1)
+                zflat = z.reshape(-1)                    # z[run, lambda, 0, s_k] is zflat[zpos[k, run, lambda]]
+                zpos = ((np.arange(n) * L)[:, None] + np.arange(L)) * Fp + St[:Kb, lo:hi, None]
             end_steps = {int(k): np.flatnonzero(last_t[k, lo:hi][:min(live[k], hi) - lo])
                          for k in np.flatnonzero(last_t[:Kb, lo:hi].any(axis=1))}
             tmp = np.empty((n, L, A, Fp))
@@ -325,18 +327,23 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
                 for k in range(Kb):
                     m = min(live[k], hi) - lo
                     a, s, s1 = ar[:m], St[k, lo:lo + m], S1t[k, lo:lo + m]
-                    delta = Rt[k, lo:lo + m, None] + Dt[k, lo:lo + m, None] * wx[a, :, s1] - wx[a, :, s]
-                    ad = ab[:m] * delta
+                    ad = wx[a, :, s1]                   # in place: ab (r + discount w[s'] - w[s])
+                    ad *= Dt[k, lo:lo + m, None]
+                    ad += Rt[k, lo:lo + m, None]
+                    ad -= wx[a, :, s]
+                    ad *= ab[:m]
                     if z is None:
                         wx[a, :, s] += ad
                     else:
                         zm = z[:m]
                         zm *= zdecay[k, :m]
                         if trace == "replacing":
-                            z[a, :, 0, s] = 1.0
+                            zflat[zpos[k, :m]] = 1.0
                         else:
-                            z[a, :, 0, s] += 1.0
-                        np.multiply(zm, ad.reshape(m, L, A, 1), out=tmp[:m])
+                            zflat[zpos[k, :m]] += 1.0
+                        # tmp = ad * z (one product per entry, as np.multiply); einsum's loop is faster
+                        np.einsum("ga,gs->gas", ad.reshape(m * L, A), zm.reshape(m * L, Fp),
+                                  out=tmp[:m].reshape(m * L, A, Fp))
                         wx[:m] += tmp[:m].reshape(m, G, Fp)
                     ends = end_steps.get(k)
                     if ends is not None:

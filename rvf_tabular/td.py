@@ -341,7 +341,8 @@ def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, 
                             zflat[zpos[k, :m]] = 1.0
                         else:
                             zflat[zpos[k, :m]] += 1.0
-                        # tmp = ad * z (one product per entry, as np.multiply); einsum's loop is faster
+                        # tmp = ad * z, one product per entry as np.multiply, by a faster loop (a zero
+                        # product comes out +0.0, which w + tmp cannot tell from -0.0 unless w is -0.0)
                         np.einsum("ga,gs->gas", ad.reshape(m * L, A), zm.reshape(m * L, Fp),
                                   out=tmp[:m].reshape(m * L, A, Fp))
                         wx[:m] += tmp[:m].reshape(m, G, Fp)

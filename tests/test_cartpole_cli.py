@@ -106,16 +106,19 @@ def _fake_out(finals, diverged=None):
 
 def test_the_paper_ordering_verdict_follows_its_stated_criteria():
     base = np.linspace(1.30, 1.40, 10)
-    paper = _fake_out({"td0": base + 0.02, "td_lambda": base, "true_online_td_lambda": base,
+    noise = np.random.default_rng(0).normal(0.0, 0.002, (4, 10))   # paired differences that are not constant
+    jitter = noise[0]
+    paper = _fake_out({"td0": base + 0.02 + jitter, "td_lambda": base, "true_online_td_lambda": base,
                        "rtd": base + np.r_[0.001, -0.001] .repeat(5)})
     c = cartpole.compare(paper)
     assert c["paper_ordering_holds"] and c["samples_used"] == 10
-    np.testing.assert_allclose(c["td_lambda_minus_td0"]["mean"], -0.02)
-    worse = _fake_out({"td0": base, "td_lambda": base - 0.1, "true_online_td_lambda": base - 0.1, "rtd": base + 0.5})
+    assert c["td_lambda_minus_td0"]["mean"] == round(-0.02 - jitter.mean(), 6)           # reported to 6 decimals
+    worse = _fake_out({"td0": base, "td_lambda": base - 0.1 + noise[1], "true_online_td_lambda": base - 0.1 + noise[2],
+                       "rtd": base + 0.5 + noise[3]})
     c = cartpole.compare(worse)
     assert c["td_lambda_better_than_td0"] and not c["rvf_better_than_td0"] and not c["paper_ordering_holds"]
     # A diverged sample is left out of every paired difference; a huge spread is not "about equal".
-    noisy = _fake_out({"td0": base + 0.02, "td_lambda": base, "true_online_td_lambda": base,
+    noisy = _fake_out({"td0": base + 0.02 + jitter, "td_lambda": base, "true_online_td_lambda": base,
                        "rtd": base + np.r_[5.0, -5.0].repeat(5)}, diverged={"rtd": [0]})
     c = cartpole.compare(noisy)
     assert c["samples_used"] == 9 and not c["rvf_about_equal_td_lambda"]

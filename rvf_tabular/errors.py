@@ -131,7 +131,8 @@ class DivergenceMonitor:
 
     def bad_rows(self, state: np.ndarray) -> np.ndarray:
         """``(rows,)`` True where a row of ``state`` (leading axis = rows) is non-finite or above the bound."""
-        return _bad(np.asarray(state).reshape(state.shape[0], -1), self.bound)
+        state = np.asarray(state)
+        return _bad(state.reshape(state.shape[0], math.prod(state.shape[1:])), self.bound)
 
     def _error(self, seed, episode):
         detail = "" if math.isinf(self.bound) else \

@@ -32,3 +32,4 @@ def test_one_bad_entry_in_a_large_block_is_found_and_a_good_block_has_none():
         assert np.flatnonzero(m.bad_rows(s)).tolist() == [317]
     m = DivergenceMonitor("td", 2, "mark", bound=2.0)
     assert m.bad_rows(np.array([[2.0, -2.0], [0.0, 2.0]])).tolist() == [False, False]   # the bound itself is fine
+    assert m.bad_rows(np.zeros((0, 3))).tolist() == []                                   # no rows: none bad

@@ -43,10 +43,11 @@ def sigmoid(x):
     Keeps a floating dtype (float32 in, float32 out); integers become float64.
     """
     x = np.asarray(x)
-    if not np.issubdtype(x.dtype, np.floating):
+    if x.dtype.kind != "f":
         x = x.astype(np.float64)
     e = np.exp(-np.abs(x))
-    return np.where(x >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+    d = 1.0 + e
+    return np.where(x >= 0, 1.0 / d, e / d)
 
 
 def rvf_value_step(v, beta, vbeta_prev):

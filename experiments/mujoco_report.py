@@ -12,7 +12,8 @@ Writes into OUT:
   results.json   per (task, noise, method): mean, standard error, std, n, the seeds and each run's
                  score and file (paths relative to where the command ran); Welch's t-tests of R-PPO
                  against PPO and of the joint against the separate clip (each flagged ``more_seeds`` when it is
-                 not significant but within one s.e. of being so); beta at the end of
+                 not significant but within one s.e. of being so), and the same tests on a second
+                 score, the mean return over the last 10% of training steps; beta at the end of
                  training, with Welch's tests of it between the two clips
   table.md       the same as Markdown tables (the README's tables are copied from it)
   figure.png     the paper's layout: tasks in columns, noise 0 / 0.1 in rows, every method
@@ -112,13 +113,21 @@ def more_seeds(test: dict, level: float = LEVEL) -> bool | None:
     return bool(t_crit - 1.0 <= abs(test["t"]) < t_crit)
 
 
+def late_score(res: dict) -> float | None:
+    """A second score, for robustness: the mean return of the episodes of the last 10% of training
+    steps (``summary.return_last10pct_steps``); None if the run has none or it is not finite."""
+    v = res.get("summary", {}).get("return_last10pct_steps")
+    return float(v) if v is not None and np.isfinite(v) else None
+
+
 def report(groups: dict) -> dict:
     """The table rows, the Welch tests and the beta statistics."""
     rows, tests, betas, per_seed_beta = [], [], [], {}
     for (env, noise, method), rs in groups.items():
         s = stats.summary([r[1] for r in rs])
         rows.append({"env": env, "noise": noise, "method": method, **s, "seeds": [r[0] for r in rs],
-                     "scores": [r[1] for r in rs], "runs": [os.path.relpath(r[2]) for r in rs]})
+                     "scores": [r[1] for r in rs], "late_scores": [late_score(r[3]) for r in rs],
+                     "runs": [os.path.relpath(r[2]) for r in rs]})
         fb = [final_beta(r[3]) for r in rs]
         fb = [b for b in fb if b is not None]
         if fb:
@@ -126,6 +135,7 @@ def report(groups: dict) -> dict:
                           "beta_mean": stats.summary([b[0] for b in fb]),
                           "beta_std": stats.summary([b[1] for b in fb])})
             per_seed_beta[(env, noise, method)] = fb
+    late_tests = []
     for env, noise in sorted({(r["env"], r["noise"]) for r in rows}):
         cell = {r["method"]: r for r in rows if (r["env"], r["noise"]) == (env, noise)}
         for a, b in COMPARISONS:
@@ -133,6 +143,11 @@ def report(groups: dict) -> dict:
                 w = stats.welch_test(cell[a]["scores"], cell[b]["scores"])
                 tests.append({"env": env, "noise": noise, "a": a, "b": b, "n_a": cell[a]["n"],
                               "n_b": cell[b]["n"], **w, "more_seeds": more_seeds(w)})
+                la, lb = cell[a]["late_scores"], cell[b]["late_scores"]
+                if None not in la + lb:
+                    late_tests.append({"env": env, "noise": noise, "a": a, "b": b, "n_a": len(la), "n_b": len(lb),
+                                       "mean_a": float(np.mean(la)), "mean_b": float(np.mean(lb)),
+                                       **stats.welch_test(la, lb)})
     beta_tests = []
     for env, noise in sorted({(b["env"], b["noise"]) for b in betas}):
         cell = {b["method"]: b for b in betas if (b["env"], b["noise"]) == (env, noise)}
@@ -143,7 +158,8 @@ def report(groups: dict) -> dict:
                                          [x[i] for x in per_seed_beta[(env, noise, b)]])
                     beta_tests.append({"env": env, "noise": noise, "statistic": stat, "a": a, "b": b,
                                        "n_a": cell[a]["n"], "n_b": cell[b]["n"], **w})
-    return {"rows": rows, "welch_tests": tests, "beta": betas, "beta_welch_tests": beta_tests}
+    return {"rows": rows, "welch_tests": tests, "late_welch_tests": late_tests, "beta": betas,
+            "beta_welch_tests": beta_tests}
 
 
 # ------------------------------------------------------------------------------------- output
@@ -176,6 +192,15 @@ def markdown(rep: dict) -> str:
                          f"{f(t['diff'], 0)} | {f(t['t'])} | {f(t['dof'], 1)} | {f(t['p'], 3)} | {more} |")
         lines += ["", f"more seeds?: yes where the difference is not significant at p < {LEVEL:g} but "
                   "within one standard error (of the difference) of being so."]
+    if rep.get("late_welch_tests"):
+        lines += ["", "Robustness: the same comparisons scored by the mean return of the episodes of the last "
+                  "10% of training steps (more episodes than the last 10, so less end-point noise)", "",
+                  "| task | noise | comparison | means | difference | t | dof | p |", "|---|---|---|---|---|---|---|---|"]
+        for t in rep["late_welch_tests"]:
+            f = lambda x, d=2: "n/a" if x is None else f"{x:.{d}f}"
+            lines.append(f"| {t['env']} | {t['noise']:g} | {t['a']} − {t['b']} (n={t['n_a']}, {t['n_b']}) | "
+                         f"{t['mean_a']:.0f} vs {t['mean_b']:.0f} | {f(t['diff'], 0)} | {f(t['t'])} | "
+                         f"{f(t['dof'], 1)} | {f(t['p'], 3)} |")
     if rep["beta"]:
         lines += ["", "beta over the last rollout (mean ± s.e. over seeds)", "",
                   "| task | noise | method | mean of beta | std of beta | n |", "|---|---|---|---|---|---|"]

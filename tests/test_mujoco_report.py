@@ -13,7 +13,8 @@ from experiments import mujoco_report as R
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64), beta=None, beta_std=0.2):
+def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64), beta=None, beta_std=0.2,
+             late=None):
     """A results.json shaped like experiments.mujoco's, with a last-10 score of ``score``."""
     steps = [1000 * (i + 1) for i in range(20)]
     rets = list(np.linspace(0, score, 10)) + [score] * 10
@@ -23,7 +24,7 @@ def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64
     res = {"experiment": "mujoco", "env_id": env, "algo": algo, "seed": seed, "noise": noise,
            "finished": True, "steps_trained": 20000,
            "signature": {"algo": algo, "config": {"hidden": list(hidden)}, "critic": {"clip": clip} if algo == "rppo" else {}},
-           "summary": {"return_last10": float(np.mean(rets[-10:]))}, "curve": curve,
+           "summary": {"return_last10": float(np.mean(rets[-10:])), "return_last10pct_steps": late}, "curve": curve,
            "episodes": {"global_step": steps, "return": rets, "length": [100] * 20}}
     d = folder / f"{env}_{algo}_{clip}_{noise}_{seed}"
     d.mkdir(parents=True)
@@ -127,3 +128,22 @@ def test_more_seeds_flags_differences_within_one_se_of_significance():
     t = R.report(groups)["welch_tests"][0]
     assert t["t"] == pytest.approx(1.9 / np.sqrt(2 / 3)) and t["more_seeds"] is True
     assert "| yes |" in R.markdown(R.report(groups))
+
+
+def test_the_late_score_is_tested_alongside_and_skipped_where_a_run_lacks_it(tmp_path):
+    late_ppo, late_rppo = [900.0, 1100.0, 1000.0], [1000.0, 1300.0, 1250.0]
+    for s, (v, l) in enumerate(zip([1000.0, 1200.0, 900.0], late_ppo)):
+        fake_run(tmp_path, "Hopper-v4", "ppo", 0.1, s, v, late=l)
+    for s, (v, l) in enumerate(zip([1500.0, 1700.0, 1400.0], late_rppo)):
+        fake_run(tmp_path, "Hopper-v4", "rppo", 0.1, s, v, late=l)
+    fake_run(tmp_path, "Walker2d-v4", "ppo", 0.1, 0, 1.0, late=2.0)
+    fake_run(tmp_path, "Walker2d-v4", "ppo", 0.1, 1, 3.0, late=4.0)
+    fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, 0, 2.0, late=None)      # no late score: no late test
+    fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, 1, 5.0, late=1.0)
+    rep = R.report(R.pool(R.find_runs([tmp_path])))
+    assert [(t["env"], t["a"], t["b"]) for t in rep["late_welch_tests"]] == [("Hopper-v4", "rppo", "ppo")]
+    t = rep["late_welch_tests"][0]
+    ref = st.ttest_ind(late_rppo, late_ppo, equal_var=False)
+    assert t["p"] == pytest.approx(ref.pvalue, rel=1e-12) and t["mean_b"] == pytest.approx(1000.0)
+    assert len(rep["welch_tests"]) == 2                      # the paper's score is tested on both tasks
+    assert "| Hopper-v4 | 0.1 | rppo − ppo (n=3, 3) | 1183 vs 1000 |" in R.markdown(rep)

@@ -121,7 +121,7 @@ def late_score(res: dict) -> float | None:
 
 
 def report(groups: dict) -> dict:
-    """The table rows, the Welch tests and the beta statistics."""
+    """The table rows, the Welch tests (on the paper's score and on ``late_score``) and the beta statistics."""
     rows, tests, betas, per_seed_beta = [], [], [], {}
     for (env, noise, method), rs in groups.items():
         s = stats.summary([r[1] for r in rs])

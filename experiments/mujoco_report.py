@@ -39,6 +39,7 @@ from rvf_tabular.output import run_header, save_figure_atomic, write_bytes_atomi
 COMPARISONS = (("rppo", "ppo"), ("rppo", "rppo-separate"), ("rppo-separate", "ppo"), ("rppo", "ppo_large"),
                ("rppo", "gru_ppo_window"), ("rppo", "gru_ppo_episode"), ("ra2c", "a2c"))
 BETA_COMPARISONS = (("rppo", "rppo-separate"),)     # beta at the end of training: joint against separate clip
+METHOD_ORDER = ("ppo", "rppo", "rppo-separate", "ppo_large", "gru_ppo_window", "gru_ppo_episode", "a2c", "ra2c")
 LEVEL = 0.05                                          # significance level of the Welch tests
 
 
@@ -171,7 +172,8 @@ def _pm(m, se, digits=0):
 
 def markdown(rep: dict) -> str:
     """Markdown tables: final return per task and noise (mean ± s.e., n), Welch tests, beta."""
-    methods = sorted({r["method"] for r in rep["rows"]}, key=lambda m: (m != "ppo", m))
+    methods = sorted({r["method"] for r in rep["rows"]},
+                     key=lambda m: (METHOD_ORDER.index(m) if m in METHOD_ORDER else len(METHOD_ORDER), m))
     lines = ["Final return (mean of the last 10 training episodes; mean ± s.e. over seeds, n seeds)", "",
              "| task | noise | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
     cells = {(r["env"], r["noise"], r["method"]): r for r in rep["rows"]}

@@ -216,6 +216,18 @@ def _drain(queue, out: Path, log) -> None:
         log(f"[sweep] {msg['name']}: iteration {row[0] if row else '?'}, checkpoint received")
 
 
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def sweep_progress(elapsed: float, done: int, total: int) -> str:
+    """"sweep elapsed H:MM:SS, eta H:MM:SS": the time left at the mean wall time per finished run so far
+    (runs finish in parallel, so this already counts the workers)."""
+    eta = elapsed * (total - done) / done if done else float("nan")
+    return f"sweep elapsed {_clock(elapsed)}, eta {_clock(eta) if math.isfinite(eta) else '?'}"
+
+
 def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,
               log=lambda msg: print(msg, file=sys.stderr, flush=True)) -> list[dict]:
     """Run every spec not yet finished; returns one status record per spec."""
@@ -248,7 +260,7 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
                 data = ck.read_bytes() if _checkpoint_usable(ck, log) else None
                 futures[executor.submit(execute_run, spec, None, data, qname)] = spec
         pending = set(futures)
-        done_count = 0
+        done_count, t_start = 0, time.perf_counter()
         while pending:
             finished, pending = cf.wait(pending, timeout=2.0, return_when=cf.FIRST_COMPLETED)
             if queue is not None:
@@ -260,7 +272,8 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
                 records[rec["name"]] = rec
                 done_count += 1
                 log(f"[sweep] {done_count}/{len(todo)} {rec['name']}: {rec['status']} "
-                    f"({rec['wall_time_s']:.0f}s){' ' + rec['message'] if rec['message'] else ''}")
+                    f"({rec['wall_time_s']:.0f}s){' ' + rec['message'] if rec['message'] else ''}; "
+                    f"{sweep_progress(time.perf_counter() - t_start, done_count, len(todo))}")
     finally:
         executor.shutdown(wait=True)
         if client is not None:

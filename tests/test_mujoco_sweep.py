@@ -83,3 +83,10 @@ def test_bad_arguments_give_one_line_and_status_2(args):
     proc = subprocess.run([sys.executable, "-m", "experiments.mujoco_sweep", *args], capture_output=True, text=True)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_sweep_progress_gives_elapsed_and_the_eta_at_the_mean_rate():
+    from experiments.mujoco_sweep import sweep_progress
+    assert sweep_progress(600.0, 2, 5) == "sweep elapsed 0:10:00, eta 0:15:00"
+    assert sweep_progress(3725.0, 5, 5) == "sweep elapsed 1:02:05, eta 0:00:00"
+    assert sweep_progress(1.0, 0, 3) == "sweep elapsed 0:00:01, eta ?"

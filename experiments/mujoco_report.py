@@ -30,7 +30,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy import stats as _st
 
 from rvf_tabular import stats
 from rvf_tabular.cli import OneLineParser
@@ -110,7 +109,7 @@ def more_seeds(test: dict, level: float = LEVEL) -> bool | None:
     """
     if test.get("t") is None:
         return None
-    t_crit = float(_st.t.ppf(1.0 - level / 2.0, test["dof"]))
+    t_crit = stats.t_critical(test["dof"], level)
     return bool(t_crit - 1.0 <= abs(test["t"]) < t_crit)
 
 
@@ -170,6 +169,10 @@ def _pm(m, se, digits=0):
     return f"{m:.{digits}f}" if se is None else f"{m:.{digits}f} ± {se:.{digits}f}"
 
 
+def _num(x, digits=2):
+    return "n/a" if x is None else f"{x:.{digits}f}"
+
+
 def markdown(rep: dict) -> str:
     """Markdown tables: final return per task and noise (mean ± s.e., n), Welch tests, beta."""
     methods = sorted({r["method"] for r in rep["rows"]},
@@ -188,10 +191,9 @@ def markdown(rep: dict) -> str:
                   "| task | noise | comparison | difference | t | dof | p | more seeds? |",
                   "|---|---|---|---|---|---|---|---|"]
         for t in rep["welch_tests"]:
-            f = lambda x, d=2: "n/a" if x is None else f"{x:.{d}f}"
             more = {True: "yes", False: "no", None: "n/a"}[t.get("more_seeds")]
             lines.append(f"| {t['env']} | {t['noise']:g} | {t['a']} − {t['b']} (n={t['n_a']}, {t['n_b']}) | "
-                         f"{f(t['diff'], 0)} | {f(t['t'])} | {f(t['dof'], 1)} | {f(t['p'], 3)} | {more} |")
+                         f"{_num(t['diff'], 0)} | {_num(t['t'])} | {_num(t['dof'], 1)} | {_num(t['p'], 3)} | {more} |")
         lines += ["", f"more seeds?: yes where the difference is not significant at p < {LEVEL:g} but "
                   "within one standard error (of the difference) of being so."]
     if rep.get("late_welch_tests"):
@@ -199,10 +201,9 @@ def markdown(rep: dict) -> str:
                   "10% of training steps (more episodes than the last 10, so less end-point noise)", "",
                   "| task | noise | comparison | means | difference | t | dof | p |", "|---|---|---|---|---|---|---|---|"]
         for t in rep["late_welch_tests"]:
-            f = lambda x, d=2: "n/a" if x is None else f"{x:.{d}f}"
             lines.append(f"| {t['env']} | {t['noise']:g} | {t['a']} − {t['b']} (n={t['n_a']}, {t['n_b']}) | "
-                         f"{t['mean_a']:.0f} vs {t['mean_b']:.0f} | {f(t['diff'], 0)} | {f(t['t'])} | "
-                         f"{f(t['dof'], 1)} | {f(t['p'], 3)} |")
+                         f"{t['mean_a']:.0f} vs {t['mean_b']:.0f} | {_num(t['diff'], 0)} | {_num(t['t'])} | "
+                         f"{_num(t['dof'], 1)} | {_num(t['p'], 3)} |")
     if rep["beta"]:
         lines += ["", "beta over the last rollout (mean ± s.e. over seeds)", "",
                   "| task | noise | method | mean of beta | std of beta | n |", "|---|---|---|---|---|---|"]
@@ -214,9 +215,8 @@ def markdown(rep: dict) -> str:
                   "| task | noise | statistic | comparison | difference | t | dof | p |",
                   "|---|---|---|---|---|---|---|---|"]
         for t in rep["beta_welch_tests"]:
-            f = lambda x, d=2: "n/a" if x is None else f"{x:.{d}f}"
             lines.append(f"| {t['env']} | {t['noise']:g} | {t['statistic']} | {t['a']} − {t['b']} (n={t['n_a']}, "
-                         f"{t['n_b']}) | {f(t['diff'], 3)} | {f(t['t'])} | {f(t['dof'], 1)} | {f(t['p'], 3)} |")
+                         f"{t['n_b']}) | {_num(t['diff'], 3)} | {_num(t['t'])} | {_num(t['dof'], 1)} | {_num(t['p'], 3)} |")
     return "\n".join(lines) + "\n"
 
 

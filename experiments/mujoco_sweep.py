@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.cli import OneLineParser, clock_text
 
 from rvf_tabular.output import run_header, write_bytes_atomic, write_json_atomic
 
@@ -216,16 +216,11 @@ def _drain(queue, out: Path, log) -> None:
         log(f"[sweep] {msg['name']}: iteration {row[0] if row else '?'}, checkpoint received")
 
 
-def _clock(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
 def sweep_progress(elapsed: float, done: int, total: int) -> str:
     """"sweep elapsed H:MM:SS, eta H:MM:SS": the time left at the mean wall time per finished run so far
     (runs finish in parallel, so this already counts the workers)."""
     eta = elapsed * (total - done) / done if done else float("nan")
-    return f"sweep elapsed {_clock(elapsed)}, eta {_clock(eta) if math.isfinite(eta) else '?'}"
+    return f"sweep elapsed {clock_text(elapsed, hours=True)}, eta {clock_text(eta, hours=True) if math.isfinite(eta) else '?'}"
 
 
 def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,

@@ -9,7 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
+__all__ = ["clock_text", "OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
            "nonnegative_int", "int_in", "check_out_dir"]
 
 
@@ -28,6 +28,14 @@ class OneLineParser(argparse.ArgumentParser):
         message = " ".join(str(message).split())
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
         sys.exit(2)
+
+
+def clock_text(seconds: float, hours: bool = False) -> str:
+    """A duration as ``M:SS``, or ``H:MM:SS`` from one hour on (always with ``hours=True``)."""
+    s = int(round(seconds))
+    if hours or s >= 3600:
+        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+    return f"{s // 60}:{s % 60:02d}"
 
 
 def _number(text: str, kind):

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from scipy import stats as _st
 
-__all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test",
+__all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test", "t_critical",
            "mean_and_se"]
 
 
@@ -76,6 +76,11 @@ def paired_difference(a, b) -> dict:
     out = summary(d)
     out["p"] = float(_st.ttest_rel(x, y).pvalue) if d.size > 1 and d.std() > 0 else None
     return out
+
+
+def t_critical(dof: float, level: float = 0.05) -> float:
+    """The two-sided critical value of Student's t at ``dof`` degrees of freedom and significance ``level``."""
+    return float(_st.t.ppf(1.0 - level / 2.0, dof))
 
 
 def welch_test(a, b) -> dict:

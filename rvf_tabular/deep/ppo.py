@@ -30,6 +30,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..cli import clock_text
 from ..errors import DivergenceError
 from .checkpoint import CheckpointError, CheckpointMismatch, join_arrays, load_checkpoint, save_checkpoint
 from .critics import MLPCritic, critic_class
@@ -292,16 +293,11 @@ def _default_log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _clock(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
-
-
 def progress_text(wall_time: float, session_start: float, done_in_session: int, remaining: int) -> str:
     """"elapsed M:SS eta M:SS" for an iteration line: the run's total wall time so far, and the time
     left at this session's rate (``session_start`` from ``time.perf_counter()``)."""
     rate = (time.perf_counter() - session_start) / max(done_in_session, 1)
-    return f"elapsed {_clock(wall_time)} eta {_clock(rate * remaining)}"
+    return f"elapsed {clock_text(wall_time)} eta {clock_text(rate * remaining)}"
 
 
 def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_kwargs: Optional[dict] = None,

@@ -6,6 +6,13 @@ default wrappers, resets included), (2) PPO's training steps/s over ``--iteratio
 per-iteration checkpoints included), their ratio (goal >= 0.8), the rollout / update split, and the
 wall time of a 1M-step run extrapolated from the measured rate.
 
+Then (3) where a training step's time goes: a second training run with the env's ``step`` and
+``reset`` timed (a thin wrapper; its own cost lands on the env side) splits the rollout into the
+simulator and the rest, and the bare env replays that run's actions from the same reset seed: the
+same states, so the same simulator work as in training, which random actions (an agent that falls
+at once) are not. The ratio of training to that replay is the share of a training step spent in
+the simulator.
+
     python -m benchmarks.bench_ppo [--env Hopper-v4] [--iterations 10] [--bare-steps 20000]
 
 The two measurements alternate (bare, train, bare) and the bare rate is the mean of its two runs,
@@ -54,6 +61,76 @@ def train_sps(env_id: str, iterations: int, seed: int = 0):
     return cfg.total_steps / dt, rollout, update, dt, cfg.total_steps
 
 
+class _Timed:
+    """Forwards to an env, adding the wall time of every step / reset and recording the actions."""
+
+    def __init__(self, env):
+        self.env, self.seconds, self.actions, self.reset_seed, self.resets = env, 0.0, [], None, 0
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def step(self, a):
+        self.actions.append(np.array(a, copy=True))
+        t0 = time.perf_counter()
+        out = self.env.step(a)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+    def reset(self, **kw):
+        if self.reset_seed is None:
+            self.reset_seed = kw.get("seed")
+        self.resets += 1
+        t0 = time.perf_counter()
+        out = self.env.reset(**kw)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+
+def timed_train(env_id: str, iterations: int, seed: int = 0) -> dict:
+    """A training run like ``train_sps``'s with the env's step / reset timed and its actions kept."""
+    from unittest import mock
+
+    from rvf_tabular.deep import ppo
+    from rvf_tabular.deep.envs import make_env
+
+    box = []
+
+    def make_timed(name):
+        box.append(_Timed(make_env(name)))
+        return box[-1]
+
+    cfg = ppo.PPOConfig(total_steps=iterations * 2048)
+    with mock.patch.object(ppo, "make_env", make_timed), tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        res = ppo.train(env_id, cfg, seed, run_dir=d, log=None)
+        wall = time.perf_counter() - t0
+    env = box[0]
+    curve = res["curve"]
+    return {"steps": cfg.total_steps, "wall_s": wall, "env_s": env.seconds, "actions": env.actions,
+            "reset_seed": env.reset_seed, "episodes_started": env.resets, "rollout_s": sum(r["rollout_s"] for r in curve),
+            "update_s": sum(r["update_s"] for r in curve)}
+
+
+def replay_sps(env_id: str, reset_seed: int, actions: list) -> tuple[float, int]:
+    """(steps/s, episodes started) of the bare env stepping ``actions`` from ``reset(seed=reset_seed)``,
+    resets included."""
+    from rvf_tabular.deep.envs import make_env
+
+    env = make_env(env_id)
+    env.reset(seed=reset_seed)
+    started = 1
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+            started += 1
+    dt = time.perf_counter() - t0
+    env.close()
+    return len(actions) / dt, started
+
+
 def main(argv=None) -> int:
     p = OneLineParser(prog="python -m benchmarks.bench_ppo", description=__doc__.splitlines()[0])
     p.add_argument("--env", default="Hopper-v4")
@@ -79,6 +156,16 @@ def main(argv=None) -> int:
     print(f"ratio training / bare env: {sps / bare:.2f}  (goal >= 0.8)")
     print(f"1M-step run, extrapolated: {1e6 / sps / 60:.1f} min "
           f"(CleanRL, PyTorch on CPU: about 25 min)")
+    t = timed_train(args.env, args.iterations)
+    n = t["steps"]
+    us = lambda sec: 1e6 * sec / n                                       # noqa: E731
+    print(f"where a training step goes ({n} steps, env timed): simulator {us(t['env_s']):.0f} us "
+          f"(step + reset), rest of the rollout {us(t['rollout_s'] - t['env_s']):.0f} us, "
+          f"update {us(t['update_s']):.0f} us, total {us(t['wall_s']):.0f} us")
+    replay, started = replay_sps(args.env, t["reset_seed"], t["actions"])
+    same = "the same" if started == t["episodes_started"] else f"NOT the same ({started} vs {t['episodes_started']})"
+    print(f"bare env replaying those actions: {replay:.0f} steps/s ({1e6 / replay:.0f} us/step; "
+          f"{started} episodes, {same} as in training); training / replay: {t['steps'] / t['wall_s'] / replay:.2f}")
     return 0
 
 

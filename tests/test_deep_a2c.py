@@ -285,13 +285,14 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint
 
     cfg = A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10, noise=0.1)
-    full = train("InvertedPendulum-v4", cfg, 5, checkpoint_path=str(tmp_path / "a.npz"), log=None, eval_episodes=2)
-    ck = str(tmp_path / "b.npz")
-    part = train("InvertedPendulum-v4", cfg, 5, checkpoint_path=ck, log=None, stop_after_updates=20)
+    full = train("InvertedPendulum-v4", cfg, 5, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    run = tmp_path / "b"
+    ck = str(run / "checkpoint.npz")
+    part = train("InvertedPendulum-v4", cfg, 5, run_dir=run, log=None, stop_after_updates=20)
     assert not part["finished"] and len(part["curve"]) == 2
     meta, _ = load_checkpoint(ck)
     assert meta["update"] == 20 and meta["runner"]["env_exact"] and max(meta["runner"]["ep_length"]) > 0
-    resumed = train("InvertedPendulum-v4", cfg, 5, checkpoint_path=ck, resume=True, log=None, eval_episodes=2)
+    resumed = train("InvertedPendulum-v4", cfg, 5, run_dir=run, resume=True, log=None, eval_episodes=2)
     assert resumed["finished"]
     np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
     assert resumed["episodes"] == full["episodes"]
@@ -299,4 +300,4 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     assert resumed["eval_returns"] == full["eval_returns"]
     with pytest.raises(CheckpointMismatch, match="noise"):
         train("InvertedPendulum-v4", A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10), 5,
-              checkpoint_path=ck, resume=True, log=None)
+              run_dir=run, resume=True, log=None)

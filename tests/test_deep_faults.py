@@ -93,6 +93,38 @@ def test_a_run_folder_is_locked_while_a_process_trains_it(tmp_path):
     P.train(ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
 
 
+@pytest.mark.parametrize("algo", ["a2c", "gru_ppo_window"])
+def test_the_baselines_lock_their_run_folder_and_resume_only_when_asked(algo, tmp_path):
+    from rvf_tabular.deep.baselines import baseline_config, train_baseline
+
+    small = {"hidden": (8, 8)} if algo == "a2c" else {"hidden": (8, 8), "num_steps": 128,
+                                                      "num_minibatches": 4, "update_epochs": 1}
+    cfg = baseline_config(algo, ENV, total_steps=2 * (80 if algo == "a2c" else 128), **small)
+    with RunLock(tmp_path):
+        with pytest.raises(RunLocked, match=str(os.getpid())):
+            train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)
+    first = train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)
+    assert (tmp_path / "checkpoint.npz").exists() and (tmp_path / "curve.csv").exists()
+    again = train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)            # no resume: trains anew
+    assert len(again["curve"]) == len(first["curve"])
+    np.testing.assert_array_equal(again["agent"].params.data, first["agent"].params.data)
+    done = train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, resume=True, log=None)   # finished: nothing to do
+    assert done["curve"] == again["curve"] and done["finished"]                   # wall times too
+
+
+def test_a_training_run_without_a_folder_reads_and_writes_nothing(tmp_path, monkeypatch):
+    from rvf_tabular.deep.resume import TrainingRun
+
+    monkeypatch.chdir(tmp_path)
+    with TrainingRun(None, signature={}, opt=None, params=np.zeros(1), rngs={}, runner=None,
+                     counters=("update", "global_step", "wall_time")) as run:
+        st = run.start(resume=True)
+        run.save({"update": 1, "global_step": 1, "wall_time": 0.0}, [], [])
+    assert not st["resumed"] and (st["update"], st["global_step"], st["wall_time"]) == (0, 0, 0.0)
+    assert st["curve"] == [] and st["episodes"] == [] and st["state"] == {}
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_stale_temporary_checkpoint_is_removed_at_the_next_save(tmp_path):
     stale = tmp_path / ".checkpoint.npz.12345.tmp"
     stale.write_bytes(b"left by a killed writer")

@@ -209,15 +209,15 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
 
     cfg = RecurrentPPOConfig(total_steps=4 * 128, num_steps=128, num_minibatches=4, update_epochs=2,
                              hidden=(8, 8), gru_hidden=8, variant=variant, noise=0.1)
-    full = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, checkpoint_path=str(tmp_path / "a.npz"), log=None,
-                               eval_episodes=2)
-    ck = str(tmp_path / "b.npz")
-    part = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, checkpoint_path=ck, log=None, stop_after_iterations=2)
+    full = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    run = tmp_path / "b"
+    ck = str(run / "checkpoint.npz")
+    part = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, run_dir=run, log=None, stop_after_iterations=2)
     assert not part["finished"]
     meta, arrays = load_checkpoint(ck)
     assert meta["iteration"] == 2 and meta["runner"]["ep_length"][0] > 0       # killed mid-episode
     assert np.any(arrays["state_gru_h"] != 0)                                         # the carried hidden state
-    resumed = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, checkpoint_path=ck, resume=True, log=None,
+    resumed = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, run_dir=run, resume=True, log=None,
                                   eval_episodes=2)
     np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
     assert resumed["episodes"] == full["episodes"]
@@ -225,7 +225,7 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     assert resumed["eval_returns"] == full["eval_returns"]
     import dataclasses
     with pytest.raises(CheckpointMismatch, match="seed"):
-        train_recurrent_ppo("InvertedPendulum-v4", cfg, 8, checkpoint_path=ck, resume=True, log=None)
+        train_recurrent_ppo("InvertedPendulum-v4", cfg, 8, run_dir=run, resume=True, log=None)
     with pytest.raises(CheckpointMismatch, match="gru_hidden"):
         train_recurrent_ppo("InvertedPendulum-v4", dataclasses.replace(cfg, gru_hidden=4), 7,
-                            checkpoint_path=ck, resume=True, log=None)
+                            run_dir=run, resume=True, log=None)

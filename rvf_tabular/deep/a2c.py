@@ -32,9 +32,8 @@ with either critic), ``train_a2c`` / ``train_ra2c`` (the loop).
 """
 from __future__ import annotations
 
-import dataclasses
+import contextlib
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -42,11 +41,11 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .resume import restore_training_state, save_training_state
+from .resume import TrainingRun
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .optim import Adam, ParamGroup, clip_by_global_norm
 from .ppo import (TRUNCATIONS, MLPCritic, evaluate_policy, explained_variance, make_agent, progress_text,
-                  seed_streams)
+                  recent_return, return_text, run_signature, seed_streams)
 from .rppo import (RecurrentCritic, rvf_window_backward, rvf_window_coefficients, rvf_window_forward,
                    sigmoid, window_indices)
 from .vec_env import EnvStreams
@@ -317,8 +316,8 @@ def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, checkpoint_path, checkpoint_every,
-           resume, eval_episodes, stop_after_updates, after_checkpoint) -> dict:
+def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, checkpoint_every, resume,
+           eval_episodes, stop_after_updates) -> dict:
     from ..errors import DivergenceError
 
     if not isinstance(cfg, A2CConfig):
@@ -334,121 +333,110 @@ def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, checkpoint_pa
     else:
         agent = make_agent(D, A, cfg, rs["init"], MLPCritic)
     opt = make_rmsprop(agent, cfg)
-    c = dataclasses.asdict(cfg)
-    c["hidden"] = list(c["hidden"])
-    signature = {"env_id": env_id, "algo": algo, "seed": int(seed), "config": c}
+    signature = run_signature(env_id, algo, seed, cfg)
     dt = agent.params.dtype
     act_rng = rs["act"]
-    vb_prev = np.zeros(N)
-    curve, episodes, global_step = [], [], 0
     obs_buf, act_buf = np.empty((T, N, D), dt), np.empty((T, N, A), dt)
     v_buf, fv_buf = np.empty((T, N)), np.zeros((T, N))
     rew, term, trunc, starts = np.empty((T, N)), np.zeros((T, N), bool), np.zeros((T, N), bool), np.zeros((T, N), bool)
     keys = ("loss", "policy_loss", "value_loss", "entropy", "grad_norm", "explained_variance") + (
         ("beta_mean", "beta_std", "vbeta_minus_v_abs") if recurrent else ())
     sums, n_sum, steps_row = dict.fromkeys(keys, 0.0), 0, 0
-    start_update, wall0 = 0, 0.0
     rngs = {"act": act_rng}
-    if resume and checkpoint_path and os.path.exists(checkpoint_path):
-        st = restore_training_state(checkpoint_path, signature=signature, counters=("update", "global_step", "wall_time"),
-                                    opt=opt, params=agent.params.data, rngs=rngs, runner=streams)
-        vb_prev = np.array(st["state"]["vb_prev"], dtype=np.float64)
-        curve, episodes = st["curve"], st["episodes"]
-        start_update, global_step, wall0 = st["update"], st["global_step"], st["wall_time"]
-
-    def checkpoint(update: int, wall: float) -> None:
-        save_training_state(checkpoint_path, signature=signature, opt=opt, params=agent.params.data, rngs=rngs,
-                            counters={"update": update, "global_step": global_step, "wall_time": wall},
-                            runner=streams, curve=curve, episodes=episodes, state={"vb_prev": vb_prev})
-
-    n_up = cfg.num_updates
-    t_start = time.perf_counter() - wall0
-    t_session = time.perf_counter()
-    t_row = time.perf_counter()
-    for update in range(start_update + 1, n_up + 1):
-        if cfg.anneal_lr:
-            opt.set_lr_fraction(1.0 - (update - 1.0) / n_up)
-        fused = agent.fused
-        fused.refresh()
-        sigma = np.exp(agent.actor.log_std)
-        for t in range(T):
-            out = fused.forward1(streams.obs)
-            obs_buf[t], starts[t] = streams.obs, streams.episode_start
-            v_buf[t] = out[:, A]
-            act_buf[t] = out[:, :A] + sigma * act_rng.standard_normal((N, A)).astype(dt)
-            res = streams.step(act_buf[t], global_step)
-            global_step += N
-            rew[t], term[t], trunc[t] = res.rewards, res.terminated, res.truncated
-            done = res.terminated | res.truncated
-            if cfg.truncation == "bootstrap" and done.any():
-                fv_buf[t, done] = fused.forward1(res.final_obs[done])[:, A]
-            episodes.extend(res.episodes)
-        last_v = fused.forward1(streams.obs)[:, A]
-        R = nstep_returns(rew, v_buf, last_v, term, trunc, cfg.gamma, cfg.truncation, fv_buf)
-        batch = A2CBatch(obs_buf, act_buf, R, starts.copy(), vb_prev if recurrent else None)
-        info = a2c_loss_and_grad(agent, batch, cfg)
-        norms = opt.step(agent.params.data, agent.params.grad)
-        info["grad_norm"] = norms["joint"]
-        if recurrent:
-            vb_prev = info.pop("vb_last")
-        if not (math.isfinite(info["loss"]) and np.isfinite(agent.params.data).all()):
-            raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at update "
-                                  f"{update} (step {global_step}) of {env_id}")
-        for k in keys:
-            sums[k] += info[k]
-        n_sum += 1
-        steps_row += T * N
-        if update % cfg.log_every == 0 or update == n_up:
-            now = time.perf_counter()
-            recent = [e[1] for e in episodes[-10:]]
-            row = {"iteration": update, "global_step": global_step, "wall_time": now - t_start,
-                   "sps": steps_row / (now - t_row), "lr": opt.groups[0].lr, "episodes": len(episodes),
-                   "return_recent": float(np.mean(recent)) if recent else float("nan"),
-                   **{k: s / n_sum for k, s in sums.items()}}
-            curve.append(row)
-            sums, n_sum, steps_row, t_row = dict.fromkeys(keys, 0.0), 0, 0, now
+    tag = f"[{algo} {env_id} seed {seed}]"
+    with contextlib.ExitStack() as cleanup:
+        cleanup.callback(streams.close)
+        run = cleanup.enter_context(TrainingRun(run_dir, signature=signature, opt=opt, params=agent.params.data,
+                                                rngs=rngs, runner=streams,
+                                                counters=("update", "global_step", "wall_time")))
+        st = run.start(resume)
+        vb_prev = np.array(st["state"].get("vb_prev", np.zeros(N)), dtype=np.float64)
+        curve, episodes, start_update, global_step = st["curve"], st["episodes"], st["update"], st["global_step"]
+        n_up = cfg.num_updates
+        t_start = time.perf_counter() - st["wall_time"]
+        t_session = t_row = time.perf_counter()
+        for update in range(start_update + 1, n_up + 1):
+            if cfg.anneal_lr:
+                opt.set_lr_fraction(1.0 - (update - 1.0) / n_up)
+            fused = agent.fused
+            fused.refresh()
+            sigma = np.exp(agent.actor.log_std)
+            for t in range(T):
+                out = fused.forward1(streams.obs)
+                obs_buf[t], starts[t] = streams.obs, streams.episode_start
+                v_buf[t] = out[:, A]
+                act_buf[t] = out[:, :A] + sigma * act_rng.standard_normal((N, A)).astype(dt)
+                res = streams.step(act_buf[t], global_step)
+                global_step += N
+                rew[t], term[t], trunc[t] = res.rewards, res.terminated, res.truncated
+                done = res.terminated | res.truncated
+                if cfg.truncation == "bootstrap" and done.any():
+                    fv_buf[t, done] = fused.forward1(res.final_obs[done])[:, A]
+                episodes.extend(res.episodes)
+            last_v = fused.forward1(streams.obs)[:, A]
+            R = nstep_returns(rew, v_buf, last_v, term, trunc, cfg.gamma, cfg.truncation, fv_buf)
+            batch = A2CBatch(obs_buf, act_buf, R, starts.copy(), vb_prev if recurrent else None)
+            info = a2c_loss_and_grad(agent, batch, cfg)
+            norms = opt.step(agent.params.data, agent.params.grad)
+            info["grad_norm"] = norms["joint"]
+            if recurrent:
+                vb_prev = info.pop("vb_last")
+            if not (math.isfinite(info["loss"]) and np.isfinite(agent.params.data).all()):
+                raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at update "
+                                      f"{update} (step {global_step}) of {env_id}")
+            for k in keys:
+                sums[k] += info[k]
+            n_sum += 1
+            steps_row += T * N
+            if update % cfg.log_every == 0 or update == n_up:
+                now = time.perf_counter()
+                row = {"iteration": update, "global_step": global_step, "wall_time": now - t_start,
+                       "sps": steps_row / (now - t_row), "lr": opt.groups[0].lr, "episodes": len(episodes),
+                       "return_recent": recent_return(episodes), **{k: s / n_sum for k, s in sums.items()}}
+                curve.append(row)
+                sums, n_sum, steps_row, t_row = dict.fromkeys(keys, 0.0), 0, 0, now
+                if log:
+                    log(f"{tag} update {update}/{n_up} step {global_step} sps {row['sps']:.0f} "
+                        f"{progress_text(row['wall_time'], t_session, update - start_update, n_up - update)} "
+                        f"return(last10) {return_text(row['return_recent'])} "
+                        f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f}"
+                        + (f" beta {row['beta_mean']:.3f}+-{row['beta_std']:.3f}" if recurrent else ""))
+                if len(curve) % checkpoint_every == 0 or update == n_up:
+                    run.save({"update": update, "global_step": global_step, "wall_time": row["wall_time"]},
+                             curve, episodes, {"vb_prev": vb_prev})
+            if stop_after_updates is not None and update >= stop_after_updates:
+                break
+        finished = bool(curve) and curve[-1]["iteration"] == n_up
+        eval_returns, eval_lengths = [], []
+        if eval_episodes > 0 and finished:                 # on the first training env, reset per episode
             if log:
-                log(f"[{algo} {env_id} seed {seed}] update {update}/{n_up} step {global_step} "
-                    f"sps {row['sps']:.0f} {progress_text(row['wall_time'], t_session, update - start_update, n_up - update)} "
-                    f"return(last10) {row['return_recent']:.1f} "
-                    f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f}"
-                    + (f" beta {row['beta_mean']:.3f}+-{row['beta_std']:.3f}" if recurrent else ""))
-            if checkpoint_path and (len(curve) % checkpoint_every == 0 or update == n_up):
-                checkpoint(update, row["wall_time"])
-                if after_checkpoint:
-                    after_checkpoint(curve, episodes)
-        if stop_after_updates is not None and update >= stop_after_updates:
-            break
-    finished = bool(curve) and curve[-1]["iteration"] == n_up
-    eval_returns, eval_lengths = [], []
-    if eval_episodes > 0 and finished:                     # on the first training env, reset per episode
-        eval_returns, eval_lengths = evaluate_policy(streams.envs[0], agent, streams.obs_norm, eval_episodes,
-                                                     int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
-    streams.close()
+                log(f"{tag} evaluating the deterministic policy on {eval_episodes} episodes ...")
+            eval_returns, eval_lengths = evaluate_policy(streams.envs[0], agent, streams.obs_norm, eval_episodes,
+                                                         int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
     return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,
             "eval_returns": eval_returns, "eval_lengths": eval_lengths, "agent": agent,
             "obs_norm": streams.obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
 
 
 def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = _stderr,
-              checkpoint_path: Optional[str] = None, checkpoint_every: int = 1, resume: bool = False,
-              eval_episodes: int = 0, stop_after_updates: Optional[int] = None,
-              after_checkpoint: Optional[Callable[[list, list], None]] = None) -> dict:
+              run_dir=None, checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
+              stop_after_updates: Optional[int] = None) -> dict:
     """Train A2C on ``env_id``; returns ``ppo.train``'s result dict (one curve row per ``log_every`` updates).
 
     Random streams from SeedSequence(seed).spawn (``ppo.seed_streams``): init, act, noise, env, eval.
-    The full training state goes to ``checkpoint_path`` every ``checkpoint_every`` curve rows and at
-    the end; ``resume`` continues from it bit for bit (CheckpointMismatch for another configuration).
-    ``stop_after_updates`` ends early, as if killed (updates after the last row are lost).
+    With ``run_dir`` the full training state goes to RUN_DIR/checkpoint.npz every
+    ``checkpoint_every`` curve rows and at the end, with curve.csv / episodes.csv beside it and the
+    folder locked (``resume.TrainingRun``); ``resume`` continues from it bit for bit
+    (CheckpointMismatch for another configuration). ``stop_after_updates`` ends early, as if killed
+    (updates after the last row are lost).
     """
-    return _train(env_id, cfg, seed, "a2c", log, checkpoint_path, checkpoint_every, resume, eval_episodes,
-                  stop_after_updates, after_checkpoint)
+    return _train(env_id, cfg, seed, "a2c", log, run_dir, checkpoint_every, resume, eval_episodes,
+                  stop_after_updates)
 
 
 def train_ra2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = _stderr,
-               checkpoint_path: Optional[str] = None, checkpoint_every: int = 1, resume: bool = False,
-               eval_episodes: int = 0, stop_after_updates: Optional[int] = None,
-               after_checkpoint: Optional[Callable[[list, list], None]] = None) -> dict:
+               run_dir=None, checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
+               stop_after_updates: Optional[int] = None) -> dict:
     """Train R-A2C (critic V^beta, module docstring); as ``train_a2c``, curve rows add beta_mean / beta_std."""
-    return _train(env_id, cfg, seed, "ra2c", log, checkpoint_path, checkpoint_every, resume, eval_episodes,
-                  stop_after_updates, after_checkpoint)
+    return _train(env_id, cfg, seed, "ra2c", log, run_dir, checkpoint_every, resume, eval_episodes,
+                  stop_after_updates)

@@ -11,7 +11,7 @@
 function with the keyword arguments it shares with ``ppo.train`` (log, run_dir, checkpoint_every,
 resume, eval_episodes; ``stop_after_iterations`` counts updates for A2C). With ``run_dir`` every
 baseline checkpoints to RUN_DIR/checkpoint.npz, keeps RUN_DIR/curve.csv and episodes.csv current and
-holds the folder's ``resume.RunLock``, as ``ppo.train`` does.
+locks the folder, through the same ``resume.TrainingRun`` as ``ppo.train``.
 """
 from __future__ import annotations
 
@@ -53,22 +53,14 @@ def train_baseline(algo: str, env_id: str, cfg, seed: int, run_dir=None, **kwarg
         from .ppo import train
 
         return train(env_id, cfg, seed, algo="ppo", run_dir=run_dir, **kwargs)
-    if run_dir is not None:
-        from pathlib import Path
-
-        from .resume import RunLock, write_progress
-
-        with RunLock(run_dir):
-            return train_baseline(algo, env_id, cfg, seed, checkpoint_path=str(Path(run_dir) / "checkpoint.npz"),
-                                  after_checkpoint=lambda curve, eps: write_progress(run_dir, curve, eps), **kwargs)
     if algo.startswith("gru_ppo_"):
         from .recurrent_policy import train_recurrent_ppo
 
         if cfg.variant != algo[len("gru_ppo_"):]:
             raise ValueError(f"cfg.variant must be {algo[len('gru_ppo_'):]!r} for algo {algo!r}, got {cfg.variant!r}")
-        return train_recurrent_ppo(env_id, cfg, seed, **kwargs)
+        return train_recurrent_ppo(env_id, cfg, seed, run_dir=run_dir, **kwargs)
     from . import a2c
 
     if "stop_after_iterations" in kwargs:
         kwargs["stop_after_updates"] = kwargs.pop("stop_after_iterations")
-    return (a2c.train_a2c if algo == "a2c" else a2c.train_ra2c)(env_id, cfg, seed, **kwargs)
+    return (a2c.train_a2c if algo == "a2c" else a2c.train_ra2c)(env_id, cfg, seed, run_dir=run_dir, **kwargs)

@@ -25,7 +25,6 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
@@ -41,12 +40,12 @@ from .losses import (TRUNCATIONS, clipped_surrogate_loss, clipped_value_loss, ex
 from .nn import MLP, SQRT2, FlatParams, FusedMLPs, ParamLayout
 from .normalize import ObservationNormalizer
 from .optim import Adam, ParamGroup
-from .resume import RunLock, restore_training_state, save_training_state, write_progress
+from .resume import TrainingRun
 from .rollout import EnvRunner, Rollout, evaluate_policy
 
 __all__ = [
     "PPOConfig", "GaussianActor", "Agent", "make_agent", "make_optimizer", "ppo_loss_and_grad",
-    "ppo_update", "seed_streams", "run_signature", "train", "restore_agent",
+    "ppo_update", "seed_streams", "run_signature", "recent_return", "return_text", "train", "restore_agent",
     # re-exported for convenience
     "MLPCritic", "Rollout", "EnvRunner", "evaluate_policy", "gae_advantages", "clipped_surrogate_loss",
     "clipped_value_loss", "explained_variance", "CheckpointMismatch", "CheckpointError",
@@ -282,11 +281,26 @@ def seed_streams(seed: int) -> dict:
     return dict(zip(STREAMS, map(np.random.default_rng, np.random.SeedSequence(int(seed)).spawn(len(STREAMS)))))
 
 
-def run_signature(env_id: str, algo: str, seed: int, cfg: PPOConfig, critic) -> dict:
-    """What must be identical for a checkpoint to be resumed."""
+def run_signature(env_id: str, algo: str, seed: int, cfg, critic=None) -> dict:
+    """What must be identical for a checkpoint to be resumed: env, algorithm, seed, the config
+    (any dataclass with a ``hidden`` tuple) and, if given, the critic's ``config()``."""
     c = dataclasses.asdict(cfg)
     c["hidden"] = list(c["hidden"])
-    return {"env_id": env_id, "algo": algo, "seed": int(seed), "config": c, "critic": critic.config()}
+    sig = {"env_id": env_id, "algo": algo, "seed": int(seed), "config": c}
+    if critic is not None:
+        sig["critic"] = critic.config()
+    return sig
+
+
+def recent_return(episodes: list, n: int = 10) -> Optional[float]:
+    """Mean raw return of the last ``n`` finished episodes ((step, return, length) tuples); None if none."""
+    recent = [e[1] for e in episodes[-n:]]
+    return float(np.mean(recent)) if recent else None
+
+
+def return_text(value: Optional[float]) -> str:
+    """An iteration line's return: one decimal, or "n/a" before the first finished episode."""
+    return "n/a" if value is None else f"{value:.1f}"
 
 
 def _default_log(msg: str) -> None:
@@ -309,7 +323,8 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_k
     Random streams (``seed_streams``): init, actions, sensor noise, minibatch shuffle, env,
     evaluation. With ``run_dir`` the run checkpoints into RUN_DIR/checkpoint.npz every
     ``checkpoint_every`` iterations and keeps RUN_DIR/curve.csv and episodes.csv current, holding
-    ``resume.RunLock`` on the folder; ``resume=True`` continues from the checkpoint if there is one.
+    the folder's lock (``resume.TrainingRun``); ``resume=True`` continues from the checkpoint if
+    there is one.
     ``stop_after_iterations`` ends early (as if killed after a checkpoint), for tests of resume.
     ``critic_cls`` overrides the registry (tests). Returns the curve (one row per iteration), the
     finished episodes, the evaluation returns and the final agent / normaliser.
@@ -324,15 +339,12 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_k
     signature = run_signature(env_id, algo, seed, cfg, agent.critic)
     rngs = {"act": rs["act"], "shuffle": rs["shuffle"]}
     tag = f"[{algo} {env_id} seed {seed}]"
-    ckpt = Path(run_dir) / "checkpoint.npz" if run_dir is not None else None
     with contextlib.ExitStack() as cleanup:
         cleanup.callback(env.close)
-        if run_dir is not None:
-            cleanup.enter_context(RunLock(run_dir))
-        state = {"iteration": 0, "global_step": 0, "wall_time": 0.0, "curve": [], "episodes": []}
-        if resume and ckpt is not None and ckpt.exists():
-            state = restore_training_state(ckpt, signature=signature, opt=opt, params=agent.params.data,
-                                           runner=runner, rngs=rngs)
+        run = cleanup.enter_context(TrainingRun(run_dir, signature=signature, opt=opt, params=agent.params.data,
+                                                rngs=rngs, runner=runner))
+        state = run.start(resume)
+        if state["resumed"]:
             agent.critic.load(state["state"])
             if log:
                 log(f"{tag} resumed at iteration {state['iteration']} (step {state['global_step']})"
@@ -358,27 +370,22 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_k
             if not (np.isfinite(agent.params.data).all() and np.isfinite(stats["loss"])):
                 raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at "
                                       f"iteration {iteration} (step {global_step}) of {env_id}")
-            recent = [e[1] for e in episodes[-10:]]
             row = {"iteration": iteration, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
                    "sps": cfg.num_steps / (t2 - t0), "rollout_s": t1 - t0, "update_s": t2 - t1,
-                   "lr": opt.groups[0].lr, "episodes": len(episodes),
-                   "return_recent": float(np.mean(recent)) if recent else None,
+                   "lr": opt.groups[0].lr, "episodes": len(episodes), "return_recent": recent_return(episodes),
                    "explained_variance": explained_variance(pred_old, ret), **stats,
                    **agent.critic.iteration_stats()}
             curve.append(row)
             it_session += 1
             if log:
-                rr = "n/a" if row["return_recent"] is None else f"{row['return_recent']:.1f}"
                 log(f"{tag} iter {iteration}/{n_iter} step {global_step} sps {row['sps']:.0f} "
-                    f"{progress_text(row['wall_time'], t_session, it_session, n_iter - iteration)} return(last10) {rr} "
+                    f"{progress_text(row['wall_time'], t_session, it_session, n_iter - iteration)} "
+                    f"return(last10) {return_text(row['return_recent'])} "
                     f"pl {stats['policy_loss']:+.4f} vl {stats['value_loss']:.4f} kl {stats['approx_kl']:.4f} "
                     f"clip {stats['clipfrac']:.3f}")
-            if ckpt is not None and (iteration % checkpoint_every == 0 or iteration == n_iter):
-                save_training_state(ckpt, signature=signature, opt=opt, params=agent.params.data, rngs=rngs,
-                                    counters={"iteration": iteration, "global_step": global_step,
-                                              "wall_time": row["wall_time"]},
-                                    runner=runner, curve=curve, episodes=episodes, state=agent.critic.state())
-                write_progress(run_dir, curve, episodes)
+            if iteration % checkpoint_every == 0 or iteration == n_iter:
+                run.save({"iteration": iteration, "global_step": global_step, "wall_time": row["wall_time"]},
+                         curve, episodes, agent.critic.state())
             if stop_after_iterations is not None and iteration >= stop_after_iterations:
                 break
         finished = bool(curve) and curve[-1]["iteration"] == n_iter

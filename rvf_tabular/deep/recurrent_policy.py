@@ -42,9 +42,8 @@ re-runs), ``recurrent_ppo_loss_and_grad``, ``train_recurrent_ppo``.
 """
 from __future__ import annotations
 
-import dataclasses
+import contextlib
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -52,11 +51,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .resume import restore_training_state, save_training_state
+from .resume import TrainingRun
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
 from .ppo import (MLPCritic, PPOConfig, Rollout, progress_text, clipped_surrogate_loss, explained_variance,
-                  make_optimizer, normalize_advantages, seed_streams)
+                  make_optimizer, normalize_advantages, recent_return, return_text, run_signature,
+                  seed_streams)
 from .rppo import sigmoid, window_indices
 from .vec_env import EnvStreams
 
@@ -435,17 +435,16 @@ def _stderr(msg: str) -> None:
 
 
 def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
-                        log: Optional[Callable[[str], None]] = _stderr,
-                        checkpoint_path: Optional[str] = None, checkpoint_every: int = 1,
-                        resume: bool = False, eval_episodes: int = 0,
-                        stop_after_iterations: Optional[int] = None,
-                        after_checkpoint: Optional[Callable[[list, list], None]] = None) -> dict:
+                        log: Optional[Callable[[str], None]] = _stderr, run_dir=None,
+                        checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
+                        stop_after_iterations: Optional[int] = None) -> dict:
     """Train PPO with the GRU policy on ``env_id`` (variant ``cfg.variant``); ``ppo.train``'s loop and result.
 
     Random streams from SeedSequence(seed).spawn (``ppo.seed_streams``): init, act, noise, shuffle,
-    env, eval. The full training state goes to ``checkpoint_path`` every ``checkpoint_every``
-    iterations and at the end; ``resume`` continues from it bit for bit (MuJoCo envs continue the
-    same episode; CheckpointMismatch if it was written by another configuration).
+    env, eval. With ``run_dir`` the full training state goes to RUN_DIR/checkpoint.npz every
+    ``checkpoint_every`` iterations and at the end, with curve.csv / episodes.csv beside it and the
+    folder locked (``resume.TrainingRun``); ``resume`` continues from it bit for bit (MuJoCo envs
+    continue the same episode; CheckpointMismatch if it was written by another configuration).
     ``stop_after_iterations`` ends early (as if killed after a checkpoint). Returns {"signature",
     "curve", "episodes", "finished", "eval_returns", "eval_lengths", "agent", "obs_norm", "wall_time"}.
     """
@@ -459,63 +458,55 @@ def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
                          noise=cfg.noise, dtype=cfg.dtype, env_rng=rs["env"], noise_rng=rs["noise"])
     agent = make_recurrent_agent(streams.obs_dim, streams.act_dim, cfg, rs["init"])
     opt = make_optimizer(agent, cfg)
-    c = dataclasses.asdict(cfg)
-    c["hidden"] = list(c["hidden"])
-    signature = {"env_id": env_id, "algo": algo, "seed": int(seed), "config": c}
+    signature = run_signature(env_id, algo, seed, cfg)
     h = np.zeros((1, cfg.gru_hidden), agent.params.dtype)
     rngs = {"act": rs["act"], "shuffle": rs["shuffle"]}
-    curve, episodes, global_step, start_iter, wall0 = [], [], 0, 0, 0.0
-    if resume and checkpoint_path and os.path.exists(checkpoint_path):
-        st = restore_training_state(checkpoint_path, signature=signature, opt=opt, params=agent.params.data,
-                                    rngs=rngs, runner=streams)
-        h[...] = st["state"]["gru_h"]
-        curve, episodes = st["curve"], st["episodes"]
-        start_iter, global_step, wall0 = st["iteration"], st["global_step"], st["wall_time"]
-
-    def checkpoint(iteration: int, wall: float) -> None:
-        save_training_state(checkpoint_path, signature=signature, opt=opt, params=agent.params.data, rngs=rngs,
-                            counters={"iteration": iteration, "global_step": global_step, "wall_time": wall},
-                            runner=streams, curve=curve, episodes=episodes, state={"gru_h": h})
-
-    n_iter = cfg.num_iterations
-    t_start = time.perf_counter() - wall0
-    t_session = time.perf_counter()
-    for iteration in range(start_iter + 1, n_iter + 1):
-        t0 = time.perf_counter()
-        if cfg.anneal_lr:
-            opt.set_lr_fraction(1.0 - (iteration - 1.0) / n_iter)
-        ro, h_prev, h = collect(agent, streams, h, cfg.num_steps, rs["act"], global_step)
-        global_step += cfg.num_steps
-        episodes.extend(ro.episodes)
-        t1 = time.perf_counter()
-        adv, ret, pred_old = agent.critic.targets(ro, cfg)
-        stats = recurrent_ppo_update(agent, opt, ro, h_prev, adv, ret, pred_old, cfg, rs["shuffle"])
-        t2 = time.perf_counter()
-        if not (np.isfinite(agent.params.data).all() and math.isfinite(stats["loss"])):
-            raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at "
-                                  f"iteration {iteration} (step {global_step}) of {env_id}")
-        recent = [e[1] for e in episodes[-10:]]
-        row = {"iteration": iteration, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
-               "sps": cfg.num_steps / (t2 - t0), "rollout_s": t1 - t0, "update_s": t2 - t1,
-               "lr": opt.groups[0].lr, "episodes": len(episodes),
-               "return_recent": float(np.mean(recent)) if recent else float("nan"),
-               "explained_variance": explained_variance(pred_old, ret), **stats}
-        curve.append(row)
-        if log:
-            log(f"[{algo} {env_id} seed {seed}] iter {iteration}/{n_iter} step {global_step} "
-                f"sps {row['sps']:.0f} {progress_text(row['wall_time'], t_session, iteration - start_iter, n_iter - iteration)} "
-                f"return(last10) {row['return_recent']:.1f} "
-                f"pl {stats['policy_loss']:+.4f} vl {stats['value_loss']:.4f} kl {stats['approx_kl']:.4f}")
-        if checkpoint_path and (iteration % checkpoint_every == 0 or iteration == n_iter):
-            checkpoint(iteration, row["wall_time"])
-            if after_checkpoint:
-                after_checkpoint(curve, episodes)
-        if stop_after_iterations is not None and iteration >= stop_after_iterations:
-            break
-    streams.close()
+    tag = f"[{algo} {env_id} seed {seed}]"
+    with contextlib.ExitStack() as cleanup:
+        cleanup.callback(streams.close)
+        run = cleanup.enter_context(TrainingRun(run_dir, signature=signature, opt=opt, params=agent.params.data,
+                                                rngs=rngs, runner=streams))
+        st = run.start(resume)
+        if st["resumed"]:
+            h[...] = st["state"]["gru_h"]
+        curve, episodes, start_iter, global_step = st["curve"], st["episodes"], st["iteration"], st["global_step"]
+        n_iter = cfg.num_iterations
+        t_start = time.perf_counter() - st["wall_time"]
+        t_session = time.perf_counter()
+        for iteration in range(start_iter + 1, n_iter + 1):
+            t0 = time.perf_counter()
+            if cfg.anneal_lr:
+                opt.set_lr_fraction(1.0 - (iteration - 1.0) / n_iter)
+            ro, h_prev, h = collect(agent, streams, h, cfg.num_steps, rs["act"], global_step)
+            global_step += cfg.num_steps
+            episodes.extend(ro.episodes)
+            t1 = time.perf_counter()
+            adv, ret, pred_old = agent.critic.targets(ro, cfg)
+            stats = recurrent_ppo_update(agent, opt, ro, h_prev, adv, ret, pred_old, cfg, rs["shuffle"])
+            t2 = time.perf_counter()
+            if not (np.isfinite(agent.params.data).all() and math.isfinite(stats["loss"])):
+                raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at "
+                                      f"iteration {iteration} (step {global_step}) of {env_id}")
+            row = {"iteration": iteration, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
+                   "sps": cfg.num_steps / (t2 - t0), "rollout_s": t1 - t0, "update_s": t2 - t1,
+                   "lr": opt.groups[0].lr, "episodes": len(episodes), "return_recent": recent_return(episodes),
+                   "explained_variance": explained_variance(pred_old, ret), **stats}
+            curve.append(row)
+            if log:
+                log(f"{tag} iter {iteration}/{n_iter} step {global_step} sps {row['sps']:.0f} "
+                    f"{progress_text(row['wall_time'], t_session, iteration - start_iter, n_iter - iteration)} "
+                    f"return(last10) {return_text(row['return_recent'])} "
+                    f"pl {stats['policy_loss']:+.4f} vl {stats['value_loss']:.4f} kl {stats['approx_kl']:.4f}")
+            if iteration % checkpoint_every == 0 or iteration == n_iter:
+                run.save({"iteration": iteration, "global_step": global_step, "wall_time": row["wall_time"]},
+                         curve, episodes, {"gru_h": h})
+            if stop_after_iterations is not None and iteration >= stop_after_iterations:
+                break
     finished = bool(curve) and curve[-1]["iteration"] == n_iter
     eval_returns, eval_lengths = [], []
     if eval_episodes > 0 and finished:
+        if log:
+            log(f"{tag} evaluating the deterministic policy on {eval_episodes} episodes ...")
         eval_returns, eval_lengths = evaluate_recurrent_policy(
             env_id, agent, streams.obs_norm, eval_episodes, int(rs["eval"].integers(2**31 - 1)),
             cfg.noise, rs["eval"])

@@ -5,6 +5,8 @@ needs to continue bit for bit: parameters, Adam moments and step, the random str
 (normalisers, the MuJoCo simulator state mid-episode), the critic's carried state, the curve and
 the finished episodes. ``write_progress`` keeps ``curve.csv`` and ``episodes.csv`` current so a
 running or killed run can be inspected. ``RunLock`` makes a run folder one process's at a time.
+``TrainingRun`` puts the three together for a training loop: every trainer (PPO and its critics,
+the recurrent-policy PPO, A2C) starts, checkpoints and resumes through it.
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import csv
 import io
 import os
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -19,8 +22,9 @@ from ..output import write_bytes_atomic
 from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch, describe_mismatch,
                          join_arrays, load_checkpoint, save_checkpoint, split_arrays)
 
-__all__ = ["save_training_state", "restore_training_state", "write_progress", "set_aside",
+__all__ = ["TrainingRun", "save_training_state", "restore_training_state", "write_progress", "set_aside",
            "RunLock", "RunLocked", "CheckpointError", "CheckpointMismatch"]
+
 
 def _opt_state(opt) -> tuple[dict, dict]:
     """An optimiser's ``state_dict`` split into JSON meta and arrays, keyed PREFIX_NAME (adam_m, ...)."""
@@ -154,3 +158,52 @@ class RunLock:
             fcntl.flock(self._fd, fcntl.LOCK_UN)
             os.close(self._fd)
             self._fd = None
+
+
+class TrainingRun:
+    """One training loop's run folder: its lock, RUN_DIR/checkpoint.npz and the progress CSVs.
+
+    ``with TrainingRun(run_dir, signature=..., opt=..., params=..., rngs=..., runner=...) as run:``
+    holds the folder's ``RunLock`` for the loop's lifetime. ``run.start(resume)`` loads the
+    checkpoint into the objects when ``resume`` is set and one exists, and returns where the loop
+    stands (``restore_training_state``'s dict plus "resumed"), or a fresh start: counters 0, empty
+    curve and episodes, no carried state. ``run.save(counters, curve, episodes, state)`` checkpoints
+    atomically and rewrites curve.csv / episodes.csv. With ``run_dir=None`` nothing is locked, read
+    or written. ``counters`` names the loop's position entries (the first one counts iterations).
+    """
+
+    def __init__(self, run_dir, *, signature: dict, opt, params: np.ndarray, rngs: dict, runner,
+                 counters=("iteration", "global_step", "wall_time")):
+        self.run_dir = None if run_dir is None else Path(run_dir)
+        self.checkpoint = None if run_dir is None else self.run_dir / "checkpoint.npz"
+        self.signature, self.opt, self.params, self.rngs, self.runner = signature, opt, params, rngs, runner
+        self.counters = tuple(counters)
+        self._lock: Optional[RunLock] = None
+
+    def __enter__(self) -> "TrainingRun":
+        if self.run_dir is not None:
+            self._lock = RunLock(self.run_dir).__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._lock is not None:
+            self._lock.__exit__(*exc)
+            self._lock = None
+
+    def start(self, resume: bool) -> dict:
+        """Restore from the checkpoint if ``resume`` and it exists; else the fresh state."""
+        if resume and self.checkpoint is not None and self.checkpoint.exists():
+            st = restore_training_state(self.checkpoint, signature=self.signature, counters=self.counters,
+                                        opt=self.opt, params=self.params, rngs=self.rngs, runner=self.runner)
+            return {**st, "resumed": True}
+        fresh = {k: 0.0 if k == "wall_time" else 0 for k in self.counters}
+        return {**fresh, "curve": [], "episodes": [], "state": {}, "env_exact": True, "resumed": False}
+
+    def save(self, counters: dict, curve: list, episodes: list, state: Optional[dict] = None) -> None:
+        """Checkpoint (``save_training_state``) and write the progress CSVs; nothing without a folder."""
+        if self.checkpoint is None:
+            return
+        save_training_state(self.checkpoint, signature=self.signature, counters=counters, opt=self.opt,
+                            params=self.params, rngs=self.rngs, runner=self.runner, curve=curve,
+                            episodes=episodes, state=state)
+        write_progress(self.run_dir, curve, episodes)

@@ -16,7 +16,8 @@ Writes into OUT:
                  score, the mean return over the last 10% of training steps; beta at the end of
                  training, with Welch's tests of it between the two clips
   table.md       the same as Markdown tables (the README's tables are copied from it)
-  figure.png     the paper's layout: tasks in columns, noise 0 / 0.1 in rows, every method
+  figure.png     the paper's layout: tasks in columns, noise 0 / 0.1 in rows, every method but A2C
+  a2c.png        the same for A2C and R-A2C (their own figure: their budget is another, 2M steps)
   beta.png       mean and standard deviation of beta over training (R-PPO runs), one panel per task
 
 ``--collect DIR`` also copies each finished run's results.json to DIR/RUN_NAME/results.json
@@ -40,6 +41,7 @@ COMPARISONS = (("rppo", "ppo"), ("rppo", "rppo-separate"), ("rppo-separate", "pp
 BETA_COMPARISONS = (("rppo", "rppo-separate"),)     # beta at the end of training: joint against separate clip
 METHOD_ORDER = ("ppo", "rppo", "rppo-separate", "ppo_large", "gru_ppo_window", "gru_ppo_episode", "a2c", "ra2c")
 LEVEL = 0.05                                          # significance level of the Welch tests
+A2C_METHODS = ("a2c", "ra2c")                         # plotted in a figure of their own (another budget)
 
 
 # ------------------------------------------------------------------------------------- loading
@@ -232,15 +234,19 @@ def return_curve(res: dict, grid: np.ndarray, last: int = 10) -> np.ndarray:
     return out
 
 
-def plot_table(groups: dict, path: Path) -> Path:
-    """Tasks in columns, noise levels in rows, every method: mean return ± 1 s.e. against steps."""
+def plot_table(groups: dict, path: Path, keep=lambda method: True) -> Path | None:
+    """Tasks in columns, noise levels in rows, the methods ``keep`` accepts: mean return ± 1 s.e.
+    against steps (a column's x-axis spans its longest run). None if no group is kept."""
     from rvf_tabular import plotting
 
+    groups = {k: rs for k, rs in groups.items() if keep(k[2])}
+    if not groups:
+        return None
     plt = plotting.pyplot()
     envs = sorted({k[0] for k in groups})
     noises = sorted({k[1] for k in groups})
     fig, axes = plt.subplots(len(noises), len(envs), figsize=(3.2 * len(envs), 2.6 * len(noises)),
-                             squeeze=False, sharex=True)
+                             squeeze=False, sharex="col")
     for (env, noise, method), rs in groups.items():
         ax = axes[noises.index(noise), envs.index(env)]
         steps = max(r[3]["steps_trained"] for r in rs)
@@ -339,12 +345,14 @@ def main(argv=None) -> int:
         print(f"collected {collect(runs, args.collect)} run summaries into {args.collect}", file=sys.stderr)
     md = markdown(rep)
     write_bytes_atomic(args.out / "table.md", md.encode())
-    fig = plot_table(groups, args.out / "figure.png")
+    fig = plot_table(groups, args.out / "figure.png", keep=lambda m: m not in A2C_METHODS)
+    a2c = plot_table(groups, args.out / "a2c.png", keep=lambda m: m in A2C_METHODS)
     beta = plot_beta(groups, args.out / "beta.png")
     js = write_json_atomic(args.out / "results.json", {**run_header("experiments.mujoco_report", argv),
                                                        "n_runs": len(runs), **rep})
     print(md)
-    print(f"wrote {js}, {args.out / 'table.md'}, {fig}" + (f" and {beta}" if beta else ""))
+    figures = ", ".join(str(f) for f in (fig, a2c, beta) if f is not None)
+    print(f"wrote {js}, {args.out / 'table.md'} and {figures}")
     return 0
 
 

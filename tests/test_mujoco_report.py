@@ -99,11 +99,25 @@ def test_cli_writes_table_figure_and_json_with_relative_paths_and_collects(tmp_p
     assert all(not p.startswith("/") for r in res["rows"] for p in r["runs"])
     assert res["command"].startswith("python -m experiments.mujoco_report") and res["n_runs"] == 4
     assert (out / "figure.png").stat().st_size > 0 and (out / "beta.png").stat().st_size > 0
+    assert not (out / "a2c.png").exists()                     # no A2C run, no A2C figure
     assert len(list(col.glob("*/results.json"))) == 4
     again = subprocess.run([sys.executable, "-m", "experiments.mujoco_report", "collected", "--out", "rep2"],
                            cwd=tmp_path, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": ROOT})
     assert again.returncode == 0
     assert (tmp_path / "rep2" / "table.md").read_text().split("\n")[4:] == (out / "table.md").read_text().split("\n")[4:]
+
+
+def test_a2c_runs_get_their_own_figure_and_stay_out_of_the_main_one(tmp_path):
+    for s in range(2):
+        fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, s, 100.0 + s)
+        fake_run(tmp_path / "runs", "Hopper-v4", "a2c", 0.0, s, 50.0 + s)
+    groups = R.pool(R.find_runs([tmp_path / "runs"]))
+    seen = []
+    assert R.plot_table(groups, tmp_path / "none.png", keep=lambda m: False) is None
+    main = R.plot_table(groups, tmp_path / "main.png", keep=lambda m: seen.append(m) or m not in R.A2C_METHODS)
+    a2c = R.plot_table(groups, tmp_path / "a2c.png", keep=lambda m: m in R.A2C_METHODS)
+    assert sorted(seen) == ["a2c", "ppo"] and main.stat().st_size > 0 and a2c.stat().st_size > 0
+    assert not (tmp_path / "none.png").exists()
 
 
 @pytest.mark.parametrize("args,needle", [(["nope"], "RUN_DIR nope"), ([".", "--out", "f"], "--out f")])
@@ -147,3 +161,14 @@ def test_the_late_score_is_tested_alongside_and_skipped_where_a_run_lacks_it(tmp
     assert t["p"] == pytest.approx(ref.pvalue, rel=1e-12) and t["mean_b"] == pytest.approx(1000.0)
     assert len(rep["welch_tests"]) == 2                      # the paper's score is tested on both tasks
     assert "| Hopper-v4 | 0.1 | rppo − ppo (n=3, 3) | 1183 vs 1000 |" in R.markdown(rep)
+
+
+def test_the_tables_in_the_docs_are_what_the_report_computes_from_the_committed_run_summaries():
+    # docs/mujoco.md's tables must be recomputable on a clean checkout from the summaries under docs/
+    runs = R.find_runs([os.path.join(ROOT, "docs", "mujoco", "runs")])
+    assert len(runs) >= 100, "the run summaries under docs/mujoco/runs are missing"
+    md = R.markdown(R.report(R.pool(runs)))
+    with open(os.path.join(ROOT, "docs", "mujoco.md")) as f:
+        doc = f.read()
+    missing = [line for line in md.splitlines() if line.strip() and line not in doc]
+    assert not missing, missing[:3]

@@ -351,6 +351,8 @@ def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, chec
                                                 counters=("update", "global_step", "wall_time")))
         st = run.start(resume)
         vb_prev = np.array(st["state"].get("vb_prev", np.zeros(N)), dtype=np.float64)
+        if st["resumed"] and log:
+            log(f"{tag} resumed at update {st['update']} (step {st['global_step']})")
         curve, episodes, start_update, global_step = st["curve"], st["episodes"], st["update"], st["global_step"]
         n_up = cfg.num_updates
         t_start = time.perf_counter() - st["wall_time"]
@@ -410,7 +412,8 @@ def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, chec
         eval_returns, eval_lengths = [], []
         if eval_episodes > 0 and finished:                 # on the first training env, reset per episode
             if log:
-                log(f"{tag} evaluating the deterministic policy on {eval_episodes} episodes ...")
+                log(f"{tag} evaluating the deterministic policy on {eval_episodes} "
+                    f"episode{'s' if eval_episodes != 1 else ''} ...")
             eval_returns, eval_lengths = evaluate_policy(streams.envs[0], agent, streams.obs_norm, eval_episodes,
                                                          int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
     return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,

@@ -392,7 +392,8 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_k
         eval_returns, eval_lengths = [], []
         if eval_episodes > 0 and finished:
             if log:
-                log(f"{tag} evaluating the deterministic policy on {eval_episodes} episodes ...")
+                log(f"{tag} evaluating the deterministic policy on {eval_episodes} "
+                    f"episode{'s' if eval_episodes != 1 else ''} ...")
             eval_returns, eval_lengths = evaluate_policy(env, agent, runner.obs_norm, eval_episodes,
                                                          int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
     return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,

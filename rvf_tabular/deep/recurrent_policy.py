@@ -469,6 +469,8 @@ def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
         st = run.start(resume)
         if st["resumed"]:
             h[...] = st["state"]["gru_h"]
+            if log:
+                log(f"{tag} resumed at iteration {st['iteration']} (step {st['global_step']})")
         curve, episodes, start_iter, global_step = st["curve"], st["episodes"], st["iteration"], st["global_step"]
         n_iter = cfg.num_iterations
         t_start = time.perf_counter() - st["wall_time"]
@@ -506,7 +508,8 @@ def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
     eval_returns, eval_lengths = [], []
     if eval_episodes > 0 and finished:
         if log:
-            log(f"{tag} evaluating the deterministic policy on {eval_episodes} episodes ...")
+            log(f"{tag} evaluating the deterministic policy on {eval_episodes} "
+                f"episode{'s' if eval_episodes != 1 else ''} ...")
         eval_returns, eval_lengths = evaluate_recurrent_policy(
             env_id, agent, streams.obs_norm, eval_episodes, int(rs["eval"].integers(2**31 - 1)),
             cfg.noise, rs["eval"])

@@ -21,7 +21,8 @@ Writes into OUT:
   beta.png       mean and standard deviation of beta over training (R-PPO runs), one panel per task
 
 ``--collect DIR`` also copies each finished run's results.json to DIR/RUN_NAME/results.json
-(compact JSON), e.g. to commit the run summaries under docs/ and rerun the report from them.
+(compact JSON, an absolute ``--out`` in its command replaced by the run folder's name), e.g. to
+commit the run summaries under docs/ and rerun the report from them.
 """
 from __future__ import annotations
 
@@ -305,10 +306,26 @@ def plot_beta(groups: dict, path: Path) -> Path | None:
     return out
 
 
+def portable_command(command: str, run_dir: Path) -> str:
+    """The run's command line with an absolute ``--out`` path replaced by the run folder's name, so a
+    collected summary does not carry the folder layout of the machine it ran on."""
+    words = command.split(" ")
+    for i, w in enumerate(words):
+        if w == "--out" and i + 1 < len(words) and os.path.isabs(words[i + 1]):
+            words[i + 1] = run_dir.name
+        elif w.startswith("--out=") and os.path.isabs(w[len("--out="):]):
+            words[i] = f"--out={run_dir.name}"
+    return " ".join(words)
+
+
 def collect(runs, dest: Path) -> int:
-    """Copy each run's results.json to DEST/NAME/results.json (compact); returns how many."""
+    """Copy each run's results.json to DEST/NAME/results.json (compact, ``portable_command``); returns how many."""
     for path, res in runs:
         name = f"{res['env_id']}_{method_of(res)}_noise{float(res['noise']):g}_seed{res['seed']}"
+        command = res.get("command")
+        if isinstance(command, str) and portable_command(command, path.parent) != command:
+            note = "collected: the absolute --out path of the command was replaced by the run folder's name"
+            res = {**res, "command": portable_command(command, path.parent), "notes": [*res.get("notes", []), note]}
         write_bytes_atomic(dest / name / "results.json", json.dumps(res, separators=(",", ":")).encode())
     return len(runs)
 

@@ -3,6 +3,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,3 +173,19 @@ def test_the_tables_in_the_docs_are_what_the_report_computes_from_the_committed_
         doc = f.read()
     missing = [line for line in md.splitlines() if line.strip() and line not in doc]
     assert not missing, missing[:3]
+
+
+def test_collected_summaries_carry_no_absolute_out_path(tmp_path):
+    d = fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.0, 0, 100.0)
+    res = json.loads((d / "results.json").read_text())
+    res["command"] = f"python -m experiments.mujoco --env Hopper-v4 --out {d.resolve()} --seed 0"
+    res["notes"] = ["kept"]
+    (d / "results.json").write_text(json.dumps(res))
+    fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.0, 1, 100.0)      # no command: copied as it is
+    assert R.collect(R.find_runs([tmp_path / "sweep"]), tmp_path / "col") == 2
+    got = json.loads((tmp_path / "col" / "Hopper-v4_ppo_noise0_seed0" / "results.json").read_text())
+    assert got["command"] == f"python -m experiments.mujoco --env Hopper-v4 --out {d.name} --seed 0"
+    assert got["notes"][0] == "kept" and "--out" in got["notes"][1]
+    assert "command" not in json.loads((tmp_path / "col" / "Hopper-v4_ppo_noise0_seed1" / "results.json").read_text())
+    assert R.portable_command("x --out=/abs/run --y", Path("/abs/run")) == "x --out=run --y"
+    assert R.portable_command("x --out rel/run", Path("/abs/run")) == "x --out rel/run"

@@ -1,6 +1,7 @@
 """The project stands alone: no tracked text file (code, docs, help text, tests) refers to material a
 user does not have: notes outside the repository, a development machine's absolute paths, or the
-numbers of the tracker's issues. JSON data files are left out (they record the commands that made them).
+numbers of the tracker's issues. JSON data files (which record the commands that made them) are held
+to the path rules only: no machine path and no folder outside the repository.
 
 Also: every CLI's ``--help`` prints help and exits at once, and the registered gymnasium ids work in a
 fresh interpreter through gymnasium's ``module:id`` form without importing the package first.
@@ -62,6 +63,17 @@ def test_no_tracked_text_file_refers_outside_the_project():
         for lineno, line in enumerate(text.splitlines(), 1):
             found += [f"{f.relative_to(ROOT)}:{lineno}: {what} ({m!r})" for what, m in hits(line)]
     assert not found, "\n".join(found)
+
+
+def test_no_tracked_json_file_holds_a_machine_path_or_a_path_outside_the_project():
+    out = subprocess.run(["git", "ls-files", "-z", "*.json"], cwd=ROOT, capture_output=True).stdout
+    files = [ROOT / f for f in out.decode().split("\0") if f]
+    if not files:
+        pytest.skip("not a git checkout: the tracked files are unknown")
+    path_rules = [rx for what, rx in FORBIDDEN.items() if what != "an issue number"]
+    found = [f"{f.relative_to(ROOT)}: {m.group(0)!r}" for f in files if f.is_file()
+             for rx in path_rules for m in rx.finditer(f.read_text(encoding="utf-8"))]
+    assert not found, "\n".join(found[:10])
 
 
 HELP_MODULES = ["experiments.ychain", "experiments.random_walk", "experiments.ptd_figure", "experiments.suite",

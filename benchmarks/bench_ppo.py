@@ -47,14 +47,19 @@ def bare_env_sps(env_id: str, steps: int, seed: int = 0) -> float:
     return steps / dt
 
 
-def train_sps(env_id: str, iterations: int, seed: int = 0):
+def _train(env_id: str, iterations: int, seed: int = 0):
+    """(cfg, result, wall seconds) of ``iterations`` PPO iterations through ``ppo.train`` with a run folder."""
     from rvf_tabular.deep.ppo import PPOConfig, train
 
     cfg = PPOConfig(total_steps=iterations * 2048)
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         res = train(env_id, cfg, seed, run_dir=d, log=None)
-        dt = time.perf_counter() - t0
+        return cfg, res, time.perf_counter() - t0
+
+
+def train_sps(env_id: str, iterations: int, seed: int = 0):
+    cfg, res, dt = _train(env_id, iterations, seed)
     curve = res["curve"]
     rollout = sum(r["rollout_s"] for r in curve)
     update = sum(r["update_s"] for r in curve)
@@ -100,16 +105,12 @@ def timed_train(env_id: str, iterations: int, seed: int = 0) -> dict:
         box.append(_Timed(make_env(name)))
         return box[-1]
 
-    cfg = ppo.PPOConfig(total_steps=iterations * 2048)
-    with mock.patch.object(ppo, "make_env", make_timed), tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        res = ppo.train(env_id, cfg, seed, run_dir=d, log=None)
-        wall = time.perf_counter() - t0
-    env = box[0]
-    curve = res["curve"]
+    with mock.patch.object(ppo, "make_env", make_timed):
+        cfg, res, wall = _train(env_id, iterations, seed)
+    env, curve = box[0], res["curve"]
     return {"steps": cfg.total_steps, "wall_s": wall, "env_s": env.seconds, "actions": env.actions,
-            "reset_seed": env.reset_seed, "episodes_started": env.resets, "rollout_s": sum(r["rollout_s"] for r in curve),
-            "update_s": sum(r["update_s"] for r in curve)}
+            "reset_seed": env.reset_seed, "episodes_started": env.resets,
+            "rollout_s": sum(r["rollout_s"] for r in curve), "update_s": sum(r["update_s"] for r in curve)}
 
 
 def replay_sps(env_id: str, reset_seed: int, actions: list) -> tuple[float, int]:

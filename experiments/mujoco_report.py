@@ -323,9 +323,10 @@ def collect(runs, dest: Path) -> int:
     for path, res in runs:
         name = f"{res['env_id']}_{method_of(res)}_noise{float(res['noise']):g}_seed{res['seed']}"
         command = res.get("command")
-        if isinstance(command, str) and portable_command(command, path.parent) != command:
+        portable = portable_command(command, path.parent) if isinstance(command, str) else command
+        if portable != command:
             note = "collected: the absolute --out path of the command was replaced by the run folder's name"
-            res = {**res, "command": portable_command(command, path.parent), "notes": [*res.get("notes", []), note]}
+            res = {**res, "command": portable, "notes": [*res.get("notes", []), note]}
         write_bytes_atomic(dest / name / "results.json", json.dumps(res, separators=(",", ":")).encode())
     return len(runs)
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import sys
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
@@ -45,7 +44,8 @@ from .resume import TrainingRun
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .optim import Adam, ParamGroup, clip_by_global_norm
 from .ppo import (TRUNCATIONS, MLPCritic, evaluate_policy, explained_variance, make_agent, progress_text,
-                  recent_return, return_text, run_signature, seed_streams)
+                  evaluating_text, recent_return, return_text, run_signature, seed_streams, stderr_log,
+                  training_result)
 from .rppo import (RecurrentCritic, rvf_window_backward, rvf_window_coefficients, rvf_window_forward,
                    sigmoid, window_indices)
 from .vec_env import EnvStreams
@@ -312,10 +312,6 @@ def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
 
 
 # ------------------------------------------------------------------------------ training loop
-def _stderr(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, checkpoint_every, resume,
            eval_episodes, stop_after_updates) -> dict:
     from ..errors import DivergenceError
@@ -412,16 +408,14 @@ def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, chec
         eval_returns, eval_lengths = [], []
         if eval_episodes > 0 and finished:                 # on the first training env, reset per episode
             if log:
-                log(f"{tag} evaluating the deterministic policy on {eval_episodes} "
-                    f"episode{'s' if eval_episodes != 1 else ''} ...")
+                log(f"{tag} {evaluating_text(eval_episodes)}")
             eval_returns, eval_lengths = evaluate_policy(streams.envs[0], agent, streams.obs_norm, eval_episodes,
                                                          int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
-    return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,
-            "eval_returns": eval_returns, "eval_lengths": eval_lengths, "agent": agent,
-            "obs_norm": streams.obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
+    return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
+                           streams.obs_norm)
 
 
-def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = _stderr,
+def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = stderr_log,
               run_dir=None, checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
               stop_after_updates: Optional[int] = None) -> dict:
     """Train A2C on ``env_id``; returns ``ppo.train``'s result dict (one curve row per ``log_every`` updates).
@@ -437,7 +431,7 @@ def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[
                   stop_after_updates)
 
 
-def train_ra2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = _stderr,
+def train_ra2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = stderr_log,
                run_dir=None, checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
                stop_after_updates: Optional[int] = None) -> dict:
     """Train R-A2C (critic V^beta, module docstring); as ``train_a2c``, curve rows add beta_mean / beta_std."""

@@ -45,7 +45,8 @@ from .rollout import EnvRunner, Rollout, evaluate_policy
 
 __all__ = [
     "PPOConfig", "GaussianActor", "Agent", "make_agent", "make_optimizer", "ppo_loss_and_grad",
-    "ppo_update", "seed_streams", "run_signature", "recent_return", "return_text", "train", "restore_agent",
+    "ppo_update", "seed_streams", "run_signature", "recent_return", "return_text", "stderr_log",
+    "evaluating_text", "training_result", "train", "restore_agent",
     # re-exported for convenience
     "MLPCritic", "Rollout", "EnvRunner", "evaluate_policy", "gae_advantages", "clipped_surrogate_loss",
     "clipped_value_loss", "explained_variance", "CheckpointMismatch", "CheckpointError",
@@ -303,8 +304,23 @@ def return_text(value: Optional[float]) -> str:
     return "n/a" if value is None else f"{value:.1f}"
 
 
-def _default_log(msg: str) -> None:
+def stderr_log(msg: str) -> None:
+    """The trainers' default ``log``: one line to stderr, flushed."""
     print(msg, file=sys.stderr, flush=True)
+
+
+def evaluating_text(episodes: int) -> str:
+    """The line a trainer logs before evaluating its deterministic policy."""
+    return f"evaluating the deterministic policy on {episodes} episode{'s' if episodes != 1 else ''} ..."
+
+
+def training_result(signature: dict, curve: list, episodes: list, finished: bool, evaluation: tuple,
+                    agent, obs_norm) -> dict:
+    """The dict every trainer returns; ``evaluation`` is (returns, lengths), empty if not evaluated."""
+    eval_returns, eval_lengths = evaluation
+    return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,
+            "eval_returns": eval_returns, "eval_lengths": eval_lengths, "agent": agent,
+            "obs_norm": obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
 
 
 def progress_text(wall_time: float, session_start: float, done_in_session: int, remaining: int) -> str:
@@ -316,7 +332,7 @@ def progress_text(wall_time: float, session_start: float, done_in_session: int, 
 
 def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_kwargs: Optional[dict] = None,
           run_dir=None, resume: bool = False, checkpoint_every: int = 1, eval_episodes: int = 0,
-          log: Optional[Callable[[str], None]] = _default_log, stop_after_iterations: Optional[int] = None,
+          log: Optional[Callable[[str], None]] = stderr_log, stop_after_iterations: Optional[int] = None,
           critic_cls=None) -> dict:
     """Train PPO, or the variant ``algo`` names (its critic, ``critics.critic_class``), on ``env_id``.
 
@@ -392,13 +408,11 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_k
         eval_returns, eval_lengths = [], []
         if eval_episodes > 0 and finished:
             if log:
-                log(f"{tag} evaluating the deterministic policy on {eval_episodes} "
-                    f"episode{'s' if eval_episodes != 1 else ''} ...")
+                log(f"{tag} {evaluating_text(eval_episodes)}")
             eval_returns, eval_lengths = evaluate_policy(env, agent, runner.obs_norm, eval_episodes,
                                                          int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
-    return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,
-            "eval_returns": eval_returns, "eval_lengths": eval_lengths, "agent": agent,
-            "obs_norm": runner.obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
+    return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
+                           runner.obs_norm)
 
 
 def restore_agent(checkpoint_path: str):

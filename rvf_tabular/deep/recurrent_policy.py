@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import sys
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -56,7 +55,7 @@ from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_pro
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
 from .ppo import (MLPCritic, PPOConfig, Rollout, progress_text, clipped_surrogate_loss, explained_variance,
                   make_optimizer, normalize_advantages, recent_return, return_text, run_signature,
-                  seed_streams)
+                  seed_streams, evaluating_text, stderr_log, training_result)
 from .rppo import sigmoid, window_indices
 from .vec_env import EnvStreams
 
@@ -430,12 +429,8 @@ def evaluate_recurrent_policy(env_id: str, agent: RecurrentAgent, obs_norm, epis
 
 
 # ------------------------------------------------------------------------------- training loop
-def _stderr(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
 def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
-                        log: Optional[Callable[[str], None]] = _stderr, run_dir=None,
+                        log: Optional[Callable[[str], None]] = stderr_log, run_dir=None,
                         checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
                         stop_after_iterations: Optional[int] = None) -> dict:
     """Train PPO with the GRU policy on ``env_id`` (variant ``cfg.variant``); ``ppo.train``'s loop and result.
@@ -508,11 +503,9 @@ def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
     eval_returns, eval_lengths = [], []
     if eval_episodes > 0 and finished:
         if log:
-            log(f"{tag} evaluating the deterministic policy on {eval_episodes} "
-                f"episode{'s' if eval_episodes != 1 else ''} ...")
+            log(f"{tag} {evaluating_text(eval_episodes)}")
         eval_returns, eval_lengths = evaluate_recurrent_policy(
             env_id, agent, streams.obs_norm, eval_episodes, int(rs["eval"].integers(2**31 - 1)),
             cfg.noise, rs["eval"])
-    return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,
-            "eval_returns": eval_returns, "eval_lengths": eval_lengths, "agent": agent,
-            "obs_norm": streams.obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
+    return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
+                           streams.obs_norm)

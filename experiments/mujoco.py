@@ -116,6 +116,18 @@ def versions() -> dict:
 
 
 # ------------------------------------------------------------------------------------ the run
+def train_algo(env_id: str, algo: str, cfg, seed: int, *, critic_kwargs=None, **kwargs) -> dict:
+    """Train ``algo`` (one of ALGOS) with its config: ``ppo.train`` for ppo / rppo, else the baseline's
+    trainer (``baselines.train_baseline``); ``kwargs`` are the keyword arguments they share."""
+    if algo in BASELINES:
+        from rvf_tabular.deep.baselines import train_baseline
+
+        return train_baseline(algo, env_id, cfg, seed, **kwargs)
+    from rvf_tabular.deep.ppo import train
+
+    return train(env_id, cfg, seed, algo=algo, critic_kwargs=critic_kwargs, **kwargs)
+
+
 def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_kwargs=None,
                    resume: bool = False, eval_episodes: int = 10, checkpoint_every: int = 1, log=None,
                    stop_after_iterations=None, argv=None) -> dict:
@@ -124,17 +136,10 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
     Inputs are the CLI's, already checked (``main``). Raises the library's ValueErrors
     (CheckpointError, CheckpointMismatch, RunLocked, a bad env) and DivergenceError.
     """
-    from rvf_tabular.deep import ppo as P
-
     kwargs = {} if log is None else {"log": log}
-    common = dict(run_dir=out, resume=resume, checkpoint_every=checkpoint_every, eval_episodes=eval_episodes,
-                  stop_after_iterations=stop_after_iterations, **kwargs)
-    if algo in BASELINES:
-        from rvf_tabular.deep.baselines import train_baseline
-
-        res = train_baseline(algo, env_id, cfg, seed, **common)
-    else:
-        res = P.train(env_id, cfg, seed, algo=algo, critic_kwargs=critic_kwargs, **common)
+    res = train_algo(env_id, algo, cfg, seed, critic_kwargs=critic_kwargs, run_dir=out, resume=resume,
+                     checkpoint_every=checkpoint_every, eval_episodes=eval_episodes,
+                     stop_after_iterations=stop_after_iterations, **kwargs)
     cols = list(res["curve"][0].keys()) if res["curve"] else []
     results = {
         **run_header("experiments.mujoco", argv, seed=int(seed)),

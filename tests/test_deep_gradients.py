@@ -51,6 +51,29 @@ def test_mlp_backward_matches_finite_differences_for_every_parameter_and_input(s
     assert rel_err(dx, num_grad(f, x)) < 1e-6
 
 
+@pytest.mark.parametrize("n_out", [1, 3])
+def test_mlp_backward_is_the_plain_chain_rule_bit_for_bit_in_float32(n_out):
+    """The backward pass (with its shortcut for a one-output layer) gives exactly the numbers of
+    dense_backward / tanh_backward chained by hand."""
+    rng = np.random.default_rng(4)
+    layout = ParamLayout()
+    mlp = MLP(layout, "net", [11, 64, 64, n_out])
+    params = layout.allocate(np.float32)
+    mlp.bind(params)
+    mlp.init(rng, [1.0] * mlp.n_layers)
+    x = rng.normal(size=(320, 11)).astype(np.float32)
+    dy = rng.normal(size=(320, n_out)).astype(np.float32)
+    _, hs = mlp.forward(x)
+    dx = mlp.backward(hs, dy, need_dx=True)
+    g = dy
+    for i in range(mlp.n_layers - 1, -1, -1):
+        gx, gW, gb = dense_backward(hs[i], mlp.W[i], g)
+        np.testing.assert_array_equal(mlp.gW[i], gW)
+        np.testing.assert_array_equal(mlp.gb[i], gb)
+        g = tanh_backward(hs[i], gx) if i > 0 else gx
+    np.testing.assert_array_equal(dx, g)
+
+
 def test_fused_forward_equals_the_separate_networks():
     rng = np.random.default_rng(2)
     layout = ParamLayout()

@@ -67,3 +67,28 @@ def test_bad_groups_are_rejected():
         ParamGroup("a", slice(0, 1), lr=1e-3, max_grad_norm=-1.0)
     with pytest.raises(ValueError, match="overlap"):
         Adam(3, [ParamGroup("a", slice(0, 2), 1e-3), ParamGroup("b", slice(1, 3), 1e-3)])
+
+
+def _adam_per_group(p, m, v, g, groups, t, b1=0.9, b2=0.999, eps=1e-5):
+    """Reference: the Adam step written group by group, in the step's order of float32 operations."""
+    bc1, bc2_sqrt = 1.0 - b1 ** t, math.sqrt(1.0 - b2 ** t)
+    for sl, lr in groups:
+        m[sl] = m[sl] * b1 + g[sl] * (1.0 - b1)
+        v[sl] = v[sl] * b2 + (g[sl] * g[sl]) * (1.0 - b2)
+        p[sl] -= m[sl] / (np.sqrt(v[sl]) / bc2_sqrt + eps) * (lr / bc1)
+
+
+def test_adam_one_pass_over_adjacent_groups_is_bit_identical_to_a_pass_per_group_and_skips_gaps():
+    rng = np.random.default_rng(3)
+    size, groups = 9, [(slice(5, 8), 1e-3), (slice(0, 2), 3e-4), (slice(2, 5), 7e-2)]   # index 8 in no group
+    opt = Adam(size, [ParamGroup(str(i), sl, lr) for i, (sl, lr) in enumerate(groups)])
+    assert opt._runs == [slice(0, 8)]
+    p = rng.standard_normal(size).astype(np.float32)
+    ref_p, ref_m, ref_v = p.copy(), np.zeros(size, np.float32), np.zeros(size, np.float32)
+    for t in range(1, 4):
+        g = rng.standard_normal(size).astype(np.float32)
+        opt.step(p, g.copy())
+        _adam_per_group(ref_p, ref_m, ref_v, g, groups, t)
+        np.testing.assert_array_equal(p, ref_p)
+        np.testing.assert_array_equal(opt.m, ref_m)
+    assert opt.m[8] == 0.0 and opt.v[8] == 0.0

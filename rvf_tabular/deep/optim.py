@@ -94,12 +94,14 @@ class Adam:
         self.m = np.zeros(size, dtype=dtype)
         self.v = np.zeros(size, dtype=dtype)
         self.t = 0
-        self._tmp = [np.empty(g.sl.stop - g.sl.start, dtype=dtype) for g in self.groups]
         covered = np.zeros(size, dtype=int)
         for g in self.groups:
             covered[g.sl] += 1
         if covered.max(initial=0) > 1:
             raise ValueError("groups must not overlap")
+        self._runs = _runs(covered > 0)                    # the groups' slices, adjacent ones merged
+        self._rate = np.zeros(size, dtype=dtype)           # per parameter: its group's lr / (1 - b1^t)
+        self._tmp = np.empty(size, dtype=dtype)
 
     def set_lr_fraction(self, frac: float) -> None:
         """Linear annealing: each group's lr <- frac * base_lr (or as its ``schedule`` says)."""
@@ -112,7 +114,12 @@ class Adam:
 
 
     def step(self, params: np.ndarray, grad: np.ndarray) -> dict:
-        """Clip each group's gradient, then one Adam step in place. Returns the pre-clip norms."""
+        """Clip the gradient (jointly, then each group's own clip), then one Adam step in place.
+
+        The moments are updated in one pass over each run of adjacent groups, every parameter scaled
+        by its own group's lr (the same numbers as one pass per group, in fewer array operations).
+        Returns the pre-clip norms.
+        """
         self.t += 1
         bc1 = 1.0 - self.b1 ** self.t
         bc2_sqrt = math.sqrt(1.0 - self.b2 ** self.t)
@@ -120,11 +127,12 @@ class Adam:
         if self.joint_max_grad_norm is not None:
             norms["joint"] = clip_by_global_norm(*(grad[g.sl] for g in self.groups),
                                                  max_norm=self.joint_max_grad_norm)
-        for g, tmp in zip(self.groups, self._tmp):
-            sl = g.sl
-            gr = grad[sl]
+        for g in self.groups:
             if g.max_grad_norm is not None:
-                norms[g.name] = clip_by_global_norm(gr, max_norm=g.max_grad_norm)
+                norms[g.name] = clip_by_global_norm(grad[g.sl], max_norm=g.max_grad_norm)
+            self._rate[g.sl] = g.lr / bc1
+        for sl in self._runs:
+            gr, tmp = grad[sl], self._tmp[sl]
             m, v = self.m[sl], self.v[sl]
             m *= self.b1                                   # m <- b1 m + (1 - b1) g
             np.multiply(gr, 1.0 - self.b1, out=tmp)
@@ -137,7 +145,7 @@ class Adam:
             tmp /= bc2_sqrt
             tmp += self.eps
             np.divide(m, tmp, out=tmp)
-            tmp *= g.lr / bc1
+            tmp *= self._rate[sl]                          # lr / (1 - b1^t)
             params[sl] -= tmp
         return norms
 
@@ -151,3 +159,9 @@ class Adam:
         self.t = int(d["t"])
         for g, lr in zip(self.groups, d["lr"]):
             g.lr = float(lr)
+
+
+def _runs(mask: np.ndarray) -> list:
+    """The maximal runs of True in a boolean vector, as slices in order."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]

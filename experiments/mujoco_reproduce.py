@@ -1,0 +1,137 @@
+"""Check that finished MuJoCo runs reproduce: retrain their first iterations and compare, exactly.
+
+    python -m experiments.mujoco_reproduce RUN_DIR [RUN_DIR ...] [--iterations K]
+
+Each RUN_DIR holds a results.json written by ``experiments.mujoco`` (for example the committed
+summaries under docs/mujoco/runs). For each run the same algorithm, configuration and seed are
+trained for the first K rows of its curve (default 2: two iterations of 2048 steps; for A2C, whose
+curve has a row every ``log_every`` updates, that many rows) in a temporary folder, and every curve
+column that does not measure time (returns, episode counts, losses, KL, clip fraction, gradient
+norm, beta statistics, ...) is compared with the recorded one for equality, not within a tolerance.
+
+One line per run: ``identical`` or the first column and row that differ. Exit status 0 if every run
+reproduces, 1 if one does not, 2 on bad input. Bit-identity is expected on the software versions the
+run records (``versions`` in results.json) and the same kind of CPU; another NumPy, BLAS build or CPU
+may round a product differently, which shows as small differences from the first row on.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+
+from rvf_tabular.cli import OneLineParser
+
+TIME_COLUMNS = ("wall_time", "sps", "rollout_s", "update_s")     # measured, not computed
+MAX_ITERATIONS = 1000
+
+
+def load_run(run_dir: str) -> dict:
+    """The run's results.json as a dict; ValueError (one line) if it is missing or is not a run summary."""
+    path = os.path.join(run_dir, "results.json")
+    try:
+        with open(path) as f:
+            d = json.load(f)
+    except FileNotFoundError:
+        raise ValueError(f"RUN_DIR {run_dir} holds no results.json") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"RUN_DIR {run_dir}: results.json cannot be read ({type(e).__name__})") from None
+    if not (isinstance(d, dict) and d.get("experiment") == "mujoco"
+            and all(k in d for k in ("algo", "signature", "curve"))):
+        raise ValueError(f"RUN_DIR {run_dir}: results.json is not a run summary of experiments.mujoco")
+    return d
+
+
+def config_from_signature(algo: str, signature: dict):
+    """The training config a run recorded in its signature (PPOConfig, or the baseline's config)."""
+    from rvf_tabular.deep.baselines import BASELINES, baseline_config
+    from rvf_tabular.deep.ppo import PPOConfig
+
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in signature["config"].items()}
+    if algo in BASELINES:
+        total, noise = kw.pop("total_steps"), kw.pop("noise")
+        return baseline_config(algo, signature["env_id"], total_steps=total, noise=noise, **kw)
+    return PPOConfig(**kw)
+
+
+def first_difference(recorded: dict, curve: list, rows: int):
+    """(column, row, recorded value, new value) of the first mismatch in the first ``rows`` rows, or None.
+
+    Compares every recorded column except TIME_COLUMNS; a column the new run lacks is a mismatch.
+    """
+    if len(curve) < rows:
+        return ("rows", len(curve), rows, len(curve))
+    for i in range(rows):
+        for col, values in recorded.items():
+            if col in TIME_COLUMNS:
+                continue
+            new = curve[i].get(col, "missing")
+            if new != values[i]:
+                return (col, i + 1, values[i], new)
+    return None
+
+
+def reproduce(run_dir: str, iterations: int, log=None) -> tuple[bool, str]:
+    """Retrain the first ``iterations`` curve rows of the run in ``run_dir``; (identical?, one-line verdict)."""
+    from experiments.mujoco import ALGOS, train_algo
+
+    d = load_run(run_dir)
+    algo, sig, recorded = d["algo"], d["signature"], d["curve"]
+    if algo not in ALGOS:
+        raise ValueError(f"RUN_DIR {run_dir}: algo {algo!r} is not one of {ALGOS}")
+    n_rows = len(recorded.get("iteration", []))
+    if iterations > n_rows:
+        raise ValueError(f"--iterations must be <= the {n_rows} rows recorded in {run_dir}, got {iterations}")
+    cfg = config_from_signature(algo, sig)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        res = train_algo(sig["env_id"], algo, cfg, int(sig["seed"]), critic_kwargs=sig.get("critic"),
+                         run_dir=tmp, log=log, stop_after_iterations=int(recorded["iteration"][iterations - 1]))
+    wall = time.perf_counter() - t0
+    if json.loads(json.dumps(res["signature"])) != sig:
+        return False, f"{run_dir}: the rebuilt configuration differs from the recorded one (signature)"
+    diff = first_difference(recorded, res["curve"], iterations)
+    if diff is None:
+        return True, f"{run_dir}: identical ({iterations} rows, {wall:.0f} s)"
+    col, row, old, new = diff
+    return False, f"{run_dir}: differs at row {row}, column {col}: recorded {old!r}, now {new!r}"
+
+
+def main(argv=None) -> int:
+    p = OneLineParser(prog="python -m experiments.mujoco_reproduce",
+                      description="Retrain the first iterations of finished MuJoCo runs and check that "
+                                  "every computed curve value is reproduced exactly.")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run folders holding a results.json")
+    p.add_argument("--iterations", type=int, default=2,
+                   help=f"curve rows to retrain and compare per run (default 2; at most {MAX_ITERATIONS})")
+    p.add_argument("--quiet", action="store_true", help="no per-iteration progress on stderr")
+    args = p.parse_args(argv)
+    if not 1 <= args.iterations <= MAX_ITERATIONS:
+        p.error(f"--iterations must be in [1, {MAX_ITERATIONS}], got {args.iterations}")
+    try:
+        for r in args.run_dirs:
+            d = load_run(r)
+            n_rows = len(d["curve"].get("iteration", []))
+            if args.iterations > n_rows:
+                p.error(f"--iterations must be <= the {n_rows} rows recorded in {r}, got {args.iterations}")
+    except ValueError as e:
+        p.error(str(e))
+    from rvf_tabular.deep.blas import set_blas_threads
+    from rvf_tabular.deep.ppo import stderr_log
+
+    set_blas_threads(1)               # as experiments.mujoco trains
+    failed = 0
+    for k, r in enumerate(args.run_dirs, 1):
+        print(f"[{k}/{len(args.run_dirs)}] retraining {r} ...", file=sys.stderr, flush=True)
+        ok, msg = reproduce(r, args.iterations, log=None if args.quiet else stderr_log)
+        failed += not ok
+        print(msg, flush=True)
+    if len(args.run_dirs) > 1:
+        print(f"{len(args.run_dirs) - failed} of {len(args.run_dirs)} runs reproduce exactly")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

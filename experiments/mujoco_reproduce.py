@@ -45,15 +45,22 @@ def load_run(run_dir: str) -> dict:
 
 
 def config_from_signature(algo: str, signature: dict):
-    """The training config a run recorded in its signature (PPOConfig, or the baseline's config)."""
+    """The training config a run recorded in its signature (PPOConfig, or the baseline's config).
+
+    ValueError (one line) if the signature does not make a config of this version.
+    """
     from rvf_tabular.deep.baselines import BASELINES, baseline_config
     from rvf_tabular.deep.ppo import PPOConfig
 
-    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in signature["config"].items()}
-    if algo in BASELINES:
-        total, noise = kw.pop("total_steps"), kw.pop("noise")
-        return baseline_config(algo, signature["env_id"], total_steps=total, noise=noise, **kw)
-    return PPOConfig(**kw)
+    try:
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in signature["config"].items()}
+        if algo in BASELINES:
+            total, noise = kw.pop("total_steps"), kw.pop("noise")
+            return baseline_config(algo, signature["env_id"], total_steps=total, noise=noise, **kw)
+        return PPOConfig(**kw)
+    except (KeyError, TypeError, AttributeError, ValueError) as e:
+        raise ValueError(f"the recorded configuration does not make a config of this version "
+                         f"({type(e).__name__}: {e})") from None
 
 
 def first_difference(recorded: dict, curve: list, rows: int):
@@ -94,38 +101,54 @@ def reproduce(run_dir: str, iterations: int, log=None) -> tuple[bool, str]:
         return False, f"{run_dir}: the rebuilt configuration differs from the recorded one (signature)"
     diff = first_difference(recorded, res["curve"], iterations)
     if diff is None:
-        return True, f"{run_dir}: identical ({iterations} rows, {wall:.0f} s)"
+        return True, f"{run_dir}: identical ({iterations} row{'s' * (iterations > 1)}, {wall:.0f} s)"
     col, row, old, new = diff
     return False, f"{run_dir}: differs at row {row}, column {col}: recorded {old!r}, now {new!r}"
 
 
 def main(argv=None) -> int:
-    p = OneLineParser(prog="python -m experiments.mujoco_reproduce",
-                      description="Retrain the first iterations of finished MuJoCo runs and check that "
-                                  "every computed curve value is reproduced exactly.")
+    p = OneLineParser(prog="python -m experiments.mujoco_reproduce", description=__doc__)
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run folders holding a results.json")
     p.add_argument("--iterations", type=int, default=2,
                    help=f"curve rows to retrain and compare per run (default 2; at most {MAX_ITERATIONS})")
-    p.add_argument("--quiet", action="store_true", help="no per-iteration progress on stderr")
+    p.add_argument("--quiet", action="store_true",
+                   help="no per-iteration training lines on stderr (their ETA is for the whole run)")
     args = p.parse_args(argv)
     if not 1 <= args.iterations <= MAX_ITERATIONS:
         p.error(f"--iterations must be in [1, {MAX_ITERATIONS}], got {args.iterations}")
-    try:
-        for r in args.run_dirs:
+    import gymnasium
+    from experiments.mujoco import ALGOS
+
+    for r in args.run_dirs:                    # every input checked before any training
+        try:
             d = load_run(r)
-            n_rows = len(d["curve"].get("iteration", []))
-            if args.iterations > n_rows:
-                p.error(f"--iterations must be <= the {n_rows} rows recorded in {r}, got {args.iterations}")
-    except ValueError as e:
-        p.error(str(e))
+        except ValueError as e:
+            p.error(str(e))
+        if d["algo"] not in ALGOS:
+            p.error(f"RUN_DIR {r}: algo {d['algo']!r} is not one of {ALGOS}")
+        if d["signature"].get("env_id") not in gymnasium.registry:
+            p.error(f"RUN_DIR {r}: env {d['signature'].get('env_id')!r} is not a registered gymnasium id")
+        try:
+            config_from_signature(d["algo"], d["signature"])
+        except ValueError as e:
+            p.error(f"RUN_DIR {r}: {e}")
+        n_rows = len(d["curve"].get("iteration", []))
+        if args.iterations > n_rows:
+            p.error(f"--iterations must be <= the {n_rows} rows recorded in {r}, got {args.iterations}")
     from rvf_tabular.deep.blas import set_blas_threads
     from rvf_tabular.deep.ppo import stderr_log
+    from rvf_tabular.errors import DivergenceError
 
     set_blas_threads(1)               # as experiments.mujoco trains
     failed = 0
     for k, r in enumerate(args.run_dirs, 1):
         print(f"[{k}/{len(args.run_dirs)}] retraining {r} ...", file=sys.stderr, flush=True)
-        ok, msg = reproduce(r, args.iterations, log=None if args.quiet else stderr_log)
+        try:
+            ok, msg = reproduce(r, args.iterations, log=None if args.quiet else stderr_log)
+        except DivergenceError as e:
+            ok, msg = False, f"{r}: diverged ({e})"
+        except ValueError as e:                # e.g. the env cannot be built here (no MuJoCo)
+            p.error(str(e))
         failed += not ok
         print(msg, flush=True)
     if len(args.run_dirs) > 1:

@@ -58,6 +58,13 @@ def test_every_committed_summary_rebuilds_its_recorded_configuration():
         assert rebuilt == d["signature"]["config"], path
 
 
+def _summary(folder, algo="ppo", env_id="Hopper-v4", config=None):
+    """A minimal results.json of experiments.mujoco with one curve row."""
+    sig = {"env_id": env_id, "algo": algo, "seed": 0, "config": config or {"total_steps": 2048}}
+    d = {"experiment": "mujoco", "algo": algo, "signature": sig, "curve": {"iteration": [1]}}
+    (folder / "results.json").write_text(json.dumps(d))
+
+
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "experiments.mujoco_reproduce", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
@@ -68,6 +75,9 @@ def run_cli(*args):
     (lambda d: (d / "results.json").write_text("{"), [], ["cannot be read"]),
     (lambda d: (d / "results.json").write_text('{"experiment": "ychain"}'), [], ["not a run summary"]),
     (lambda d: None, ["--iterations", "0"], ["--iterations", "0"]),
+    (lambda d: _summary(d, algo="sac"), [], ["algo 'sac'"]),
+    (lambda d: _summary(d, env_id="NoSuchEnv-v0"), [], ["NoSuchEnv-v0"]),
+    (lambda d: _summary(d, config={"no_such_field": 1}), [], ["does not make a config", "no_such_field"]),
 ])
 def test_bad_input_is_one_line_with_exit_2(tmp_path, make, args, needles):
     make(tmp_path)

@@ -98,9 +98,11 @@ def main(argv=None) -> int:
 
     set_blas_threads(1)              # as experiments.mujoco does, for both algorithms
     try:
-        make_env(args.env).close()
+        env = make_env(args.env)
     except ValueError as e:
         p.error(str(e))
+    obs_dim = env.observation_space.shape[0]
+    env.close()
     tot = {a: {"steps": 0, "wall": 0.0, "rollout": 0.0, "update": 0.0} for a in ("ppo", "rppo")}
     for r in range(args.rounds):
         for algo in ("ppo", "rppo"):
@@ -118,15 +120,11 @@ def main(argv=None) -> int:
     from rvf_tabular.deep.ppo import PPOConfig
 
     cfg = PPOConfig()
-    env = make_env(args.env)
-    obs_dim = env.observation_space.shape[0]
-    env.close()
     B, n = cfg.minibatch_size, args.backprop_steps
     per_step = cfg.update_epochs * cfg.num_minibatches / cfg.num_steps      # minibatch steps per env step
-    floor = [0.0, 0.0]
-    for rows in ((n - 1) * B, n * B):                   # V on the earlier window steps; beta on all
-        if rows:
-            floor = [f + per_step * x for f, x in zip(floor, window_floor_us(obs_dim, cfg.hidden, rows))]
+    parts = [window_floor_us(obs_dim, cfg.hidden, rows)   # V on the earlier window steps; beta on all
+             for rows in ((n - 1) * B, n * B) if rows]
+    floor = [per_step * sum(x) for x in zip(*parts)]
     t, r = tot["ppo"], tot["rppo"]
     allowed = 1e6 * (t["wall"] / t["steps"] / 0.8 - r["rollout"] / r["steps"] - t["update"] / t["steps"])
     extra = 1e6 * (r["update"] / r["steps"] - t["update"] / t["steps"])

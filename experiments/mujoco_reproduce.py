@@ -80,21 +80,39 @@ def first_difference(recorded: dict, curve: list, rows: int):
     return None
 
 
-def reproduce(run_dir: str, iterations: int, log=None) -> tuple[bool, str]:
-    """Retrain the first ``iterations`` curve rows of the run in ``run_dir``; (identical?, one-line verdict)."""
-    from experiments.mujoco import ALGOS, train_algo
+def prepare(run_dir: str, iterations: int) -> dict:
+    """Load and check one run before any training: its summary, algorithm, env id, config and rows.
+
+    Returns {"run_dir", "summary", "config"}; ValueError (one line, naming the folder) otherwise.
+    """
+    import gymnasium
+    from experiments.mujoco import ALGOS
 
     d = load_run(run_dir)
-    algo, sig, recorded = d["algo"], d["signature"], d["curve"]
+    algo, sig = d["algo"], d["signature"]
     if algo not in ALGOS:
         raise ValueError(f"RUN_DIR {run_dir}: algo {algo!r} is not one of {ALGOS}")
-    n_rows = len(recorded.get("iteration", []))
+    if sig.get("env_id") not in gymnasium.registry:
+        raise ValueError(f"RUN_DIR {run_dir}: env {sig.get('env_id')!r} is not a registered gymnasium id")
+    try:
+        cfg = config_from_signature(algo, sig)
+    except ValueError as e:
+        raise ValueError(f"RUN_DIR {run_dir}: {e}") from None
+    n_rows = len(d["curve"].get("iteration", []))
     if iterations > n_rows:
         raise ValueError(f"--iterations must be <= the {n_rows} rows recorded in {run_dir}, got {iterations}")
-    cfg = config_from_signature(algo, sig)
+    return {"run_dir": run_dir, "summary": d, "config": cfg}
+
+
+def reproduce(run: dict, iterations: int, log=None) -> tuple[bool, str]:
+    """Retrain the first ``iterations`` curve rows of a ``prepare``d run; (identical?, one-line verdict)."""
+    from experiments.mujoco import train_algo
+
+    run_dir, d = run["run_dir"], run["summary"]
+    sig, recorded = d["signature"], d["curve"]
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        res = train_algo(sig["env_id"], algo, cfg, int(sig["seed"]), critic_kwargs=sig.get("critic"),
+        res = train_algo(sig["env_id"], d["algo"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
                          run_dir=tmp, log=log, stop_after_iterations=int(recorded["iteration"][iterations - 1]))
     wall = time.perf_counter() - t0
     if json.loads(json.dumps(res["signature"])) != sig:
@@ -116,43 +134,28 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if not 1 <= args.iterations <= MAX_ITERATIONS:
         p.error(f"--iterations must be in [1, {MAX_ITERATIONS}], got {args.iterations}")
-    import gymnasium
-    from experiments.mujoco import ALGOS
-
-    for r in args.run_dirs:                    # every input checked before any training
-        try:
-            d = load_run(r)
-        except ValueError as e:
-            p.error(str(e))
-        if d["algo"] not in ALGOS:
-            p.error(f"RUN_DIR {r}: algo {d['algo']!r} is not one of {ALGOS}")
-        if d["signature"].get("env_id") not in gymnasium.registry:
-            p.error(f"RUN_DIR {r}: env {d['signature'].get('env_id')!r} is not a registered gymnasium id")
-        try:
-            config_from_signature(d["algo"], d["signature"])
-        except ValueError as e:
-            p.error(f"RUN_DIR {r}: {e}")
-        n_rows = len(d["curve"].get("iteration", []))
-        if args.iterations > n_rows:
-            p.error(f"--iterations must be <= the {n_rows} rows recorded in {r}, got {args.iterations}")
+    try:
+        runs = [prepare(r, args.iterations) for r in args.run_dirs]     # every input, before any training
+    except ValueError as e:
+        p.error(str(e))
     from rvf_tabular.deep.blas import set_blas_threads
     from rvf_tabular.deep.ppo import stderr_log
     from rvf_tabular.errors import DivergenceError
 
     set_blas_threads(1)               # as experiments.mujoco trains
     failed = 0
-    for k, r in enumerate(args.run_dirs, 1):
-        print(f"[{k}/{len(args.run_dirs)}] retraining {r} ...", file=sys.stderr, flush=True)
+    for k, run in enumerate(runs, 1):
+        print(f"[{k}/{len(runs)}] retraining {run['run_dir']} ...", file=sys.stderr, flush=True)
         try:
-            ok, msg = reproduce(r, args.iterations, log=None if args.quiet else stderr_log)
+            ok, msg = reproduce(run, args.iterations, log=None if args.quiet else stderr_log)
         except DivergenceError as e:
-            ok, msg = False, f"{r}: diverged ({e})"
+            ok, msg = False, f"{run['run_dir']}: diverged ({e})"
         except ValueError as e:                # e.g. the env cannot be built here (no MuJoCo)
             p.error(str(e))
         failed += not ok
         print(msg, flush=True)
-    if len(args.run_dirs) > 1:
-        print(f"{len(args.run_dirs) - failed} of {len(args.run_dirs)} runs reproduce exactly")
+    if len(runs) > 1:
+        print(f"{len(runs) - failed} of {len(runs)} runs reproduce exactly")
     return 1 if failed else 0
 
 

@@ -2,8 +2,13 @@
 
     python -m experiments.mujoco --env Hopper-v4 --algo ppo --steps 1000000 --seed 0 \\
         [--out DIR] [--resume | --restart] [--eval-episodes K] [--noise SIGMA] [--checkpoint-every ITERS]
+        [--observe all|positions|velocities]
 
-Writes into DIR (default runs/mujoco/ENV_ALGO_noiseSIGMA_seedS):
+``--observe positions`` hides the joint velocities from the agent (the partially observable "-P"
+tasks), ``--observe velocities`` shows only them (indices per task: ``rvf_tabular.deep.observe``);
+sensor noise, if any, is added to what is observed.
+
+Writes into DIR (default runs/mujoco/ENV_ALGO[_OBSERVE]_noiseSIGMA_seedS; OBSERVE only when not all):
   checkpoint.npz     full training state, rewritten atomically every --checkpoint-every iterations
   curve.csv          one row per iteration (steps, steps/s, recent return, losses, KL, clip fraction, ...)
   episodes.csv       every finished training episode (step, raw return, length)
@@ -29,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular.cli import OneLineParser
+from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
 BASELINES = ("ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")
@@ -40,8 +46,14 @@ RPPO_DEFAULTS = {"backprop_steps": 5, "beta_lr": 3e-4, "clip": "joint", "beta_ma
                  "beta_lr_schedule": "main"}
 
 
-def default_out(env_id: str, algo: str, noise: float, seed: int) -> str:
-    return os.path.join("runs", "mujoco", f"{env_id}_{algo}_noise{noise:g}_seed{seed}")
+def run_name(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
+    """ENV_ALGO_noiseSIGMA_seedS, with _OBSERVE after ALGO when the run does not observe everything."""
+    obs = "" if observe == "all" else f"_{observe}"
+    return f"{env_id}_{algo}{obs}_noise{noise:g}_seed{seed}"
+
+
+def default_out(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
+    return os.path.join("runs", "mujoco", run_name(env_id, algo, noise, seed, observe))
 
 
 # --------------------------------------------------------------------------------- the report
@@ -144,6 +156,7 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
     results = {
         **run_header("experiments.mujoco", argv, seed=int(seed)),
         "experiment": "mujoco", "env_id": env_id, "algo": algo, "seed": int(seed), "noise": float(cfg.noise),
+        **({} if cfg.observe == "all" else {"observe": cfg.observe}),
         "steps": int(cfg.total_steps), "steps_trained": cfg.steps_trained, "finished": res["finished"],
         "signature": res["signature"], "versions": versions(),
         "summary": summarize(res, cfg.steps_trained),
@@ -155,7 +168,8 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
         "notes": ["null in a curve means undefined (no finished episode yet, or zero return variance)"],
     }
     write_json_atomic(os.path.join(out, "results.json"), results)
-    results["png"] = plot(out, res, f"{algo.upper()} on {env_id}, seed {seed}, noise {cfg.noise:g}")
+    seen = "" if cfg.observe == "all" else f", observing {cfg.observe} only"
+    results["png"] = plot(out, res, f"{algo.upper()} on {env_id}, seed {seed}, noise {cfg.noise:g}{seen}")
     results["out"] = out
     return results
 
@@ -182,6 +196,9 @@ def build_parser() -> OneLineParser:
                    help="episodes of the deterministic policy after training (default 10; 0 = none)")
     p.add_argument("--noise", type=float, default=0.0,
                    help="sensor noise sigma added to the normalised observation (default 0; paper: 0.1)")
+    p.add_argument("--observe", choices=OBSERVATIONS, default="all",
+                   help="what the agent observes: all (default), positions (joint velocities hidden: "
+                        "the partially observable task), or velocities only; composes with --noise")
     p.add_argument("--checkpoint-every", type=int, default=1, metavar="ITERS",
                    help=f"checkpoint every ITERS iterations of {ROLLOUT} steps (default 1)")
     p.add_argument("--adv-norm", choices=("batch", "minibatch", "none"), default=None,
@@ -218,6 +235,10 @@ def check_args(p: OneLineParser, args) -> None:
         p.error(f"--steps must be in [1, {MAX_STEPS}], got {args.steps}")
     if args.seed < 0:
         p.error(f"--seed must be >= 0, got {args.seed}")
+    try:
+        check_observe(args.observe, args.env)
+    except ValueError as e:
+        p.error(f"--{e}")
     if not 0 <= args.eval_episodes <= 10_000:
         p.error(f"--eval-episodes must be in [0, 10000], got {args.eval_episodes}")
     if args.checkpoint_every < 1:
@@ -238,7 +259,7 @@ def check_args(p: OneLineParser, args) -> None:
         v = getattr(args, name)
         if not (math.isfinite(v) and 0 < v <= 1e3):
             p.error(f"--{name.replace('_', '-')} must be a finite number in (0, 1000], got {v}")
-    args.out = args.out or default_out(args.env, args.algo, args.noise, args.seed)
+    args.out = args.out or default_out(args.env, args.algo, args.noise, args.seed, args.observe)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         p.error(f"--out {args.out} exists and is not a folder")
@@ -255,6 +276,8 @@ def make_config(args):
     from rvf_tabular.deep.ppo import PPOConfig
 
     kw = {"total_steps": args.steps, "noise": args.noise, "truncation": args.truncation}
+    if args.observe != "all":
+        kw["observe"] = args.observe
     if args.adv_norm is not None:
         kw["adv_norm"] = args.adv_norm
     if args.algo in ("ppo", "rppo"):

@@ -98,7 +98,7 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     if sig.get("algo") != "rppo":
         raise ValueError(f"--run must be an --algo rppo run, got {sig.get('algo')!r} in {run_dir!r}")
     env_id = sig["env_id"]
-    env = make_env(env_id)
+    env = make_env(env_id, sig.get("config", {}).get("observe", "all"))
     if not is_mujoco_env(env):
         env.close()
         raise ValueError(f"--run must be on a MuJoCo task, got {env_id!r}")

@@ -35,6 +35,7 @@ from pathlib import Path
 
 
 from rvf_tabular.cli import OneLineParser, clock_text
+from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 
 from rvf_tabular.output import run_header, write_bytes_atomic, write_json_atomic
 
@@ -48,7 +49,10 @@ VARIANTS = {"ppo": ("ppo", []), "rppo": ("rppo", ["--clip", "joint"]),
 
 
 def run_name(spec: dict) -> str:
-    return f"{spec['env']}_{spec['algo']}_noise{spec['noise']:g}_seed{spec['seed']}"
+    """The run's folder name, ``experiments.mujoco.run_name``."""
+    from experiments.mujoco import run_name as name
+
+    return name(spec["env"], spec["algo"], spec["noise"], spec["seed"], spec.get("observe", "all"))
 
 
 def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
@@ -57,6 +61,8 @@ def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
     argv = ["--env", spec["env"], "--algo", algo, "--steps", str(spec["steps"]),
             "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
             "--eval-episodes", str(spec["eval_episodes"])] + extra
+    if spec.get("observe", "all") != "all":
+        argv += ["--observe", spec["observe"]]
     if algo == "rppo":
         argv += ["--backprop-steps", str(spec["backprop_steps"])]
     return argv + (["--resume"] if resume else ["--restart"])
@@ -288,10 +294,12 @@ def summarise(specs: list[dict], records: list[dict], out: Path) -> dict:
     return {"runs": runs, **R.report(groups)}, groups
 
 
-def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes) -> list[dict]:
-    """Every (seed, env, noise, algo), seed-major: a sweep cut short has every cell at equal depth."""
+def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes, observe="all") -> list[dict]:
+    """Every (seed, env, noise, algo), seed-major: a sweep cut short has every cell at equal depth.
+    ``observe`` (``experiments.mujoco --observe``) is the same for every run; "all" is not recorded."""
+    obs = {} if observe == "all" else {"observe": observe}
     return [dict(env=e, algo=a, noise=float(n), seed=int(s), steps=int(steps),
-                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes))
+                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes), **obs)
             for s, e, n, a in itertools.product(seeds, envs, noises, algos)]
 
 
@@ -303,6 +311,9 @@ def build_parser() -> OneLineParser:
                         "(beta's gradient clipped on its own), and the baselines of experiments.mujoco "
                         "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) (default ppo rppo)")
     p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help="sensor noise sigmas (default 0 0.1)")
+    p.add_argument("--observe", choices=OBSERVATIONS, default="all",
+                   help="what every run's agent observes (experiments.mujoco --observe; default all): "
+                        "positions hides the joint velocities")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per configuration (default 3)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--steps", type=int, default=1_000_000, help="environment steps per run (default 1M)")
@@ -344,9 +355,13 @@ def main(argv=None) -> int:
     for env in args.envs:
         if env not in gymnasium.registry:
             p.error(f"--envs: unknown gymnasium id {env!r}")
+        try:
+            check_observe(args.observe, env)
+        except ValueError as e:
+            p.error(f"--{e}")
     specs = build_specs(args.envs, args.algos, args.noises,
                         range(args.first_seed, args.first_seed + args.seeds), args.steps,
-                        args.backprop_steps, args.eval_episodes)
+                        args.backprop_steps, args.eval_episodes, args.observe)
     t0 = time.time()
     try:
         records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)

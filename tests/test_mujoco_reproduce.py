@@ -1,5 +1,4 @@
 """python -m experiments.mujoco_reproduce: a run retrained from its summary gives the same curve, exactly."""
-import dataclasses
 import glob
 import json
 import os
@@ -13,6 +12,7 @@ pytest.importorskip("mujoco")
 
 from experiments import mujoco as M
 from experiments import mujoco_reproduce as R
+from rvf_tabular.deep.ppo import signature_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -54,7 +54,7 @@ def test_every_committed_summary_rebuilds_its_recorded_configuration():
     for path in runs:
         d = json.load(open(path))
         cfg = R.config_from_signature(d["algo"], d["signature"])
-        rebuilt = json.loads(json.dumps(dataclasses.asdict(cfg)))
+        rebuilt = json.loads(json.dumps(signature_config(cfg)))
         assert rebuilt == d["signature"]["config"], path
 
 

@@ -40,8 +40,10 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from .blas import single_blas_thread
 from .resume import TrainingRun
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
+from .observe import OBSERVATIONS
 from .optim import Adam, ParamGroup, clip_by_global_norm
 from .ppo import (TRUNCATIONS, MLPCritic, evaluate_policy, explained_variance, make_agent, progress_text,
                   evaluating_text, recent_return, return_text, run_signature, seed_streams, stderr_log,
@@ -81,6 +83,7 @@ class A2CConfig:
     log_every: int = 25
     backprop_steps: int = 5
     beta_lr: Optional[float] = None
+    observe: str = "all"             # "all", "positions" or "velocities" (``observe``)
 
     def __post_init__(self):
         def need(ok, name, allowed):
@@ -97,6 +100,7 @@ class A2CConfig:
         need(self.beta_lr is None or (math.isfinite(self.beta_lr) and self.beta_lr > 0), "beta_lr",
              "None or a finite number > 0")
         need(math.isfinite(self.noise) and self.noise >= 0, "noise", "a finite sigma >= 0")
+        need(self.observe in OBSERVATIONS, "observe", f"one of {OBSERVATIONS}")
         need(self.truncation in TRUNCATIONS, "truncation", f"one of {TRUNCATIONS}")
         need(self.dtype in ("float32", "float64"), "dtype", "'float32' or 'float64'")
         need(len(self.hidden) >= 1 and all(int(h) >= 1 for h in self.hidden), "hidden",
@@ -312,6 +316,7 @@ def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
 
 
 # ------------------------------------------------------------------------------ training loop
+@single_blas_thread
 def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, checkpoint_every, resume,
            eval_episodes, stop_after_updates) -> dict:
     from ..errors import DivergenceError
@@ -321,7 +326,7 @@ def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, chec
     rs = seed_streams(seed)
     streams = EnvStreams(env_id, cfg.num_envs, gamma=cfg.gamma, obs_clip=cfg.obs_clip,
                          reward_clip=cfg.reward_clip, noise=cfg.noise, dtype=cfg.dtype,
-                         env_rng=rs["env"], noise_rng=rs["noise"])
+                         env_rng=rs["env"], noise_rng=rs["noise"], observe=cfg.observe)
     D, A, N, T = streams.obs_dim, streams.act_dim, cfg.num_envs, cfg.num_steps
     recurrent = algo == "ra2c"
     if recurrent:

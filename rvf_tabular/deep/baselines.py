@@ -34,7 +34,7 @@ def baseline_config(algo: str, env_id: str, *, total_steps: int, noise: float = 
         from . import capacity
         from .ppo import PPOConfig
 
-        D, A = capacity.env_dims(env_id)
+        D, A = capacity.env_dims(env_id, kw.get("observe", "all"))
         H = capacity.matching_ppo_width(D, A, capacity.param_count(D, A, "rppo"))
         return PPOConfig(**{"hidden": (H, H), **kw})
     if algo.startswith("gru_ppo_"):

@@ -8,12 +8,14 @@ calls OpenBLAS's own ``*_set_num_threads`` in the library numpy has loaded.
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import functools
 from typing import Optional
 
 import numpy as np  # noqa: F401  (loads the BLAS library we look for)
 
-__all__ = ["set_blas_threads", "blas_threads"]
+__all__ = ["set_blas_threads", "blas_threads", "one_blas_thread", "single_blas_thread"]
 
 _SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads_64_",
             "openblas_set_num_threads64_", "openblas_set_num_threads")
@@ -65,3 +67,28 @@ def blas_threads() -> Optional[int]:
             fn.restype = ctypes.c_int
             return int(fn())
     return None
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """Run a block with one OpenBLAS thread and restore the previous count afterwards.
+
+    Besides speed (module docstring), one thread makes a training run's floats independent of the
+    caller's thread pool: OpenBLAS splits a product differently over 1 and 2 threads, and on some
+    kernels that changes the last bits of a sum."""
+    before = blas_threads()
+    set_blas_threads(1)
+    try:
+        yield
+    finally:
+        if before and before != 1:
+            set_blas_threads(before)
+
+
+def single_blas_thread(fn):
+    """Decorator: ``fn`` runs inside ``one_blas_thread()`` (every trainer is wrapped in it)."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with one_blas_thread():
+            return fn(*args, **kwargs)
+    return wrapper

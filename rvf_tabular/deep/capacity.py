@@ -49,11 +49,11 @@ def matching_ppo_width(obs_dim: int, act_dim: int, target: int) -> int:
     return H if target - count(H) <= count(H + 1) - target else H + 1
 
 
-def env_dims(env_id: str) -> tuple[int, int]:
-    """(observation size, action size) of a gymnasium env id."""
+def env_dims(env_id: str, observe: str = "all") -> tuple[int, int]:
+    """(observation size, action size) of a gymnasium env id, observing ``observe`` (``make_env``)."""
     from .envs import make_env
 
-    env = make_env(env_id)
+    env = make_env(env_id, observe)
     dims = env.observation_space.shape[0], env.action_space.shape[0]
     env.close()
     return dims

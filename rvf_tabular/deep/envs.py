@@ -24,15 +24,23 @@ class EnvError(ValueError):
     """An environment id that cannot be made, or an env that is not continuous control."""
 
 
-def make_env(env_id: str):
+def make_env(env_id: str, observe: str = "all"):
     """gymnasium.make(env_id) with its default wrappers; ValueError (one line) if it cannot be used.
 
     Requires a Box observation space of rank 1 and a bounded Box action space (continuous control).
+    ``observe`` other than "all" wraps the env to observe only its joint positions or velocities
+    (``observe.select_observation``).
     """
+    from .observe import check_observe, select_observation
+
     import gymnasium as gym
 
     if not isinstance(env_id, str) or not env_id:
         raise EnvError(f"env must be a gymnasium environment id such as 'Hopper-v4', got {env_id!r}")
+    try:
+        check_observe(observe, env_id)
+    except ValueError as e:
+        raise EnvError(str(e)) from None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")           # "Hopper-v4 is out of date": v4 is deliberate
@@ -49,7 +57,11 @@ def make_env(env_id: str):
         env.close()
         raise EnvError(f"env must have a bounded 1-D Box action space (continuous control), "
                          f"got {env_id!r} with {act_sp}")
-    return env
+    try:
+        return select_observation(env, env_id, observe)
+    except ValueError as e:
+        env.close()
+        raise EnvError(str(e)) from None
 
 
 def is_mujoco_env(env) -> bool:

@@ -29,12 +29,14 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .blas import single_blas_thread
 from ..cli import clock_text
 from ..errors import DivergenceError
 from .checkpoint import CheckpointError, CheckpointMismatch, join_arrays, load_checkpoint, save_checkpoint
 from .critics import MLPCritic, critic_class
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .envs import make_env
+from .observe import OBSERVATIONS
 from .losses import (TRUNCATIONS, clipped_surrogate_loss, clipped_value_loss, explained_variance,
                      gae_advantages, normalize_advantages)
 from .nn import MLP, SQRT2, FlatParams, FusedMLPs, ParamLayout
@@ -45,7 +47,7 @@ from .rollout import EnvRunner, Rollout, evaluate_policy
 
 __all__ = [
     "PPOConfig", "GaussianActor", "Agent", "make_agent", "make_optimizer", "ppo_loss_and_grad",
-    "ppo_update", "seed_streams", "run_signature", "recent_return", "return_text", "stderr_log",
+    "ppo_update", "seed_streams", "run_signature", "signature_config", "recent_return", "return_text", "stderr_log",
     "evaluating_text", "training_result", "train", "restore_agent",
     # re-exported for convenience
     "MLPCritic", "Rollout", "EnvRunner", "evaluate_policy", "gae_advantages", "clipped_surrogate_loss",
@@ -95,6 +97,7 @@ class PPOConfig:
     noise: float = 0.0               # sensor noise sigma, added after observation normalisation
     truncation: str = "cut"
     dtype: str = "float32"
+    observe: str = "all"             # "all", "positions" or "velocities" (``observe``)
 
     def __post_init__(self):
         def need(ok, name, allowed):
@@ -115,6 +118,7 @@ class PPOConfig:
         need(self.adv_norm in ADV_NORMS, "adv_norm", f"one of {ADV_NORMS}")
         need(self.truncation in TRUNCATIONS, "truncation", f"one of {TRUNCATIONS}")
         need(math.isfinite(self.noise) and self.noise >= 0, "noise", "a finite sigma >= 0")
+        need(self.observe in OBSERVATIONS, "observe", f"one of {OBSERVATIONS}")
         need(self.dtype in ("float32", "float64"), "dtype", "'float32' or 'float64'")
         need(len(self.hidden) >= 1 and all(int(h) >= 1 for h in self.hidden), "hidden",
              "a tuple of positive layer widths")
@@ -282,12 +286,27 @@ def seed_streams(seed: int) -> dict:
     return dict(zip(STREAMS, map(np.random.default_rng, np.random.SeedSequence(int(seed)).spawn(len(STREAMS)))))
 
 
-def run_signature(env_id: str, algo: str, seed: int, cfg, critic=None) -> dict:
-    """What must be identical for a checkpoint to be resumed: env, algorithm, seed, the config
-    (any dataclass with a ``hidden`` tuple) and, if given, the critic's ``config()``."""
+# Config fields added after the first runs were recorded, with the value those runs had: a field at
+# that value is left out of the signature, so earlier checkpoints still resume and earlier
+# summaries still rebuild their config.
+LATER_FIELDS = {"observe": "all"}
+
+
+def signature_config(cfg) -> dict:
+    """A config (any dataclass with a ``hidden`` tuple) as a run signature records it: JSON types,
+    ``LATER_FIELDS`` at their old value left out."""
     c = dataclasses.asdict(cfg)
     c["hidden"] = list(c["hidden"])
-    sig = {"env_id": env_id, "algo": algo, "seed": int(seed), "config": c}
+    for k, old in LATER_FIELDS.items():
+        if c.get(k, old) == old:
+            c.pop(k, None)
+    return c
+
+
+def run_signature(env_id: str, algo: str, seed: int, cfg, critic=None) -> dict:
+    """What must be identical for a checkpoint to be resumed: env, algorithm, seed, the config
+    (``signature_config``) and, if given, the critic's ``config()``."""
+    sig = {"env_id": env_id, "algo": algo, "seed": int(seed), "config": signature_config(cfg)}
     if critic is not None:
         sig["critic"] = critic.config()
     return sig
@@ -330,6 +349,7 @@ def progress_text(wall_time: float, session_start: float, done_in_session: int, 
     return f"elapsed {clock_text(wall_time)} eta {clock_text(rate * remaining)}"
 
 
+@single_blas_thread
 def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_kwargs: Optional[dict] = None,
           run_dir=None, resume: bool = False, checkpoint_every: int = 1, eval_episodes: int = 0,
           log: Optional[Callable[[str], None]] = stderr_log, stop_after_iterations: Optional[int] = None,
@@ -347,7 +367,7 @@ def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_k
     """
     critic_cls = critic_cls or critic_class(algo)
     rs = seed_streams(seed)
-    env = make_env(env_id)
+    env = make_env(env_id, cfg.observe)
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     agent = make_agent(obs_dim, act_dim, cfg, rs["init"], critic_cls, **(critic_kwargs or {}))
     opt = make_optimizer(agent, cfg)
@@ -429,7 +449,7 @@ def restore_agent(checkpoint_path: str):
         c["hidden"] = tuple(c["hidden"])
         cfg = PPOConfig(**c)
         critic_cls, critic_kwargs = critic_class(sig["algo"]), sig["critic"]
-        env = make_env(sig["env_id"])
+        env = make_env(sig["env_id"], cfg.observe)
     except (KeyError, TypeError, ValueError) as e:
         raise CheckpointError(f"checkpoint {checkpoint_path} cannot be read ({type(e).__name__}: {e})") from None
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]

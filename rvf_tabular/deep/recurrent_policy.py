@@ -50,6 +50,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .blas import single_blas_thread
 from .resume import TrainingRun
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
@@ -397,12 +398,14 @@ def collect(agent: RecurrentAgent, streams: EnvStreams, h: np.ndarray, T: int, r
 
 
 def evaluate_recurrent_policy(env_id: str, agent: RecurrentAgent, obs_norm, episodes: int, seed: int,
-                              noise: float = 0.0, noise_rng: Optional[np.random.Generator] = None):
-    """Raw returns / lengths of the deterministic policy a = clip(mu(h_t)), h reset per episode; frozen statistics."""
+                              noise: float = 0.0, noise_rng: Optional[np.random.Generator] = None,
+                              observe: str = "all"):
+    """Raw returns / lengths of the deterministic policy a = clip(mu(h_t)), h reset per episode; frozen
+    statistics; ``observe`` as in training (``make_env``)."""
     from .envs import make_env
     from .normalize import ObservationNormalizer
 
-    env = make_env(env_id)
+    env = make_env(env_id, observe)
     norm = ObservationNormalizer(obs_norm.rms.mean.shape, clip=obs_norm.clip)
     norm.rms.load(obs_norm.rms.state())
     norm.update = False
@@ -429,6 +432,7 @@ def evaluate_recurrent_policy(env_id: str, agent: RecurrentAgent, obs_norm, epis
 
 
 # ------------------------------------------------------------------------------- training loop
+@single_blas_thread
 def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
                         log: Optional[Callable[[str], None]] = stderr_log, run_dir=None,
                         checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
@@ -450,7 +454,8 @@ def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
     algo = f"gru_ppo_{cfg.variant}"
     rs = seed_streams(seed)
     streams = EnvStreams(env_id, 1, gamma=cfg.gamma, obs_clip=cfg.obs_clip, reward_clip=cfg.reward_clip,
-                         noise=cfg.noise, dtype=cfg.dtype, env_rng=rs["env"], noise_rng=rs["noise"])
+                         noise=cfg.noise, dtype=cfg.dtype, env_rng=rs["env"], noise_rng=rs["noise"],
+                         observe=cfg.observe)
     agent = make_recurrent_agent(streams.obs_dim, streams.act_dim, cfg, rs["init"])
     opt = make_optimizer(agent, cfg)
     signature = run_signature(env_id, algo, seed, cfg)
@@ -506,6 +511,6 @@ def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
             log(f"{tag} {evaluating_text(eval_episodes)}")
         eval_returns, eval_lengths = evaluate_recurrent_policy(
             env_id, agent, streams.obs_norm, eval_episodes, int(rs["eval"].integers(2**31 - 1)),
-            cfg.noise, rs["eval"])
+            cfg.noise, rs["eval"], observe=cfg.observe)
     return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
                            streams.obs_norm)

@@ -47,10 +47,11 @@ class EnvStreams:
     """
 
     def __init__(self, env_id: str, n_envs: int, *, gamma: float, obs_clip: float, reward_clip: float,
-                 noise: float, dtype, env_rng: np.random.Generator, noise_rng: np.random.Generator):
+                 noise: float, dtype, env_rng: np.random.Generator, noise_rng: np.random.Generator,
+                 observe: str = "all"):
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        self.envs = [make_env(env_id) for _ in range(int(n_envs))]
+        self.envs = [make_env(env_id, observe) for _ in range(int(n_envs))]
         self.n = int(n_envs)
         sp = self.envs[0]
         self.obs_dim = sp.observation_space.shape[0]

@@ -57,6 +57,9 @@ VERDICT_NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lamb
 EQUIVALENCE_MARGIN = 0.05
 METHODS = stream_labels()  # the registry's learners with a stream driver: name -> label
 MAX_MC_TAIL = 0.1   # the smallest true value is 1: a neglected tail above 0.1 would bias it by > 10%
+EVAL_EVERY, VBETA_EVERY = 100, 500   # default evaluation intervals (transitions)
+# --no-search's step sizes and lambda (the paper's rates for the network features)
+FIXED_HYPER = {"alpha_td": 0.005, "alpha_lambda": 0.0005, "lam": 0.9, "alpha_rvf": 0.005, "alpha_beta": 0.005}
 COLORS = {"td0": "tab:blue", "td_lambda": "tab:orange", "true_online_td_lambda": "tab:green", "rtd": "tab:red"}
 
 
@@ -99,22 +102,27 @@ def parse_args(argv=None):
     p.add_argument("--tiles", type=int, default=4, help="tile coding: tiles per dimension (4)")
     p.add_argument("--step-rule", choices=("auto", "raw", "norm"), default="auto",
                    help="raw: rates as given; norm: rates / E||x||^2; auto (default): raw for mlp, norm otherwise")
-    p.add_argument("--eval-every", type=positive_int, default=100, help="transitions between RMSVE evaluations (100)")
-    p.add_argument("--vbeta-every", type=positive_int, default=500, help="transitions between V^beta evaluations (500)")
+    p.add_argument("--eval-every", type=positive_int, default=None,
+                   help="transitions between RMSVE evaluations, at most --transitions (100)")
+    p.add_argument("--vbeta-every", type=positive_int, default=None,
+                   help="transitions between V^beta evaluations, at most --transitions (500)")
     p.add_argument("--search", action=argparse.BooleanOptionalAction, default=True,
                    help="pick each method's step sizes (and lambda) on the paper's grids, on separate samples "
-                        "(default); --no-search uses the --alpha-* / --lam values")
-    p.add_argument("--alpha-td", type=nonnegative_float, default=0.005, help="--no-search: TD(0) step size (0.005)")
-    p.add_argument("--alpha-lambda", type=nonnegative_float, default=0.0005,
-                   help="--no-search: online and true online TD(lambda) step size (0.0005)")
-    p.add_argument("--lam", type=unit_float, default=0.9, help="--no-search: TD(lambda) lambda (0.9)")
-    p.add_argument("--alpha-rvf", type=nonnegative_float, default=0.005,
-                   help="--no-search: RTD value step size (0.005)")
-    p.add_argument("--alpha-beta", type=nonnegative_float, default=0.005,
-                   help="--no-search: RTD beta step size (0.005)")
+                        "(default); --no-search uses the --alpha-* / --lam values, which only apply with it")
+    p.add_argument("--alpha-td", type=nonnegative_float, default=None,
+                   help=f"--no-search: TD(0) step size ({FIXED_HYPER['alpha_td']:g})")
+    p.add_argument("--alpha-lambda", type=nonnegative_float, default=None,
+                   help=f"--no-search: online and true online TD(lambda) step size ({FIXED_HYPER['alpha_lambda']:g})")
+    p.add_argument("--lam", type=unit_float, default=None,
+                   help=f"--no-search: TD(lambda) lambda ({FIXED_HYPER['lam']:g})")
+    p.add_argument("--alpha-rvf", type=nonnegative_float, default=None,
+                   help=f"--no-search: RTD value step size ({FIXED_HYPER['alpha_rvf']:g})")
+    p.add_argument("--alpha-beta", type=nonnegative_float, default=None,
+                   help=f"--no-search: RTD beta step size ({FIXED_HYPER['alpha_beta']:g})")
     args = p.parse_args(argv)
     try:
         validate_common(args)
+        check_schedule_and_hyper(args)
         if args.vbeta_every % args.eval_every:
             raise ValueError(f"--vbeta-every must be a multiple of --eval-every ({args.eval_every}), "
                              f"got {args.vbeta_every}")
@@ -122,6 +130,25 @@ def parse_args(argv=None):
     except ValueError as exc:
         p.error(str(exc))
     return args
+
+
+def check_schedule_and_hyper(a):
+    """Raise ValueError naming the flag for an evaluation interval beyond --transitions, or a fixed
+    step size (or lambda) given with --search, which picks them itself; then fill in the defaults."""
+    for flag, name, default in (("--eval-every", "eval_every", EVAL_EVERY),
+                                ("--vbeta-every", "vbeta_every", VBETA_EVERY)):
+        value = getattr(a, name)
+        if value is not None and value > a.transitions:
+            raise ValueError(f"{flag} must be at most --transitions ({a.transitions}), got {value}")
+        setattr(a, name, default if value is None else value)
+    given = [name for name in FIXED_HYPER if getattr(a, name) is not None]
+    if a.search and given:
+        flag = "--" + given[0].replace("_", "-")
+        raise ValueError(f"{flag} does not apply with --search (the default), which picks the step sizes and "
+                         f"lambda on the paper's grids; add --no-search to use {flag}")
+    for name, default in FIXED_HYPER.items():
+        if getattr(a, name) is None:
+            setattr(a, name, default)
 
 
 def validate_common(a):

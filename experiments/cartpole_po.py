@@ -42,6 +42,7 @@ from .cartpole import (add_common_arguments, fit_network_features, ground_truth,
                        step_scale, validate_common)
 
 DEFAULT_NOISES = (0.05, 0.1, 0.3)
+MAX_NOISE = 1.0   # sigma on the state scaled to [0, 1]: beyond its whole width the observation is mostly noise
 ROWS = ("td0", "td_lambda", "true_online_td_lambda", "rtd", "rtd_vbeta")
 NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
          "rtd": "RVF (V)", "rtd_vbeta": "RVF (V^beta)"}
@@ -59,7 +60,9 @@ def parse_args(argv=None):
     p = OneLineParser(prog="python -m experiments.cartpole_po", description=__doc__)
     add_common_arguments(p, "runs/cartpole_po")
     p.add_argument("--noises", type=finite_float, nargs="+", default=list(DEFAULT_NOISES),
-                   help="sensor noise sigmas on the normalised state, each > 0 (0.05 0.1 0.3)")
+                   help=f"sensor noise sigmas on the normalised state, each in (0, {MAX_NOISE:g}] and given once "
+                        f"(0.05 0.1 0.3); the state is scaled to [0, 1], so beyond sigma {MAX_NOISE:g} the clipped "
+                        "observation is mostly noise")
     p.add_argument("--beta-rates", type=nonnegative_float, nargs="+", default=list(PAPER_GRIDS["alpha_beta"]),
                    help="RVF's beta step sizes to search (the paper's grid); 0 alone holds beta at 0.5, a control")
     p.add_argument("--features", choices=("mlp", "fourier"), default="mlp",
@@ -71,6 +74,13 @@ def parse_args(argv=None):
         bad = [s for s in a.noises if not s > 0.0]
         if bad:
             raise ValueError(f"--noises must all be > 0 (the noise-free case is always run), got {bad}")
+        bad = [s for s in a.noises if s > MAX_NOISE]
+        if bad:
+            raise ValueError(f"--noises must all be at most {MAX_NOISE:g} (the width of the normalised state: "
+                             f"beyond it the clipped observation is mostly noise), got {bad}")
+        dup = next((s for i, s in enumerate(a.noises) if s in a.noises[:i]), None)
+        if dup is not None:
+            raise ValueError(f"--noises lists {dup:g} more than once: each sigma is one observation case")
     except ValueError as exc:
         p.error(str(exc))
     return a

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular import plotting, stats
-from rvf_tabular.cli import OneLineParser, check_out_dir, int_in, nonnegative_int, positive_int, unit_float
+from rvf_tabular.cli import (OneLineParser, check_distinct, check_names, check_out_dir, int_in, nonnegative_int,
+                             positive_int, unit_float)
 from rvf_tabular.envs import random_walk
 from rvf_tabular.learners import LEARNERS, get_learner, run_episodes
 from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
@@ -96,11 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per run (default 10)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="integer seed from which all runs are spawned")
     p.add_argument("--lambdas", type=unit_float, nargs="+", default=list(DEFAULT_LAMBDAS),
-                   help="values of lambda in [0, 1] (default 0 0.4 0.8 0.9 0.95 0.975 0.99 1)")
+                   help="values of lambda in [0, 1], each once (default 0 0.4 0.8 0.9 0.95 0.975 0.99 1)")
     p.add_argument("--alphas", type=int_in(2, 1001), default=21,
                    help="number of alphas on a grid over [0, 1] (default 21)")
     p.add_argument("--methods", nargs="+", default=list(METHODS),
-                   help=f"registered learners taking alpha and lam (default {' '.join(METHODS)})")
+                   help=f"registered learners taking alpha and lam, each once (default {' '.join(METHODS)})")
     p.add_argument("--out", type=Path, default=Path("runs/random_walk"),
                    help="output folder, checked before the run (default runs/random_walk)")
     return p
@@ -110,9 +111,11 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     usable = [k for k, v in LEARNERS.items() if {"alpha", "lam"} <= set(v.defaults)]
-    bad = [m for m in args.methods if m not in usable]
-    if bad:
-        parser.error(f"--methods must be registered learners taking alpha and lam ({' '.join(usable)}), got {bad}")
+    try:
+        args.methods = check_names(args.methods, usable, "registered learners taking alpha and lam", sep=" ")
+    except argparse.ArgumentTypeError as exc:
+        parser.error(f"argument --methods: {exc}")
+    args.lambdas = check_distinct(parser, "--lambdas", args.lambdas)
     check_out_dir(parser, args.out)
     alphas = np.linspace(0.0, 1.0, args.alphas)
     t0 = time.time()

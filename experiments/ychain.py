@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular import plotting, stats
-from rvf_tabular.cli import (OneLineParser, check_out_dir, finite_float, nonnegative_float, nonnegative_int,
-                             positive_int, unit_float)
+from rvf_tabular.cli import (OneLineParser, check_out_dir, finite_float, name_list, nonnegative_float,
+                             nonnegative_int, positive_int, unit_float)
 from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
 from rvf_tabular.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
 from rvf_tabular.evaluate import initial_weights
@@ -290,7 +290,8 @@ def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
     p.add_argument("--seeds", type=positive_int, default=20, help="number of seeds (default 20)")
     p.add_argument("--episodes", type=positive_int, default=500, help="episodes per seed (default 500)")
     p.add_argument("--methods", default=",".join(ALL_METHODS),
-                   help=f"comma-separated registered learners (default {','.join(ALL_METHODS)}; "
+                   type=name_list(LEARNERS, ALIASES, "registered learners"),
+                   help=f"comma-separated registered learners, each once (default {','.join(ALL_METHODS)}; "
                         "rtd0 / ortd0 are accepted for rtd / ortd)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="the one integer seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/ychain"),
@@ -335,12 +336,6 @@ def parse_args(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
-    methods = [ALIASES.get(m.strip(), m.strip()) for m in args.methods.split(",") if m.strip()]
-    bad = [m for m in methods if m not in LEARNERS]
-    if bad or not methods:
-        parser.error(f"--methods must be a comma-separated list of registered learners "
-                     f"({','.join(LEARNERS)}), got {args.methods!r}")
-    args.methods = list(dict.fromkeys(methods))
     # Let the learners validate their own options on a one-episode batch before the real run.
     mdp = y_chain()
     tiny = sample_episodes(mdp, seed_streams(0, 1), 1)

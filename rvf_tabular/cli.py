@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["clock_text", "OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
-           "nonnegative_int", "int_in", "check_out_dir"]
+           "nonnegative_int", "int_in", "name_list", "check_names", "check_distinct", "check_out_dir"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -94,6 +94,55 @@ def int_in(lo: int, hi: int):
         return value
     parse.__name__ = f"integer in [{lo}, {hi}]"
     return parse
+
+
+def check_names(names, allowed, what: str = "names", sep: str = ",") -> list:
+    """``names`` as a list, checked: no empty name, each one of ``allowed``, none twice (``sep`` joins
+    them in a message: "," for a comma-separated flag, " " for an ``nargs`` one).
+
+    Raises ``argparse.ArgumentTypeError`` with a one-line message (the caller names the flag: argparse
+    does so for a ``type``, ``parser.error(f"argument --x: {exc}")`` otherwise).
+    """
+    names = list(names)
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected at least one of the {what} ({','.join(allowed)})")
+    if any(not n for n in names):
+        how = " separated by single commas" if sep == "," else ""
+        raise argparse.ArgumentTypeError(f"expected {what}{how}, got an empty name in {sep.join(names)!r}")
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise argparse.ArgumentTypeError(f"expected {what} from {sep.join(allowed)}, got {bad[0]!r}")
+    dup = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if dup is not None:
+        raise argparse.ArgumentTypeError(f"{dup!r} is listed more than once: each of the {what} may appear once")
+    return names
+
+
+def name_list(allowed, aliases=None, what: str = "names"):
+    """argparse type factory: a comma-separated list of distinct names from ``allowed`` (e.g. the
+    ``--methods`` of an experiment), returned as a list.
+
+    Spaces around a name are dropped; ``aliases`` maps earlier names to their current one before the
+    check (so ``rtd0,rtd`` is one method twice). An empty name (``td0,,rtd``), an unknown name or a
+    name given twice is a one-line error naming the flag.
+    """
+    allowed, aliases = tuple(allowed), dict(aliases or {})
+
+    def parse(text: str) -> list:
+        names = [n.strip() for n in str(text).split(",")]
+        return check_names([aliases.get(n, n) for n in names], allowed, what)
+    parse.__name__ = f"comma-separated {what}"
+    return parse
+
+
+def check_distinct(parser, flag: str, values) -> list:
+    """``values`` (of an ``nargs`` flag) as a list, or ``parser.error`` (one line, exit 2) naming ``flag``
+    and the first value given more than once."""
+    values = list(values)
+    dup = next((v for i, v in enumerate(values) if v in values[:i]), None)
+    if dup is not None:
+        parser.error(f"argument {flag}: {dup!r} is listed more than once: each value may appear once")
+    return values
 
 
 def check_out_dir(parser, out, flag: str = "--out") -> Path:

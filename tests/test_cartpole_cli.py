@@ -26,6 +26,14 @@ from experiments import cartpole
     (["--gamma", "nan"], "argument --gamma: expected a finite number, got 'nan'"),
     (["--alpha-beta", "inf"], "argument --alpha-beta: expected a finite number"),
     (["--step-rule", "max"], "invalid choice: 'max'"),
+    (["--transitions", "200", "--eval-every", "500"], "--eval-every must be at most --transitions (200), got 500"),
+    (["--transitions", "200", "--eval-every", "100", "--vbeta-every", "300"],
+     "--vbeta-every must be at most --transitions (200), got 300"),
+    (["--search", "--alpha-td", "0.01"], "--alpha-td does not apply with --search"),
+    (["--alpha-lambda", "0.01"], "--alpha-lambda does not apply with --search"),
+    (["--lam", "0.5"], "--lam does not apply with --search"),
+    (["--alpha-rvf", "0.01"], "--alpha-rvf does not apply with --search"),
+    (["--alpha-beta", "0.01"], "--alpha-beta does not apply with --search"),
 ])
 def test_bad_arguments_exit_2_with_a_one_line_message(argv, fragment, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -34,6 +42,15 @@ def test_bad_arguments_exit_2_with_a_one_line_message(argv, fragment, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment in err[0]
     assert err[0].startswith("python -m experiments.cartpole: error:")
+
+
+def test_fixed_step_sizes_apply_with_no_search_and_default_when_not_given():
+    a = cartpole.parse_args(["--no-search", "--alpha-td", "0.01", "--transitions", "200"])
+    assert cartpole.method_hyper(a) == {"td0": {"alpha": 0.01}, "td_lambda": {"alpha": 0.0005, "lam": 0.9},
+                                        "true_online_td_lambda": {"alpha": 0.0005, "lam": 0.9},
+                                        "rtd": {"alpha": 0.005, "alpha_beta": 0.005}}
+    # the default intervals stay valid on a short run: the last transition is always evaluated
+    assert (a.eval_every, a.vbeta_every) == (100, 500)
 
 
 def test_an_output_folder_that_is_a_file_exits_2_before_any_work(tmp_path, capsys):

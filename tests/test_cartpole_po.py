@@ -13,6 +13,9 @@ from experiments import cartpole_po
     (["--features", "tiles"], "invalid choice: 'tiles'"),
     (["--mc-tail", "1e300"], "--mc-tail must be in (0, 0.1]"),
     (["--samples", "1"], "--samples must be at least 2"),
+    (["--noises", "1e300"], "--noises must all be at most 1 (the width of the normalised state"),
+    (["--noises", "0.1", "1.5"], "--noises must all be at most 1"),
+    (["--noises", "0.1", "0.1"], "--noises lists 0.1 more than once"),
 ])
 def test_bad_arguments_exit_2_with_a_one_line_message(argv, fragment, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -3,6 +3,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from experiments.random_walk import main
 
 
@@ -25,3 +27,18 @@ def test_bad_arguments_give_one_line_and_status_2():
         assert proc.returncode == 2
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--lambdas", "0.5", "0.5"], "argument --lambdas: 0.5 is listed more than once"),
+    (["--methods", "td_lambda", "td_lambda"], "argument --methods: 'td_lambda' is listed more than once"),
+    (["--methods", "td_lambda", ""], "argument --methods: expected registered learners taking alpha and lam, "
+                                     "got an empty name"),
+    (["--methods", "td0"], "argument --methods: expected registered learners taking alpha and lam from"),
+])
+def test_repeated_or_unusable_values_are_refused_before_any_run(args, fragment, tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([*args, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1 and fragment in err[0], err
+    assert not (tmp_path / "out").exists()

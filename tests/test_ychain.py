@@ -32,6 +32,21 @@ def test_bad_arguments_exit_with_status_2_and_a_one_line_message(argv, capsys, t
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.mark.parametrize("methods, fragment", [
+    ("td0,,rtd", "argument --methods: expected registered learners separated by single commas, got an empty "
+                 "name in 'td0,,rtd'"),
+    ("td0,td0", "argument --methods: 'td0' is listed more than once"),
+    ("rtd,rtd0", "argument --methods: 'rtd' is listed more than once"),       # rtd0 is rtd's earlier name
+    ("", "argument --methods: expected registered learners separated by single commas, got an empty name"),
+])
+def test_an_empty_or_repeated_method_is_refused_in_one_line_naming_methods(methods, fragment, capsys, tmp_path):
+    with pytest.raises(SystemExit) as info:
+        ychain.main(["--out", str(tmp_path), "--methods", methods])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1 and fragment in err[0], err
+    assert not (tmp_path / "results.json").exists()
+
+
 def test_small_run_writes_results_json_and_the_figure(tmp_path, capsys):
     res = _run(tmp_path, "--seeds", "3", "--episodes", "30")
     assert f"wrote {tmp_path / 'results.json'}" in capsys.readouterr().out

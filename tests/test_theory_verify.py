@@ -118,6 +118,8 @@ def test_cli_json_has_the_required_keys_and_replay_reports_the_violation(tmp_pat
     (["--D", "0.3"], "D must satisfy"),
     (["--beta-low", "0"], "beta-low"),
     (["--instances", "0"], "--instances"),
+    (["--states", "1"], "argument --states: expected an integer in [2, 100]"),
+    (["--search-iters", "0"], "argument --search-iters: expected an integer in [1, 1000000]"),
     (["--replay", "/nonexistent/x.json"], "--replay: cannot read"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line_and_no_traceback(args, word):
@@ -135,3 +137,28 @@ def test_cli_replay_of_a_non_ergodic_chain_names_p(tmp_path):
     proc = _cli("--replay", str(f))
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "P must be an ergodic chain" in proc.stderr
+
+
+def test_a_beta_low_below_c_is_said_on_stderr_and_in_the_notes():
+    said = []
+    res = run(gamma=GAMMA, D=D, C=0.9, beta_low=0.1, out=None, **{**SMALL, "progress": said.append})
+    note = "beta_low 0.1 < C 0.9: beta is sampled outside Theorem 1's assumption beta >= C"
+    assert any(note in m for m in said) and any(note in n for n in res["notes"])
+    assert res["instances_with_never_updated_states"] > 0
+    inside = run(gamma=GAMMA, D=D, C=0.5, beta_low=0.6, out=None, **SMALL)   # beta_low >= C: within Theorem 1
+    assert len(inside["notes"]) == 1 and inside["beta_low"] == 0.6
+
+
+def test_find_c_runs_beside_the_main_checks_at_the_given_c():
+    res = run(gamma=GAMMA, D=D, C=0.5, out=None, do_find_c=True, **{**SMALL, "states": 3})
+    assert res["C"] == 0.5 and res["C_source"] == "--C" and res["beta_low"] == 0.5
+    assert res["find_c"]["points"][0][0] == 0.0 and 0.0 <= res["c_numerical"] <= 1.0
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(states=1), "states must be an integer >= 2, got 1"),
+    (dict(search_iters=0), "search_iters must be an integer >= 1, got 0"),
+])
+def test_run_checks_its_sizes(kw, message):
+    with pytest.raises(ValueError, match=message):
+        run(gamma=GAMMA, D=D, out=None, **{**SMALL, **kw})

@@ -41,6 +41,12 @@ DEFAULTS = dict(gamma=0.5, D=0.8, instances=200, states=5, seed=0, rtd_steps=20_
                 search_population=48, search_iters=250)
 
 
+# Theorem 1 assumes beta(s) >= C for every state; a --beta-low below C is allowed (it is how the
+# undefined cases are studied) but never silently.
+BELOW_C_NOTE = ("beta_low {lo:g} < C {C:g}: beta is sampled outside Theorem 1's assumption beta >= C; "
+                "states with beta < C are never updated and their operator is undefined")
+
+
 def _progress(msg: str) -> None:
     print(f"[theory.verify] {msg}", file=sys.stderr, flush=True)
 
@@ -127,6 +133,9 @@ def run(gamma: float = 0.5, D: float = 0.8, C: float | None = None, instances: i
     t0 = time.perf_counter()
     progress = progress or (lambda msg: None)
     select_c.validate_assumptions(gamma, D)
+    for name, value, low in (("states", states, 2), ("search_iters", search_iters, 1)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if C is None:
         C, c_source = default_c(gamma, D)
     else:
@@ -138,6 +147,9 @@ def run(gamma: float = 0.5, D: float = 0.8, C: float | None = None, instances: i
     s_inst, s_claims, s_adv_claims, *s_search = np.random.SeedSequence(seed).spawn(3 + len(SEARCHES))
     progress(f"gamma={gamma:g} D={D:g} C={C:.6f} ({c_source}), beta in [{lo:g}, 1], "
              f"{instances} instances of {states} states, seed {seed}")
+    outside = lo < C
+    if outside:
+        progress(BELOW_C_NOTE.format(lo=lo, C=C))
     inst = sample_instances(np.random.default_rng(s_inst), instances, states, D, lo)
     progress(f"random instances: exact T^beta, fixed-point iteration, RTD(0) for {rtd_steps} steps")
     cl = evaluate_claims(inst["P"], inst["r"], inst["beta"], gamma, D, C, np.random.default_rng(s_claims),
@@ -204,7 +216,8 @@ def run(gamma: float = 0.5, D: float = 0.8, C: float | None = None, instances: i
         "select_c": {k: sc[k] for k in ("c_min_printed", "c_min_worst_case", "c_min_printed_literal",
                                         "c_min_modulus", "paper_example_c")},
         "notes": ["null: undefined for these instances (an operator with never-updated states, beta < C, "
-                  "has no modulus, spectrum or margin; a fraction over no instance is undefined)"],
+                  "has no modulus, spectrum or margin; a fraction over no instance is undefined)"]
+                 + ([BELOW_C_NOTE.format(lo=lo, C=C)] if outside else []),
     }
     if do_find_c:
         progress("find-c: bisection on C (random instances + adversarial search at each C)")
@@ -378,19 +391,26 @@ def build_parser() -> OneLineParser:
                    help="eligibility threshold in [0, 1] (default: c_min_printed from theory.select_c)")
     p.add_argument("--instances", type=int_in(1, 1_000_000), default=DEFAULTS["instances"],
                    help="random instances, at most 10^6 (default 200)")
-    p.add_argument("--states", type=int_in(1, 100), default=DEFAULTS["states"],
-                   help="states per chain, at most 100 (default 5)")
+    p.add_argument("--states", type=int_in(2, 100), default=DEFAULTS["states"],
+                   help="states per chain, in [2, 100] (default 5; one state has M = gamma whatever beta: "
+                        "nothing to check)")
     p.add_argument("--seed", type=nonnegative_int, default=DEFAULTS["seed"], help="integer seed (default 0)")
     p.add_argument("--beta-low", type=finite_float, default=None,
-                   help="sample beta in [beta_low, 1] (default: C, or 0.05 when C = 0)")
+                   help="sample beta in [beta_low, 1], beta_low in (0, 1] (default: C, or 0.05 when C = 0). "
+                        "Theorem 1 assumes beta >= C: a beta_low below C samples outside it on purpose (states "
+                        "with beta < C are never updated, so their operator is undefined: null in the JSON), "
+                        "and the run says so on stderr and in results.json's notes")
     p.add_argument("--rtd-steps", type=int_in(1, 100_000_000), default=DEFAULTS["rtd_steps"],
                    help="steps of simulated RTD(0) per instance (default 20000)")
-    p.add_argument("--search-iters", type=int_in(0, 1_000_000), default=DEFAULTS["search_iters"],
-                   help="hill-climbing steps of the adversarial search (default 250)")
+    p.add_argument("--search-iters", type=int_in(1, 1_000_000), default=DEFAULTS["search_iters"],
+                   help="hill-climbing steps of the adversarial search, >= 1 (default 250)")
     p.add_argument("--search-population", type=int_in(1, 10_000), default=DEFAULTS["search_population"],
                    help="parallel hill-climbers (default 48)")
     p.add_argument("--find-c", action="store_true",
-                   help="bisection on C for the smallest C with no instance above the claimed modulus")
+                   help="also bisect on C in [0, 1] for the smallest C with no instance above the claimed "
+                        "modulus; the bisection picks its own C values, seeded by --seed on --states states with "
+                        "its own sizes (64 instances, 32 x 150 search steps), while --C, --beta-low, "
+                        "--instances, --search-* and --rtd-steps set the main checks, which still run")
     p.add_argument("--out", default="runs/theory_verify",
                    help="output folder for results.json, moduli.png, counterexamples, checked before the run "
                         "(default runs/theory_verify)")

@@ -153,6 +153,10 @@ GOOD_P = np.array([[0.5, 0.5], [0.3, 0.7]])
     (dict(C=-0.1), "C must be a number in \\[0, 1\\]"),
     (dict(C=1.5), "C must be a number in \\[0, 1\\]"),
     (dict(gamma=1.0), "gamma must be a number in \\[0, 1\\)"),
+    (dict(gamma="0.5"), "gamma must be a number in \\[0, 1\\)"),
+    (dict(gamma=np.array([0.5])), "gamma must be a number in \\[0, 1\\)"),
+    (dict(gamma=np.array(0.5 + 0j)), "gamma must be a number in \\[0, 1\\)"),
+    (dict(C=True), "C must be a number in \\[0, 1\\]"),
     (dict(method="mc"), "method must be"),
 ])
 def test_bad_input_raises_one_line_value_error_naming_the_argument(kwargs, word):
@@ -161,6 +165,13 @@ def test_bad_input_raises_one_line_value_error_naming_the_argument(kwargs, word)
     with pytest.raises(ValueError, match=word) as exc:
         rtd_operator(args.pop("P"), args.pop("r"), args.pop("beta"), args.pop("gamma"), **args)
     assert "\n" not in str(exc.value)
+
+
+def test_numpy_scalars_and_0d_arrays_are_valid_gamma_and_c():
+    r, beta = [1.0, 1.1], [0.9, 0.3]
+    want = rtd_operator(GOOD_P, r, beta, 0.5, C=0.4)
+    for gamma, C in ((np.array(0.5), 0.4), (np.float32(0.5), np.array(0.4)), (0.5, np.float64(0.4))):
+        np.testing.assert_array_equal(rtd_operator(GOOD_P, r, beta, gamma, C=C).M, want.M)
 
 
 def test_too_many_paths_is_an_error_not_a_hang():

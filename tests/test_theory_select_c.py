@@ -118,3 +118,9 @@ def test_cli_bad_arguments_exit_2_with_one_line_and_no_traceback(args, word):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and word in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_numeric_c_min_refuses_an_empty_interval():
+    with pytest.raises(ValueError, match=r"lo must be <= hi \(the interval \[lo, hi\] searched for C\), got lo=0.8, hi=0.2"):
+        sc.numeric_c_min(lambda c: 0.5 - c, lo=0.8, hi=0.2)
+    assert sc.numeric_c_min(lambda c: 0.5 - c, lo=0.2, hi=0.8) == pytest.approx(0.5)

@@ -6,7 +6,6 @@ instance); vectors (r, beta) have shape (n,) or (B, n). float64 throughout.
 from __future__ import annotations
 
 import bisect
-import math
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components, shortest_path
@@ -80,20 +79,31 @@ def check_beta(beta, n: int, batch: int | None = None) -> np.ndarray:
     return beta
 
 
+def _real_or_none(value):
+    """``value`` as a float if it is a real number (a Python or NumPy scalar, or a 0-d real array; not a
+    bool), else None."""
+    from .select_c import as_real
+
+    try:
+        return as_real("value", value)
+    except ValueError:
+        return None
+
+
 def check_gamma(gamma) -> float:
-    """0 <= gamma < 1."""
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.floating)) \
-            or not math.isfinite(gamma) or not 0.0 <= gamma < 1.0:
+    """0 <= gamma < 1 (a real scalar: Python, NumPy, or a 0-d array)."""
+    g = _real_or_none(gamma)
+    if g is None or not 0.0 <= g < 1.0:
         raise ValueError(f"gamma must be a number in [0, 1), got {gamma!r}")
-    return float(gamma)
+    return g
 
 
 def check_threshold(C) -> float:
-    """0 <= C <= 1."""
-    if isinstance(C, bool) or not isinstance(C, (int, float, np.floating)) \
-            or not math.isfinite(C) or not 0.0 <= C <= 1.0:
+    """0 <= C <= 1 (a real scalar: Python, NumPy, or a 0-d array)."""
+    c = _real_or_none(C)
+    if c is None or not 0.0 <= c <= 1.0:
         raise ValueError(f"C must be a number in [0, 1], got {C!r}")
-    return float(C)
+    return c
 
 
 def stationary_distribution(P: np.ndarray) -> np.ndarray:

@@ -244,7 +244,11 @@ def numeric_c_min(gap, lo: float = 0.0, hi: float = 1.0, xtol: float = 1e-14) ->
     """Smallest C in [lo, hi] with gap(C) <= 0, for a gap that is decreasing in C.
 
     lo if gap(lo) <= 0; the brentq root of gap if gap(hi) <= 0 < gap(lo); None if no C in [lo, hi] works.
+    ``lo <= hi``, both finite (ValueError otherwise).
     """
+    lo, hi = as_real("lo", lo), as_real("hi", hi)
+    if lo > hi:
+        raise ValueError(f"lo must be <= hi (the interval [lo, hi] searched for C), got lo={lo}, hi={hi}")
     g_lo, g_hi = gap(lo), gap(hi)
     if g_lo <= 0.0:
         return lo

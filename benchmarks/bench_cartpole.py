@@ -64,11 +64,15 @@ def main(argv=None) -> int:
     p = OneLineParser(prog="python -m benchmarks.bench_cartpole", description=__doc__)
     p.add_argument("--states", type=positive_int, default=50, help="states in the shared Monte Carlo workload")
     p.add_argument("--rollouts", type=positive_int, default=100, help="rollouts per state in the shared workload")
-    p.add_argument("--skip-experiment", action="store_true", help="only the Monte Carlo comparison")
-    p.add_argument("--po", action="store_true", help="also time the partial-observability comparison")
+    p.add_argument("--skip-experiment", action="store_true",
+                   help="only the Monte Carlo comparison (part 1): no experiment is timed, so not with --po")
+    p.add_argument("--po", action="store_true", help="also time the partial-observability experiment (part 3)")
     a = p.parse_args(argv)
     if a.rollouts < 2:
         p.error(f"--rollouts must be at least 2 (standard errors), got {a.rollouts}")
+    if a.skip_experiment and a.po:
+        p.error("--skip-experiment runs only the Monte Carlo comparison and --po times an experiment: "
+                "give at most one of them")
     pol, gamma = LinearPolicy(), GAMMA
     H = mc_horizon(gamma, 1e-4)
     states = sample_on_policy_states(pol, np.random.default_rng(0), a.states, window=1).states

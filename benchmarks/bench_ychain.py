@@ -22,7 +22,7 @@ import numpy as np
 from experiments import ychain
 from rvf_tabular.envs import y_chain
 from rvf_tabular.sampling import sample_episodes, seed_streams
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.cli import OneLineParser, positive_int
 
 
 def time_cli(repeats: int) -> list[float]:
@@ -59,9 +59,9 @@ def time_batched_vs_one_by_one(seeds=20, episodes=500):
 
 def main(argv=None):
     p = OneLineParser(prog="python -m benchmarks.bench_ychain", description=__doc__.split("\n\n")[0])
-    p.add_argument("--repeats", type=int, default=3, help="runs of the whole CLI (default 3)")
+    p.add_argument("--repeats", type=positive_int, default=3, help="runs of the whole CLI, >= 1 (default 3)")
     args = p.parse_args(argv)
-    times = time_cli(max(1, args.repeats))
+    times = time_cli(args.repeats)
     print(f"python -m experiments.ychain (defaults: 5 methods, 20 seeds, 500 episodes, JSON + PNG): "
           f"min {min(times):.2f} s, median {statistics.median(times):.2f} s over {len(times)} runs "
           f"[{', '.join(f'{t:.2f}' for t in times)}]; target < 20 s")

@@ -20,12 +20,34 @@ _ATOL = 1e-12
 
 
 def _as_float_array(name: str, value, ndim: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    """``value`` as a finite float64 array of ``ndim`` dimensions; a one-line TypeError for complex,
+    string or other non-real entries (a complex value would otherwise lose its imaginary part)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind == "O":
+        try:
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must hold real numbers, got entries that are not") from None
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    arr = arr.astype(np.float64)
     if arr.ndim != ndim:
         raise ValueError(f"{name} must be a {ndim}-d array, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr!r}")
+        bad = np.argwhere(~np.isfinite(arr))[0].tolist()
+        raise ValueError(f"{name} must be finite, got NaN or inf at index {bad}")
     return arr
+
+
+def _real_scalar(name: str, value) -> float:
+    """A real number (Python or NumPy scalar, or a 0-d real array) as a float; a one-line TypeError for a
+    string, a bool, a complex number or an array."""
+    arr = np.asarray(value) if isinstance(value, np.ndarray) else None
+    if arr is not None and arr.ndim == 0:
+        value = arr.item()
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +85,7 @@ class TabularMDP:
         if row_sums.max() > 1.0 + 1e-9:
             bad = int(np.argmax(row_sums))
             raise ValueError(f"P rows must sum to at most 1, row {bad} sums to {row_sums[bad]}")
-        gamma = float(self.gamma)
+        gamma = _real_scalar("gamma", self.gamma)
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
         R = np.zeros((n, n)) if self.R is None else _as_float_array("R", self.R, 2)
@@ -100,6 +122,12 @@ class TabularMDP:
         if gamma == 1.0 and not self._terminates_surely():
             raise ValueError("gamma = 1 needs a process that terminates with probability 1 from every "
                              "reachable state; this P has a closed set of non-terminal states")
+        with np.errstate(over="ignore", invalid="ignore"):
+            finite = bool(np.all(np.isfinite(self.expected_reward)) and np.all(np.isfinite(self.true_values())))
+        if not finite:
+            raise ValueError(f"R and r_terminal must keep the true values finite (a value bound: V solves "
+                             f"(I - gamma P) V = rbar in float64), got max |R| = {np.abs(R).max():g}, "
+                             f"max |r_terminal| = {np.abs(r_term).max():g}")
 
     # ---- derived quantities -------------------------------------------------------------------
     @property

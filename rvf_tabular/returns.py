@@ -13,11 +13,27 @@ import numpy as np
 __all__ = ["lambda_returns", "n_step_returns", "discounted_returns", "gae", "TRUNCATIONS"]
 
 
+def _real(name: str, x) -> np.ndarray:
+    """``x`` as a float64 array; a one-line TypeError naming ``name`` for complex or non-numeric entries
+    (a complex value would otherwise lose its imaginary part)."""
+    arr = np.asarray(x)
+    if arr.dtype.kind == "O":
+        try:
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must hold real numbers, got entries that are not") from None
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    return arr.astype(np.float64, copy=False)
+
+
 def _check(r_t, discount_t, v_t):
-    """Broadcast the three inputs; ``r_t`` must have a non-empty time axis, ``r_t`` and ``discount_t``
-    must be finite and ``discount_t`` in [0, 1] (``v_t`` may be non-finite: a diverging learner's
-    values are reported by its divergence monitor, not here)."""
-    r_t, discount_t, v_t = (np.asarray(x, dtype=np.float64) for x in (r_t, discount_t, v_t))
+    """Broadcast the three inputs; all must be real (TypeError otherwise), ``r_t`` must have a
+    non-empty time axis, ``r_t`` and ``discount_t`` must be finite and ``discount_t`` in [0, 1].
+    ``v_t`` may be non-finite on purpose: a batched learner calls this with every row, and a diverged
+    row's values (reported by its divergence monitor, not here) must not stop the other rows; its
+    returns come out non-finite."""
+    r_t, discount_t, v_t = (_real(n, x) for n, x in (("r_t", r_t), ("discount_t", discount_t), ("v_t", v_t)))
     if r_t.ndim == 0 or r_t.shape[-1] == 0:
         raise ValueError(f"r_t must have a non-empty time axis (last axis), got shape {r_t.shape}")
     try:
@@ -33,7 +49,7 @@ def _check(r_t, discount_t, v_t):
 
 
 def _check_lambda(lambda_, shape):
-    lam = np.asarray(lambda_, dtype=np.float64)
+    lam = _real("lambda_", lambda_)
     if np.any(lam < 0.0) or np.any(lam > 1.0) or not np.all(np.isfinite(lam)):
         raise ValueError(f"lambda_ must be in [0, 1], got {lambda_!r}")
     return np.broadcast_to(lam, shape)
@@ -45,7 +61,9 @@ def lambda_returns(r_t, discount_t, v_t, lambda_=1.0):
     ``G_t = r_t + discount_t * ((1 - lambda_t) * v_t + lambda_t * G_{t+1})``, with ``G_T = v_{T-1}``
     at the end of the window, so the last return is the one-step return ``r + discount * v``.
     ``lambda_ = 0`` gives one-step TD targets; ``lambda_ = 1`` the discounted return bootstrapped on
-    the last ``v_t``. ``lambda_`` may be a scalar or per-step (same shape as ``r_t``).
+    the last ``v_t``. ``lambda_`` may be a scalar or per-step (same shape as ``r_t``). Complex or
+    non-numeric inputs, and non-finite ``r_t``, ``discount_t`` or ``lambda_``, are a one-line error;
+    a non-finite ``v_t`` (a diverged learner's row) is allowed and gives non-finite returns.
     """
     r_t, discount_t, v_t = _check(r_t, discount_t, v_t)
     lam = _check_lambda(lambda_, r_t.shape)

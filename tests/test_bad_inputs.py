@@ -70,3 +70,95 @@ def test_learners_given_an_mdp_check_their_probe_paths():
         rtd(ep, mdp.one_hot_features(), alpha=0.5, lam=0.9, gamma=1.0, probe=[[0, 1, 6]], mdp=mdp)
     with pytest.raises(ValueError, match=r"probe\[0\] must start in a start state"):
         gru(ep, alpha=0.5, lam=0.9, probe=[[2, 3]], mdp=mdp)
+
+
+# ---- the tabular process and the returns: real, finite inputs ------------------------------------
+_P = np.array([[0.0, 0.5], [0.0, 0.0]])
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    (dict(P=_P.astype(complex)), TypeError, r"P must hold real numbers, got dtype complex128"),
+    (dict(P=[[0.0, 0.5j], [0.0, 0.0]]), TypeError, r"P must hold real numbers, got dtype complex128"),
+    (dict(P=[["a", "b"], ["c", "d"]]), TypeError, r"P must hold real numbers, got dtype <U1"),
+    (dict(P=_P, gamma="0.9"), TypeError, r"gamma must be a real number, got str '0.9'"),
+    (dict(P=_P, gamma=True), TypeError, r"gamma must be a real number, got bool True"),
+    (dict(P=_P, R=np.full((2, 2), 1j)), TypeError, r"R must hold real numbers"),
+    (dict(P=_P, R=[[1.0, np.nan], [0.0, 0.0]]), ValueError, r"R must be finite, got NaN or inf at index \[0, 1\]"),
+    (dict(P=[[0.9]], R=[[1e308]]), ValueError,
+     r"R and r_terminal must keep the true values finite \(a value bound: .*\), got max \|R\| = 1e\+308"),
+    (dict(P=[[0.5, 0.5], [0.0, 0.0]], r_terminal=[0.0, 1e308], R=[[1e308, 1e308], [0.0, 0.0]]), ValueError,
+     r"must keep the true values finite"),
+])
+def test_a_tabular_mdp_needs_real_inputs_and_finite_true_values(kwargs, error, message):
+    from rvf_tabular.mdp import TabularMDP
+
+    with pytest.raises(error, match=message) as info:
+        TabularMDP(**{"gamma": 0.9, **kwargs})
+    assert "\n" not in str(info.value)
+
+
+def test_a_tabular_mdp_takes_numpy_scalars_and_large_finite_values():
+    from rvf_tabular.mdp import TabularMDP
+
+    assert TabularMDP(P=_P, gamma=np.array(0.9)).gamma == 0.9
+    assert TabularMDP(P=_P, gamma=np.float32(0.5)).gamma == 0.5
+    big = TabularMDP(P=[[0.0]], gamma=0.9, r_terminal=[1e308])     # the largest values that still fit
+    assert big.true_values()[0] == 1e308
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    (dict(r_t=np.array([1.0, 1j]), discount_t=0.9, v_t=[0.0, 0.0]), TypeError, "r_t must hold real numbers"),
+    (dict(r_t=[1.0, 1.0], discount_t=0.9j, v_t=[0.0, 0.0]), TypeError, "discount_t must hold real numbers"),
+    (dict(r_t=[1.0, 1.0], discount_t=0.9, v_t=np.array([0.0, 1j])), TypeError, "v_t must hold real numbers"),
+    (dict(r_t=[1.0, 1.0], discount_t=0.9, v_t=[0.0, 0.0], lambda_=0.5j), TypeError, "lambda_ must hold real"),
+    (dict(r_t=["1", "2"], discount_t=0.9, v_t=[0.0, 0.0]), TypeError, "r_t must hold real numbers, got dtype <U1"),
+    (dict(r_t=[1.0, np.inf], discount_t=0.9, v_t=[0.0, 0.0]), ValueError, "r_t must be finite"),
+    (dict(r_t=[1.0, 1.0], discount_t=[0.9, np.inf], v_t=[0.0, 0.0]), ValueError, r"discount_t must be in \[0, 1\]"),
+    (dict(r_t=[1.0, 1.0], discount_t=0.9, v_t=[0.0, 0.0], lambda_=np.inf), ValueError, r"lambda_ must be in \[0, 1\]"),
+])
+def test_lambda_returns_refuse_complex_and_non_finite_inputs(kwargs, error, message):
+    from rvf_tabular.returns import lambda_returns
+
+    with pytest.raises(error, match=message) as info:
+        lambda_returns(**kwargs)
+    assert "\n" not in str(info.value)
+
+
+def test_lambda_returns_let_a_diverged_rows_values_through_without_stopping_the_others():
+    from rvf_tabular.returns import lambda_returns
+
+    with np.errstate(invalid="ignore"):
+        G = lambda_returns([[1.0, 1.0], [1.0, 1.0]], 0.5, [[0.0, np.inf], [0.0, 2.0]], 0.5)
+    assert not np.isfinite(G[0]).any()
+    np.testing.assert_allclose(G[1], [1.0 + 0.5 * (0.5 * 0.0 + 0.5 * 2.0), 2.0])
+
+
+# ---- benchmark command lines -----------------------------------------------------------------------
+@pytest.mark.parametrize("module, argv, fragment", [
+    ("benchmarks.bench_ychain", ["--repeats", "0"], "argument --repeats: expected an integer >= 1, got 0"),
+    ("benchmarks.bench_cartpole", ["--skip-experiment", "--po"],
+     "--skip-experiment runs only the Monte Carlo comparison and --po times an experiment"),
+])
+def test_benchmark_arguments_that_cannot_be_honoured_exit_2_in_one_line(module, argv, fragment, capsys):
+    import importlib
+
+    with pytest.raises(SystemExit) as info:
+        importlib.import_module(module).main(argv)
+    out = capsys.readouterr()
+    err = out.err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1 and fragment in err[0], err
+    assert out.out == ""                    # refused before any timing starts
+
+
+# ---- the shared command-line list types ----------------------------------------------------------
+def test_name_list_maps_aliases_and_refuses_empty_unknown_and_repeated_names():
+    import argparse
+
+    from rvf_tabular.cli import name_list
+
+    parse = name_list(("td0", "rtd"), {"rtd0": "rtd"}, "methods")
+    assert parse(" td0 , rtd0") == ["td0", "rtd"]
+    for text, message in (("td0,,rtd", "got an empty name in 'td0,,rtd'"), ("td0,x", "got 'x'"),
+                          ("rtd,rtd0", "'rtd' is listed more than once")):
+        with pytest.raises(argparse.ArgumentTypeError, match=message):
+            parse(text)

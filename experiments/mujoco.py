@@ -35,6 +35,7 @@ BASELINES = ("ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")
 ALGOS = ("ppo", "rppo") + BASELINES
 ROLLOUT = 2048
 MAX_STEPS = 10**9
+MAX_NOISE = 10.0   # bound of --noise (here, in mujoco_beta and mujoco_sweep): sigma on the normalised observation
 RPPO_FLAGS = ("backprop_steps", "beta_lr", "clip", "beta_max_grad_norm", "beta_lr_schedule")
 RPPO_DEFAULTS = {"backprop_steps": 5, "beta_lr": 3e-4, "clip": "joint", "beta_max_grad_norm": 0.5,
                  "beta_lr_schedule": "main"}
@@ -212,8 +213,8 @@ def check_args(p: OneLineParser, args) -> None:
 
     if args.env not in gymnasium.registry:
         p.error(f"--env must be a registered gymnasium id such as Hopper-v4, got {args.env!r}")
-    if not math.isfinite(args.noise) or not 0 <= args.noise <= 10:
-        p.error(f"--noise must be a finite sigma in [0, 10], got {args.noise}")
+    if not math.isfinite(args.noise) or not 0 <= args.noise <= MAX_NOISE:
+        p.error(f"--noise must be a finite sigma in [0, {MAX_NOISE:g}], got {args.noise}")
     if not 1 <= args.steps <= MAX_STEPS:
         p.error(f"--steps must be in [1, {MAX_STEPS}], got {args.steps}")
     if args.seed < 0:

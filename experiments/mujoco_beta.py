@@ -32,6 +32,8 @@ import numpy as np
 from rvf_tabular.cli import OneLineParser, check_out_dir
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
+from .mujoco import MAX_NOISE
+
 
 # ------------------------------------------------------------------------------------- gait
 def floor_contacts(model, data, floor_id: int) -> set:
@@ -248,7 +250,8 @@ def build_parser() -> OneLineParser:
     p.add_argument("--run", required=True, help="output folder of an experiments.mujoco --algo rppo run")
     p.add_argument("--out", default=None, help="output folder (default RUN/beta_trajectory)")
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation episode and its noise (default 0)")
-    p.add_argument("--noise", type=float, default=None, help="sensor noise sigma (default: the run's)")
+    p.add_argument("--noise", type=float, default=None,
+                   help=f"sensor noise sigma in [0, {MAX_NOISE:g}], as in experiments.mujoco (default: the run's)")
     p.add_argument("--window", type=int, default=300, help="steps shown in the time plots (default 300; 0 = all)")
     p.add_argument("--event-radius", type=int, default=3, help="steps around take-off/landing counted as near (default 3)")
     p.add_argument("--aligned-radius", type=int, default=30,
@@ -262,8 +265,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.seed < 0:
         p.error(f"--seed must be >= 0, got {args.seed}")
-    if args.noise is not None and not (math.isfinite(args.noise) and args.noise >= 0):
-        p.error(f"--noise must be a finite sigma >= 0, got {args.noise}")
+    if args.noise is not None and not (math.isfinite(args.noise) and 0 <= args.noise <= MAX_NOISE):
+        p.error(f"--noise must be a finite sigma in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {args.noise}")
     for name in ("window", "event_radius", "aligned_radius"):
         if getattr(args, name) < 0:
             p.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")

@@ -38,6 +38,8 @@ from rvf_tabular.cli import OneLineParser, clock_text
 
 from rvf_tabular.output import run_header, write_bytes_atomic, write_json_atomic
 
+from .mujoco import MAX_NOISE
+
 RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")
 
 # sweep entries: name -> (experiments.mujoco --algo, extra flags). "rppo" is the authors' R-PPO (one
@@ -297,12 +299,12 @@ def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
-    p.add_argument("--envs", nargs="+", default=["Hopper-v4"], help="gymnasium MuJoCo ids (default Hopper-v4)")
+    p.add_argument("--envs", nargs="+", default=["Hopper-v4"], help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")
     p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], choices=list(VARIANTS),
                    help="ppo, rppo (the authors' R-PPO: one joint gradient clip), rppo-separate "
                         "(beta's gradient clipped on its own), and the baselines of experiments.mujoco "
                         "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) (default ppo rppo)")
-    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help="sensor noise sigmas (default 0 0.1)")
+    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help=f"sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0 0.1)")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per configuration (default 3)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--steps", type=int, default=1_000_000, help="environment steps per run (default 1M)")
@@ -327,10 +329,12 @@ def main(argv=None) -> int:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.steps < 2048:
         p.error(f"--steps must be >= 2048 (one rollout), got {args.steps}")
-    bad = [n for n in args.noises if not (math.isfinite(n) and n >= 0)]
+    bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
     if bad:
-        p.error(f"--noises must be finite sigmas >= 0, got {bad}")
+        p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
     import gymnasium
+
+    from rvf_tabular.deep.envs import EnvError, make_env
 
     if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
         p.error(f"--scheduler must be a Dask scheduler address such as tcp://HOST:8786, got {args.scheduler!r}")
@@ -344,6 +348,10 @@ def main(argv=None) -> int:
     for env in args.envs:
         if env not in gymnasium.registry:
             p.error(f"--envs: unknown gymnasium id {env!r}")
+        try:                                    # continuous control, as every run will need: built once here
+            make_env(env).close()
+        except EnvError as exc:
+            p.error(f"--envs: {exc}")
     specs = build_specs(args.envs, args.algos, args.noises,
                         range(args.first_seed, args.first_seed + args.seeds), args.steps,
                         args.backprop_steps, args.eval_episodes)

@@ -76,3 +76,13 @@ def test_cli_rejects_a_ppo_run_and_a_missing_folder_with_one_line(tmp_path, caps
     proc = subprocess.run([sys.executable, "-m", "experiments.mujoco_beta", "--help"], cwd=ROOT,
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "--run" in proc.stdout
+
+
+@pytest.mark.parametrize("noise", ["1e300", "10.5", "-0.1", "nan"])
+def test_cli_bounds_the_noise_like_experiments_mujoco_before_reading_the_run(noise, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--run", str(tmp_path / "run"), "--noise", noise])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(lines) == 1, lines
+    assert "--noise must be a finite sigma in [0, 10] (as in experiments.mujoco)" in lines[0]
+    assert not (tmp_path / "run").exists()

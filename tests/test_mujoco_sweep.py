@@ -85,6 +85,22 @@ def test_bad_arguments_give_one_line_and_status_2(args):
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("args, fragment", [
+    (["--noises", "1e300"], "--noises must be finite sigmas in [0, 10] (as in experiments.mujoco), got [1e+300]"),
+    (["--noises", "0", "10.5"], "--noises must be finite sigmas in [0, 10]"),
+    (["--envs", "CartPole-v1"], "--envs: env must have a bounded 1-D Box action space (continuous control), "
+                                "got 'CartPole-v1' with Discrete(2)"),
+])
+def test_runs_that_would_each_fail_are_refused_before_any_run_and_nothing_is_written(args, fragment, tmp_path,
+                                                                                  capsys):
+    out = tmp_path / "sweep"
+    with pytest.raises(SystemExit) as info:
+        sweep.main([*args, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert info.value.code == 2 and len(err) == 1 and fragment in err[0], err
+    assert not out.exists()
+
+
 def test_sweep_progress_gives_elapsed_and_the_eta_at_the_mean_rate():
     from experiments.mujoco_sweep import sweep_progress
     assert sweep_progress(600.0, 2, 5) == "sweep elapsed 0:10:00, eta 0:15:00"

@@ -12,8 +12,9 @@ Writes into DIR (default runs/mujoco/ENV_ALGO_noiseSIGMA_seedS):
 Progress goes to stderr, one line per iteration with elapsed time and ETA. ``--resume`` continues a
 killed run from its last checkpoint (at most one iteration lost with the default --checkpoint-every
 1); MuJoCo tasks continue the very same episode (the simulator state is in the checkpoint), other
-envs start a fresh one. ``--restart`` starts over, keeping an existing (e.g. damaged) checkpoint
-aside as checkpoint.npz.damaged. A run folder is locked while a process trains it.
+envs start a fresh one. ``--restart`` starts over: an intact checkpoint is replaced, a damaged
+(unreadable) one is kept as checkpoint.npz.damaged (replacing an earlier damaged copy). A run folder
+is locked (DIR/.lock) while a process trains it; the lock file goes when the run ends.
 
 The defaults are the RVF authors' PPO setup (advantages normalised per rollout, time limits cut
 the GAE recursion, one joint gradient clip); ``--adv-norm minibatch --truncation terminate`` gives
@@ -178,7 +179,8 @@ def build_parser() -> OneLineParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz if it exists")
     g.add_argument("--restart", action="store_true",
-                   help="start over even if DIR holds a checkpoint (kept aside as checkpoint.npz.damaged)")
+                   help="start over even if DIR holds a checkpoint: an intact one is replaced, a damaged "
+                        "(unreadable) one is kept as checkpoint.npz.damaged (only the latest)")
     p.add_argument("--eval-episodes", type=int, default=10,
                    help="episodes of the deterministic policy after training (default 10; 0 = none)")
     p.add_argument("--noise", type=float, default=0.0,
@@ -269,7 +271,7 @@ def main(argv=None) -> int:
     from rvf_tabular.deep.blas import set_blas_threads
     from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
     from rvf_tabular.deep.envs import EnvError
-    from rvf_tabular.deep.resume import RunLocked, set_aside
+    from rvf_tabular.deep.resume import RunLocked, set_aside_if_damaged
     from rvf_tabular.errors import DivergenceError
 
     p = build_parser()
@@ -280,8 +282,11 @@ def main(argv=None) -> int:
         print(f"note: --steps {args.steps} is not a whole number of rollouts; "
               f"training {cfg.steps_trained} steps", file=sys.stderr)
     ckpt = Path(args.out) / "checkpoint.npz"
-    if args.restart and ckpt.exists():
-        print(f"note: --restart: the existing checkpoint is kept as {set_aside(ckpt)}", file=sys.stderr)
+    damaged = set_aside_if_damaged(ckpt) if args.restart else None
+    if damaged is not None:
+        print(f"note: --restart: the damaged checkpoint is kept as {damaged}", file=sys.stderr)
+    elif args.restart and ckpt.exists():
+        print("note: --restart: the run starts over and replaces the existing checkpoint", file=sys.stderr)
     critic_kwargs = {k: getattr(args, k) for k in RPPO_FLAGS} if args.algo == "rppo" else {}
     set_blas_threads(1)      # small matrices: a BLAS thread pool only slows them down (see blas.py)
     try:

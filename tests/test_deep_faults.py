@@ -83,6 +83,93 @@ def test_the_cli_reports_a_damaged_checkpoint_in_one_line_and_restart_recovers(g
     assert (out / "checkpoint.npz.damaged").exists() and json.loads((out / "results.json").read_text())["finished"]
 
 
+def test_restart_sets_aside_only_a_damaged_checkpoint_and_keeps_one_copy(good_run, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    ck = out / "checkpoint.npz"
+    for _ in range(2):                               # damaged twice: still one copy, the latest
+        ck.write_bytes(b"truncated")
+        proc = run_cli("--env", ENV, "--steps", "2048", "--out", str(out), "--eval-episodes", "0", "--restart")
+        assert proc.returncode == 0 and "the damaged checkpoint is kept as" in proc.stderr, proc.stderr
+    assert sorted(p.name for p in out.glob("checkpoint.npz*")) == ["checkpoint.npz", "checkpoint.npz.damaged"]
+    assert (out / "checkpoint.npz.damaged").read_bytes() == b"truncated"
+    # an intact checkpoint (here one iteration of another run) is replaced by the new run, not copied
+    (out / "checkpoint.npz.damaged").unlink()
+    ck.write_bytes((good_run / "checkpoint.npz").read_bytes())
+    proc = run_cli("--env", ENV, "--steps", "4096", "--out", str(out), "--eval-episodes", "0", "--restart")
+    assert proc.returncode == 0 and "starts over and replaces the existing checkpoint" in proc.stderr, proc.stderr
+    assert [p.name for p in out.glob("checkpoint.npz*")] == ["checkpoint.npz"]
+    assert load_checkpoint(str(ck))[0]["iteration"] == 2
+
+
+def test_a_fresh_start_removes_the_old_checkpoint_before_training(tmp_path):
+    from rvf_tabular.deep.resume import TrainingRun
+
+    (tmp_path / "checkpoint.npz").write_bytes(b"an old run's checkpoint")
+    with TrainingRun(tmp_path, signature={}, opt=None, params=np.zeros(1), rngs={}, runner=None) as run:
+        st = run.start(resume=False)
+    assert not st["resumed"] and not (tmp_path / "checkpoint.npz").exists()
+
+
+TINY = dict(total_steps=256, num_steps=256, num_minibatches=4)
+
+
+class _Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize("ending", ["finished", "failed", "stopped"])
+def test_a_run_removes_its_lock_file_when_it_ends(ending, tmp_path):
+    def log(msg):
+        if ending == "failed":
+            raise _Stop(msg)
+        if ending == "stopped":
+            raise KeyboardInterrupt
+
+    if ending == "finished":
+        P.train(ENV, P.PPOConfig(**TINY), 0, run_dir=tmp_path, log=None)
+    else:
+        with pytest.raises(_Stop if ending == "failed" else KeyboardInterrupt):
+            P.train(ENV, P.PPOConfig(**TINY), 0, run_dir=tmp_path, log=log)
+    assert not (tmp_path / ".lock").exists()
+    with RunLock(tmp_path):                          # and the folder can be taken again
+        assert (tmp_path / ".lock").read_text() == str(os.getpid())
+
+
+def test_the_cli_leaves_no_lock_file_in_a_finished_run_folder(good_run):
+    assert (good_run / "results.json").exists() and not (good_run / ".lock").exists()
+
+
+def test_a_lock_removes_only_the_lock_file_it_holds(tmp_path):
+    first = RunLock(tmp_path).__enter__()
+    (tmp_path / ".lock").unlink()                    # e.g. removed by hand while the run trained
+    second = RunLock(tmp_path).__enter__()           # a new file: another run may take the folder
+    first.__exit__(None, None, None)
+    assert (tmp_path / ".lock").exists()             # the first lock left the second one's file alone
+    with pytest.raises(RunLocked):
+        RunLock(tmp_path).__enter__()
+    second.__exit__(None, None, None)
+    assert not (tmp_path / ".lock").exists()
+
+
+def test_a_lock_taken_on_a_file_its_holder_just_removed_moves_to_the_new_file(tmp_path, monkeypatch):
+    import fcntl
+
+    real, calls = fcntl.flock, []
+
+    def flock(fd, op):
+        if op & fcntl.LOCK_EX and not calls:         # the previous holder removes .lock just before
+            os.unlink(tmp_path / ".lock")
+        calls.append(op)
+        return real(fd, op)
+
+    monkeypatch.setattr(fcntl, "flock", flock)
+    with RunLock(tmp_path) as lock:
+        assert os.path.samestat(os.fstat(lock._fd), os.stat(tmp_path / ".lock"))
+        assert sum(1 for op in calls if op & fcntl.LOCK_EX) == 2
+    assert not (tmp_path / ".lock").exists()
+
+
 def test_a_run_folder_is_locked_while_a_process_trains_it(tmp_path):
     with RunLock(tmp_path):
         with pytest.raises(RunLocked, match=str(os.getpid())):

@@ -4,9 +4,11 @@
 needs to continue bit for bit: parameters, Adam moments and step, the random streams, the runner
 (normalisers, the MuJoCo simulator state mid-episode), the critic's carried state, the curve and
 the finished episodes. ``write_progress`` keeps ``curve.csv`` and ``episodes.csv`` current so a
-running or killed run can be inspected. ``RunLock`` makes a run folder one process's at a time.
-``TrainingRun`` puts the three together for a training loop: every trainer (PPO and its critics,
-the recurrent-policy PPO, A2C) starts, checkpoints and resumes through it.
+running or killed run can be inspected. ``RunLock`` makes a run folder one process's at a time; its
+``.lock`` file goes when the run ends. ``TrainingRun`` puts the three together for a training loop:
+every trainer (PPO and its critics, the recurrent-policy PPO, A2C) starts, checkpoints and resumes
+through it. A run that starts over replaces the folder's checkpoint; only a damaged (unreadable) one
+is kept, as ``checkpoint.npz.damaged`` (``set_aside_if_damaged``), and only the latest such copy.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch
                          join_arrays, load_checkpoint, save_checkpoint, split_arrays)
 
 __all__ = ["TrainingRun", "save_training_state", "restore_training_state", "write_progress", "set_aside",
-           "RunLock", "RunLocked", "CheckpointError", "CheckpointMismatch"]
+           "set_aside_if_damaged", "RunLock", "RunLocked", "CheckpointError", "CheckpointMismatch"]
 
 
 def _opt_state(opt) -> tuple[dict, dict]:
@@ -53,6 +55,9 @@ def save_training_state(path, *, signature, counters: dict, opt, params, rngs: d
     save_checkpoint(str(path), meta, {"params": params, **oarrays, **rarrays, **carrays})
 
 
+_ENTRIES = ("version", "signature", "rng", "runner", "critic_state", "curve", "episodes")  # besides the counters
+
+
 def restore_training_state(path, *, signature, counters=("iteration", "global_step", "wall_time"), opt, params,
                            rngs: dict, runner) -> dict:
     """Load a checkpoint of ``save_training_state`` into the objects; returns what the loop needs.
@@ -63,7 +68,7 @@ def restore_training_state(path, *, signature, counters=("iteration", "global_st
     """
     prefix = getattr(opt, "state_prefix", "opt")
     meta, arrays = load_checkpoint(str(path), required=("params",))
-    need = ("version", "signature", "rng", "runner", "critic_state", "curve", "episodes", *counters)
+    need = (*_ENTRIES, *counters)
     missing = [k for k in need if k not in meta]
     if missing:
         raise CheckpointError(f"checkpoint {path} cannot be read (entry {missing[0]!r} is missing)")
@@ -91,14 +96,33 @@ def restore_training_state(path, *, signature, counters=("iteration", "global_st
 
 
 def set_aside(path) -> Path:
-    """Rename a damaged checkpoint to PATH.damaged (PATH.damaged.1, ... if taken); returns the new path."""
+    """Rename a damaged checkpoint to PATH.damaged, replacing an earlier damaged copy (so a folder keeps
+    at most one, however often it is restarted); returns the new path."""
     path = Path(path)
-    target, k = path.with_name(path.name + ".damaged"), 0
-    while target.exists():
-        k += 1
-        target = path.with_name(f"{path.name}.damaged.{k}")
+    target = path.with_name(path.name + ".damaged")
+    if target.is_dir() and not target.is_symlink():      # a rename replaces a file, not a folder
+        import shutil
+
+        shutil.rmtree(target)
+    elif os.path.lexists(target) and path.is_dir():
+        target.unlink()
     os.replace(path, target)
     return target
+
+
+def set_aside_if_damaged(path) -> Optional[Path]:
+    """Before a run starts over: if the checkpoint PATH exists and cannot be read (``load_checkpoint``
+    raises CheckpointError, or an entry every training state has is missing), ``set_aside`` it and
+    return the new path; an intact checkpoint (or none) stays where it is, for the new run to
+    replace, and None is returned."""
+    path = Path(path)
+    if not os.path.lexists(path):
+        return None
+    try:
+        meta, _ = load_checkpoint(str(path))
+    except CheckpointError:
+        return set_aside(path)
+    return set_aside(path) if any(k not in meta for k in _ENTRIES) else None
 
 
 def _csv_bytes(header: list, rows: list) -> bytes:
@@ -128,24 +152,41 @@ class RunLock:
 
     The lock goes with the process: a killed trainer releases it. ``with RunLock(dir): ...``
     raises RunLocked (one line, naming the folder and the holder's pid) if another process holds it.
+    Leaving the block (the run finished, was stopped or failed) removes ``.lock``, and only the file
+    this lock holds: it is unlinked while still locked, and a process that locked the file just as it
+    was unlinked sees that it no longer is the one at RUN_DIR/.lock and locks that one instead.
     """
 
     def __init__(self, run_dir):
         self.path = Path(run_dir) / ".lock"
         self._fd = None
 
+    def _holds_the_path(self, fd) -> bool:
+        """True if ``fd`` is the file now at ``self.path`` (not one unlinked since it was opened)."""
+        try:
+            return os.path.samestat(os.fstat(fd), os.stat(self.path))
+        except FileNotFoundError:
+            return False
+
     def __enter__(self) -> "RunLock":
         import fcntl
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
-            os.close(fd)
-            raise RunLocked(f"run folder {self.path.parent} is being trained by another process "
-                            f"(pid {holder}); wait for it to finish or use another --out") from None
+        for _ in range(100):                 # each retry means another holder just released the folder
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+                os.close(fd)
+                raise RunLocked(f"run folder {self.path.parent} is being trained by another process "
+                                f"(pid {holder}); wait for it to finish or use another --out") from None
+            if self._holds_the_path(fd):
+                break
+            os.close(fd)                     # locked a .lock its holder removed meanwhile: take the new one
+        else:
+            raise RunLocked(f"run folder {self.path.parent}: its .lock file keeps being replaced by other "
+                            "processes; wait for them to finish or use another --out")
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
         self._fd = fd
@@ -155,9 +196,13 @@ class RunLock:
         import fcntl
 
         if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
+            try:
+                if self._holds_the_path(self._fd):
+                    os.unlink(self.path)     # still locked here, so no other process holds this file
+            finally:
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+                os.close(self._fd)
+                self._fd = None
 
 
 class TrainingRun:
@@ -191,11 +236,15 @@ class TrainingRun:
             self._lock = None
 
     def start(self, resume: bool) -> dict:
-        """Restore from the checkpoint if ``resume`` and it exists; else the fresh state."""
+        """Restore from the checkpoint if ``resume`` and it exists; else the fresh state. A fresh start
+        replaces the folder's checkpoint: it is removed now, under the lock, so a run stopped before
+        its first checkpoint cannot later be resumed as the old run."""
         if resume and self.checkpoint is not None and self.checkpoint.exists():
             st = restore_training_state(self.checkpoint, signature=self.signature, counters=self.counters,
                                         opt=self.opt, params=self.params, rngs=self.rngs, runner=self.runner)
             return {**st, "resumed": True}
+        if self.checkpoint is not None and self.checkpoint.is_file():
+            self.checkpoint.unlink()
         fresh = {k: 0.0 if k == "wall_time" else 0 for k in self.counters}
         return {**fresh, "curve": [], "episodes": [], "state": {}, "env_exact": True, "resumed": False}
 

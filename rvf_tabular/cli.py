@@ -126,11 +126,11 @@ def name_list(allowed, aliases=None, what: str = "names"):
     check (so ``rtd0,rtd`` is one method twice). An empty name (``td0,,rtd``), an unknown name or a
     name given twice is a one-line error naming the flag.
     """
-    allowed, aliases = tuple(allowed), dict(aliases or {})
+    aliases = dict(aliases or {})
 
-    def parse(text: str) -> list:
+    def parse(text: str) -> list:   # ``allowed`` is read now: a registry may have grown since the factory call
         names = [n.strip() for n in str(text).split(",")]
-        return check_names([aliases.get(n, n) for n in names], allowed, what)
+        return check_names([aliases.get(n, n) for n in names], tuple(allowed), what)
     parse.__name__ = f"comma-separated {what}"
     return parse
 

@@ -1,4 +1,5 @@
-"""Bad inputs of the learners and evaluate give one-line errors naming the argument."""
+"""Bad inputs give one-line errors naming the argument: the learners and evaluate, the tabular process
+and the returns, the benchmarks' command lines and the shared command-line list types."""
 import numpy as np
 import pytest
 

@@ -299,12 +299,14 @@ def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
-    p.add_argument("--envs", nargs="+", default=["Hopper-v4"], help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")
+    p.add_argument("--envs", nargs="+", default=["Hopper-v4"],
+                   help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")
     p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], choices=list(VARIANTS),
                    help="ppo, rppo (the authors' R-PPO: one joint gradient clip), rppo-separate "
                         "(beta's gradient clipped on its own), and the baselines of experiments.mujoco "
                         "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) (default ppo rppo)")
-    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help=f"sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0 0.1)")
+    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1],
+                   help=f"sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0 0.1)")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per configuration (default 3)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--steps", type=int, default=1_000_000, help="environment steps per run (default 1M)")

@@ -1,5 +1,5 @@
 """Shared command-line plumbing: an argparse parser whose errors are one line and exit status 2,
-and argparse types for the usual ranges."""
+argparse types for the usual ranges, and checks of name and value lists (no empty name, none twice)."""
 from __future__ import annotations
 
 import argparse

@@ -17,8 +17,9 @@ Writes into DIR (default runs/mujoco/ENV_ALGO[_OBSERVE]_noiseSIGMA_seedS; OBSERV
 Progress goes to stderr, one line per iteration with elapsed time and ETA. ``--resume`` continues a
 killed run from its last checkpoint (at most one iteration lost with the default --checkpoint-every
 1); MuJoCo tasks continue the very same episode (the simulator state is in the checkpoint), other
-envs start a fresh one. ``--restart`` starts over, keeping an existing (e.g. damaged) checkpoint
-aside as checkpoint.npz.damaged. A run folder is locked while a process trains it.
+envs start a fresh one. ``--restart`` starts over: an intact checkpoint is replaced, a damaged
+(unreadable) one is kept as checkpoint.npz.damaged (replacing an earlier damaged copy). A run folder
+is locked (DIR/.lock) while a process trains it; the lock file goes when the run ends.
 
 The defaults are the RVF authors' PPO setup (advantages normalised per rollout, time limits cut
 the GAE recursion, one joint gradient clip); ``--adv-norm minibatch --truncation terminate`` gives
@@ -41,6 +42,7 @@ BASELINES = ("ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")
 ALGOS = ("ppo", "rppo") + BASELINES
 ROLLOUT = 2048
 MAX_STEPS = 10**9
+MAX_NOISE = 10.0   # bound of --noise (here, in mujoco_beta and mujoco_sweep): sigma on the normalised observation
 RPPO_FLAGS = ("backprop_steps", "beta_lr", "clip", "beta_max_grad_norm", "beta_lr_schedule")
 RPPO_DEFAULTS = {"backprop_steps": 5, "beta_lr": 3e-4, "clip": "joint", "beta_max_grad_norm": 0.5,
                  "beta_lr_schedule": "main"}
@@ -191,7 +193,8 @@ def build_parser() -> OneLineParser:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz if it exists")
     g.add_argument("--restart", action="store_true",
-                   help="start over even if DIR holds a checkpoint (kept aside as checkpoint.npz.damaged)")
+                   help="start over even if DIR holds a checkpoint: an intact one is replaced, a damaged "
+                        "(unreadable) one is kept as checkpoint.npz.damaged (only the latest)")
     p.add_argument("--eval-episodes", type=int, default=10,
                    help="episodes of the deterministic policy after training (default 10; 0 = none)")
     p.add_argument("--noise", type=float, default=0.0,
@@ -229,8 +232,8 @@ def check_args(p: OneLineParser, args) -> None:
 
     if args.env not in gymnasium.registry:
         p.error(f"--env must be a registered gymnasium id such as Hopper-v4, got {args.env!r}")
-    if not math.isfinite(args.noise) or not 0 <= args.noise <= 10:
-        p.error(f"--noise must be a finite sigma in [0, 10], got {args.noise}")
+    if not math.isfinite(args.noise) or not 0 <= args.noise <= MAX_NOISE:
+        p.error(f"--noise must be a finite sigma in [0, {MAX_NOISE:g}], got {args.noise}")
     if not 1 <= args.steps <= MAX_STEPS:
         p.error(f"--steps must be in [1, {MAX_STEPS}], got {args.steps}")
     if args.seed < 0:
@@ -291,7 +294,7 @@ def main(argv=None) -> int:
     from rvf_tabular.deep.blas import set_blas_threads
     from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
     from rvf_tabular.deep.envs import EnvError
-    from rvf_tabular.deep.resume import RunLocked, set_aside
+    from rvf_tabular.deep.resume import RunLocked, set_aside_if_damaged
     from rvf_tabular.errors import DivergenceError
 
     p = build_parser()
@@ -302,8 +305,11 @@ def main(argv=None) -> int:
         print(f"note: --steps {args.steps} is not a whole number of rollouts; "
               f"training {cfg.steps_trained} steps", file=sys.stderr)
     ckpt = Path(args.out) / "checkpoint.npz"
-    if args.restart and ckpt.exists():
-        print(f"note: --restart: the existing checkpoint is kept as {set_aside(ckpt)}", file=sys.stderr)
+    damaged = set_aside_if_damaged(ckpt) if args.restart else None
+    if damaged is not None:
+        print(f"note: --restart: the damaged checkpoint is kept as {damaged}", file=sys.stderr)
+    elif args.restart and ckpt.exists():
+        print("note: --restart: the run starts over and replaces the existing checkpoint", file=sys.stderr)
     critic_kwargs = {k: getattr(args, k) for k in RPPO_FLAGS} if args.algo == "rppo" else {}
     set_blas_threads(1)      # small matrices: a BLAS thread pool only slows them down (see blas.py)
     try:

@@ -50,6 +50,44 @@ def test_a_bad_out_is_one_line_naming_out_before_any_computation(module, kind, t
     assert len(err) == 1 and "--out" in err[0] and str(out) in err[0], err
 
 
+def test_the_header_records_the_machine_cpu_simd_and_blas():
+    from rvf_tabular.output import machine_info
+
+    m = run_header("x", [], 0)["machine"]
+    assert HEADER[-1] == "machine" and json.loads(json.dumps(m)) == m
+    assert set(m) >= {"cpu", "cpu_id", "arch", "libc", "python", "platform", "simd", "blas"}
+    assert set(m["simd"]) == {"baseline", "dispatched", "cpu_features"}
+    assert set(m["blas"]) == {"library", "version", "core", "threading_layer", "threads"}
+    import platform
+    assert m["python"] == platform.python_version() and m["arch"] == platform.machine()
+    if np.lib.NumpyVersion(np.__version__) >= "2.0.0":          # NumPy 2 has the run-time SIMD record
+        assert m["simd"]["baseline"] and isinstance(m["simd"]["dispatched"], list)
+        assert set(m["simd"]["dispatched"]) <= set(m["simd"]["cpu_features"])
+    assert machine_info() == machine_info() and machine_info() is not machine_info()
+
+
+def test_machine_info_never_fails_an_unknown_is_none(monkeypatch):
+    from rvf_tabular import output
+
+    def broken(*a, **k):
+        raise RuntimeError("not here")
+    output._static_machine_info.cache_clear()
+    for name in ("_cpu", "_numpy_simd", "_numpy_blas_build", "_threadpool_blas", "_openblas_call", "_blas_threads"):
+        monkeypatch.setattr(output, name, broken)
+    try:
+        m = output.machine_info()
+    finally:
+        output._static_machine_info.cache_clear()
+    assert m["cpu"] is None and m["simd"]["baseline"] is None and m["blas"]["core"] is None
+    assert m["blas"]["threads"] is None and m["python"]
+
+
+def test_the_machine_record_is_not_part_of_the_regression_comparison():
+    from tests.test_regression_guard import numbers
+
+    assert numbers({"machine": {"cpu_count": 2, "blas": {"threads": 1}}, "seed": 0}) == {"/seed": 0}
+
+
 def test_ychain_results_start_with_the_header_and_keep_every_seed(tmp_path):
     from experiments import ychain
 

@@ -25,6 +25,7 @@ import pytest
 
 DATA = Path(__file__).parent / "data" / "regression"
 TIMING_KEYS = {"runtime_s", "wall_time_s", "elapsed_seconds", "seconds", "seconds_total"}
+MACHINE_KEYS = {"machine"}    # the header's record of where a run was made (CPU count, BLAS threads): not a result
 
 CARTPOLE_ARGS = ["--seed", "0", "--samples", "3", "--transitions", "400", "--gamma", "0.95",
                  "--features", "fourier", "--order", "3", "--gt-states", "12", "--rollouts", "12",
@@ -53,11 +54,12 @@ def run_case(name: str, out: Path) -> dict:
 
 
 def numbers(obj, path=""):
-    """``{path: number}`` for every number / boolean leaf of a JSON document, timings left out."""
+    """``{path: number}`` for every number / boolean leaf of a JSON document, timings and the header's
+    machine record left out."""
     out = {}
     if isinstance(obj, dict):
         for k, v in obj.items():
-            if k not in TIMING_KEYS:
+            if k not in TIMING_KEYS and not (path == "" and k in MACHINE_KEYS):
                 out.update(numbers(v, f"{path}/{k}"))
     elif isinstance(obj, list):
         for i, v in enumerate(obj):

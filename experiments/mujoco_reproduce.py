@@ -1,31 +1,61 @@
-"""Check that finished MuJoCo runs reproduce: retrain their first iterations and compare, exactly.
+"""Check that finished MuJoCo runs reproduce: retrain their first iterations, compare, and say why not.
 
-    python -m experiments.mujoco_reproduce RUN_DIR [RUN_DIR ...] [--iterations K]
+    python -m experiments.mujoco_reproduce RUN_DIR [RUN_DIR ...] [--iterations K] [--tolerance R]
 
 Each RUN_DIR holds a results.json written by ``experiments.mujoco`` (for example the committed
 summaries under docs/mujoco/runs). For each run the same algorithm, configuration and seed are
 trained for the first K rows of its curve (default 2: two iterations of 2048 steps; for A2C, whose
 curve has a row every ``log_every`` updates, that many rows) in a temporary folder, and every curve
 column that does not measure time (returns, episode counts, losses, KL, clip fraction, gradient
-norm, beta statistics, ...) is compared with the recorded one for equality, not within a tolerance.
+norm, beta statistics, ...) is compared with the recorded one.
 
-One line per run: ``identical`` or the first column and row that differ. Exit status 0 if every run
-reproduces, 1 if one does not, 2 on bad input. Bit-identity is expected on the software versions the
-run records (``versions`` in results.json) and the same kind of CPU; another NumPy, BLAS build or CPU
-may round a product differently, which shows as small differences from the first row on.
+Per run, two lines. First the environment: the package versions the run recorded (numpy,
+gymnasium, mujoco, rvf) and its machine record (Python, CPU, NumPy's SIMD level, BLAS library and
+kernel type) against this process's, naming each difference, or saying that the run has no machine
+record (summaries written before it was added). Then the verdict: "identical", or the first value
+that differs and the largest relative difference |new - old| / max(|new|, |old|) of each column
+over the rows compared.
+
+What bit-identity needs: the same code (the run records its commit), the same versions of numpy,
+gymnasium and mujoco (the committed summaries' versions are pinned in constraints/results.txt:
+pip install -e ".[mujoco]" -c constraints/results.txt), and the same kind of machine: NumPy picks
+SIMD kernels at run time by the CPU's features and OpenBLAS picks its kernels by the CPU's core type
+(e.g. Haswell, Zen, SkylakeX), so another CPU, SIMD level or BLAS build may round a product
+differently. That shows as small differences from the first row on (relative 1e-12 to 1e-7 after
+one iteration), which grow over training as any chaotic system's do.
+
+--tolerance R accepts relative differences up to R in every column: such a run is "within
+tolerance" instead of "differs" (a missing column, fewer rows, or a number against null always
+differ). It answers "is this the same computation up to rounding", not "are these the same bits".
+
+Exit status: 0 every run identical; 3 none differs but at least one is only within tolerance;
+1 at least one differs (or diverged); 2 bad input (one line, nothing trained).
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import tempfile
 import time
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.cli import OneLineParser, nonnegative_float
 
 TIME_COLUMNS = ("wall_time", "sps", "rollout_s", "update_s")     # measured, not computed
 MAX_ITERATIONS = 1000
+EXIT_IDENTICAL, EXIT_DIFFERS, EXIT_BAD_INPUT, EXIT_WITHIN_TOLERANCE = 0, 1, 2, 3
+
+# (label, path in the machine record) of what is compared. Recorded but not compared: "platform" (it
+# holds the kernel release, which does not round anything) and "cpu_count".
+MACHINE_FIELDS = (
+    ("python", ("python",)), ("Python implementation", ("python_implementation",)),
+    ("CPU", ("cpu",)), ("CPU id", ("cpu_id",)), ("arch", ("arch",)), ("libc", ("libc",)),
+    ("NumPy SIMD baseline", ("simd", "baseline")), ("NumPy SIMD dispatched", ("simd", "dispatched")),
+    ("CPU features", ("simd", "cpu_features")),
+    ("BLAS", ("blas", "library")), ("BLAS version", ("blas", "version")), ("BLAS core", ("blas", "core")),
+    ("BLAS threads", ("blas", "threads")),
+)
 
 
 def load_run(run_dir: str) -> dict:
@@ -79,6 +109,155 @@ def first_difference(recorded: dict, curve: list, rows: int):
                 return (col, i + 1, values[i], new)
     return None
 
+# ------------------------------------------------------------------------------ the environment
+def current_environment() -> dict:
+    """This process's environment in the shape a run records it: {"versions", "machine", "git_commit"}.
+
+    ``versions`` as ``experiments.mujoco.versions()`` records them, ``machine`` and ``git_commit`` as
+    ``rvf_tabular.output.run_header`` does.
+    """
+    from experiments.mujoco import versions
+    from rvf_tabular.output import run_header
+
+    header = run_header("experiments.mujoco_reproduce", [])
+    return {"versions": versions(), "machine": header["machine"], "git_commit": header["git_commit"]}
+
+
+def recorded_environment(summary: dict) -> dict:
+    """The environment a run summary recorded: {"versions", "machine", "git_commit"} (None where absent)."""
+    return {k: summary.get(k) for k in ("versions", "machine", "git_commit")}
+
+
+def _installed_version(pkg: str):
+    import importlib.metadata as md
+
+    try:
+        return md.version(pkg)
+    except md.PackageNotFoundError:
+        return None
+
+
+def _at(record: dict, path: tuple):
+    for key in path:
+        if not isinstance(record, dict):
+            return None
+        record = record.get(key)
+    return record
+
+
+def _shown(value) -> str:
+    if value is None:
+        return "unknown"
+    if isinstance(value, list):
+        return "[" + " ".join(map(str, value)) + "]"
+    return str(value)
+
+
+def environment_differences(recorded: dict, current: dict) -> list:
+    """What differs between a run's recorded environment and the current one, one phrase per item.
+
+    Both are {"versions": {package: version}, "machine": machine_info() or None}. Names every package
+    whose version differs ("mujoco 4.0.1 -> 4.1.0", recorded -> now; None means not installed) and every
+    compared machine field (MACHINE_FIELDS) that differs; a run without a machine record gives one
+    phrase saying so. An empty list: the environment is the recorded one, as far as it was recorded.
+    """
+    out = []
+    rec_v, cur_v = recorded.get("versions"), dict(current.get("versions") or {})
+    if not isinstance(rec_v, dict):
+        out.append("no package versions recorded")
+        rec_v = {}
+    for pkg, old in rec_v.items():
+        new = cur_v[pkg] if pkg in cur_v else _installed_version(pkg)
+        if old != new:
+            out.append(f"{pkg} {old or 'not installed'} -> {new or 'not installed'}")
+    rec_m, cur_m = recorded.get("machine"), current.get("machine") or {}
+    if not isinstance(rec_m, dict):
+        out.append("no machine record (the run did not record its Python, CPU, SIMD level or BLAS, "
+                   "so whether they match is unknown)")
+        return out
+    for label, path in MACHINE_FIELDS:
+        old, new = _at(rec_m, path), _at(cur_m, path)
+        if old == new:
+            continue
+        if label == "CPU features" and isinstance(old, list) and isinstance(new, list):
+            gained, lost = sorted(set(new) - set(old)), sorted(set(old) - set(new))
+            out.append("CPU features " + ", ".join(filter(None, [gained and "now also " + " ".join(gained),
+                                                                 lost and "now without " + " ".join(lost)])))
+        else:
+            out.append(f"{label} {_shown(old)} -> {_shown(new)}")
+    return out
+
+
+def environment_line(run_dir: str, recorded: dict, current: dict) -> str:
+    """One line: ``RUN_DIR: <code>; environment as recorded`` or ``...; environment differs: <phrases>``.
+
+    <code> is "recorded at commit X, retrained at Y" (or "at commit X" if the same, "no commit recorded").
+    """
+    diffs = environment_differences(recorded, current)
+    old, new = recorded.get("git_commit"), current.get("git_commit")
+    code = ("no commit recorded" if not old else f"at commit {old[:7]}" if old == new
+            else f"recorded at commit {old[:7]}, retrained at {new[:7] if new else 'an unknown commit'}")
+    text = f"environment differs: {'; '.join(diffs)}" if diffs else "environment as recorded"
+    return f"{run_dir}: {code}; {text}"
+
+
+# ------------------------------------------------------------------------------ the comparison
+def relative_difference(old, new) -> float:
+    """|new - old| / max(|new|, |old|) of two curve values; 0 if equal, inf if they are not both finite numbers."""
+    if old == new:
+        return 0.0
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (old, new))
+    if not numbers:
+        return math.inf
+    return abs(new - old) / max(abs(new), abs(old))
+
+
+def column_differences(recorded: dict, curve: list, rows: int) -> dict:
+    """{column: (largest relative difference, its row, recorded value, new value)} over the first ``rows``
+    rows, for every compared column (all but TIME_COLUMNS) whose values are not all equal.
+
+    A column the new curve lacks has difference inf. ``curve`` must have at least ``rows`` rows.
+    """
+    out = {}
+    for col, values in recorded.items():
+        if col in TIME_COLUMNS:
+            continue
+        worst = None
+        for i in range(rows):
+            new = curve[i].get(col, "missing")
+            rel = math.inf if new == "missing" else relative_difference(values[i], new)
+            if rel > 0 and (worst is None or rel > worst[0]):
+                worst = (rel, i + 1, values[i], new)
+        if worst is not None:
+            out[col] = worst
+    return out
+
+
+def verdict(recorded: dict, curve: list, rows: int, tolerance: float = 0.0) -> tuple:
+    """(status, text) of a retrained curve against the recorded one over the first ``rows`` rows.
+
+    status: "identical" (every compared value equal), "within tolerance" (every column's largest
+    relative difference <= ``tolerance`` > 0), or "differs"; text: what differs, first and largest.
+    """
+    if len(curve) < rows:
+        return "differs", f"differs: the retrained run has {len(curve)} rows, {rows} expected"
+    cols = column_differences(recorded, curve, rows)
+    if not cols:
+        return "identical", f"identical ({rows} row{'s' * (rows > 1)})"
+    col, row, old, new = first_difference(recorded, curve, rows)
+    compared = sum(c not in TIME_COLUMNS for c in recorded)
+
+    def item(c, d):
+        rel, r, o, n = d
+        return f"{c} {rel:.1e}" if math.isfinite(rel) else f"{c} (row {r}: recorded {o!r}, now {n!r})"
+    largest = ", ".join(item(c, d) for c, d in sorted(cols.items(), key=lambda kv: -kv[1][0]))
+    detail = (f"largest relative difference per column over {rows} row{'s' * (rows > 1)}: {largest} "
+              f"({compared - len(cols)} of {compared} columns identical)")
+    within = tolerance > 0 and all(d[0] <= tolerance for d in cols.values())
+    if within:
+        return "within tolerance", f"within tolerance {tolerance:g} (first difference at row {row}, column {col}); {detail}"
+    return "differs", f"differs at row {row}, column {col}: recorded {old!r}, now {new!r}; {detail}"
+
 
 def prepare(run_dir: str, iterations: int) -> dict:
     """Load and check one run before any training: its summary, algorithm, env id, config and rows.
@@ -104,9 +283,14 @@ def prepare(run_dir: str, iterations: int) -> dict:
     return {"run_dir": run_dir, "summary": d, "config": cfg}
 
 
-def reproduce(run: dict, iterations: int, log=None) -> tuple[bool, str]:
-    """Retrain the first ``iterations`` curve rows of a ``prepare``d run; (identical?, one-line verdict)."""
+def reproduce(run: dict, iterations: int, log=None, tolerance: float = 0.0) -> tuple[str, str]:
+    """Retrain the first ``iterations`` curve rows of a ``prepare``d run; (status, one-line verdict).
+
+    status is ``verdict``'s ("identical", "within tolerance", "differs"); a rebuilt signature that is
+    not the recorded one "differs".
+    """
     from experiments.mujoco import train_algo
+    from rvf_tabular.output import to_jsonable
 
     run_dir, d = run["run_dir"], run["summary"]
     sig, recorded = d["signature"], d["curve"]
@@ -116,12 +300,19 @@ def reproduce(run: dict, iterations: int, log=None) -> tuple[bool, str]:
                          run_dir=tmp, log=log, stop_after_iterations=int(recorded["iteration"][iterations - 1]))
     wall = time.perf_counter() - t0
     if json.loads(json.dumps(res["signature"])) != sig:
-        return False, f"{run_dir}: the rebuilt configuration differs from the recorded one (signature)"
-    diff = first_difference(recorded, res["curve"], iterations)
-    if diff is None:
-        return True, f"{run_dir}: identical ({iterations} row{'s' * (iterations > 1)}, {wall:.0f} s)"
-    col, row, old, new = diff
-    return False, f"{run_dir}: differs at row {row}, column {col}: recorded {old!r}, now {new!r}"
+        return "differs", f"{run_dir}: the rebuilt configuration differs from the recorded one (signature)"
+    status, text = verdict(recorded, to_jsonable(res["curve"]), iterations, tolerance)   # as results.json holds it
+    if status == "identical":
+        text = text[:-1] + f", {wall:.0f} s)"
+    return status, f"{run_dir}: {text}"
+
+
+def exit_status(statuses) -> int:
+    """EXIT_DIFFERS if any run differs, else EXIT_WITHIN_TOLERANCE if any is only within tolerance, else 0."""
+    statuses = list(statuses)
+    if "differs" in statuses:
+        return EXIT_DIFFERS
+    return EXIT_WITHIN_TOLERANCE if "within tolerance" in statuses else EXIT_IDENTICAL
 
 
 def main(argv=None) -> int:
@@ -129,6 +320,9 @@ def main(argv=None) -> int:
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run folders holding a results.json")
     p.add_argument("--iterations", type=int, default=2,
                    help=f"curve rows to retrain and compare per run (default 2; at most {MAX_ITERATIONS})")
+    p.add_argument("--tolerance", type=nonnegative_float, default=0.0, metavar="R",
+                   help="accept relative differences up to R (a finite number >= 0) in every column: the run "
+                        "is then 'within tolerance', exit status 3 (default 0: only identical values pass)")
     p.add_argument("--quiet", action="store_true",
                    help="no per-iteration training lines on stderr (their ETA is for the whole run)")
     args = p.parse_args(argv)
@@ -143,20 +337,25 @@ def main(argv=None) -> int:
     from rvf_tabular.errors import DivergenceError
 
     set_blas_threads(1)               # as experiments.mujoco trains
-    failed = 0
+    here = current_environment()
+    statuses = []
     for k, run in enumerate(runs, 1):
+        print(environment_line(run["run_dir"], recorded_environment(run["summary"]), here), flush=True)
         print(f"[{k}/{len(runs)}] retraining {run['run_dir']} ...", file=sys.stderr, flush=True)
         try:
-            ok, msg = reproduce(run, args.iterations, log=None if args.quiet else stderr_log)
+            status, msg = reproduce(run, args.iterations, log=None if args.quiet else stderr_log,
+                                    tolerance=args.tolerance)
         except DivergenceError as e:
-            ok, msg = False, f"{run['run_dir']}: diverged ({e})"
+            status, msg = "differs", f"{run['run_dir']}: diverged ({e})"
         except ValueError as e:                # e.g. the env cannot be built here (no MuJoCo)
             p.error(str(e))
-        failed += not ok
+        statuses.append(status)
         print(msg, flush=True)
     if len(runs) > 1:
-        print(f"{len(runs) - failed} of {len(runs)} runs reproduce exactly")
-    return 1 if failed else 0
+        n_same, n_within = statuses.count("identical"), statuses.count("within tolerance")
+        within = f", {n_within} within tolerance {args.tolerance:g}" if args.tolerance > 0 else ""
+        print(f"{n_same} of {len(runs)} runs reproduce exactly{within}, {statuses.count('differs')} differ")
+    return exit_status(statuses)
 
 
 if __name__ == "__main__":

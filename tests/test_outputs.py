@@ -173,3 +173,50 @@ def test_suite_scheduler_that_is_not_an_address_names_the_argument(tmp_path, cap
         suite.main(["--scheduler", "notaurl", "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert exc.value.code == 2 and len(err) == 1 and "--scheduler" in err[0] and "'notaurl'" in err[0], err
+
+
+def _pins(path) -> dict:
+    """{package: version} of a pip constraints file's ``name==version`` lines (comments left out)."""
+    pins = {}
+    for line in path.read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and name.strip() and version.strip(), f"not a name==version pin: {line!r}"
+            pins[name.strip().lower()] = version.strip()
+    return pins
+
+
+def test_the_results_constraints_pin_every_package_the_committed_headers_record():
+    import glob
+    import os
+    import re
+    from pathlib import Path
+
+    from rvf_tabular import __version__
+
+    root = Path(__file__).resolve().parent.parent
+    pins = _pins(root / "constraints" / "results.txt")
+    runs = sorted(glob.glob(str(root / "docs" / "mujoco" / "runs" / "*" / "results.json")))
+    others = sorted(set(glob.glob(str(root / "docs" / "*.json"))))
+    assert len(runs) >= 100
+    project = {"name": re.search(r'^name = "([^"]+)"', (root / "pyproject.toml").read_text(), re.M).group(1),
+               "version": __version__}
+    mujoco_versions = {}
+    for path in runs:                                     # the MuJoCo summaries' versions are the pins
+        for pkg, version in json.load(open(path))["versions"].items():
+            if pkg == project["name"]:
+                assert version == project["version"], path     # the project itself, from the checkout
+                continue
+            assert pins.get(pkg.lower()) == version, (path, pkg, version)
+            mujoco_versions[pkg] = version
+    recorded_by_others = 0
+    for path in others:
+        d = json.load(open(path))
+        versions = d.get("versions") if isinstance(d, dict) else None
+        for pkg, version in (versions or {}).items():
+            recorded_by_others += 1
+            assert pkg.lower() in pins, (os.path.basename(path), pkg)
+            if pkg not in mujoco_versions:
+                assert pins[pkg.lower()] == version, (os.path.basename(path), pkg, version)
+    assert recorded_by_others > 0 and {"numpy", "scipy", "gymnasium", "mujoco", "matplotlib"} <= set(pins)

@@ -21,12 +21,17 @@ gymnasium and mujoco (the committed summaries' versions are pinned in constraint
 pip install -e ".[mujoco]" -c constraints/results.txt), and the same kind of machine: NumPy picks
 SIMD kernels at run time by the CPU's features and OpenBLAS picks its kernels by the CPU's core type
 (e.g. Haswell, Zen, SkylakeX), so another CPU, SIMD level or BLAS build may round a product
-differently. That shows as small differences from the first row on (relative 1e-12 to 1e-7 after
-one iteration), which grow over training as any chaotic system's do.
+differently, and so does another BLAS thread count (this tool, like the training CLIs, uses one).
+That shows as differences from the first row on: measured after one iteration on another machine,
+1e-7 to 4e-5 relative (largest column) on Hopper, Walker2d, Swimmer and InvertedDoublePendulum, and
+8-35% of the return on HalfCheetah, whose 1000-step episodes amplify any rounding. Summaries written
+before the machine record existed (all committed ones) cannot say which CPU they need.
 
 --tolerance R accepts relative differences up to R in every column: such a run is "within
 tolerance" instead of "differs" (a missing column, fewer rows, or a number against null always
-differ). It answers "is this the same computation up to rounding", not "are these the same bits".
+differ). For example --iterations 1 --tolerance 1e-4 accepts rounding differences on the tasks
+above except HalfCheetah; a change of the computation smaller than R passes too, hence the default
+0 (only identical values pass).
 
 Exit status: 0 every run identical; 3 none differs but at least one is only within tolerance;
 1 at least one differs (or diverged); 2 bad input (one line, nothing trained).

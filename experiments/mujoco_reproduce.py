@@ -21,7 +21,7 @@ gymnasium and mujoco (the committed summaries' versions are pinned in constraint
 pip install -e ".[mujoco]" -c constraints/results.txt), and the same kind of machine: NumPy picks
 SIMD kernels at run time by the CPU's features and OpenBLAS picks its kernels by the CPU's core type
 (e.g. Haswell, Zen, SkylakeX), so another CPU, SIMD level or BLAS build may round a product
-differently, and so does another BLAS thread count (this tool, like the training CLIs, uses one).
+differently (another BLAS thread count would too, but every deep trainer runs under one thread).
 That shows as differences from the first row on: measured after one iteration on another machine,
 1e-7 to 4e-5 relative (largest column) on Hopper, Walker2d, Swimmer and InvertedDoublePendulum, and
 8-35% of the return on HalfCheetah, whose 1000-step episodes amplify any rounding. Summaries written
@@ -52,14 +52,14 @@ MAX_ITERATIONS = 1000
 EXIT_IDENTICAL, EXIT_DIFFERS, EXIT_BAD_INPUT, EXIT_WITHIN_TOLERANCE = 0, 1, 2, 3
 
 # (label, path in the machine record) of what is compared. Recorded but not compared: "platform" (it
-# holds the kernel release, which does not round anything) and "cpu_count".
+# holds the kernel release, which does not round anything), "cpu_count", and the BLAS thread count (the
+# caller's pool when the header is written: every deep trainer runs under one BLAS thread regardless).
 MACHINE_FIELDS = (
     ("python", ("python",)), ("Python implementation", ("python_implementation",)),
     ("CPU", ("cpu",)), ("CPU id", ("cpu_id",)), ("arch", ("arch",)), ("libc", ("libc",)),
     ("NumPy SIMD baseline", ("simd", "baseline")), ("NumPy SIMD dispatched", ("simd", "dispatched")),
     ("CPU features", ("simd", "cpu_features")),
     ("BLAS", ("blas", "library")), ("BLAS version", ("blas", "version")), ("BLAS core", ("blas", "core")),
-    ("BLAS threads", ("blas", "threads")),
 )
 
 

@@ -287,7 +287,8 @@ def machine_info() -> dict:
     Any field that cannot be found here is None; the function never raises. The BLAS record comes
     from threadpoolctl when it is installed, else from NumPy's build record and OpenBLAS's own C API
     (core name and thread count; Linux only). Everything except the thread count is computed once per
-    process; the thread count is read at each call, since ``set_blas_threads`` changes it.
+    process; the thread count is the pool's at the time of the call (``set_blas_threads`` changes it;
+    the deep trainers run under one thread whatever it is).
     """
     import copy
 

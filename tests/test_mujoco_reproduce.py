@@ -130,8 +130,7 @@ def test_a_committed_summary_without_a_machine_record_says_so():
 def test_a_new_run_records_its_machine_and_matches_this_one(short_run):
     rec = R.recorded_environment(json.load(open(os.path.join(short_run, "results.json"))))
     assert rec["machine"]["simd"] is not None and rec["machine"]["blas"] is not None
-    diffs = R.environment_differences(rec, R.current_environment())
-    assert [d for d in diffs if not d.startswith("BLAS threads")] == []    # the pool size is set per process
+    assert R.environment_differences(rec, R.current_environment()) == []
 
 
 def test_time_columns_are_not_compared_but_every_computed_one_is():

@@ -229,8 +229,8 @@ def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_ep
     from rvf_tabular.errors import DivergenceError
 
     real_make_env = P.make_env
-    monkeypatch.setattr(P, "make_env", lambda env_id: gym.wrappers.TransformReward(
-        real_make_env(env_id), lambda r: float("nan")))
+    monkeypatch.setattr(P, "make_env", lambda env_id, observe="all": gym.wrappers.TransformReward(
+        real_make_env(env_id, observe), lambda r: float("nan")))
     cfg = PPOConfig(total_steps=1024, num_steps=512, num_minibatches=4, update_epochs=1)
     with pytest.raises(DivergenceError, match=r"ppo diverged .* seed 3 in episode \d+: .*iteration 1"):
         train("InvertedPendulum-v4", cfg, 3, log=None)

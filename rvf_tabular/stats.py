@@ -2,7 +2,10 @@
 
 One definition each, on ``scipy.stats``: the standard error is the sample standard deviation with
 Bessel's correction over sqrt(n) (``scipy.stats.sem``); confidence intervals use Student's t;
-Welch's unequal-variance t-test is ``scipy.stats.ttest_ind(equal_var=False)``. Inputs are 1-d
+Welch's unequal-variance t-test is ``scipy.stats.ttest_ind(equal_var=False)``. The aggregate
+statistics over tasks of Agarwal et al. (NeurIPS 2021, "Deep reinforcement learning at the edge of the
+statistical precipice") are NumPy only: the interquartile mean, the probability of improvement, the
+performance profile, and their stratified bootstrap intervals (seeds resampled within each task). Inputs are 1-d
 samples of finite numbers (diverged runs are excluded by the caller and reported, never averaged);
 a non-finite value is a ValueError.
 """
@@ -14,7 +17,9 @@ import numpy as np
 from scipy import stats as _st
 
 __all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test", "t_critical",
-           "mean_and_se"]
+           "mean_and_se", "iqm", "stratified_bootstrap_indices", "percentile_interval", "iqm_ci",
+           "probability_of_improvement", "probability_of_improvement_ci", "performance_profile",
+           "performance_profile_band"]
 
 
 def _sample(x, name: str) -> np.ndarray:
@@ -93,3 +98,166 @@ def welch_test(a, b) -> dict:
     vx, vy = x.var(ddof=1) / x.size, y.var(ddof=1) / y.size
     dof = (vx + vy) ** 2 / (vx ** 2 / (x.size - 1) + vy ** 2 / (y.size - 1))
     return {"diff": diff, "t": float(r.statistic), "dof": float(dof), "p": float(r.pvalue)}
+
+
+# ------------------------------------------------------------------ aggregates over tasks x seeds
+def _tasks(samples, name: str) -> list[np.ndarray]:
+    """A list of per-task 1-d samples of finite numbers, each with at least one value."""
+    if isinstance(samples, np.ndarray) or not hasattr(samples, "__len__") or len(samples) == 0:
+        raise ValueError(f"{name} must be a non-empty list of per-task samples (one 1-d array per task)")
+    out = [_sample(x, f"{name}[{i}]") for i, x in enumerate(samples)]
+    for i, x in enumerate(out):
+        if x.size == 0:
+            raise ValueError(f"{name}[{i}] must hold at least one run, got an empty sample")
+    return out
+
+
+def _iqm_last_axis(a: np.ndarray) -> np.ndarray:
+    """``iqm`` along the last axis of ``a`` (every row the same length)."""
+    n = a.shape[-1]
+    k = n // 4
+    return np.sort(a, axis=-1)[..., k:n - k].mean(axis=-1)
+
+
+def iqm(x) -> float:
+    """Interquartile mean of a sample: the mean of what remains after cutting floor(n/4) values off each
+    end of the sorted sample (the 25% trimmed mean, ``scipy.stats.trim_mean(x, 0.25)``, as in Agarwal et
+    al.): IQM = 1/(n - 2k) * sum_{i=k+1}^{n-k} x_(i), k = floor(n/4). Below four values it is the mean."""
+    a = _sample(x, "x")
+    if a.size == 0:
+        raise ValueError("x must hold at least one value")
+    return float(_iqm_last_axis(a))
+
+
+def stratified_bootstrap_indices(sizes, n_resamples: int, seed: int) -> list[np.ndarray]:
+    """The resamples of a stratified bootstrap: for task t with n_t runs, an (n_resamples, n_t) array of
+    run indices drawn uniformly with replacement from 0..n_t-1, independently per task (each resample
+    keeps every task's number of runs; runs are never moved between tasks). One Generator,
+    ``numpy.random.default_rng(seed)``, draws the tasks in order, so a rerun is bit-identical."""
+    sizes = [int(n) for n in sizes]
+    if not sizes or min(sizes) < 1:
+        raise ValueError(f"sizes must be a non-empty list of run counts >= 1, got {sizes}")
+    if not isinstance(n_resamples, (int, np.integer)) or n_resamples < 1:
+        raise ValueError(f"n_resamples must be an integer >= 1, got {n_resamples!r}")
+    rng = np.random.default_rng(seed)
+    return [rng.integers(0, n, size=(int(n_resamples), n)) for n in sizes]
+
+
+def percentile_interval(distribution, level: float = 0.95) -> tuple[float, float]:
+    """The percentile bootstrap interval: the (1 - level)/2 and (1 + level)/2 quantiles of the bootstrap
+    distribution, with linear interpolation between order statistics (``numpy.quantile``'s default:
+    the q-quantile of sorted d_1..d_B is d_(j) + f (d_(j+1) - d_(j)) with j + f = 1 + q (B - 1))."""
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    d = _sample(distribution, "distribution")
+    if d.size == 0:
+        raise ValueError("distribution must hold at least one value")
+    lo, hi = np.quantile(d, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def _check_indices(indices, tasks, name: str) -> list[np.ndarray]:
+    if len(indices) != len(tasks):
+        raise ValueError(f"{name} must hold one index array per task ({len(tasks)}), got {len(indices)}")
+    out = []
+    for t, (ix, x) in enumerate(zip(indices, tasks)):
+        ix = np.asarray(ix)
+        if ix.ndim != 2 or ix.shape[1] != x.size or (ix.size and (ix.min() < 0 or ix.max() >= x.size)):
+            raise ValueError(f"{name}[{t}] must be a (n_resamples, {x.size}) array of run indices in "
+                             f"[0, {x.size}), got shape {ix.shape}")
+        out.append(ix)
+    if len({ix.shape[0] for ix in out}) != 1:
+        raise ValueError(f"{name} must have the same number of resamples for every task")
+    return out
+
+
+def iqm_ci(samples, level: float = 0.95, n_resamples: int = 10000, seed: int = 0, indices=None) -> dict:
+    """IQM of all runs of all tasks pooled, with its stratified bootstrap percentile interval.
+
+    ``samples`` is a list of per-task 1-d score arrays (task t has n_t runs). The point estimate is
+    ``iqm`` of the N = sum_t n_t pooled scores. Each bootstrap resample b redraws, within every task,
+    n_t of its runs with replacement (``stratified_bootstrap_indices(sizes, n_resamples, seed)``, or the
+    given ``indices``: one (B, n_t) index array per task), pools them and takes their IQM; the interval
+    is ``percentile_interval`` of those B values. Returns {"iqm", "ci": [lo, hi], "n" (N), "tasks",
+    "n_resamples", "level"}.
+    """
+    tasks = _tasks(samples, "samples")
+    if indices is None:
+        indices = stratified_bootstrap_indices([x.size for x in tasks], n_resamples, seed)
+    indices = _check_indices(indices, tasks, "indices")
+    boot = np.concatenate([x[ix] for x, ix in zip(tasks, indices)], axis=1)
+    dist = _iqm_last_axis(boot)
+    return {"iqm": iqm(np.concatenate(tasks)), "ci": list(percentile_interval(dist, level)),
+            "n": int(sum(x.size for x in tasks)), "tasks": len(tasks), "n_resamples": int(dist.size),
+            "level": level}
+
+
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) + P(X = Y) / 2 over all pairs, along the last axes: x (..., n_x), y (..., n_y) -> (...)."""
+    gt = (x[..., :, None] > y[..., None, :]).mean(axis=(-2, -1))
+    eq = (x[..., :, None] == y[..., None, :]).mean(axis=(-2, -1))
+    return gt + 0.5 * eq
+
+
+def probability_of_improvement(x_samples, y_samples) -> float:
+    """Probability of improvement of X over Y (Agarwal et al.): the average over the T tasks of
+    P(X_t > Y_t) = 1/(n_x n_y) sum_i sum_j [S(x_ti, y_tj)], S(a, b) = 1 if a > b, 1/2 if a = b, 0
+    otherwise (the Mann-Whitney U statistic of task t over n_x n_y). Each argument is a list of per-task
+    1-d score arrays, in the same task order; a task's runs of X and of Y may differ in number."""
+    xs, ys = _tasks(x_samples, "x_samples"), _tasks(y_samples, "y_samples")
+    if len(xs) != len(ys):
+        raise ValueError(f"x_samples and y_samples must cover the same tasks, got {len(xs)} and {len(ys)}")
+    return float(np.mean([_improvement(x, y) for x, y in zip(xs, ys)]))
+
+
+def probability_of_improvement_ci(x_samples, y_samples, level: float = 0.95, n_resamples: int = 10000,
+                                  seed: int = 0, indices=None) -> dict:
+    """``probability_of_improvement`` with its stratified bootstrap percentile interval: in each resample
+    the runs of X and the runs of Y are redrawn with replacement within every task, independently
+    (one ``stratified_bootstrap_indices`` call over the sizes of X's tasks then Y's tasks, or the given
+    ``indices`` = (X's per-task index arrays, Y's)). Returns {"p", "ci": [lo, hi], "tasks",
+    "n_resamples", "level"}."""
+    xs, ys = _tasks(x_samples, "x_samples"), _tasks(y_samples, "y_samples")
+    if len(xs) != len(ys):
+        raise ValueError(f"x_samples and y_samples must cover the same tasks, got {len(xs)} and {len(ys)}")
+    if indices is None:
+        both = stratified_bootstrap_indices([x.size for x in xs] + [y.size for y in ys], n_resamples, seed)
+        indices = (both[:len(xs)], both[len(xs):])
+    ix, iy = _check_indices(indices[0], xs, "indices[0]"), _check_indices(indices[1], ys, "indices[1]")
+    if ix[0].shape[0] != iy[0].shape[0]:
+        raise ValueError("indices must have the same number of resamples for X and Y")
+    dist = np.mean([_improvement(x[a], y[b]) for x, y, a, b in zip(xs, ys, ix, iy)], axis=0)
+    return {"p": probability_of_improvement(xs, ys), "ci": list(percentile_interval(dist, level)),
+            "tasks": len(xs), "n_resamples": int(dist.size), "level": level}
+
+
+def _profile(tasks: list[np.ndarray], taus: np.ndarray) -> np.ndarray:
+    """Mean over tasks of the fraction of a task's runs above each tau; tasks as (..., n_t) arrays."""
+    return np.mean([(x[..., None, :] > taus[:, None]).mean(axis=-1) for x in tasks], axis=0)
+
+
+def _taus(taus) -> np.ndarray:
+    t = np.asarray(taus, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
+        raise ValueError("taus must be a non-empty 1-d array of finite thresholds")
+    return t
+
+
+def performance_profile(samples, taus) -> np.ndarray:
+    """Performance profile (Agarwal et al.'s run-score distribution): for each threshold tau,
+    F(tau) = 1/T sum_t 1/n_t #{i : x_ti > tau}, the fraction of runs scoring above tau, each task
+    weighing the same (the fraction of all runs when every task has the same number of runs)."""
+    return _profile(_tasks(samples, "samples"), _taus(taus))
+
+
+def performance_profile_band(samples, taus, level: float = 0.95, n_resamples: int = 2000,
+                             seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Pointwise stratified bootstrap percentile band of ``performance_profile``: (lower, upper) arrays,
+    one value per tau (runs redrawn within every task as in ``iqm_ci``)."""
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    tasks, t = _tasks(samples, "samples"), _taus(taus)
+    indices = stratified_bootstrap_indices([x.size for x in tasks], n_resamples, seed)
+    dist = _profile([x[ix] for x, ix in zip(tasks, indices)], t)        # (n_resamples, len(taus))
+    lo, hi = np.quantile(dist, [(1 - level) / 2, (1 + level) / 2], axis=0)
+    return lo, hi

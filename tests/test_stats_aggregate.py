@@ -1,0 +1,126 @@
+"""rvf_tabular.stats aggregates (Agarwal et al. 2021): IQM, stratified bootstrap intervals, probability of
+improvement, performance profiles, each checked against cases worked out by hand; Welch's dof against scipy."""
+import itertools
+
+import numpy as np
+import pytest
+from scipy import stats as st
+
+from rvf_tabular import stats
+
+
+def test_iqm_of_known_arrays_cuts_a_quarter_off_each_end():
+    assert stats.iqm([1, 2, 3, 4, 5, 6, 7, 8]) == pytest.approx(4.5)           # mean of 3, 4, 5, 6
+    assert stats.iqm([0, 1, 2, 3, 100, 4, 5, 6]) == pytest.approx(3.5)         # the outlier is cut: 2..5
+    assert stats.iqm([1, 2, 3, 4, 50]) == pytest.approx(3.0)                   # n = 5: one off each end
+    assert stats.iqm([0, 0, 1, 2, 3, 10, 20]) == pytest.approx(3.2)            # n = 7: one off each end
+    assert stats.iqm([5.0, 0.0, 1.0]) == pytest.approx(2.0)                    # n < 4: the mean
+    x = np.random.default_rng(3).normal(size=25)
+    assert stats.iqm(x) == pytest.approx(st.trim_mean(x, 0.25), rel=1e-12)     # 13 middle values of 25
+
+
+def test_probability_of_improvement_of_known_pairs_with_ties():
+    # task 1: X = 1, 2, 3 against Y = 2, 2: pairs 0, 0, 1/2, 1/2, 1, 1 -> 3/6
+    # task 2: X = 5, 6 against Y = 1, 5: pairs 1, 1/2, 1, 1 -> 3.5/4
+    x, y = [[1, 2, 3], [5, 6]], [[2, 2], [1, 5]]
+    assert stats.probability_of_improvement(x, y) == pytest.approx((0.5 + 0.875) / 2)
+    assert stats.probability_of_improvement(y, x) == pytest.approx(1 - (0.5 + 0.875) / 2)
+    u = [st.mannwhitneyu(a, b).statistic / (len(a) * len(b)) for a, b in zip(x, y)]
+    assert stats.probability_of_improvement(x, y) == pytest.approx(np.mean(u), rel=1e-12)
+    assert stats.probability_of_improvement([[1.0, 2.0]], [[1.0, 2.0]]) == 0.5   # the same runs: 1/2
+    with pytest.raises(ValueError, match="same tasks"):
+        stats.probability_of_improvement([[1.0]], [[1.0], [2.0]])
+
+
+def test_iqm_interval_from_a_fixed_tiny_resample_set_by_hand():
+    a, b = [0.0, 1.0, 2.0], [10.0, 20.0, 40.0]
+    ia = np.array([[0, 1, 2], [0, 0, 0], [2, 2, 1], [1, 2, 2]])
+    ib = np.array([[0, 1, 2], [0, 0, 1], [0, 0, 0], [2, 2, 2]])
+    # pooled six values, IQM = mean of the middle four (one cut off each end):
+    # resample 0: 0 1 2 10 20 40 -> (1+2+10+20)/4 = 8.25;   resample 1: 0 0 0 10 10 20 -> (0+0+10+10)/4 = 5
+    # resample 2: 1 2 2 10 10 10 -> (2+2+10+10)/4 = 6;       resample 3: 1 2 2 40 40 40 -> (2+2+40+40)/4 = 21
+    # sorted 5, 6, 8.25, 21; level 0.5 -> quantiles 0.25 and 0.75 at positions 0.75 and 2.25 (of 0..3):
+    # 5 + 0.75 (6 - 5) = 5.75 and 8.25 + 0.25 (21 - 8.25) = 11.4375
+    r = stats.iqm_ci([a, b], level=0.5, indices=[ia, ib])
+    assert r["iqm"] == pytest.approx(8.25) and r["n"] == 6 and r["tasks"] == 2 and r["n_resamples"] == 4
+    assert r["ci"] == pytest.approx([5.75, 11.4375])
+
+
+def test_iqm_interval_is_the_exact_bootstrap_distribution_when_every_resample_is_enumerated():
+    a, b = [0.0, 1.0, 5.0], [2.0, 3.0, 9.0]
+    every = np.array(list(itertools.product(range(3), repeat=3)))              # the 27 resamples of a task
+    ia, ib = np.repeat(every, 27, axis=0), np.tile(every, (27, 1))             # all 729 pairs, once each
+    exact = sorted(float(np.mean(sorted([a[i] for i in r] + [b[j] for j in q])[1:5]))
+                   for r in every for q in every)                             # by hand: drop min and max
+    def q(p):                                                                  # linear interpolation
+        pos = p * (len(exact) - 1)
+        j = int(np.floor(pos))
+        return exact[j] + (pos - j) * (exact[min(j + 1, len(exact) - 1)] - exact[j])
+    r = stats.iqm_ci([a, b], indices=[ia, ib])
+    assert r["ci"] == pytest.approx([q(0.025), q(0.975)], rel=1e-12)
+    # the seeded Monte Carlo bootstrap estimates that exact distribution: its 2.5% / 97.5% points fall
+    # within the exact distribution's 1.5-3.5% / 96.5-98.5% quantiles (sampling error of 20000 draws of a
+    # quantile at 2.5% is about 0.1 percentage point, so this margin is about 10 standard errors)
+    mc = stats.iqm_ci([a, b], n_resamples=20000, seed=1)
+    assert q(0.015) <= mc["ci"][0] <= q(0.035) and q(0.965) <= mc["ci"][1] <= q(0.985)
+    assert stats.iqm_ci([a, b], n_resamples=500, seed=4) == stats.iqm_ci([a, b], n_resamples=500, seed=4)
+
+
+def test_stratified_indices_stay_within_each_task_and_are_seeded():
+    ix = stats.stratified_bootstrap_indices([2, 5], 1000, seed=7)
+    assert [i.shape for i in ix] == [(1000, 2), (1000, 5)]
+    assert ix[0].min() == 0 and ix[0].max() == 1 and ix[1].min() == 0 and ix[1].max() == 4
+    again = stats.stratified_bootstrap_indices([2, 5], 1000, seed=7)
+    assert all(np.array_equal(p, q) for p, q in zip(ix, again))
+    assert np.bincount(ix[1].ravel(), minlength=5) == pytest.approx([1000] * 5, rel=0.1)   # uniform, 5000 draws
+    with pytest.raises(ValueError, match="sizes"):
+        stats.stratified_bootstrap_indices([3, 0], 10, 0)
+
+
+def test_probability_of_improvement_interval_by_enumeration():
+    # one task, X = 1, 3 and Y = 2, 2: X's four resamples (1,1) (1,3) (3,1) (3,3) give P = 0, 1/2, 1/2, 1
+    # whatever Y's resample; all 16 (X, Y) resamples: 0 x4, 1/2 x8, 1 x4. Level 0.5 -> positions 3.75 and
+    # 11.25 of 0..15: 0 + 0.75 (1/2 - 0) = 0.375 and 1/2 + 0.25 (1 - 1/2) = 0.625
+    every = np.array(list(itertools.product(range(2), repeat=2)))
+    ix, iy = np.repeat(every, 4, axis=0), np.tile(every, (4, 1))
+    r = stats.probability_of_improvement_ci([[1.0, 3.0]], [[2.0, 2.0]], level=0.5, indices=([ix], [iy]))
+    assert r["p"] == pytest.approx(0.5) and r["ci"] == pytest.approx([0.375, 0.625])
+    assert stats.probability_of_improvement_ci([[1.0, 3.0]], [[2.0, 2.0]], indices=([ix], [iy]))["ci"] == [0.0, 1.0]
+    seeded = stats.probability_of_improvement_ci([[1.0, 3.0, 4.0]], [[2.0, 2.5]], n_resamples=300, seed=2)
+    assert seeded == stats.probability_of_improvement_ci([[1.0, 3.0, 4.0]], [[2.0, 2.5]], n_resamples=300, seed=2)
+    assert 0.0 <= seeded["ci"][0] <= seeded["p"] <= seeded["ci"][1] <= 1.0
+
+
+def test_performance_profile_values_weigh_every_task_the_same():
+    a, b = [0.2, 0.5, 1.0], [0.0, 2.0]
+    # tau 0: 3/3 and 1/2; tau 0.5: 1/3 (strictly above) and 1/2; tau 1.5: 0 and 1/2
+    got = stats.performance_profile([a, b], [0.0, 0.5, 1.5])
+    assert got == pytest.approx([0.75, 5 / 12, 0.25])
+    lo, hi = stats.performance_profile_band([[1.0, 1.0], [3.0, 3.0]], [0.0, 2.0], n_resamples=50)
+    assert lo == pytest.approx([1.0, 0.5]) and hi == pytest.approx([1.0, 0.5])   # no spread, no band
+    lo, hi = stats.performance_profile_band([a, b], [0.0, 0.5, 1.5], n_resamples=2000, seed=0)
+    assert np.all(lo <= got + 1e-12) and np.all(got <= hi + 1e-12) and np.all(hi - lo > 0)
+
+
+def test_aggregate_inputs_are_checked():
+    with pytest.raises(ValueError, match="samples"):
+        stats.iqm_ci([])
+    with pytest.raises(ValueError, match=r"samples\[1\]"):
+        stats.iqm_ci([[1.0], [np.nan]])
+    with pytest.raises(ValueError, match=r"indices\[0\]"):
+        stats.iqm_ci([[1.0, 2.0]], indices=[np.array([[0, 2]])])
+    with pytest.raises(ValueError, match="level"):
+        stats.percentile_interval([1.0, 2.0], level=1.0)
+    with pytest.raises(ValueError, match="x must hold"):
+        stats.iqm([])
+
+
+@pytest.mark.parametrize("a,b", [([1.0, 2.0, 3.5], [2.0, 5.0, 6.0, 9.0]), ([10.0, 10.5], [0.0, 30.0, 1.0, 2.0, 3.0]),
+                                 ([5.0, 1.0, 4.0, 4.5, 2.0], [3.0, 3.1, 2.9])])
+def test_welch_degrees_of_freedom_match_scipy(a, b):
+    # scipy >= 1.11 returns Welch's df with the test; the report's "more seeds" flag and the dof column
+    # use stats.welch_test's own value, so it is checked here directly
+    ref = st.ttest_ind(a, b, equal_var=False)
+    w = stats.welch_test(a, b)
+    assert w["dof"] == pytest.approx(float(ref.df), rel=1e-12)
+    assert w["t"] == pytest.approx(ref.statistic, rel=1e-12) and w["p"] == pytest.approx(ref.pvalue, rel=1e-12)

@@ -138,8 +138,8 @@ def test_more_seeds_flags_differences_within_one_se_of_significance():
     assert R.more_seeds({"t": t_crit + 0.01, "dof": dof}) is False       # already significant
     assert R.more_seeds({"t": None, "dof": None}) is None
     # in the report: 3 and 3 seeds whose difference is 2.3 s.e. (t_crit = 2.78 at dof 4)
-    groups = {("Hopper-v4", 0.1, "ppo"): [(s, v, "p", {}) for s, v in enumerate([0.0, 1.0, 2.0])],
-              ("Hopper-v4", 0.1, "rppo"): [(s, v, "p", {}) for s, v in enumerate([1.9, 2.9, 3.9])]}
+    groups = {("Hopper-v4", "all", 0.1, "ppo"): [(s, v, "p", {}) for s, v in enumerate([0.0, 1.0, 2.0])],
+              ("Hopper-v4", "all", 0.1, "rppo"): [(s, v, "p", {}) for s, v in enumerate([1.9, 2.9, 3.9])]}
     t = R.report(groups)["welch_tests"][0]
     assert t["t"] == pytest.approx(1.9 / np.sqrt(2 / 3)) and t["more_seeds"] is True
     assert "| yes |" in R.markdown(R.report(groups))

@@ -15,8 +15,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64), beta=None, beta_std=0.2,
-             late=None):
-    """A results.json shaped like experiments.mujoco's, with a last-10 score of ``score``."""
+             late=None, observe=None):
+    """A results.json shaped like experiments.mujoco's, with a last-10 score of ``score`` (``observe``
+    None: an older run that records no observation setting)."""
     steps = [1000 * (i + 1) for i in range(20)]
     rets = list(np.linspace(0, score, 10)) + [score] * 10
     curve = {"global_step": [5000, 10000, 20000]}
@@ -27,7 +28,11 @@ def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64
            "signature": {"algo": algo, "config": {"hidden": list(hidden)}, "critic": {"clip": clip} if algo == "rppo" else {}},
            "summary": {"return_last10": float(np.mean(rets[-10:])), "return_last10pct_steps": late}, "curve": curve,
            "episodes": {"global_step": steps, "return": rets, "length": [100] * 20}}
-    d = folder / f"{env}_{algo}_{clip}_{noise}_{seed}"
+    if observe is not None:
+        res["signature"]["config"]["observe"] = observe
+        if observe != "all":
+            res["observe"] = observe
+    d = folder / f"{env}_{algo}_{clip}{'' if observe in (None, 'all') else '_' + observe}_{noise}_{seed}"
     d.mkdir(parents=True)
     (d / "results.json").write_text(json.dumps(res))
     return d
@@ -165,14 +170,27 @@ def test_the_late_score_is_tested_alongside_and_skipped_where_a_run_lacks_it(tmp
 
 
 def test_the_tables_in_the_docs_are_what_the_report_computes_from_the_committed_run_summaries():
-    # docs/mujoco.md's tables must be recomputable on a clean checkout from the summaries under docs/
-    runs = R.find_runs([os.path.join(ROOT, "docs", "mujoco", "runs")])
+    # docs/mujoco.md's tables, the aggregate over tasks included, must be recomputable on a clean checkout
+    # from the summaries and the random-policy scores under docs/
+    scan = R.scan_runs([os.path.join(ROOT, "docs", "mujoco", "runs")])
+    runs = scan["runs"]
     assert len(runs) >= 100, "the run summaries under docs/mujoco/runs are missing"
-    md = R.markdown(R.report(R.pool(runs)))
+    assert not scan["unreadable"] and not scan["unfinished"] and not R.unscored(runs)
+    rep = R.report(R.pool(runs), R.load_random_scores(R.RANDOM_SCORES))
+    md = R.markdown(rep)
     with open(os.path.join(ROOT, "docs", "mujoco.md")) as f:
         doc = f.read()
     missing = [line for line in md.splitlines() if line.strip() and line not in doc]
     assert not missing, missing[:3]
+    sets = rep["aggregate"]["sets"]
+    assert [(x["observe"], x["noise"], len(x["tasks"])) for x in sets] == [("all", 0.0, 5), ("all", 0.1, 5)]
+    assert all({"ppo", "rppo"} <= {m["method"] for m in x["methods"]} for x in sets)
+    assert all(any((c["a"], c["b"]) == ("rppo", "ppo") for c in x["improvement"]) for x in sets)
+    assert "IQM [95% CI]" in md and "rppo > ppo (n=25, 25)" in md
+    # every non-empty cell of the final-return table says its n
+    table = md.split("\n\n")[1].splitlines()[2:]
+    cells = [c.strip() for line in table for c in line.strip("|").split("|")[2:]]
+    assert cells and all(c == "" or c.endswith(")") and "(n=" in c for c in cells)
 
 
 def test_collected_summaries_carry_no_absolute_out_path(tmp_path):
@@ -189,3 +207,191 @@ def test_collected_summaries_carry_no_absolute_out_path(tmp_path):
     assert "command" not in json.loads((tmp_path / "col" / "Hopper-v4_ppo_noise0_seed1" / "results.json").read_text())
     assert R.portable_command("x --out=/abs/run --y", Path("/abs/run")) == "x --out=run --y"
     assert R.portable_command("x --out rel/run", Path("/abs/run")) == "x --out rel/run"
+
+
+def run_cli(args, cwd):
+    return subprocess.run([sys.executable, "-m", "experiments.mujoco_report", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": ROOT})
+
+
+def write_random_scores(path, scores):
+    path.write_text(json.dumps({"tasks": {env: {"mean": v, "n": 100} for env, v in scores.items()}}))
+    return path
+
+
+def test_known_algos_are_the_trainers(tmp_path):
+    from experiments import mujoco as M
+    assert set(R.KNOWN_ALGOS) == set(M.ALGOS)
+
+
+def test_observation_settings_get_their_own_tables_and_leave_the_full_observation_tables_alone(tmp_path):
+    full_ppo0, full_ppo, full_rppo = [100.0, 120.0, 110.0], [90.0, 95.0, 70.0], [105.0, 99.0, 111.0]
+    pos_ppo, pos_rppo = [40.0, 50.0, 45.0], [60.0, 65.0, 20.0]
+    for s in range(3):
+        fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, s, full_ppo0[s])                     # records nothing
+        fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.1, s, full_ppo[s], observe="all")
+        fake_run(tmp_path / "runs", "Hopper-v4", "rppo", 0.1, s, full_rppo[s])
+    full_only = R.markdown(R.report(R.pool(R.find_runs([tmp_path / "runs"])), {"Hopper-v4": 10.0}))
+    for s in range(3):
+        fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.1, s, pos_ppo[s], observe="positions")
+        fake_run(tmp_path / "runs", "Hopper-v4", "rppo", 0.1, s, pos_rppo[s], observe="positions")
+    groups = R.pool(R.find_runs([tmp_path / "runs"]))
+    assert sorted(groups) == [("Hopper-v4", "all", 0.0, "ppo"), ("Hopper-v4", "all", 0.1, "ppo"),
+                              ("Hopper-v4", "all", 0.1, "rppo"), ("Hopper-v4", "positions", 0.1, "ppo"),
+                              ("Hopper-v4", "positions", 0.1, "rppo")]
+    rep = R.report(groups, {"Hopper-v4": 10.0})
+    md = R.markdown(rep)
+    assert md.startswith(full_only.rstrip("\n"))                     # the full-observation tables unchanged
+    assert "Final return (mean of the last 10 training episodes; mean ± s.e. over seeds, n seeds) — observations: " \
+           "positions only (joint velocities removed)" in md
+    pos_test = next(t for t in rep["welch_tests"] if t["observe"] == "positions")
+    ref = st.ttest_ind(pos_rppo, pos_ppo, equal_var=False)
+    assert pos_test["p"] == pytest.approx(ref.pvalue, rel=1e-12) and (pos_test["n_a"], pos_test["n_b"]) == (3, 3)
+    assert f"| Hopper-v4 | 0.1 | {np.mean(pos_ppo):.0f} ± {st.sem(pos_ppo):.0f} (n=3) |" in md
+    # the positions aggregate is normalised by the same random score and PPO's noise-0 mean with full observations
+    top = np.mean(full_ppo0)
+    norm = lambda xs: [(x - 10.0) / (top - 10.0) for x in xs]
+    agg = {(x["observe"], x["noise"]): x for x in rep["aggregate"]["sets"]}
+    pos = agg[("positions", 0.1)]
+    assert rep["aggregate"]["normalisers"]["Hopper-v4"] == {"random": 10.0, "ppo_noise0_mean": top, "ppo_noise0_n": 3}
+    iqm = {m["method"]: m for m in pos["methods"]}
+    assert iqm["ppo"]["iqm"] == pytest.approx(np.mean(norm(pos_ppo))) and iqm["ppo"]["n"] == 3   # n < 4: the mean
+    assert pos["improvement"][0]["p"] == pytest.approx(st.mannwhitneyu(pos_rppo, pos_ppo).statistic / 9)
+    assert "P(a > b)" in md and md.count("Aggregate over tasks") == 2
+
+
+def test_the_observation_setting_is_read_from_the_config_or_the_top_level_and_checked(tmp_path):
+    assert R.observe_of({"signature": {"config": {}}}) == "all"
+    assert R.observe_of({"observe": "positions", "signature": {"config": {}}}) == "positions"
+    assert R.observe_of({"signature": {"config": {"observe": "velocities"}}}) == "velocities"
+    with pytest.raises(ValueError, match="disagree|but 'velocities'"):
+        R.observe_of({"observe": "velocities", "signature": {"config": {"observe": "positions"}}})
+    d = fake_run(tmp_path, "Hopper-v4", "ppo", 0.0, 0, 1.0, observe="pixels")
+    assert R.read_run(d / "results.json") == ("unreadable", "has an unknown observation setting 'pixels' "
+                                                            "(known: all, positions, velocities)")
+
+
+def test_collect_names_a_run_of_another_observation_setting_after_it(tmp_path):
+    fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.1, 2, 1.0, observe="positions")
+    fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.1, 2, 1.0)
+    R.collect(R.find_runs([tmp_path / "sweep"]), tmp_path / "col")
+    assert sorted(p.name for p in (tmp_path / "col").iterdir()) == ["Hopper-v4_ppo_noise0.1_seed2",
+                                                                   "Hopper-v4_ppo_positions_noise0.1_seed2"]
+
+
+def _two_runs_and(tmp_path, broken: str):
+    fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, 0, 100.0)
+    d = fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, 1, 120.0)
+    f = d / "results.json"
+    if broken == "truncated":
+        f.write_text(f.read_text()[:200])
+    elif broken == "list":
+        f.write_text(json.dumps([1, 2, 3]))
+    elif broken == "foo":
+        res = json.loads(f.read_text())
+        res["algo"] = res["signature"]["algo"] = "foo"
+        f.write_text(json.dumps(res))
+    return f
+
+
+@pytest.mark.parametrize("broken,needle", [("truncated", "is not valid JSON"), ("list", "holds a JSON list"),
+                                           ("foo", "unknown algo 'foo'")])
+def test_a_run_that_cannot_be_used_stops_the_report_unless_skipped_and_is_then_listed(tmp_path, broken, needle):
+    f = _two_runs_and(tmp_path, broken)
+    write_random_scores(tmp_path / "random.json", {"Hopper-v4": 10.0})
+    proc = run_cli(["runs", "--out", "rep", "--random-scores", "random.json"], tmp_path)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert needle in proc.stderr and str(f.relative_to(tmp_path)) in proc.stderr and "Traceback" not in proc.stderr
+    assert "--skip-unreadable" in proc.stderr and not (tmp_path / "rep" / "table.md").exists()
+    proc = run_cli(["runs", "--out", "rep", "--random-scores", "random.json", "--skip-unreadable"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert f"left out {f.relative_to(tmp_path)}: " in proc.stderr and needle in proc.stderr
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "| Hopper-v4 | 0 | 100 (n=1) |" in md and "foo" not in md.split("**Left out")[0]
+    assert "**Left out of every table above:**" in md and needle in md
+    res = json.loads((tmp_path / "rep" / "results.json").read_text())
+    assert [x["run"] for x in res["left_out"]] == [str(f.relative_to(tmp_path))]
+
+
+def test_a_diverged_run_is_listed_not_silently_dropped(tmp_path):
+    fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, 0, 100.0)
+    d = fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, 1, 100.0)
+    res = json.loads((d / "results.json").read_text())
+    res["summary"]["return_last10"] = None
+    (d / "results.json").write_text(json.dumps(res))
+    runs = R.find_runs([tmp_path / "runs"])
+    assert len(runs) == 2 and [p for p, _ in R.unscored(runs)] == [d / "results.json"]
+    proc = run_cli(["runs", "--out", "rep"], tmp_path)
+    assert proc.returncode == 0 and "no finite score" in proc.stderr
+    assert "no finite score" in (tmp_path / "rep" / "table.md").read_text()
+
+
+def test_a_task_without_a_random_score_is_left_out_of_the_aggregate_loudly(tmp_path):
+    for s in range(2):
+        fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, s, 100.0 + s)
+        fake_run(tmp_path / "runs", "Swimmer-v4", "ppo", 0.0, s, 30.0 + s)
+    write_random_scores(tmp_path / "random.json", {"Hopper-v4": 10.0})
+    proc = run_cli(["runs", "--out", "rep", "--random-scores", "random.json"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "WARNING: Swimmer-v4 is left out of the aggregate: no random-policy score recorded" in proc.stderr
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "| Swimmer-v4 | NOT NORMALISED: no random-policy score recorded | | |" in md
+    assert "**noise 0, tasks left out of the aggregate**: Swimmer-v4 (no random-policy score recorded)" in md
+    assert "| 0 | ppo | 1 | 2 |" in md                                     # Hopper alone, its 2 runs
+    proc = run_cli(["runs", "--out", "rep2", "--random-scores", "absent.json"], tmp_path)
+    assert proc.returncode == 0 and "no random-policy scores at absent.json" in proc.stderr
+    proc = run_cli(["runs", "--out", "rep3", "--random-scores", "runs"], tmp_path)
+    assert proc.returncode == 2 and "--random-scores runs is a folder" in proc.stderr
+
+
+@pytest.mark.parametrize("flag", ["--out", "--collect"])
+def test_an_unwritable_out_or_collect_is_one_line_before_any_run_is_read(tmp_path, flag):
+    _two_runs_and(tmp_path, "truncated")            # would be an error too: the folder is checked first
+    (tmp_path / "file").write_text("x")
+    args = ["runs", flag, "file/sub"] + (["--out", "rep"] if flag == "--collect" else [])
+    proc = run_cli(args, tmp_path)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert f"{flag} file/sub is not a writable folder" in proc.stderr and "Traceback" not in proc.stderr
+    if os.geteuid() != 0:                           # root writes into a read-only folder regardless
+        (tmp_path / "ro").mkdir(mode=0o500)
+        proc = run_cli(["runs", flag, "ro/x"] + (["--out", "rep"] if flag == "--collect" else []), tmp_path)
+        assert proc.returncode == 2 and f"{flag} ro/x is not a writable folder" in proc.stderr
+
+
+def test_the_random_policy_score_is_measured_seeded_and_recorded(tmp_path):
+    a = R.measure_random("InvertedDoublePendulum-v4", episodes=3, seed=5)
+    assert a == R.measure_random("InvertedDoublePendulum-v4", episodes=3, seed=5) and a["n"] == 3
+    assert a != R.measure_random("InvertedDoublePendulum-v4", episodes=3, seed=6)
+    # by hand: the same episodes, summed raw rewards
+    from rvf_tabular.deep.envs import make_env
+    env, rng, rets = make_env("InvertedDoublePendulum-v4"), np.random.default_rng(5), []
+    env.reset(seed=5)
+    for ep in range(3):
+        if ep:
+            env.reset()
+        total, done = 0.0, False
+        while not done:
+            _, r, term, trunc, _ = env.step(rng.uniform(env.action_space.low, env.action_space.high).astype(np.float32))
+            total, done = total + r, term or trunc
+        rets.append(total)
+    assert a["mean"] == pytest.approx(np.mean(rets), rel=1e-12)
+    proc = run_cli(["--measure-random", "InvertedDoublePendulum-v4", "--episodes", "3", "--seed", "5",
+                    "--random-scores", "r/random.json"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "r" / "random.json").read_text())
+    assert doc["command"].startswith("python -m experiments.mujoco_report --measure-random") and doc["episodes"] == 3
+    assert R.load_random_scores(tmp_path / "r" / "random.json") == {"InvertedDoublePendulum-v4": a["mean"]}
+    for args, needle in ((["--measure-random", "Nope-v0"], "unknown gymnasium id 'Nope-v0'"),
+                         (["--measure-random", "Hopper-v4", "--episodes", "0"], "--episodes"),
+                         (["runs", "--measure-random", "Hopper-v4"], "not both"), ([], "at least one RUN_DIR")):
+        (tmp_path / "runs").mkdir(exist_ok=True)
+        proc = run_cli(args, tmp_path)
+        assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_the_recorded_random_scores_cover_the_five_tasks():
+    doc = json.loads(R.RANDOM_SCORES.read_text())
+    assert sorted(doc["tasks"]) == ["HalfCheetah-v4", "Hopper-v4", "InvertedDoublePendulum-v4", "Swimmer-v4",
+                                    "Walker2d-v4"]
+    assert doc["episodes"] == 100 and doc["seed"] == 0 and "--measure-random" in doc["command"]
+    assert all(v["n"] == 100 for v in doc["tasks"].values())

@@ -523,13 +523,19 @@ def return_curve(res: dict, grid: np.ndarray, last: int = 10) -> np.ndarray:
     return out
 
 
-def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str = "all") -> Path | None:
-    """Tasks in columns, noise levels in rows, the methods ``keep`` accepts, runs of one observation
-    setting: mean return ± 1 s.e. against steps (a column's x-axis spans its longest run). None if no
+def _observed(label: str, obs: str) -> str:
+    return label if obs == "all" else f"{label} ({obs})"
+
+
+def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str | None = None) -> Path | None:
+    """Tasks in columns, noise levels in rows, the methods ``keep`` accepts: mean return ± 1 s.e.
+    against steps (a column's x-axis spans its longest run). Runs of one observation setting, or of
+    all (``observe`` None; a method of a setting other than "all" is labelled with it). None if no
     group is kept."""
     from rvf_tabular import plotting
 
-    groups = {(k[0], k[2], k[3]): rs for k, rs in groups.items() if keep(k[3]) and k[1] == observe}
+    groups = {(k[0], k[2], k[3], k[1]): rs for k, rs in groups.items()
+              if keep(k[3]) and (observe is None or k[1] == observe)}
     if not groups:
         return None
     plt = plotting.pyplot()
@@ -537,7 +543,7 @@ def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str 
     noises = sorted({k[1] for k in groups})
     fig, axes = plt.subplots(len(noises), len(envs), figsize=(3.2 * len(envs), 2.6 * len(noises)),
                              squeeze=False, sharex="col")
-    for (env, noise, method), rs in groups.items():
+    for (env, noise, method, obs), rs in groups.items():
         ax = axes[noises.index(noise), envs.index(env)]
         steps = max(r[3]["steps_trained"] for r in rs)
         grid = np.linspace(0, steps, 101)[1:]
@@ -548,11 +554,12 @@ def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str 
         mean[ok] = m
         if s is not None:
             se[ok] = s
-        plotting.band(ax, grid, mean, se if s is not None else None, method=method)
+        plotting.band(ax, grid, mean, se if s is not None else None, method=method,
+                      label=_observed(plotting.label_for(method), obs))
     for i, noise in enumerate(noises):
         for j, env in enumerate(envs):
             ax = axes[i, j]
-            ax.set_title(f"{env}, noise $\\sigma$ = {noise:g}" + ("" if observe == "all" else f", {observe}"))
+            ax.set_title(f"{env}, noise $\\sigma$ = {noise:g}" + ("" if observe in (None, "all") else f", {observe}"))
             plotting.steps_in_millions(ax)
             if j == 0:
                 ax.set_ylabel("return (last 10 episodes)")
@@ -563,19 +570,19 @@ def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str 
     return out
 
 
-def plot_beta(groups: dict, path: Path, observe: str = "all") -> Path | None:
+def plot_beta(groups: dict, path: Path, observe: str | None = None) -> Path | None:
     """Mean and standard deviation of beta over the rollout during training, per task and noise (runs of
-    one observation setting)."""
+    one observation setting, or of all as in ``plot_table``)."""
     from rvf_tabular import plotting
 
-    series = {(k[0], k[2], k[3]): rs for k, rs in groups.items()
-              if k[1] == observe and any(final_beta(r[3]) for r in rs)}
+    series = {(k[0], k[2], k[3], k[1]): rs for k, rs in groups.items()
+              if (observe is None or k[1] == observe) and any(final_beta(r[3]) for r in rs)}
     if not series:
         return None
     plt = plotting.pyplot()
     envs = sorted({k[0] for k in series})
     fig, axes = plt.subplots(2, len(envs), figsize=(3.2 * len(envs), 5.0), squeeze=False, sharex=True)
-    for (env, noise, method), rs in series.items():
+    for (env, noise, method, obs), rs in series.items():
         runs = [r[3]["curve"] for r in rs if r[3]["curve"].get("beta_mean")]
         L = min(len(c["global_step"]) for c in runs)
         x = np.asarray(runs[0]["global_step"][:L], float)
@@ -583,7 +590,7 @@ def plot_beta(groups: dict, path: Path, observe: str = "all") -> Path | None:
             v = np.asarray([c[key][:L] for c in runs], float)
             m, se = stats.mean_and_se(v, axis=0)
             plotting.band(axes[row, envs.index(env)], x, m, se, method=method,
-                          label=f"{plotting.label_for(method)}, $\\sigma$ = {noise:g}",
+                          label=f"{_observed(plotting.label_for(method), obs)}, $\\sigma$ = {noise:g}",
                           marker="o" if noise == 0 else "s")
     for j, env in enumerate(envs):
         axes[0, j].set_title(env)

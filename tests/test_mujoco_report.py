@@ -258,6 +258,10 @@ def test_observation_settings_get_their_own_tables_and_leave_the_full_observatio
     assert iqm["ppo"]["iqm"] == pytest.approx(np.mean(norm(pos_ppo))) and iqm["ppo"]["n"] == 3   # n < 4: the mean
     assert pos["improvement"][0]["p"] == pytest.approx(st.mannwhitneyu(pos_rppo, pos_ppo).statistic / 9)
     assert "P(a > b)" in md and md.count("Aggregate over tasks") == 2
+    # figures: one per observation setting, or every setting in one (labelled) as a sweep draws it
+    assert R.plot_table(groups, tmp_path / "pos.png", observe="positions").stat().st_size > 0
+    assert R.plot_table(groups, tmp_path / "vel.png", observe="velocities") is None
+    assert R.plot_table(groups, tmp_path / "every.png").stat().st_size > 0
 
 
 def test_the_observation_setting_is_read_from_the_config_or_the_top_level_and_checked(tmp_path):

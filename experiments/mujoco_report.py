@@ -40,9 +40,9 @@ The aggregate (Agarwal et al., NeurIPS 2021): each run's score is normalised per
 norm = (score - random) / (PPO's mean at noise 0 with full observations - random), where random is
 the mean raw return of episodes of uniform random actions recorded in FILE (``--random-scores``,
 default docs/mujoco/random_scores.json of this repository; a task without one is left out, and said
-so, on stderr and in the table). Per observation setting and noise level, over the tasks every
-aggregated method has runs on: the interquartile mean (IQM) of all runs' normalised scores per
-method, the probability of improvement P(X > Y) of each comparison, and performance profiles, each
+so, on stderr and in the table). Per observation setting and noise level, over the tasks with runs
+at that setting and noise (a method is aggregated only if it has runs on every one of them; the
+others are listed): the interquartile mean (IQM) of all runs' normalised scores per method, the probability of improvement P(X > Y) of each comparison, and performance profiles, each
 with a 95% stratified bootstrap percentile interval (10000 resamples of the runs within each task,
 seed 0; the normalisers are held fixed).
 
@@ -727,9 +727,9 @@ def build_parser() -> OneLineParser:
                         "observation setting, instead of stopping with exit status 2")
     p.add_argument("--measure-random", nargs="+", metavar="ENV", default=None,
                    help="measure the random policy's score on these gymnasium ids and write --random-scores")
-    p.add_argument("--episodes", type=int_in(1, 100000), default=100,
+    p.add_argument("--episodes", type=int_in(1, 100000), default=None,
                    help="episodes per task for --measure-random (default 100)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed for --measure-random (default 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=None, help="seed for --measure-random (default 0)")
     return p
 
 
@@ -777,7 +777,12 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     scores_file = args.random_scores if args.random_scores is not None else RANDOM_SCORES
     if args.measure_random is not None:
+        args.episodes = 100 if args.episodes is None else args.episodes
+        args.seed = 0 if args.seed is None else args.seed
         return _main_measure(p, args, argv, scores_file)
+    for flag in ("episodes", "seed"):
+        if getattr(args, flag) is not None:
+            p.error(f"--{flag} is an option of --measure-random, which was not given")
     if not args.run_dirs:
         p.error("give at least one RUN_DIR (or --measure-random ENV...)")
     for d in args.run_dirs:

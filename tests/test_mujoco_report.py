@@ -387,7 +387,8 @@ def test_the_random_policy_score_is_measured_seeded_and_recorded(tmp_path):
     assert R.load_random_scores(tmp_path / "r" / "random.json") == {"InvertedDoublePendulum-v4": a["mean"]}
     for args, needle in ((["--measure-random", "Nope-v0"], "unknown gymnasium id 'Nope-v0'"),
                          (["--measure-random", "Hopper-v4", "--episodes", "0"], "--episodes"),
-                         (["runs", "--measure-random", "Hopper-v4"], "not both"), ([], "at least one RUN_DIR")):
+                         (["runs", "--measure-random", "Hopper-v4"], "not both"), ([], "at least one RUN_DIR"),
+                         (["runs", "--episodes", "5"], "--episodes is an option of --measure-random")):
         (tmp_path / "runs").mkdir(exist_ok=True)
         proc = run_cli(args, tmp_path)
         assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -121,9 +121,19 @@ def check_run(res: dict) -> str | None:
                 return f"has no usable {key!r} (got {v!r})"
         if not (np.isfinite(res["noise"]) and res["noise"] >= 0):
             return f"has a noise that is not a finite sigma >= 0 (got {res['noise']!r})"
-        for key in ("signature",):
+        for key in ("signature", "curve"):
             if not isinstance(res.get(key, {}), dict):
                 return f"has a {key!r} that is not an object"
+        if not isinstance(res.get("steps_trained"), int):
+            return f"has no usable 'steps_trained' (got {res.get('steps_trained')!r})"
+        ep = res.get("episodes")
+        if not (isinstance(ep, dict) and isinstance(ep.get("global_step"), list) and isinstance(ep.get("return"), list)
+                and len(ep["global_step"]) == len(ep["return"])):
+            return "has no usable 'episodes' (lists 'global_step' and 'return' of one length)"
+        curve = res.get("curve", {})
+        if curve.get("beta_mean") and not all(isinstance(curve.get(k), list) and len(curve[k]) == len(curve["beta_mean"])
+                                              for k in ("beta_std", "global_step")):
+            return "has a 'curve' whose beta_mean, beta_std and global_step are not lists of one length"
         algo = res.get("algo", res.get("signature", {}).get("algo"))
         if algo not in KNOWN_ALGOS:
             return f"is a run of an unknown algo {algo!r} (known: {', '.join(KNOWN_ALGOS)})"

@@ -275,6 +275,21 @@ def test_the_observation_setting_is_read_from_the_config_or_the_top_level_and_ch
                                                             "(known: all, positions, velocities)")
 
 
+@pytest.mark.parametrize("change,needle", [(lambda r: r.pop("episodes"), "no usable 'episodes'"),
+                                           (lambda r: r.update(seed="0"), "no usable 'seed'"),
+                                           (lambda r: r.update(noise=-1.0), "finite sigma >= 0"),
+                                           (lambda r: r["curve"].pop("beta_std"), "beta_mean, beta_std"),
+                                           (lambda r: r["signature"].update(critic=[1]), "not shaped like")])
+def test_a_summary_missing_what_the_report_reads_is_unreadable(tmp_path, change, needle):
+    d = fake_run(tmp_path, "Hopper-v4", "rppo", 0.0, 0, 1.0, beta=0.3)
+    assert R.read_run(d / "results.json")[0] == "run"
+    res = json.loads((d / "results.json").read_text())
+    change(res)
+    (d / "results.json").write_text(json.dumps(res))
+    kind, why = R.read_run(d / "results.json")
+    assert kind == "unreadable" and needle in why
+
+
 def test_collect_names_a_run_of_another_observation_setting_after_it(tmp_path):
     fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.1, 2, 1.0, observe="positions")
     fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.1, 2, 1.0)

@@ -219,9 +219,11 @@ def write_random_scores(path, scores):
     return path
 
 
-def test_known_algos_are_the_trainers(tmp_path):
+def test_known_algos_and_observation_settings_are_the_trainers(tmp_path):
     from experiments import mujoco as M
-    assert set(R.KNOWN_ALGOS) == set(M.ALGOS)
+    from rvf_tabular.deep.observe import OBSERVATIONS
+    assert set(R.KNOWN_ALGOS) == set(M.ALGOS) and R.OBSERVE == tuple(OBSERVATIONS)
+    assert M.run_name("Hopper-v4", "ppo", 0.1, 2, "positions") == "Hopper-v4_ppo_positions_noise0.1_seed2"
 
 
 def test_observation_settings_get_their_own_tables_and_leave_the_full_observation_tables_alone(tmp_path):

@@ -15,7 +15,12 @@ import time
 import numpy as np
 
 from rvf_tabular.cli import OneLineParser
-from rvf_tabular.peers import ptd
+from rvf_tabular.learners import run_stream
+
+
+def ptd(streams, **hyper):
+    """PTD through the one step driver (marking diverged rows)."""
+    return run_stream("ptd", streams, on_divergence="mark", **hyper)
 from rvf_tabular.ptd_tasks import ptd_elevator, sample_feature_streams
 
 

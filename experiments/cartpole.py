@@ -41,7 +41,7 @@ from rvf_tabular.linear.cartpole import (GAMMA, LinearPolicy, mc_horizon, monte_
                                          sample_on_policy_states, sample_streams)
 from rvf_tabular.linear.features import (FEATURE_KINDS, FourierBasis, Observation, TileCoding,
                                          REFERENCE_SQUARED_NORM, mean_squared_norm, train_mlp_features)
-from rvf_tabular.learners import stream_labels
+from rvf_tabular.learners import LEARNERS, PluginError, get_learner, load_plugin
 from rvf_tabular.linear.metrics import mean_and_stderr
 from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, Progress, best_config, evaluate, grid,
                                             paired_difference, verdict)
@@ -55,9 +55,10 @@ SHORT = {"td0": "TD(0)", "td_lambda": "online\nTD(lambda)", "true_online_td_lamb
 VERDICT_NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
                  "rtd": "RVF"}
 EQUIVALENCE_MARGIN = 0.05
-METHODS = stream_labels()  # the registry's learners with a stream driver: name -> label
+DEFAULT_METHODS = ("td0", "td_lambda", "true_online_td_lambda", "rtd")
+#: the methods of this run, name -> label (``--methods``; ``select_methods`` fills it in place)
+METHODS = {m: get_learner(m).label for m in DEFAULT_METHODS}
 MAX_MC_TAIL = 0.1   # the smallest true value is 1: a neglected tail above 0.1 would bias it by > 10%
-COLORS = {"td0": "tab:blue", "td_lambda": "tab:orange", "true_online_td_lambda": "tab:green", "rtd": "tab:red"}
 
 
 def log(msg: str) -> None:
@@ -86,6 +87,12 @@ def add_common_arguments(p, default_out):
                    help="RTD(0) target: r + gamma V(s') (v, default) or r + gamma V^beta(s') (vbeta)")
     p.add_argument("--search-samples", type=positive_int, default=None,
                    help="separate samples for the grid search, >= 1 (default: --samples)")
+    p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                   help="comma-separated registered learners with a step driver over continuous states "
+                        f"(default {','.join(DEFAULT_METHODS)}); the paired comparisons cover the built-in four")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                   help="import a Python module or .py file that registers learners "
+                        "(rvf_tabular.learners.register_learner); their names then work in --methods (repeatable)")
 
 
 def parse_args(argv=None):
@@ -135,7 +142,25 @@ def validate_common(a):
     if not 0.0 < a.mc_tail <= MAX_MC_TAIL:
         raise ValueError(f"--mc-tail must be in (0, {MAX_MC_TAIL}] (the bias a cut rollout may add to a true "
                          f"value of at least 1), got {a.mc_tail:g}")
+    select_methods(a)
     check_out_dir(a.out)
+
+
+def select_methods(a):
+    """Load ``--plugin`` modules, then set ``METHODS`` from ``--methods`` (ValueError naming the flag)."""
+    for source in a.plugin:
+        try:
+            load_plugin(source)
+        except PluginError as exc:
+            raise ValueError(f"--plugin: {exc}") from None
+    names = list(dict.fromkeys(m.strip() for m in a.methods.split(",") if m.strip()))
+    usable = [k for k, v in LEARNERS.items() if v.stream is not None and not v.per_state]
+    bad = [m for m in names if m not in usable]
+    if bad or not names:
+        raise ValueError(f"--methods must be a comma-separated list of learners with a step driver over "
+                         f"continuous states ({','.join(usable)}), got {a.methods!r}")
+    METHODS.clear()
+    METHODS.update({m: get_learner(m).label for m in names})
 
 
 def check_out_dir(out):
@@ -218,10 +243,12 @@ def step_scale(rule, features, states):
 
 
 def method_hyper(a):
-    return {"td0": {"alpha": a.alpha_td},
-            "td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
-            "true_online_td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
-            "rtd": {"alpha": a.alpha_rvf, "alpha_beta": a.alpha_beta}}
+    """--no-search settings: the flags for the built-in four, a user learner's defaults of its step sizes."""
+    flags = {"td0": {"alpha": a.alpha_td},
+             "td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
+             "true_online_td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
+             "rtd": {"alpha": a.alpha_rvf, "alpha_beta": a.alpha_beta}}
+    return {m: flags.get(m, {k: get_learner(m).defaults[k] for k in get_learner(m).stream_hyper}) for m in METHODS}
 
 
 def search(stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
@@ -255,7 +282,7 @@ def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=l
         ev = evaluate(method, stream, features, [hyper[method]], truth, gamma=gamma, checkpoints=ck, bound=bound,
                       vbeta_checkpoints=vb_ck, bootstrap=a.rtd_bootstrap, step_scale=scale)
         ok = ev.ok[0]
-        entry = {"label": LABELS[method], "hyper": hyper[method],
+        entry = {"label": LABELS.get(method, METHODS[method]), "hyper": hyper[method],
                  "effective_step_sizes": {k: hyper[method][k] * scale for k in ("alpha", "alpha_beta")
                                           if k in hyper[method]},
                  "diverged_samples": np.flatnonzero(~ok).tolist(),
@@ -318,10 +345,13 @@ def summary(out, T):
 def compare(out):
     """Paired differences after the last transition (same samples for every method), with verdicts."""
     fin = {m: np.asarray(out[m]["final_per_sample"], dtype=float) for m in METHODS}
-    ok = np.ones_like(fin["td0"], dtype=bool)
+    ok = np.ones_like(next(iter(fin.values())), dtype=bool)
     for m in METHODS:
         ok[out[m]["diverged_samples"]] = False
     res = {"samples_used": int(ok.sum())}
+    if not set(DEFAULT_METHODS) <= set(METHODS):
+        res["note"] = f"the paired comparisons need all of {','.join(DEFAULT_METHODS)}"
+        return res
     pairs = [("rtd", "td_lambda"), ("td_lambda", "td0"), ("rtd", "td0"), ("true_online_td_lambda", "td0"),
              ("rtd", "true_online_td_lambda")]
     verdicts = []
@@ -370,15 +400,15 @@ def plot(results, path):
             notes.append(f"{e['label']}: not drawn, {nd} of {len(e['final_per_sample'])} samples diverged")
             continue
         lab = e["label"] + (f" ({nd} diverged samples left out)" if nd else "")
-        ax.plot(x, mean, color=COLORS[m], label=lab)
-        ax.fill_between(x, mean - se, mean + se, color=COLORS[m], alpha=0.2)
+        ax.plot(x, mean, color=plotting.color_for(m), label=lab)
+        ax.fill_between(x, mean - se, mean + se, color=plotting.color_for(m), alpha=0.2)
         if np.any(mean > top):
             notes.append(f"{e['label']}: mean leaves the axis after {x[np.argmax(mean > top)]} transitions")
         if m == "rtd":
             vb = e["vbeta"]
             vm = np.asarray([np.nan if v is None else v for v in vb["rmsve_mean"]], dtype=float)
             vs = np.asarray([np.nan if v is None else v for v in vb["rmsve_stderr"]], dtype=float)
-            ax.errorbar(vb["transitions"], vm, yerr=vs, color=COLORS[m], ls="--", marker="o", ms=3,
+            ax.errorbar(vb["transitions"], vm, yerr=vs, color=plotting.color_for(m), ls="--", marker="o", ms=3,
                         label=LABELS["rtd_vbeta"])
     ax.set_ylim(0, top)
     ax.set_xlabel("transitions")
@@ -392,8 +422,8 @@ def plot(results, path):
                                   f"{c['samples']} samples, mean +- s.e."), fontsize=9)
     cols, names, finals, divs = [], [], [], []
     for m, e in results["methods"].items():
-        cols.append(COLORS[m])
-        names.append(SHORT[m])
+        cols.append(plotting.color_for(m))
+        names.append(SHORT.get(m, METHODS.get(m, m)))
         finals.append(np.asarray([np.nan if v is None else v for v in e["final_per_sample"]], dtype=float))
         divs.append(np.asarray(e["diverged_samples"], dtype=int))
         if m == "rtd":

@@ -31,22 +31,19 @@ from rvf_tabular.cli import OneLineParser, finite_float, nonnegative_float
 from rvf_tabular.errors import DIVERGENCE_FACTOR, value_bound
 from rvf_tabular.linear.cartpole import LinearPolicy, sample_streams
 from rvf_tabular.linear.features import FourierBasis, Observation, observe_stream
-from rvf_tabular.linear.learners import METHODS
 from rvf_tabular.linear.metrics import mean_and_stderr
 from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, best_config, evaluate, grid,
                                             paired_difference, verdict)
 from rvf_tabular import plotting
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
-from .cartpole import (add_common_arguments, fit_network_features, ground_truth, mlp_training_data,
+from .cartpole import (METHODS, add_common_arguments, fit_network_features, ground_truth, mlp_training_data,
                        step_scale, validate_common)
 
 DEFAULT_NOISES = (0.05, 0.1, 0.3)
-ROWS = ("td0", "td_lambda", "true_online_td_lambda", "rtd", "rtd_vbeta")
+ROWS = ["td0", "td_lambda", "true_online_td_lambda", "rtd", "rtd_vbeta"]  # set from --methods
 NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
          "rtd": "RVF (V)", "rtd_vbeta": "RVF (V^beta)"}
-COLORS = {"td0": "tab:blue", "td_lambda": "tab:orange", "true_online_td_lambda": "tab:green", "rtd": "tab:red",
-          "rtd_vbeta": "darkred"}
 PAIRS = (("rtd_vbeta", "td0"), ("rtd_vbeta", "td_lambda"), ("rtd_vbeta", "true_online_td_lambda"),
          ("rtd", "td0"), ("rtd_vbeta", "rtd"))
 
@@ -73,6 +70,8 @@ def parse_args(argv=None):
             raise ValueError(f"--noises must all be > 0 (the noise-free case is always run), got {bad}")
     except ValueError as exc:
         p.error(str(exc))
+    ROWS[:] = [m for m in METHODS] + (["rtd_vbeta"] if "rtd" in METHODS else [])
+    NAMES.update({m: label for m, label in METHODS.items() if m not in NAMES})
     return a
 
 
@@ -187,9 +186,9 @@ def plot(results, path):
         m = np.asarray([np.nan if c["rmsve"][k]["mean"] is None else c["rmsve"][k]["mean"] for c in cases])
         s = np.asarray([np.nan if c["rmsve"][k]["stderr"] is None else c["rmsve"][k]["stderr"] for c in cases])
         off = (j - 2) * 0.06
-        ax.errorbar(x[line] + off, m[line], yerr=s[line], color=COLORS[k], marker="o", ms=4, capsize=2,
+        ax.errorbar(x[line] + off, m[line], yerr=s[line], color=plotting.color_for(k), marker="o", ms=4, capsize=2,
                     label=NAMES[k], ls="--" if k == "rtd_vbeta" else "-")
-        ax.errorbar(x[~line] + off, m[~line], yerr=s[~line], color=COLORS[k], marker="s", ms=4, capsize=2, ls="")
+        ax.errorbar(x[~line] + off, m[~line], yerr=s[~line], color=plotting.color_for(k), marker="s", ms=4, capsize=2, ls="")
     ax.set_xticks(x)
     ax.set_xticklabels(names, fontsize=8)
     ax.set_ylabel(f"final RMSVE vs the true state's value ({results['config']['gt_states']} states)")
@@ -202,10 +201,10 @@ def plot(results, path):
         m = np.asarray([np.nan if e is None or e["mean"] is None else e["mean"] for e in d])
         s = np.asarray([np.nan if e is None or e["stderr"] is None else e["stderr"] for e in d])
         off = (j - 1.5) * 0.08
-        ax2.errorbar(x[line] + off, m[line], yerr=2 * s[line], marker="o", ms=4, capsize=2, color=COLORS[yk],
+        ax2.errorbar(x[line] + off, m[line], yerr=2 * s[line], marker="o", ms=4, capsize=2, color=plotting.color_for(yk),
                      ls="--" if xk == "rtd_vbeta" else ":", label=f"{NAMES[xk]} - {NAMES[yk]}",
                      mfc="white" if xk == "rtd" else None)
-        ax2.errorbar(x[~line] + off, m[~line], yerr=2 * s[~line], marker="s", ms=4, capsize=2, color=COLORS[yk],
+        ax2.errorbar(x[~line] + off, m[~line], yerr=2 * s[~line], marker="s", ms=4, capsize=2, color=plotting.color_for(yk),
                      ls="", mfc="white" if xk == "rtd" else None)
     ax2.axhline(0.0, color="black", lw=0.8)
     ax2.set_xticks(x)

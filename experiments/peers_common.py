@@ -1,6 +1,7 @@
-"""Shared pieces of ``experiments.ptd_figure`` and ``experiments.suite``: the methods on a ``NoisyTask``
-(each a learner of ``rvf_tabular.peers`` with the task's per-state parameters), the error curves,
-summaries over seeds, a grid search on separate seeds, the output-folder check and progress lines."""
+"""Shared pieces of ``experiments.ptd_figure`` and ``experiments.suite``: methods on a ``NoisyTask``
+by their registry spec (``rvf_tabular.learners``, run by ``rvf_tabular.evaluate.run_task``), the
+``--methods`` / ``--plugin`` front end, summaries over seeds, a grid search on separate seeds (each
+learner's declared grid), the output-folder check and progress lines."""
 from __future__ import annotations
 
 import itertools
@@ -10,82 +11,55 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import peers, stats
-from rvf_tabular.cli import check_out_dir  # noqa: F401  (re-exported for the peers CLIs)
+from rvf_tabular import stats
+from rvf_tabular.cli import add_plugin_argument, check_out_dir, load_plugins  # noqa: F401  (for the peers CLIs)
+from rvf_tabular.evaluate import run_task
+from rvf_tabular.learners import (get_learner, learner_names, method_key, method_label, parse_method, resolve_alias,
+                                  search_grid)
 from rvf_tabular.output import write_bytes_atomic
-from rvf_tabular.rtd import sigmoid
+from rvf_tabular.rvf import sigmoid
 from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
 
-__all__ = ["METHODS", "LABELS", "FIG_LABELS", "SEARCH_GRIDS", "run_method", "error_curves", "summarize", "grid",
-           "TASK_ARGS", "search", "check_out_dir", "write_text_atomic", "Progress", "learned_beta_summary"]
-
-#: method key -> (learner in ``peers.LEARNERS``, which per-state parameters it takes from ``task.params``)
-METHODS = {
-    "ptd": ("ptd", dict(beta="beta")),
-    "td_lambda": ("td_lambda_sd", dict(lam="lam_td")),
-    "etd_variable": ("etd", dict(lam="lam_etd", interest="interest_variable")),
-    "etd_fixed": ("etd", dict(lam="lam_etd", interest="interest_fixed")),
-    "td0": ("td0", {}),
-    "true_online": ("true_online", {}),
-    "lstd": ("lstd_lambda", dict(lam="lam_td")),
-    "ortd": ("ortd", dict(beta="beta")),
-    "rtd": ("rtd", {}),
-    "rtd_typed": ("rtd", {}),
-    "gru": ("gru", {}),
-}
-#: methods given task-derived arguments that are not per-state parameters
-TASK_ARGS = {"rtd_typed": lambda task: dict(beta_features=task.observation_type_features())}
-LABELS = {"ptd": "PTD", "td_lambda": "TD(lambda)", "etd_variable": "ETD variable", "etd_fixed": "ETD fixed",
-          "td0": "TD(0)", "true_online": "true online TD(lambda)", "lstd": "LSTD(lambda)", "ortd": "O-RTD(0)",
-          "rtd": "RTD(0)", "rtd_typed": "RTD(0), beta on obs. type", "gru": "GRU"}
-#: figure labels (math symbols); LABELS stay plain text for tables and logs
-FIG_LABELS = {**LABELS, "td_lambda": r"TD($\lambda$)", "true_online": r"true online TD($\lambda$)",
-              "lstd": r"LSTD($\lambda$)", "rtd_typed": r"RTD(0), $\beta$ on obs. type"}
-#: the per-method search grid (hyper-parameters that are not per-state)
-SEARCH_GRIDS = {
-    "ptd": dict(alpha=(0.01, 0.03, 0.1, 0.3, 1.0)),
-    "td_lambda": dict(alpha=(0.001, 0.003, 0.01, 0.03, 0.1, 0.3)),
-    "etd_variable": dict(alpha=(0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)),
-    "etd_fixed": dict(alpha=(0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)),
-    "td0": dict(alpha=(0.01, 0.03, 0.1, 0.3, 1.0)),
-    "true_online": dict(alpha=(0.003, 0.01, 0.03, 0.1, 0.3), lam=(0.5, 0.9)),
-    "lstd": dict(),
-    "ortd": dict(alpha=(0.01, 0.03, 0.1, 0.3, 1.0), bootstrap=("v", "vbeta")),
-    "rtd": dict(alpha=(0.03, 0.1, 0.3), alpha_beta=(0.1, 1.0, 3.0, 10.0), bootstrap=("v", "vbeta")),
-    "rtd_typed": dict(alpha=(0.03, 0.1, 0.3), alpha_beta=(0.1, 1.0, 3.0, 10.0), bootstrap=("v", "vbeta")),
-    "gru": dict(alpha=(0.03, 0.1, 0.3, 1.0), lam=(0.9,)),
-}
-#: the GRU's evaluation episodes: drawn once per row from this seed, never learned from
-GRU_EVAL_SEED, GRU_EVAL_EPISODES = 7_777_777, 10
+__all__ = ["run_method", "error_curves", "summarize", "grid", "search", "check_out_dir", "write_text_atomic",
+           "Progress", "learned_beta_summary", "parse_methods", "load_plugins", "add_plugin_argument", "label"]
 
 
-#: weights beyond this are a blow-up on these tasks (true values within [-1, 3]; for one-hot features the
-#: weights are the values, and a fit on N(0.5, 1) features needs weights of order one)
-MAX_WEIGHT = 1e3
+def parse_methods(parser, text: str, *, context: str = "tasks") -> list[str]:
+    """``--methods``: comma-separated specs ``name[:key=value...]`` of learners that run on streams of
+    per-visit features; earlier names are accepted and say once what they now mean. Returns the
+    canonical specs, without repeats."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        parser.error("--methods must name at least one method")
+    out = []
+    allowed = learner_names("task")
+    for t in items:
+        spec = resolve_alias(t, context=context)
+        try:
+            name, fixed = parse_method(spec)
+        except ValueError as exc:
+            parser.error(f"--methods: {exc} (methods here: {','.join(allowed)}, optionally name:key=value)")
+        if name not in allowed:
+            parser.error(f"--methods: {name!r} has no step or streams driver, so it cannot run on these tasks; "
+                         f"methods here: {','.join(allowed)}")
+        out.append(method_key(name, fixed))
+    return list(dict.fromkeys(out))
+
+
+def label(spec: str) -> str:
+    """The plain-text label of a method spec (``learners.method_label``)."""
+    return method_label(spec)
 
 
 def run_method(method: str, task: NoisyTask, streams, hyper: dict):
-    """Run ``method`` on ``streams`` with ``hyper`` (scalars or ``(B,)`` arrays for alpha etc.) and the
-    task's per-state parameters, marking rows whose weights exceed ``MAX_WEIGHT`` as diverged; returns
-    the ``LearnerOutput``."""
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
-    learner, per_state = METHODS[method]
-    kw = {arg: task.params[key] for arg, key in per_state.items()}
-    if method in TASK_ARGS:
-        kw.update(TASK_ARGS[method](task))
-    if method == "gru":            # its prediction of a state depends on the path: measured on evaluation episodes
-        kw.update(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=streams.shape[0],
-                                                      episodes=GRU_EVAL_EPISODES),
-                  observed=task.observed, v_true=task.true_values())
-    kw.update(hyper)
-    kw.setdefault("max_weight", MAX_WEIGHT)
-    return peers.LEARNERS[learner]["fn"](streams, **kw)
+    """Run the method spec ``method`` on ``streams`` of ``task`` with ``hyper`` (scalars or ``(B,)``
+    arrays), marking diverged rows (``rvf_tabular.evaluate.run_task``); returns the ``LearnerOutput``."""
+    return run_task(task, method, streams, hyper, on_divergence="mark")[0]
 
 
 def error_curves(task: NoisyTask, out) -> np.ndarray:
     """``(B, E + 1)`` the task's error (MSE over its observed states) before and after each episode;
-    for the GRU, of its mean prediction along evaluation episodes (``peers.gru_value``)."""
+    for the GRU, of its mean prediction along evaluation episodes (``gru.gru_stream``)."""
     if "observed_error" in out.extras:
         return out.extras["observed_error"]
     return task.error(out.weights)
@@ -117,10 +91,14 @@ def grid(spec: dict) -> list[dict]:
 
 def search(method: str, task: NoisyTask, *, seed: int, seeds: int, episodes: int | None = None,
            grid_spec: dict | None = None) -> dict:
-    """Grid search for ``method`` on ``seeds`` seeds spawned from ``seed`` (keep it apart from the
-    evaluation seed): every setting runs in one batch (settings x seeds rows); the best setting has
-    the smallest mean area under the curve among those with no diverged seed."""
-    settings = grid(SEARCH_GRIDS[method] if grid_spec is None else grid_spec)
+    """Grid search for the method spec ``method`` on ``seeds`` seeds spawned from ``seed`` (keep it
+    apart from the evaluation seed), over the learner's declared grid (``learners.search_grid``)
+    less the settings the spec fixes: every setting runs in one batch (settings x seeds rows); the
+    best setting has the smallest mean area under the curve among those with no diverged seed."""
+    name, fixed = parse_method(method)
+    learner = get_learner(name)
+    spec = {k: v for k, v in search_grid(learner).items() if k not in fixed} if grid_spec is None else grid_spec
+    settings = grid(spec)
     streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
     H = len(settings)
     by_kind = {}
@@ -131,13 +109,12 @@ def search(method: str, task: NoisyTask, *, seed: int, seeds: int, episodes: int
     for kind, idx in by_kind.items():
         sub = streams.select(np.tile(np.arange(seeds), len(idx))) if len(idx) > 1 else streams
         hyper = dict(kind)
-        per_state = peers.LEARNERS[METHODS[method][0]]["per_state"]
         for k in settings[idx[0]]:
             if k not in hyper:
                 vals = np.repeat([settings[i][k] for i in idx], seeds)
-                hyper[k] = vals[:, None] if k in per_state else vals  # a per-row constant
-        out = run_method(method, task, sub, hyper)
-        err = error_curves(task, out).reshape(len(idx), seeds, -1)
+                hyper[k] = vals[:, None] if k in learner.per_state else vals  # a per-row constant
+        out, err = run_task(task, method, sub, hyper, on_divergence="mark")
+        err = err.reshape(len(idx), seeds, -1)
         div = out.diverged_at.reshape(len(idx), seeds)
         for j, i in enumerate(idx):
             ok = not (div[j] >= 0).any()

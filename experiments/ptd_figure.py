@@ -5,17 +5,26 @@ Tasks: the Y-chain (100 episodes) and the elevator (200 episodes) of lengths 5, 
 the mean squared error of ``w . x(s)`` over the fully observed states. Methods at the PTD paper's
 settings (per-state parameters in ``NoisyTask.params``, learning rates in ``PAPER_ALPHAS``):
 
-    ptd           PTD, beta = 1 on fully observed states, 0 elsewhere
-    td_lambda     TD(lambda), lambda = 0 on fully observed states, 1 (Y-chain) / 0.99 (elevator) elsewhere
-    etd_variable  ETD(lambda), interest 0.5 on fully observed states, 0 elsewhere, lambda = 1 - beta
-    etd_fixed     ETD(lambda), interest 0.01 everywhere, lambda = 1 - beta
+    ptd                    PTD, beta = 1 on fully observed states, 0 elsewhere
+    td_lambda_sd           TD(lambda) with a state-dependent lambda: 0 on fully observed states,
+                           1 (Y-chain) / 0.99 (elevator) elsewhere
+    etd:interest=variable  ETD(lambda), interest 0.5 on fully observed states, 0 elsewhere, lambda = 1 - beta
+    etd:interest=fixed     ETD(lambda), interest 0.01 everywhere, lambda = 1 - beta
 
-and, at settings found by a grid search on separate seeds (``--search-seed``; best mean area under
-the curve, no diverged seed):
+and, at settings found by a grid search on separate seeds (``--search-seed``; the learner's declared
+grid; best mean area under the curve, no diverged seed):
 
-    ortd          O-RTD(0), beta = PTD's beta (given)
-    rtd           RTD(0), beta = sigmoid(omega . x) learned on the value's features
-    rtd_typed     RTD(0), beta = sigmoid(omega . [fully observed, noisy]) learned on the observation type
+    ortd                                    O-RTD(0), beta = PTD's beta (given)
+    rtd                                     RTD(0), beta = sigmoid(omega . x) learned on the value's features
+    rtd:beta_features=observation_type      RTD(0), beta learned on the observation type [fully observed, noisy]
+    rtd:lam=0.9:view=offline                RTD(lambda) with lambda-return targets (forward view)
+    rtd:lam=0.9:view=offline:beta_features=observation_type   the same, beta on the observation type
+    gru                                     the GRU on the per-visit features
+
+Any other registered learner with a step or streams driver (``--plugin FILE_OR_MODULE`` for your
+own) is searched the same way. Earlier names (``etd_variable``, ``etd_fixed``, ``rtd_typed``) are
+accepted and say once what they now mean; ``td_lambda`` is TD(lambda) with one constant lambda
+(searched), the paper's state-dependent one is ``td_lambda_sd``.
 
 Writes ``results.json`` (``rows``: one per task, length and method with the final error's mean and
 standard error over seeds; the curves; the searches; RTD's learned beta) and ``ptd_figure.png``.
@@ -33,26 +42,24 @@ import numpy as np
 
 from rvf_tabular import plotting
 from rvf_tabular.cli import OneLineParser, nonnegative_int, positive_int
-from rvf_tabular.output import run_header
-from rvf_tabular.ptd_tasks import PTD_LENGTHS, make_task, sample_feature_streams
+from rvf_tabular.learners import parse_method
+from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.ptd_tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
 
-from .output import save_figure_atomic, write_json_atomic
-from .peers_common import (FIG_LABELS, LABELS, Progress, check_out_dir, error_curves, learned_beta_summary, run_method,
-                           search, summarize)
+from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_curves, label, learned_beta_summary,
+                           load_plugins, parse_methods, run_method, search, summarize)
 
-PAPER_METHODS = ("ptd", "td_lambda", "etd_variable", "etd_fixed")
-SEARCHED_METHODS = ("ortd", "rtd", "rtd_typed", "gru")
+PAPER_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed")
+SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "gru")
 ALL_METHODS = PAPER_METHODS + SEARCHED_METHODS
 TASK_NAMES = ("ychain", "elevator")
 #: the PTD paper's learning rates for lengths 5, 10, 15, 20, 25
 PAPER_ALPHAS = {
-    "ychain": dict(ptd=(0.1,) * 5, td_lambda=(0.05, 0.03, 0.01, 0.01, 0.01), etd_variable=(0.3,) * 5,
-                   etd_fixed=(3.0, 2.0, 1.8, 1.8, 1.2)),
-    "elevator": dict(ptd=(0.1, 0.1, 0.1, 0.08, 0.08), td_lambda=(0.05, 0.01, 0.01, 0.004, 0.004),
-                     etd_variable=(0.1, 0.1, 0.1, 0.08, 0.08), etd_fixed=(0.8,) * 5),
+    "ychain": {"ptd": (0.1,) * 5, "td_lambda_sd": (0.05, 0.03, 0.01, 0.01, 0.01),
+               "etd:interest=variable": (0.3,) * 5, "etd:interest=fixed": (3.0, 2.0, 1.8, 1.8, 1.2)},
+    "elevator": {"ptd": (0.1, 0.1, 0.1, 0.08, 0.08), "td_lambda_sd": (0.05, 0.01, 0.01, 0.004, 0.004),
+                 "etd:interest=variable": (0.1, 0.1, 0.1, 0.08, 0.08), "etd:interest=fixed": (0.8,) * 5},
 }
-COLORS = {"ptd": "tab:blue", "td_lambda": "tab:orange", "etd_variable": "tab:green", "etd_fixed": "tab:olive",
-          "ortd": "tab:purple", "rtd": "tab:red", "rtd_typed": "tab:brown", "gru": "tab:gray"}
 
 
 def paper_alpha(task: str, method: str, length: int) -> float:
@@ -67,7 +74,7 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress) -> 
     streams = sample_feature_streams(task, seed=args.seed, seeds=args.seeds, episodes=args.episodes)
     rows, curves, searches, betas = [], {}, {}, {}
     for m in methods:
-        if m in PAPER_METHODS:
+        if m in PAPER_ALPHAS[task_name]:
             hyper = dict(alpha=paper_alpha(task_name, m, length))
         else:
             found = search(m, task, seed=args.search_seed, seeds=args.search_seeds, episodes=args.episodes)
@@ -85,7 +92,7 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress) -> 
                          seeds=s["seeds"], diverged=s["diverged"], final_median=s["final_median"], auc_mean=s["auc_mean"], auc_se=s["auc_se"],
                          hyper=hyper))
         curves[m] = dict(mean=s["curve_mean"], se=s["curve_se"])
-        if m.startswith("rtd"):
+        if parse_method(m)[0] == "rtd":
             betas[m] = learned_beta_summary(task, streams, out)
         fm = "diverged" if s["final_mean"] is None else f"{s['final_mean']:.4f}"
         progress.step(f"{task.name} {m}: final MSE {fm} ({s['seeds']} seeds)")
@@ -99,21 +106,23 @@ def plot(results: dict, path: Path, curve_length: int) -> None:
     fig, axes = plt.subplots(2, len(tasks), figsize=(5.5 * len(tasks), 7), squeeze=False)
     for j, t in enumerate(tasks):
         ax = axes[0, j]
-        for m in results["config"]["methods"]:
+        for i, m in enumerate(results["config"]["methods"]):
             pts = [r for r in results["rows"] if r["task"] == t and r["method"] == m and r["final_mean"] is not None]
             if pts:
                 x = [r["length"] for r in pts]
                 y = np.array([r["final_mean"] for r in pts])
                 se = np.array([r["final_se"] or 0.0 for r in pts])
-                ax.errorbar(x, y, yerr=se, label=FIG_LABELS[m], color=COLORS[m], marker="o", ms=4, capsize=3)
+                ax.errorbar(x, y, yerr=se, label=plotting.mathify(label(m)), color=plotting.color_for(m, i),
+                            marker=plotting.marker_for(m) or "o", ms=4, capsize=3)
         ax.set(title=f"{t}: MSE after the last episode", xlabel="chain length $n$",
                ylabel="MSE (fully observed states)", yscale="log")
         ax = axes[1, j]
         cur = results["curves"].get(t, {}).get(str(curve_length), {})
-        for m, c in cur.items():
+        for i, (m, c) in enumerate(cur.items()):
             mean = np.array(c["mean"], dtype=float)
             plotting.band(ax, np.arange(mean.size), mean, None if c["se"] is None else np.array(c["se"], dtype=float),
-                          label=FIG_LABELS[m], color=COLORS[m])
+                          label=plotting.mathify(label(m)), color=plotting.color_for(m, i),
+                          marker=plotting.marker_for(m))
         ax.set(title=f"{t}, $n$ = {curve_length}: mean $\\pm$ s.e. over seeds", xlabel="episode", ylabel="MSE",
                yscale="log")
     plotting.legend_outside(fig, axes, ncol=4)
@@ -125,8 +134,11 @@ def build_parser() -> OneLineParser:
     p = OneLineParser(prog="python -m experiments.ptd_figure", description=__doc__)
     p.add_argument("--tasks", default=",".join(TASK_NAMES), help="comma-separated subset of ychain,elevator")
     p.add_argument("--lengths", default=",".join(map(str, PTD_LENGTHS)),
-                   help="comma-separated chain lengths >= 2 (default 5,10,15,20,25)")
-    p.add_argument("--methods", default=",".join(ALL_METHODS), help=f"comma-separated subset of {','.join(ALL_METHODS)}")
+                   help=f"comma-separated chain lengths in [2, {MAX_LENGTH}] (default 5,10,15,20,25)")
+    p.add_argument("--methods", default=",".join(ALL_METHODS),
+                   help=f"comma-separated methods, name or name:key=value (default {','.join(ALL_METHODS)}); "
+                        "methods without the paper's rates are searched")
+    add_plugin_argument(p)
     p.add_argument("--seeds", type=positive_int, default=25, help="evaluation seeds (default 25)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="integer seed of the evaluation runs (default 0)")
     p.add_argument("--search-seeds", type=positive_int, default=10, help="seeds of the search (default 10)")
@@ -134,7 +146,8 @@ def build_parser() -> OneLineParser:
                    help="integer seed of the search runs (default: --seed + 1000, apart from the evaluation seeds)")
     p.add_argument("--episodes", type=positive_int, default=None,
                    help="episodes per seed (default: the paper's, 100 Y-chain / 200 elevator)")
-    p.add_argument("--curve-length", type=positive_int, default=10, help="length whose curves are plotted (default 10)")
+    p.add_argument("--curve-length", type=positive_int, default=None,
+                   help="length whose curves are plotted, one of --lengths (default 10 if run, else the first)")
     p.add_argument("--out", type=Path, default=Path("runs/ptd_figure"), help="output folder (default runs/ptd_figure)")
     return p
 
@@ -155,10 +168,16 @@ def parse_args(argv=None):
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     args.tasks = _csv(parser, "--tasks", args.tasks, TASK_NAMES)
-    args.methods = _csv(parser, "--methods", args.methods, ALL_METHODS)
+    load_plugins(parser, args.plugin)
+    args.methods = parse_methods(parser, args.methods)
     args.lengths = _csv(parser, "--lengths", args.lengths, kind=int)
-    if min(args.lengths) < 2:
-        parser.error(f"--lengths must be integers >= 2, got {args.lengths}")
+    if min(args.lengths) < 2 or max(args.lengths) > MAX_LENGTH:
+        parser.error(f"--lengths must be integers in [2, {MAX_LENGTH}], got {','.join(map(str, args.lengths))}")
+    if args.curve_length is None:
+        args.curve_length = 10 if 10 in args.lengths else args.lengths[0]
+    elif args.curve_length not in args.lengths:
+        parser.error(f"--curve-length must be one of --lengths ({','.join(map(str, args.lengths))}), "
+                     f"got {args.curve_length}")
     if args.search_seed is None:
         args.search_seed = args.seed + 1000
     if args.search_seed == args.seed:
@@ -175,7 +194,7 @@ def main(argv=None) -> int:
                    rows=[], curves={}, searches={}, learned_beta={},
                    config=dict(tasks=args.tasks, lengths=args.lengths, methods=args.methods, seeds=args.seeds,
                                seed=args.seed, search_seeds=args.search_seeds, search_seed=args.search_seed,
-                               episodes=args.episodes, paper_alphas=PAPER_ALPHAS, gamma=1.0,
+                               episodes=args.episodes, paper_alphas=PAPER_ALPHAS, gamma=1.0, plugins=args.plugin,
                                error="mean over the fully observed states of (w . x(s) - v_pi(s))^2"))
     for t in args.tasks:
         for n in args.lengths:
@@ -187,7 +206,7 @@ def main(argv=None) -> int:
     results["wall_time_s"] = time.perf_counter() - t0
     js = write_json_atomic(args.out / "results.json", results)
     png = args.out / "ptd_figure.png"
-    plot(results, png, args.curve_length if args.curve_length in args.lengths else args.lengths[0])
+    plot(results, png, args.curve_length)
     print(table(results))
     print(f"wrote {js} and {png} ({results['wall_time_s']:.1f}s)")
     return 0
@@ -198,7 +217,7 @@ def table(results: dict) -> str:
     lines = [f"{'task':<9} {'n':>3} {'method':<28} {'final MSE':>22} seeds"]
     for r in results["rows"]:
         val = "all diverged" if r["final_mean"] is None else f"{r['final_mean']:.4f} +- {r['final_se'] or 0:.4f}"
-        lines.append(f"{r['task']:<9} {r['length']:>3} {LABELS[r['method']]:<28} {val:>22} {r['seeds']}")
+        lines.append(f"{r['task']:<9} {r['length']:>3} {label(r['method']):<28} {val:>22} {r['seeds']}")
     return "\n".join(lines)
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular import plotting, stats
-from rvf_tabular.cli import OneLineParser, check_out_dir, int_in, nonnegative_int, positive_int, unit_float
+from rvf_tabular.cli import OneLineParser, add_plugin_argument, load_plugins, check_out_dir, int_in, nonnegative_int, positive_int, unit_float
 from rvf_tabular.envs import random_walk
 from rvf_tabular.learners import LEARNERS, get_learner, run_episodes
 from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
@@ -101,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="number of alphas on a grid over [0, 1] (default 21)")
     p.add_argument("--methods", nargs="+", default=list(METHODS),
                    help=f"registered learners taking alpha and lam (default {' '.join(METHODS)})")
+    add_plugin_argument(p)
     p.add_argument("--out", type=Path, default=Path("runs/random_walk"),
                    help="output folder, checked before the run (default runs/random_walk)")
     return p
@@ -109,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    load_plugins(parser, args.plugin)
     usable = [k for k, v in LEARNERS.items() if {"alpha", "lam"} <= set(v.defaults)]
     bad = [m for m in args.methods if m not in usable]
     if bad:

@@ -1,6 +1,7 @@
 """Methods x tasks x seeds, each method tuned by its own grid search on separate seeds.
 
-For every task and method: a grid search (``experiments.peers_common.SEARCH_GRIDS``) on
+For every task and method: a grid search (the learner's declared grid, ``Learner.search``; a learner
+that declares none is searched over its step size alpha) on
 ``--search-seeds`` seeds spawned from ``--search-seed`` picks the setting with the smallest mean area
 under the curve (no diverged seed); that setting then runs on ``--seeds`` evaluation seeds spawned
 from ``--seed`` (the same episodes for every method of a task). Per-state parameters (PTD's beta,
@@ -11,12 +12,21 @@ after the last episode) and the area under the curve (mean error over episodes),
 standard error and 95% interval over the seeds that did not diverge; diverged seeds are counted.
 Writes ``results.json`` (``rows`` and the curves), ``table.md`` and ``suite.png`` (one panel per task).
 
-Tasks are ``name`` or ``name:length`` (``ychain``, ``elevator``, ``random_walk``, ``rvf_ychain``).
+Methods are registered learners (``rvf_tabular.learners``) with a step or streams driver, optionally
+with settings fixed, ``name:key=value`` (``etd:interest=fixed``: ETD with the task's fixed interest;
+``rtd:lam=0.9``). ``--plugin FILE_OR_MODULE`` imports your own learners first; they are searched and
+reported like the built-ins. Earlier names (``etd_fixed``, ``rtd_typed``, ``true_online``, ``lstd``)
+are accepted and say once what they now mean; ``td_lambda`` is TD(lambda) with one constant lambda,
+the PTD paper's state-dependent one is ``td_lambda_sd``.
+
+Tasks are ``name`` or ``name:length`` (``ychain``, ``elevator``, ``random_walk``; ``rvf_ychain`` and
+``two_corridors`` have no length), lengths in [2, 1000].
 ``--scheduler ADDRESS`` sends each (task, method) job to a Dask cluster (``local`` starts one on
 this machine); without it, jobs run one after the other in this process.
 
     python -m experiments.suite --out runs/suite
     python -m experiments.suite --tasks ychain:5,elevator:5 --methods ptd,rtd --seeds 5 --out /tmp/s
+    python -m experiments.suite --plugin examples/every_visit_mc.py --methods mc,ptd,rtd --tasks ychain:5 --seeds 3
 """
 from __future__ import annotations
 
@@ -28,15 +38,15 @@ import numpy as np
 
 from rvf_tabular import plotting
 from rvf_tabular.cli import OneLineParser, nonnegative_int, positive_int
-from rvf_tabular.output import run_header
-from rvf_tabular.ptd_tasks import TASKS, make_task, sample_feature_streams
+from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.ptd_tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
 
-from .output import save_figure_atomic, write_json_atomic
-from .peers_common import (FIG_LABELS, LABELS, METHODS, Progress, check_out_dir, error_curves, run_method, search,
-                           summarize, write_text_atomic)
+from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_curves, label, load_plugins,
+                           parse_methods, run_method, search, summarize, write_text_atomic)
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
-DEFAULT_METHODS = tuple(METHODS)
+DEFAULT_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "td0",
+                   "true_online_td_lambda", "lstd_lambda", "ortd", "rtd", "rtd:beta_features=observation_type", "gru")
 
 
 def parse_task(text: str) -> tuple[str, int | None]:
@@ -44,20 +54,26 @@ def parse_task(text: str) -> tuple[str, int | None]:
     name, _, length = text.partition(":")
     if name not in TASKS:
         raise ValueError(f"task must be one of {sorted(TASKS)} (optionally name:length), got {text!r}")
-    if length == "":
+    if length == "" and not _:
         return name, None
-    if not length.isdigit() or int(length) < 2:
-        raise ValueError(f"task length must be an integer >= 2, got {text!r}")
+    if name in ("rvf_ychain", "two_corridors"):
+        raise ValueError(f"task {name} has no length, got {text!r}")
+    if not length.isdigit() or not 2 <= int(length) <= MAX_LENGTH:
+        raise ValueError(f"task length must be an integer in [2, {MAX_LENGTH}], got {text!r}")
     return name, int(length)
 
 
 def run_job(task_text: str, method: str, seeds: int, seed: int, search_seeds: int, search_seed: int,
-            episodes: int | None) -> dict:
-    """One (task, method) job: the search on its seeds, then the evaluation; a plain dict (picklable)."""
+            episodes: int | None, plugins=()) -> dict:
+    """One (task, method) job: the search on its seeds, then the evaluation; a plain dict (picklable).
+    ``plugins`` are loaded first (a Dask worker starts without them)."""
+    from rvf_tabular.learners import load_plugin
+    for p in plugins:
+        load_plugin(p)
     t0 = time.perf_counter()
     task = make_task(*parse_task(task_text))
     found = search(method, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
-    row = dict(task=task_text, task_name=task.name, method=method, label=LABELS[method])
+    row = dict(task=task_text, task_name=task.name, method=method, label=label(method))
     if found["best"] is None:
         row.update(seeds=0, diverged=seeds, final_mean=None, note="every searched setting diverged")
         return dict(row=row, curve=None, search=found, seconds=time.perf_counter() - t0)
@@ -95,7 +111,6 @@ def plot(results: dict, path: Path) -> None:
     cols = min(2, len(tasks))
     rows_n = int(np.ceil(len(tasks) / cols))
     fig, axes = plt.subplots(rows_n, cols, figsize=(6 * cols, 3.8 * rows_n), squeeze=False)
-    cmap = plt.get_cmap("tab10")
     for i, t in enumerate(tasks):
         ax = axes[i // cols, i % cols]
         for j, m in enumerate(results["config"]["methods"]):
@@ -104,7 +119,7 @@ def plot(results: dict, path: Path) -> None:
                 continue
             mean = np.asarray(c["mean"], dtype=float)
             line = plotting.band(ax, np.arange(mean.size), mean, None if c["se"] is None else np.asarray(c["se"], dtype=float),
-                                 label=FIG_LABELS[m], color=cmap(j % 10))
+                                 label=plotting.mathify(label(m)), color=plotting.color_for(m, j))
             line.set_linestyle("--" if j >= 10 else "-")
         ax.set(title=f"{t}: mean $\\pm$ s.e. over seeds", xlabel="episode", ylabel="MSE (observed states)", yscale="log")
     for k in range(len(tasks), rows_n * cols):
@@ -119,7 +134,8 @@ def build_parser() -> OneLineParser:
     p.add_argument("--tasks", default=",".join(DEFAULT_TASKS),
                    help=f"comma-separated tasks, name or name:length (default {','.join(DEFAULT_TASKS)})")
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
-                   help=f"comma-separated subset of {','.join(DEFAULT_METHODS)} (default all)")
+                   help=f"comma-separated methods, name or name:key=value (default {','.join(DEFAULT_METHODS)})")
+    add_plugin_argument(p)
     p.add_argument("--seeds", type=positive_int, default=25, help="evaluation seeds (default 25)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="integer seed of the evaluation (default 0)")
     p.add_argument("--search-seeds", type=positive_int, default=10, help="seeds of each search (default 10)")
@@ -144,9 +160,8 @@ def parse_args(argv=None):
         parser.error(f"--tasks: {exc}")
     if not args.tasks:
         parser.error("--tasks must name at least one task")
-    args.methods = list(dict.fromkeys(m.strip() for m in args.methods.split(",") if m.strip()))
-    if not args.methods or any(m not in METHODS for m in args.methods):
-        parser.error(f"--methods must be a comma-separated subset of {','.join(METHODS)}, got {','.join(args.methods)!r}")
+    load_plugins(parser, args.plugin)
+    args.methods = parse_methods(parser, args.methods)
     if args.search_seed is None:
         args.search_seed = args.seed + 1000
     if args.search_seed == args.seed:
@@ -175,7 +190,7 @@ def _client(address: str):
 def main(argv=None) -> int:
     args = parse_args(argv)
     jobs = [(t, m) for t in args.tasks for m in args.methods]
-    common = (args.seeds, args.seed, args.search_seeds, args.search_seed, args.episodes)
+    common = (args.seeds, args.seed, args.search_seeds, args.search_seed, args.episodes, tuple(args.plugin))
     progress = Progress("suite", len(jobs))
     done = []
     if args.scheduler is None:
@@ -205,7 +220,7 @@ def main(argv=None) -> int:
                    rows=rows, curves={}, searches={}, wall_time_s=progress.elapsed,
                    config=dict(tasks=args.tasks, methods=args.methods, seeds=args.seeds, seed=args.seed,
                                search_seeds=args.search_seeds, search_seed=args.search_seed,
-                               episodes=args.episodes, scheduler=args.scheduler,
+                               episodes=args.episodes, scheduler=args.scheduler, plugins=args.plugin,
                                criterion="search: smallest mean area under the curve, no diverged seed"))
     for r in done:
         results["curves"].setdefault(r["row"]["task"], {})[r["row"]["method"]] = r["curve"]

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular import plotting, stats
-from rvf_tabular.cli import (OneLineParser, check_out_dir, finite_float, nonnegative_float, nonnegative_int,
-                             positive_int, unit_float)
+from rvf_tabular.cli import (OneLineParser, add_plugin_argument, check_out_dir, finite_float, load_plugins,
+                             nonnegative_float, nonnegative_int, positive_int, unit_float)
 from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
 from rvf_tabular.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
 from rvf_tabular.evaluate import initial_weights
@@ -292,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
     p.add_argument("--methods", default=",".join(ALL_METHODS),
                    help=f"comma-separated registered learners (default {','.join(ALL_METHODS)}; "
                         "rtd0 / ortd0 are accepted for rtd / ortd)")
+    add_plugin_argument(p)
     p.add_argument("--seed", type=nonnegative_int, default=0, help="the one integer seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/ychain"),
                    help="output folder, checked before the run (default runs/ychain)")
@@ -335,6 +336,7 @@ def parse_args(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
+    load_plugins(parser, args.plugin)
     methods = [ALIASES.get(m.strip(), m.strip()) for m in args.methods.split(",") if m.strip()]
     bad = [m for m in methods if m not in LEARNERS]
     if bad or not methods:

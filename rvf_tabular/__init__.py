@@ -4,17 +4,14 @@ The pieces, each a small module: ``mdp`` (TabularMDP), ``envs`` (random walks, t
 a gymnasium wrapper), ``sampling`` (episodes for many seeds at once, state paths), ``returns``
 (lambda-returns, GAE, ...), ``rvf`` (the RVF core: Eq. (value), its traces and backward pass),
 ``td`` (the classic TD learners), ``rtd`` (Recurrent TD), ``gru`` (GRU baseline), ``peers``
-(Preferential TD, emphatic TD, LSTD), ``ptd_tasks`` (tasks with noisy observations), ``learners``
+(Preferential TD, emphatic TD, LSTD as step functions), ``ptd_tasks`` (tasks with noisy observations), ``learners``
 (the registry of every method and its drivers) and ``evaluate`` (one entry point over all
-learners). ``rvf_tabular.linear`` holds the stream learners, ``rvf_tabular.deep`` the NumPy PPO.
+learners). ``rvf_tabular.linear`` holds CartPole's features and scoring, ``rvf_tabular.deep`` the NumPy PPO.
 """
 from .mdp import TabularMDP
 from .learners import Learner, LEARNERS, get_learner, register_learner
-from .peers import register_peers
-
-register_peers()          # PTD, ETD(lambda), state-dependent TD(lambda), LSTD(lambda)
-from .evaluate import evaluate, EvaluationResult, METHODS
+from .evaluate import evaluate, EvaluationResult
 
 __version__ = "0.1.0"
-__all__ = ["TabularMDP", "evaluate", "EvaluationResult", "METHODS", "Learner", "LEARNERS", "get_learner",
+__all__ = ["TabularMDP", "evaluate", "EvaluationResult", "Learner", "LEARNERS", "get_learner",
            "register_learner", "__version__"]

@@ -9,7 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["clock_text", "OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
+__all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
            "nonnegative_int", "int_in", "check_out_dir"]
 
 
@@ -110,3 +110,25 @@ def check_out_dir(parser, out, flag: str = "--out") -> Path:
     except OSError as exc:
         parser.error(f"{flag} {out} is not a writable folder: {exc.strerror or exc}")
     return out
+
+
+def add_plugin_argument(parser) -> None:
+    """``--plugin MODULE_OR_FILE`` (repeatable), the same in every experiment."""
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                        help="import a Python module or .py file that registers learners "
+                             "(rvf_tabular.learners.register_learner); their names then work in --methods "
+                             "(repeatable)")
+
+
+def load_plugins(parser, plugins) -> list:
+    """Load each ``--plugin`` (``learners.load_plugin``); a failure is the parser's one-line error (exit 2).
+    Returns the names the plugins registered."""
+    from .learners import PluginError, load_plugin
+
+    names = []
+    for p in plugins or []:
+        try:
+            names += load_plugin(p)
+        except PluginError as exc:
+            parser.error(f"--plugin: {exc}")
+    return names

@@ -6,10 +6,18 @@ a *bound*. The bound comes from the rewards: no value of a policy can exceed
 estimates go ``DIVERGENCE_FACTOR`` times beyond it is blowing up, even while its numbers are still
 finite (``value_bound``). Without a bound only non-finite numbers count.
 
-A learner builds its ``DivergenceMonitor`` itself; a caller who knows the rewards sets the bound for
-every monitor built inside ``with divergence_bound(b): ...`` (a context variable, so nested or
-concurrent runs do not see each other's bound). ``beyond_bound`` applies the same rule after the
-fact to a recorded weight history, for learners that only ask the monitor about non-finite rows.
+This is the one rule of every driver (the step driver ``learners.run_stream``, the episode drivers
+of ``td``, ``rtd``, ``gru``, and whatever a user registers through them). A driver builds its
+``DivergenceMonitor`` itself; the front end, which knows the rewards, sets the one bound for every
+monitor built inside ``with divergence_bound(b): ...`` (a context variable, so nested or concurrent
+runs do not see each other's bound): ``evaluate`` uses ``value_bound`` of the MDP (the longest
+sampled episode as the horizon when gamma is 1), the tasks with noisy observations their
+``divergence_bound``, CartPole ``value_bound(1, gamma)``. ``beyond_bound`` applies the same rule after
+the fact to a recorded weight history.
+
+The one default policy is ``DEFAULT_POLICY = "raise"`` (a ``DivergenceError`` naming method, seed and
+episode); sweeps and searches pass ``on_divergence="mark"`` (the row is frozen at its last good
+parameters and reported as diverged, never averaged).
 """
 from __future__ import annotations
 
@@ -19,10 +27,19 @@ import math
 
 import numpy as np
 
-__all__ = ["DIVERGENCE_FACTOR", "DivergenceError", "DivergenceMonitor", "value_bound", "divergence_bound",
+__all__ = ["DIVERGENCE_FACTOR", "DEFAULT_POLICY", "POLICIES", "check_policy", "DivergenceError", "DivergenceMonitor", "value_bound", "divergence_bound",
            "current_bound", "beyond_bound"]
 
 DIVERGENCE_FACTOR = 10.0
+POLICIES = ("raise", "mark")
+DEFAULT_POLICY = "raise"
+
+
+def check_policy(policy) -> str:
+    """``policy`` if it is one of ``POLICIES``; ``ValueError`` naming ``on_divergence`` otherwise."""
+    if not isinstance(policy, str) or policy not in POLICIES:
+        raise ValueError(f"on_divergence must be 'raise' or 'mark', got {policy!r}")
+    return policy
 _BOUND = contextvars.ContextVar("divergence_bound", default=math.inf)
 
 
@@ -117,10 +134,8 @@ class DivergenceMonitor:
     other rows finish undisturbed. Marked rows must be reported by the caller, never averaged in.
     """
 
-    def __init__(self, method: str, batch: int, policy: str = "raise", bound: float | None = None):
-        if policy not in ("raise", "mark"):
-            raise ValueError(f"on_divergence must be 'raise' or 'mark', got {policy!r}")
-        self.method, self.policy = method, policy
+    def __init__(self, method: str, batch: int, policy: str = DEFAULT_POLICY, bound: float | None = None):
+        self.method, self.policy = method, check_policy(policy)
         self.bound = current_bound() if bound is None else _check_bound(bound)
         self.diverged_at = np.full(batch, -1, dtype=np.int64)
 

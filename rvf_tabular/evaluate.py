@@ -20,23 +20,35 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .learners import LEARNERS, get_learner, register_learner, Learner, run_episodes
+from .errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
+from .learners import get_learner, parse_method, run_episodes, run_stream
 from .mdp import TabularMDP
-from .sampling import (Episodes, Paths, as_paths, check_paths, evaluation_stream, paths_from_episodes,
-                       sample_episodes, seed_streams)
+from .sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
+                       paths_from_episodes, sample_episodes, seed_streams)
 from .td import check_features
 
-__all__ = ["evaluate", "EvaluationResult", "METHODS", "register_method", "initial_weights",
-           "evaluation_paths", "predictions_from_paths"]
+__all__ = ["evaluate", "EvaluationResult", "initial_weights", "evaluation_paths", "predictions_from_paths",
+           "run_task", "mdp_bound", "GRU_EVAL_SEED", "GRU_EVAL_EPISODES"]
 
-METHODS = LEARNERS  # the registry (name -> Learner); ``rvf_tabular.learners`` documents the protocol
 DEFAULT_EVAL_EPISODES = 50
+#: on a task, a streams learner's evaluation episodes (the GRU): drawn once per row from this seed, never learned from
+GRU_EVAL_SEED, GRU_EVAL_EPISODES = 7_777_777, 10
 
 
-def register_method(name: str, fn, *, label: str | None = None, defaults: dict | None = None,
-                    predicts: str = "values") -> Learner:
-    """Shorthand for ``learners.register_learner(Learner(name, label or name, fn, defaults, predicts))``."""
-    return register_learner(Learner(name, label or name, fn, dict(defaults or {}), predicts))
+def _count(name: str, value, lo: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r:.60}")
+    return int(value)
+
+
+def mdp_bound(mdp: TabularMDP, episodes: Episodes, v0=0.0) -> float:
+    """The divergence bound of ``evaluate``: ``errors.value_bound`` of the largest absolute reward
+    (the longest sampled episode as the horizon when gamma is 1), and at least ``DIVERGENCE_FACTOR``
+    times the largest initial value."""
+    r_max = float(max(np.abs(mdp.R).max(initial=0.0), np.abs(mdp.r_terminal).max(initial=0.0)))
+    horizon = int(episodes.lengths.max()) if mdp.gamma == 1.0 else None
+    b = value_bound(r_max, mdp.gamma, horizon=horizon) if r_max > 0 else 0.0
+    return max(b, DIVERGENCE_FACTOR * float(np.abs(np.asarray(v0, dtype=np.float64)).max(initial=0.0)), 1e-12)
 
 
 @dataclass
@@ -81,8 +93,10 @@ class EvaluationResult:
             if sel.ndim != 1 or sel.size == 0 or not np.issubdtype(sel.dtype, np.integer) or sel.min() < 0 \
                     or sel.max() >= n:
                 raise ValueError(f"states must be a non-empty list of states in [0, {n}), got {states!r}")
+            if np.unique(sel).size != sel.size:
+                raise ValueError(f"states must list each state once, got {np.asarray(states).tolist()!r:.80}")
             mu = np.zeros(n)
-            mu[sel] = 1.0 / np.unique(sel).size
+            mu[sel] = 1.0 / sel.size
         else:
             if states is not None:
                 raise ValueError("give state_weights or states, not both")
@@ -138,17 +152,19 @@ def predictions_from_paths(probe_predictions: np.ndarray, paths: Paths) -> np.nd
     return out
 
 
-def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 1, seed: int = 0,
+def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, seed: int = 0,
              v0=0.0, features=None, probe=None, eval_episodes: int = DEFAULT_EVAL_EPISODES,
              on_divergence: str = "raise", **hyper) -> EvaluationResult:
     """Run ``method`` on ``mdp`` for ``episodes`` episodes and ``seeds`` seeds in lock-step.
 
     Args:
-        mdp: the process to evaluate.
-        method: a registered learner name (``rvf_tabular.learners``; ``sorted(METHODS)``).
-        episodes, seeds, seed: episodes per seed; number of seeds; the one integer seed from which
-            every seed's stream is spawned (``seed_streams``). Seed ``i`` gives the same result
-            whatever ``seeds`` is.
+        mdp: the process to evaluate: a ``TabularMDP``, or a task with noisy observations
+            (``ptd_tasks.NoisyTask``: its streams of per-visit features, its per-state parameters,
+            its divergence bound; ``rms_error(states=task.observed)`` is then the task's error).
+        method: a registered learner name (``rvf_tabular.learners``), or a spec ``name:key=value``.
+        episodes, seeds, seed: episodes per seed (default 100, or the task's); number of seeds; the
+            one integer seed from which every seed's stream is spawned (``seed_streams``). Seed ``i``
+            gives the same result whatever ``seeds`` is.
         v0: initial value (scalar or per observation for one-hot features; see ``initial_weights``).
         features: ``(n_states + 1, F)`` feature table with a zero last row; default one-hot of the
             observation.
@@ -157,13 +173,25 @@ def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 
             ``(P, L)`` array padded with ``n_states``, or ``Paths``. Checked against ``mdp``.
         eval_episodes: number of evaluation episodes when ``probe`` is None (default 50).
         on_divergence: ``"raise"`` (``DivergenceError`` naming method, seed and episode) or
-            ``"mark"`` (record ``diverged_at`` per seed and go on).
+            ``"mark"`` (record ``diverged_at`` per seed and go on). The bound of the rule is the
+            caller's (``errors.divergence_bound``) or, outside such a block, ``mdp_bound``.
         **hyper: the method's hyper-parameters (``get_learner(method).defaults`` lists them with
             their defaults), e.g. ``alpha=0.1, lam=0.9, trace="replacing"``.
     """
+    from .ptd_tasks import NoisyTask
+
+    if not isinstance(method, str):
+        raise TypeError(f"method must be a string (a learner name), got {type(method).__name__}")
+    name, fixed = parse_method(method)
+    hyper = {**fixed, **hyper}
+    seeds, seed = _count("seeds", seeds), _count("seed", seed, 0)
+    if isinstance(mdp, NoisyTask):
+        return _evaluate_task(mdp, name, episodes, seeds, seed, on_divergence, hyper, features, probe)
     if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}")
-    learner = get_learner(method)
+        raise TypeError(f"mdp must be a TabularMDP or a NoisyTask, got {type(mdp).__name__}")
+    episodes = 100 if episodes is None else _count("episodes", episodes)
+    _count("eval_episodes", eval_episodes)
+    learner = get_learner(name)
     phi = mdp.one_hot_features() if features is None else check_features("features", features, mdp.n_states)
     w0 = initial_weights(mdp, phi, v0)
     paths = None
@@ -171,15 +199,78 @@ def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 
         paths = evaluation_paths(mdp, seed, eval_episodes) if probe is None else \
             check_paths(as_paths(probe, mdp.n_states), mdp)
     batch = sample_episodes(mdp, seed_streams(seed, seeds), episodes)
-    out = run_episodes(method, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
+    bound = current_bound()
+    with divergence_bound(mdp_bound(mdp, batch, v0) if np.isinf(bound) else bound):
+        out = run_episodes(name, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
     values = out.weights @ phi[: mdp.n_states].T
     unvisited = []
-    if paths is None:
+    if paths is None or "probe_predictions" not in out.extras:
         predictions = values
     else:
         predictions = predictions_from_paths(out.extras["probe_predictions"], paths)
         unvisited = [s for s in range(mdp.n_states) if np.isnan(predictions[..., s]).all()]
     config = dict(method=method, episodes=episodes, seeds=seeds, seed=seed, v0=np.asarray(v0).tolist(),
                   **{**learner.defaults, **hyper})
-    return EvaluationResult(method, predictions, values, out.weights, mdp.true_values(), batch, config,
+    return EvaluationResult(name, predictions, values, out.weights, mdp.true_values(), batch, config,
                             out.diverged_at, out.extras, paths, unvisited)
+
+
+def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_divergence: str = "mark"):
+    """Run ``method`` on streams of ``task`` (a ``NoisyTask``) with ``hyper`` (scalars or ``(B,)``
+    arrays; per-state parameters ``(B, 1)`` for one constant per row), the task's per-state parameters
+    (``Learner.task_params``; a string value names one, ``NoisyTask.parameter``) and the task's
+    divergence bound. Returns ``(LearnerOutput, error (B, E + 1))``: the task's error before and after
+    each episode (the GRU's: of its mean prediction along evaluation episodes, ``gru.gru_stream``)."""
+    from .sampling import TransitionStream as _TS
+    from .ptd_tasks import sample_feature_streams
+
+    if not isinstance(streams, _TS):
+        raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
+    name, fixed = parse_method(method)
+    learner = get_learner(name)
+    kw = {**learner.defaults, **fixed, **hyper}
+    for h, key in learner.task_params.items():
+        if h not in fixed and h not in hyper:
+            kw[h] = task.params[key]
+    for h, v in list(kw.items()):
+        if isinstance(v, str) and (h in learner.per_state or h == "beta_features"):
+            kw[h] = task.parameter(h, v)
+    if learner.stream is None and learner.stream_fn is not None:
+        import inspect
+        if "eval_streams" in inspect.signature(learner.stream_fn).parameters:
+            kw.update(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=streams.shape[0],
+                                                          episodes=GRU_EVAL_EPISODES),
+                      observed=task.observed, v_true=task.true_values())
+    with divergence_bound(task.divergence_bound):
+        out = run_stream(name, streams, on_divergence=on_divergence, **kw)
+    err = out.extras["observed_error"] if "observed_error" in out.extras else task.error(out.weights)
+    return out, err
+
+
+def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):
+    from .ptd_tasks import sample_feature_streams
+
+    if features is not None or probe is not None:
+        raise ValueError("features and probe do not apply to a task (its streams carry their features)")
+    episodes = task.episodes if episodes is None else _count("episodes", episodes)
+    streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
+    out, err = run_task(task, name, streams, hyper, on_divergence=on_divergence)
+    n = task.n_states
+    B, K = err.shape
+    v = task.true_values()
+    if "state_predictions" in out.extras:
+        pred = np.full((B, K, n), np.nan)
+        pred[..., task.observed] = out.extras["state_predictions"]
+        values = np.full((B, K, n), np.nan)
+    else:
+        values = np.full((B, K, n), np.nan)
+        values[..., task.observed] = out.weights @ task.phi[task.observed].T
+        pred = values
+    unvisited = [s for s in range(n) if np.isnan(pred[..., s]).all()]
+    learner = get_learner(name)
+    config = dict(method=name, task=task.name, episodes=episodes, seeds=seeds, seed=seed,
+                  **{**learner.defaults, **{k: v for k, v in hyper.items()}})
+    res = EvaluationResult(name, pred, values, out.weights, v, None, config, out.diverged_at, out.extras, None,
+                           unvisited)
+    res.extras["task_error"] = err
+    return res

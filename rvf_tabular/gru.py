@@ -1,7 +1,7 @@
 """GRU value predictor with manual backpropagation through time: the Y-chain's recurrent baseline.
 
 A GRU (Cho et al. 2014; Chung et al. 2014) reads the observations ``x_t`` of an episode (one-hot ids,
-or feature vectors: ``peers.gru_value`` on tasks with noisy observations) and a linear head predicts
+or feature vectors: ``gru_stream`` on tasks with noisy observations) and a linear head predicts
 the value at each step:
 
     z_t = sigmoid(W_z x_t + U_z h_{t-1} + b_z)          update gate
@@ -33,7 +33,8 @@ from .rvf import sigmoid as _sig
 from .sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_rate
 
-__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_backward", "gru_loss_and_grad", "gru"]
+__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
+           "episodes_of"]
 
 PARAM_NAMES = ("W_z", "W_r", "W_n", "U_z", "U_r", "U_n", "b_z", "b_r", "b_n", "w", "c")
 _INIT_KEY = 0x475255  # separates the GRU's initialisation streams from the episode streams of a seed
@@ -246,4 +247,103 @@ def gru(episodes: Episodes, phi=None, w0=0.0, *, alpha, lam, hidden=10, loss="me
     extras = {"predictions": preds, "params": params}
     if probe_vals is not None:
         extras["probe_predictions"] = probe_vals
+    return LearnerOutput(W, monitor.diverged_at, extras)
+
+
+# ---- the GRU on streams of per-visit features (tasks with noisy observations) ------------------------
+def episodes_of(streams):
+    """Each row's episodes as padded arrays: ``x (B, E, T, F)``, ``rewards``, ``discounts``, ``mask``
+    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``."""
+    B, K = streams.shape
+    E, F, n = streams.n_episodes, streams.n_features, streams.n_states
+    if streams.x is None or n is None:
+        raise ValueError("the GRU on streams needs per-visit features (stream.x) and state indices")
+    idx = np.broadcast_to(np.arange(K), (B, K))
+    start = np.maximum.accumulate(np.where(streams.first, idx, 0), axis=1)
+    pos = idx - start
+    v = streams.valid
+    lengths = np.zeros((B, E), dtype=np.int64)
+    b_idx = np.broadcast_to(np.arange(B)[:, None], (B, K))
+    np.add.at(lengths, (b_idx[v], streams.episode[v]), 1)
+    T = max(int(lengths.max()), 1)
+    x = np.zeros((B, E, T, F))
+    rewards, discounts = np.zeros((B, E, T)), np.zeros((B, E, T))
+    mask = np.zeros((B, E, T), dtype=bool)
+    states = np.full((B, E, T), n, dtype=np.int64)
+    at = (b_idx[v], streams.episode[v], pos[v])
+    x[at], rewards[at], discounts[at], mask[at], states[at] = (streams.x[v], streams.rewards[v],
+                                                               streams.discounts[v], True, streams.states[v])
+    return x, rewards, discounts, mask, states, lengths
+
+
+def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eval_streams=None, observed=None,
+               v_true=None, on_divergence="raise", **ignored) -> LearnerOutput:
+    """The RVF paper's GRU baseline on streams of per-visit features: the GRU reads the feature vector seen at each
+    step (``gru.gru_forward`` with feature inputs) and, after each episode, takes one SGD step on
+    ``1/2 mean_t (G^lambda_t - v_t)^2`` with lambda-returns from its own predictions (``gru.gru``).
+
+    A GRU has no weight vector, so ``weights`` is NaN. Its prediction of a state depends on the path
+    to it: with ``eval_streams`` (a batch of evaluation episodes, one row per row of ``streams``,
+    never learned from), ``observed`` states and their ``v_true``, ``extras["observed_error"] (B, E + 1)``
+    is the mean over ``observed`` of the squared error of the GRU's mean prediction over the visits of
+    each state in the evaluation episodes (states no evaluation episode visits are left out and
+    counted in ``extras["unvisited"]``), before training and after each episode. Divergence: the one
+    rule (``rvf_tabular.errors``) over every parameter, with the bound in effect. ``ignored``: the
+    stream driver's ``w0`` / ``loss`` (a GRU has no weight vector; the loss is the mean over steps).
+    """
+    from .sampling import TransitionStream
+
+    if not isinstance(streams, TransitionStream):
+        raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
+    B = streams.shape[0]
+    alpha = check_rate("alpha", alpha, B)
+    lam = check_rate("lam", lam, B, upper=1.0)
+    X, R, D, M, _, lengths = episodes_of(streams)
+    E = streams.n_episodes
+    params = gru_init(_init_streams(init_seed, np.arange(B)), streams.n_features, hidden)
+    err_curve = unvisited = None
+    if eval_streams is not None:
+        if eval_streams.shape[0] != B:
+            raise ValueError(f"eval_streams must have {B} rows (one per row of streams), got {eval_streams.shape[0]}")
+        obs_idx = np.asarray(observed, dtype=np.int64)
+        v_obs = np.asarray(v_true, dtype=np.float64)[obs_idx]
+        Xe, _, _, Me, Se, _ = episodes_of(eval_streams)
+        visit = (Se[..., None] == obs_idx) & Me[..., None]                 # (B, Ne, Te, n_obs)
+        counts = visit.sum(axis=(1, 2))
+        unvisited = (counts == 0).sum(axis=1)
+        err_curve = np.empty((B, E + 1))
+        state_pred = np.empty((B, E + 1, obs_idx.size))
+
+        def record(k):
+            pred = gru_forward(params, Xe)[0]                                # (B, Ne, Te)
+            mean = np.einsum("bnt,bnto->bo", pred, visit) / np.maximum(counts, 1)
+            state_pred[:, k] = np.where(counts > 0, mean, np.nan)
+            err_curve[:, k] = np.nanmean(np.where(counts > 0, (mean - v_obs) ** 2, np.nan), axis=1)
+    else:
+        def record(k):
+            pass
+
+    monitor = DivergenceMonitor("gru", B, on_divergence)
+    record(0)
+    last = _pack(params)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for e in range(E):
+            L = max(int(lengths[:, e].max()), 1)
+            values, cache = gru_forward(params, X[:, e, None, :L])
+            v = values[:, 0]
+            v_next = np.concatenate([v[:, 1:], np.zeros((B, 1))], axis=1)
+            G = lambda_returns(R[:, e, :L], D[:, e, :L], v_next, lam.reshape(-1, 1))
+            err = np.where(M[:, e, :L] & monitor.alive[:, None], G - v, 0.0) / np.maximum(lengths[:, e], 1)[:, None]
+            grads = gru_backward(params, cache, -err[:, None, :])
+            for name in PARAM_NAMES:
+                params[name] = params[name] - alpha.reshape((B,) + (1,) * (params[name].ndim - 1)) * grads[name]
+            state = _pack(params)
+            monitor.check(e, state, last)
+            params = _unpack(state, params)
+            last = state
+            record(e + 1)
+    W = np.full((B, E + 1, streams.n_features), np.nan)
+    extras = {"params": params}
+    if err_curve is not None:
+        extras.update(observed_error=err_curve, unvisited=unvisited, state_predictions=state_pred)
     return LearnerOutput(W, monitor.diverged_at, extras)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["pyplot", "STYLE", "COLORS", "MARKERS", "band", "steps_in_millions", "legend_outside",
-           "robust_ylim", "label_for", "mathify", "legend_below"]
+           "robust_ylim", "label_for", "mathify", "legend_below", "color_for", "marker_for"]
 
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
          "axes.spines.top": False, "axes.spines.right": False, "axes.grid": True, "grid.alpha": 0.25,
@@ -17,16 +17,40 @@ COLORS = {"true_online_td_lambda": "tab:olive", "lambda_return": "tab:orange", "
           "td_lambda": "tab:green", "true_online": "tab:olive", "rtd": "tab:red", "ortd": "tab:purple",
           "gru": "tab:brown", "ptd": "tab:cyan", "etd": "tab:pink", "lstd": "tab:gray",
           "ppo_large": "tab:cyan", "gru_ppo_window": "tab:brown", "gru_ppo_episode": "tab:pink",
-          "a2c": "tab:gray", "ra2c": "tab:purple"}
+          "a2c": "tab:gray", "ra2c": "tab:purple", "td_lambda_sd": "seagreen", "lstd_lambda": "tab:gray",
+          "etd:interest=variable": "tab:pink", "etd:interest=fixed": "goldenrod",
+          "rtd:beta_features=observation_type": "darkred", "rtd:lam=0.9:view=offline": "salmon",
+          "rtd:lam=0.9:view=offline:beta_features=observation_type": "sienna", "mc": "black",
+          "rtd_vbeta": "darkred"}
 MARKERS = {"true_online_td_lambda": "v", "lambda_return": "<", "ppo": "o", "rppo": "s", "rppo-separate": "D", "td0": "o", "td_lambda": "^", "true_online": "v",
            "rtd": "s", "ortd": "D", "gru": "x", "ptd": "P", "etd": "*", "lstd": ".", "ppo_large": "^",
-           "gru_ppo_window": "x", "gru_ppo_episode": "+", "a2c": "v", "ra2c": "P"}
+           "gru_ppo_window": "x", "gru_ppo_episode": "+", "a2c": "v", "ra2c": "P", "td_lambda_sd": "^",
+           "lstd_lambda": ".", "etd:interest=variable": "*", "etd:interest=fixed": "X",
+           "rtd:beta_features=observation_type": "s", "rtd:lam=0.9:view=offline": "d", "mc": "o"}
 _LABELS = {"ppo": "PPO", "rppo": "R-PPO", "rppo-separate": "R-PPO (separate clip)", "td0": "TD(0)",
            "td_lambda": r"TD($\lambda$)", "true_online": r"true online TD($\lambda$)",
            "true_online_td_lambda": r"true online TD($\lambda$)", "lambda_return": r"offline $\lambda$-return", "rtd": "RTD",
            "ortd": "O-RTD", "gru": "GRU", "ptd": "PTD", "etd": r"ETD($\lambda$)", "lstd": r"LSTD($\lambda$)",
            "ppo_large": "PPO (larger net)", "gru_ppo_window": "GRU-policy PPO (5-step BPTT)",
            "gru_ppo_episode": "GRU-policy PPO (whole episodes)", "a2c": "A2C", "ra2c": "R-A2C"}
+
+
+def color_for(method: str, index: int = 0) -> str:
+    """The colour of a method or method spec (``name:key=value``): its own, its learner's, or the
+    ``index``-th of matplotlib's tab10 cycle for a method without one (a user's learner)."""
+    if method in COLORS:
+        return COLORS[method]
+    base = method.split(":")[0]
+    if ":" not in method and base in COLORS:
+        return COLORS[base]
+    cycle = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
+             "tab:gray", "tab:olive", "tab:cyan")
+    return cycle[index % len(cycle)]
+
+
+def marker_for(method: str) -> str | None:
+    """The marker of a method or method spec (its own, else its learner's, else None)."""
+    return MARKERS.get(method, MARKERS.get(method.split(":")[0]))
 
 
 def label_for(method: str) -> str:

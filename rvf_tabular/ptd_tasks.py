@@ -7,7 +7,8 @@ are not aliased with one another: each visit looks different, and nothing in it 
 Terminal rewards may carry Gaussian noise as well (the elevator's goals).
 
 ``sample_feature_streams(task, seed=, seeds=, episodes=)`` draws the episodes of many seeds at once
-and lays each seed's transitions end to end (``FeatureStreams``): the transitions follow
+and lays each seed's transitions end to end (a ``sampling.TransitionStream`` carrying the feature
+vector seen at each visit, ``x`` and ``x_next``): the transitions follow
 ``rvf_tabular.sampling``'s protocol from one stream per seed, and the observation and reward noise
 come from a second stream per seed, drawn in visit order; the feature vector of ``s_{t+1}`` is the
 one the learner sees at step ``t + 1`` (the same visit). Seed ``i`` is the same whatever ``seeds`` is.
@@ -33,12 +34,14 @@ import numpy as np
 
 from .envs import random_walk, y_chain
 from .mdp import TabularMDP
-from .sampling import sample_episodes
+from .sampling import TransitionStream, sample_episodes
 
-__all__ = ["NoisyTask", "FeatureStreams", "sample_feature_streams", "ptd_y_chain", "ptd_elevator",
-           "random_walk_task", "rvf_y_chain_task", "TASKS", "make_task", "PTD_LENGTHS"]
+__all__ = ["NoisyTask", "sample_feature_streams", "ptd_y_chain", "ptd_elevator",
+           "random_walk_task", "rvf_y_chain_task", "TASKS", "make_task", "PTD_LENGTHS", "MAX_LENGTH"]
 
 PTD_LENGTHS = (5, 10, 15, 20, 25)
+#: the longest chain a task is built with (a larger one is an argument error, not a NumPy allocation error)
+MAX_LENGTH = 1000
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,7 +59,12 @@ class NoisyTask:
             terminating from each state (0: none).
         observed: indices of the states on which the error is measured (default: the fully observed).
         params: the per-state parameters of the PTD paper's runs (``(n,)`` arrays; see each task).
+            A learner takes them by name (``parameter``): PTD's ``beta`` is ``params["beta"]``,
+            ETD's ``interest="fixed"`` is ``params["interest_fixed"]``.
         episodes: the paper's number of episodes for this task.
+        divergence_bound: the bound of the divergence rule (``rvf_tabular.errors``) on these tasks:
+            weights beyond it are a blow-up (true values lie within [-1, 3]; for one-hot features the
+            weights are the values, and a fit on N(0.5, 1) features needs weights of order one).
     """
 
     name: str
@@ -69,6 +77,7 @@ class NoisyTask:
     noise_std: float = 1.0
     params: dict = field(default_factory=dict)
     episodes: int = 100
+    divergence_bound: float = 1e3
 
     def __post_init__(self):
         n = self.mdp.n_states
@@ -123,55 +132,24 @@ class NoisyTask:
         out[:-1, 0], out[:-1, 1] = ~self.noisy, self.noisy
         return out
 
+    def parameter(self, name: str, value):
+        """The task's value of a learner's hyper-parameter ``name`` given as the string ``value``:
+        ``params[name + "_" + value]``, else ``params[value]``; ``beta_features="observation_type"``
+        is ``observation_type_features()``. ``ValueError`` naming both otherwise."""
+        if name == "beta_features" and value == "observation_type":
+            return self.observation_type_features()
+        for key in (f"{name}_{value}", value):
+            if key in self.params:
+                return self.params[key]
+        names = sorted({k[len(name) + 1:] for k in self.params if k.startswith(name + "_")} | set(self.params))
+        raise ValueError(f"{name}={value!r}: task {self.name} has no such parameter; it has {names}")
+
     def error(self, weights: np.ndarray) -> np.ndarray:
         """Mean squared error of ``w . x(s)`` against ``v_pi(s)`` over ``observed``, for weights
         ``(..., F)``: ``mean_s (w . phi(s) - v_pi(s))^2`` (the PTD paper's error measure)."""
         X = self.phi[self.observed]
         v = self.true_values()[self.observed]
         return (((np.asarray(weights) @ X.T) - v) ** 2).mean(axis=-1)
-
-
-@dataclass(frozen=True)
-class FeatureStreams:
-    """Each seed's transitions end to end, with the feature vector seen at each step.
-
-    Arrays ``(B, K)`` unless noted: ``states`` ``s_t`` (``n`` on padding), ``next_states``
-    (``n`` = terminal), ``x (B, K, F)`` the features of ``s_t`` at this visit, ``x_next (B, K, F)``
-    those of ``s_{t+1}`` (0 if terminal), ``rewards`` ``r_{t+1}``, ``discounts`` (gamma, 0 into the
-    terminal state), ``valid``, ``first`` (``s_t`` starts an episode), ``last`` (the transition
-    ends one), ``episode`` (its index, -1 on padding).
-    """
-
-    states: np.ndarray
-    next_states: np.ndarray
-    x: np.ndarray
-    x_next: np.ndarray
-    rewards: np.ndarray
-    discounts: np.ndarray
-    valid: np.ndarray
-    first: np.ndarray
-    last: np.ndarray
-    episode: np.ndarray
-    n_states: int
-    n_episodes: int
-    gamma: float
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """``(rows, K)``."""
-        return self.rewards.shape
-
-    @property
-    def n_features(self) -> int:
-        return self.x.shape[2]
-
-    def select(self, rows) -> "FeatureStreams":
-        """The streams of the given rows (e.g. ``np.tile(arange(S), H)``: S seeds for H settings)."""
-        idx = np.atleast_1d(np.asarray(rows, dtype=np.int64))
-        f = lambda a: a[idx]  # noqa: E731
-        return FeatureStreams(f(self.states), f(self.next_states), f(self.x), f(self.x_next),
-                              f(self.rewards), f(self.discounts), f(self.valid), f(self.first),
-                              f(self.last), f(self.episode), self.n_states, self.n_episodes, self.gamma)
 
 
 def _noise_streams(seed: int, seeds: int) -> tuple[list, list]:
@@ -185,7 +163,7 @@ def _noise_streams(seed: int, seeds: int) -> tuple[list, list]:
     return [make(c[0]) for c in children], [make(c[1]) for c in children]
 
 
-def sample_feature_streams(task: NoisyTask, *, seed: int, seeds: int, episodes: int | None = None) -> FeatureStreams:
+def sample_feature_streams(task: NoisyTask, *, seed: int, seeds: int, episodes: int | None = None) -> TransitionStream:
     """Sample ``episodes`` episodes (default: the task's) for each of ``seeds`` seeds spawned from ``seed``.
 
     Transitions: ``sampling.sample_episodes`` on the first generator of each seed. Noise: the second
@@ -214,13 +192,13 @@ def sample_feature_streams(task: NoisyTask, *, seed: int, seeds: int, episodes: 
     x_next = np.zeros_like(x)
     x_next[:, :-1] = x[:, 1:]
     x_next[~(s.valid & ~terminal)] = 0.0
-    return FeatureStreams(s.states, s.next_states, x, x_next, rewards, s.discounts, s.valid, s.first,
-                          s.last, s.episode, n, episodes, task.mdp.gamma)
+    return TransitionStream(s.states, s.next_states, rewards, s.terminated, s.starts, s.valid, s.discounts,
+                            x=x, x_next=x_next, n_states=n, gamma=float(task.mdp.gamma))
 
 
 def _check_length(n) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-        raise ValueError(f"n (the chain length) must be an integer >= 2, got {n!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= MAX_LENGTH:
+        raise ValueError(f"n (the chain length) must be an integer >= 2 and <= {MAX_LENGTH}, got {n!r}")
     return int(n)
 
 
@@ -295,7 +273,7 @@ def random_walk_task(n: int = 19, beta: float = 0.5) -> NoisyTask:
     """The ``n``-state random walk (-1 / +1, gamma = 1), one-hot, no noise; the error is over every
     state. ``params``: a constant ``beta`` (PTD), ``lam_td = 1 - beta`` and ``lam_etd = 1 - beta``,
     ``interest_variable = beta`` and ``interest_fixed = 0.01`` everywhere; 100 episodes."""
-    mdp = random_walk(n)
+    mdp = random_walk(_check_length(n))
     phi = mdp.one_hot_features()
     b = np.full(n, float(beta))
     params = dict(beta=b, lam_td=1.0 - b, lam_etd=1.0 - b, interest_variable=b.copy(), interest_fixed=np.full(n, 0.01))
@@ -342,10 +320,13 @@ TASKS = {"ychain": ptd_y_chain, "elevator": ptd_elevator, "random_walk": lambda 
 
 
 def make_task(name: str, length: int | None = None) -> NoisyTask:
-    """A task by name (``TASKS``) and length (ignored by ``rvf_ychain``; 19 for ``random_walk``)."""
+    """A task by name (``TASKS``) and length (default each task's; ``rvf_ychain`` and ``two_corridors``
+    take none)."""
     if name not in TASKS:
         raise ValueError(f"task must be one of {sorted(TASKS)}, got {name!r}")
     if name in ("rvf_ychain", "two_corridors"):
+        if length is not None:
+            raise ValueError(f"task {name} has no length, got length {length!r}")
         return TASKS[name]()
     if length is None:
         return TASKS[name]()

@@ -21,7 +21,7 @@ import numpy as np
 
 from .mdp import TabularMDP
 
-__all__ = ["UNIFORM_BLOCK", "Episodes", "TransitionStream", "TransitionStreams", "Paths", "seed_streams", "evaluation_stream",
+__all__ = ["UNIFORM_BLOCK", "Episodes", "TransitionStream", "Paths", "seed_streams", "evaluation_stream",
            "sample_episodes", "inverse_cdf", "as_paths", "check_paths", "paths_from_episodes", "path_from_start"]
 
 UNIFORM_BLOCK = 64
@@ -97,7 +97,13 @@ class TransitionStream:
     * ``starts[b, t]``: ``s_t`` is the first state of an episode;
     * ``valid[b, t]``: a real transition (False on padding at the end of a stream);
     * ``discounts`` (optional, ``(B, T)``): the discount of each transition (``gamma`` or 0); None
-      when the learner applies ``gamma * ~terminated`` itself.
+      when the learner applies ``gamma * ~terminated`` itself;
+    * ``x``, ``x_next`` (optional, ``(B, T, F)``): the feature vector seen at ``s_t`` on this visit
+      and the one seen at ``s_{t+1}`` (0 when terminal), for tasks whose states look different on
+      every visit (noisy observations); None when features come from the states (a table indexed
+      by the state, or a function of continuous states);
+    * ``n_states`` (tabular streams: the number of states, index ``n_states`` terminal and padding;
+      None for continuous states) and ``gamma`` (the task's discount, None if not recorded).
 
     The last episode of a stream may be cut at ``T`` without terminating. Tabular ``Episodes`` give
     one stream per seed (``Episodes.as_streams``), padded at the end only, so a lock-step loop runs
@@ -111,11 +117,33 @@ class TransitionStream:
     starts: np.ndarray
     valid: np.ndarray
     discounts: np.ndarray | None = None
+    x: np.ndarray | None = None
+    x_next: np.ndarray | None = None
+    n_states: int | None = None
+    gamma: float | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
         """``(rows, transitions)``."""
         return self.rewards.shape
+
+    @property
+    def n_features(self) -> int | None:
+        """``F`` of the per-visit features (None when the stream carries none)."""
+        return None if self.x is None else self.x.shape[2]
+
+    @cached_property
+    def n_episodes(self) -> int:
+        """The largest number of episodes any row starts."""
+        return int(self.starts.sum(axis=1).max()) if self.starts.size else 0
+
+    def select(self, rows) -> "TransitionStream":
+        """The streams of the given rows (e.g. ``np.tile(arange(S), H)``: S seeds for H settings)."""
+        idx = np.atleast_1d(np.asarray(rows, dtype=np.int64))
+        take = lambda a: None if a is None else a[idx]  # noqa: E731
+        return TransitionStream(take(self.states), take(self.next_states), take(self.rewards),
+                                take(self.terminated), take(self.starts), take(self.valid), take(self.discounts),
+                                take(self.x), take(self.x_next), self.n_states, self.gamma)
 
     @property
     def first(self) -> np.ndarray:
@@ -159,10 +187,7 @@ class TransitionStream:
         valid = t >= 0
         return cls(states=lay(ep.states[:, :, :-1], ep.n_states, np.int64), next_states=next_states,
                    rewards=lay(ep.rewards, 0.0, np.float64), terminated=valid & (next_states == ep.n_states),
-                   starts=t == 0, valid=valid, discounts=lay(ep.discounts, 0.0, np.float64))
-
-
-TransitionStreams = TransitionStream  # the earlier name of the tabular layout
+                   starts=t == 0, valid=valid, discounts=lay(ep.discounts, 0.0, np.float64), n_states=ep.n_states)
 
 
 def sample_episodes(mdp: TabularMDP, rngs: list[np.random.Generator], episodes: int,

@@ -21,7 +21,7 @@ from .sampling import Episodes
 
 __all__ = ["LearnerOutput", "dot", "check_features", "check_episode_inputs", "td0_step", "td_lambda_step", "true_online_td_lambda_step",
            "td0", "td_lambda", "true_online_td_lambda", "lambda_return", "lambda_return_targets",
-           "check_rate"]
+           "check_rate", "check_scalar"]
 
 
 @dataclass
@@ -63,9 +63,33 @@ def dot(w, x):
 _dot = dot
 
 
+def _numbers(name: str, value) -> np.ndarray:
+    """``value`` as a float array; strings, None, booleans and non-numbers are one ``ValueError`` naming ``name``."""
+    bad = value is None or isinstance(value, (str, bytes, bool, np.bool_))
+    if not bad:
+        try:
+            arr = np.asarray(value)
+        except (TypeError, ValueError):
+            bad = True
+        else:
+            bad = arr.dtype.kind not in "iuf"
+    if bad:
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r:.60}")
+    return arr.astype(np.float64)
+
+
+def check_scalar(name: str, value, lo: float, hi: float | None = None) -> float:
+    """A finite number in ``[lo, hi]``; one ``ValueError`` naming ``name`` otherwise."""
+    arr = _numbers(name, value)
+    if arr.ndim != 0 or not np.isfinite(arr) or arr < lo or (hi is not None and arr > hi):
+        allowed = f"[{lo:g}, {hi:g}]" if hi is not None else f">= {lo:g}"
+        raise ValueError(f"{name} must be a number in {allowed}, got {value!r:.60}")
+    return float(arr)
+
+
 def check_rate(name: str, value, batch: int, upper: float | None = None) -> np.ndarray:
     """Validate a step size / trace parameter (scalar or ``(batch,)``); return it as ``(batch,)``."""
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _numbers(name, value)
     if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] != batch):
         raise ValueError(f"{name} must be a scalar or have shape ({batch},), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0.0) or (upper is not None and np.any(arr > upper)):
@@ -161,7 +185,7 @@ def _episode_arrays(episodes: Episodes, e):
 
 
 def _run_online(name, episodes: Episodes, phi, w, W, step, decay, on_divergence, check_every=32):
-    """Drive an online learner over each seed's episodes laid end to end (``TransitionStreams``).
+    """Drive an online learner over each seed's episodes laid end to end (``TransitionStream``).
 
     ``step(w, trace_state, x, r, discount, x_next, decay_k, first_k, active) -> (w, trace_state)``;
     ``decay_k`` is ``gamma * lambda`` inside an episode and 0 on its first step (so traces restart),

@@ -1,4 +1,8 @@
-"""Stream learners: reduction to the tabular drivers, RTD(0)'s step and traces, convergence, errors."""
+"""Stream learners: reduction to the tabular drivers, RTD(0)'s step and traces, convergence, errors.
+
+They run through the one step driver ``learners.run_stream`` (formerly ``linear.learners.run_stream_learner``);
+RTD on streams takes its target's ``lam`` (RTD(0): ``lam=0``) like every other caller, and divergence
+reports name the method by its registry name."""
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -6,15 +10,25 @@ from hypothesis import strategies as st
 from scipy.special import expit
 
 from rvf_tabular.envs import random_episodic_chain
-from rvf_tabular.errors import DivergenceError
+from rvf_tabular.errors import DivergenceError, divergence_bound
 from rvf_tabular.mdp import TabularMDP
 from rvf_tabular.sampling import sample_episodes, seed_streams
 from rvf_tabular.td import td0, td_lambda, true_online_td_lambda
 from rvf_tabular.linear.features import OneHotFeatures
-from rvf_tabular.linear.learners import run_stream_learner
+from rvf_tabular.learners import run_stream as run_stream_learner
 from rvf_tabular.linear.metrics import mean_and_stderr, rmsve, rmsve_vbeta
-from rvf_tabular.linear.rtd_linear import rtd0_linear_step, rvf_recursion
-from rvf_tabular.linear.stream import TransitionStream, stream_from_episodes
+from rvf_tabular.linear.rtd_linear import rtd0_linear_step
+from rvf_tabular.rvf import rvf_window_recursion as rvf_recursion
+from rvf_tabular.sampling import TransitionStream
+
+
+def stream_from_episodes(ep):
+    """Tabular episodes as a stream of continuous-style states ``(B, T, 1)`` (the index as a float),
+    so the callable-features path (``OneHotFeatures``) is what runs."""
+    s = ep.as_streams()
+    return TransitionStream(states=s.states[..., None].astype(np.float64),
+                            next_states=s.next_states[..., None].astype(np.float64), rewards=s.rewards,
+                            terminated=s.terminated, starts=s.starts & s.valid, valid=s.valid)
 
 
 def tabular_problem(seed, n=5, seeds=3, episodes=6):
@@ -56,7 +70,7 @@ def test_linear_rtd0_matches_the_tabular_rtd_of_rvf_tabular_rtd(seed, bootstrap)
     mdp, ep, stream = tabular_problem(seed)
     phi = mdp.one_hot_features()
     ref = rtd_mod.rtd(ep, phi, alpha=0.2, alpha_beta=0.7, lam=0.0, gamma=mdp.gamma, bootstrap=bootstrap)
-    out = run_all_checkpoints("rtd", stream, phi, mdp.gamma, alpha=0.2, alpha_beta=0.7, bootstrap=bootstrap)
+    out = run_all_checkpoints("rtd", stream, phi, mdp.gamma, alpha=0.2, alpha_beta=0.7, lam=0.0, bootstrap=bootstrap)
     for b, ends in enumerate(stream.episode_ends()):
         np.testing.assert_allclose(out.weights[b, ends], ref.weights[b, 1:], rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(out.omegas[b, ends], ref.extras["omega"][b, 1:], rtol=1e-10, atol=1e-12)
@@ -126,7 +140,7 @@ def test_rtd_with_beta_pinned_at_one_is_td0():
     mdp, ep, stream = tabular_problem(5)
     phi = mdp.one_hot_features()
     a = run_all_checkpoints("td0", stream, phi, mdp.gamma, alpha=0.3)
-    b = run_all_checkpoints("rtd", stream, phi, mdp.gamma, alpha=0.3, alpha_beta=0.0, omega0=40.0)
+    b = run_all_checkpoints("rtd", stream, phi, mdp.gamma, alpha=0.3, alpha_beta=0.0, omega0=40.0, lam=0.0)
     assert expit(40.0) == 1.0
     np.testing.assert_allclose(b.weights, a.weights, rtol=1e-12, atol=1e-12)
 
@@ -148,7 +162,7 @@ def test_td_learners_converge_to_an_exactly_representable_value_function():
     stream = stream_from_episodes(ep)
     phi, v_true = mdp.one_hot_features(), mdp.true_values()
     for method, kw in [("td0", {}), ("td_lambda", {"lam": 0.8}), ("true_online_td_lambda", {"lam": 0.8}),
-                       ("rtd", {"alpha_beta": 0.0, "omega0": 40.0})]:
+                       ("rtd", {"alpha_beta": 0.0, "omega0": 40.0, "lam": 0.0})]:
         out = run_stream_learner(method, stream, OneHotFeatures(phi), gamma=mdp.gamma, alpha=0.2,
                                  checkpoints=[stream.shape[1]], **kw)
         np.testing.assert_allclose(out.weights[:, -1], np.broadcast_to(v_true, (2, 5)), atol=1e-8, err_msg=method)
@@ -162,7 +176,7 @@ def test_rtd_with_learned_beta_converges_when_every_state_has_the_same_value():
     np.testing.assert_allclose(mdp.true_values(), c)
     stream = stream_from_episodes(sample_episodes(mdp, seed_streams(1, 2), 600))
     phi = mdp.one_hot_features()
-    out = run_stream_learner("rtd", stream, OneHotFeatures(phi), gamma=gamma, alpha=0.3, alpha_beta=0.5,
+    out = run_stream_learner("rtd", stream, OneHotFeatures(phi), gamma=gamma, alpha=0.3, alpha_beta=0.5, lam=0.0,
                              checkpoints=[stream.shape[1]])
     np.testing.assert_allclose(out.weights[:, -1], c, atol=1e-6)
     beta = expit(out.omegas[:, -1])
@@ -194,11 +208,12 @@ def test_rmsve_and_vbeta_metrics_on_hand_made_cases():
 def test_divergence_is_reported_with_method_sample_and_episode():
     mdp, ep, stream = tabular_problem(2)
     phi = 30.0 * mdp.one_hot_features()   # alpha |x|^2 = 90: TD(0) blows up
-    with pytest.raises(DivergenceError, match=r"TD\(0\) diverged .* for seed \d+ in episode \d+"):
+    with pytest.raises(DivergenceError, match=r"td0 diverged .* for seed \d+ in episode \d+"), divergence_bound(1e6):
         run_stream_learner("td0", stream, OneHotFeatures(phi), gamma=mdp.gamma, alpha=0.1,
                            checkpoints=np.arange(0, stream.shape[1] + 1))
-    out = run_stream_learner("td0", stream, OneHotFeatures(phi), gamma=mdp.gamma, alpha=0.1,
-                             checkpoints=np.arange(0, stream.shape[1] + 1), on_divergence="mark")
+    with divergence_bound(1e6):
+        out = run_stream_learner("td0", stream, OneHotFeatures(phi), gamma=mdp.gamma, alpha=0.1,
+                                 checkpoints=np.arange(0, stream.shape[1] + 1), on_divergence="mark")
     assert np.all(out.diverged_at > 0)
     assert np.all(np.abs(out.weights) <= 1e6)
 
@@ -217,7 +232,7 @@ def test_bad_learner_inputs_raise_value_errors():
     with pytest.raises(ValueError, match="alpha must be"):
         run_stream_learner("td0", stream, f, gamma=0.9, alpha=-0.1, checkpoints=[1])
     with pytest.raises(ValueError, match="bootstrap must be one of"):
-        run_stream_learner("rtd", stream, f, gamma=0.9, alpha=0.1, alpha_beta=0.1, checkpoints=[1],
+        run_stream_learner("rtd", stream, f, gamma=0.9, alpha=0.1, alpha_beta=0.1, lam=0.0, checkpoints=[1],
                            bootstrap="q")
     with pytest.raises(TypeError, match="TransitionStream"):
         run_stream_learner("td0", ep, f, gamma=0.9, alpha=0.1, checkpoints=[1])

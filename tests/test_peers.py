@@ -1,22 +1,36 @@
-"""The peers' learners against their equations: hand-computed steps and the special cases."""
+"""The peers' learners against their equations: hand-computed steps and the special cases.
+
+Every learner runs through the one registry and step driver (``learners.run_stream``) on the one
+stream type; the names are the registry's: ``true_online`` is ``true_online_td_lambda``, ``lstd`` is
+``lstd_lambda``, and the former stream-only RTD(0) / O-RTD(0) are ``rtd`` / ``ortd`` with ``lam=0``
+(RTD(0)'s former default target ``bootstrap="v"`` is passed explicitly).
+"""
 import numpy as np
 import pytest
 
-from rvf_tabular import peers, td
-from rvf_tabular.ptd_tasks import (FeatureStreams, _noise_streams, ptd_y_chain, random_walk_task,
-                                   sample_feature_streams)
-from rvf_tabular.sampling import sample_episodes
+from rvf_tabular import td
+from rvf_tabular.errors import divergence_bound
+from rvf_tabular.evaluate import run_task
+from rvf_tabular.learners import learner_names, run_stream
+from rvf_tabular.ptd_tasks import _noise_streams, ptd_y_chain, random_walk_task, sample_feature_streams
+from rvf_tabular.sampling import TransitionStream, sample_episodes
+
+
+def run(name, s, on_divergence="mark", **kw):
+    """A learner of the registry on a stream of per-visit features, weights after each episode."""
+    if name in ("rtd", "ortd"):
+        kw = {"lam": 0.0, "bootstrap": "v", **kw}
+    return run_stream(name, s, on_divergence=on_divergence, **kw)
 
 
 def tiny_stream(gamma=0.9):
     """One seed, one episode s0 -> s1 -> s2 -> terminal with 2-d features and rewards 1, 0, 2."""
     x = np.array([[[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]]])
     x_next = np.array([[[0.5, 0.5], [0.0, 1.0], [0.0, 0.0]]])
-    return FeatureStreams(states=np.array([[0, 1, 2]]), next_states=np.array([[1, 2, 3]]), x=x, x_next=x_next,
-                          rewards=np.array([[1.0, 0.0, 2.0]]), discounts=np.array([[gamma, gamma, 0.0]]),
-                          valid=np.ones((1, 3), bool), first=np.array([[True, False, False]]),
-                          last=np.array([[False, False, True]]), episode=np.zeros((1, 3), np.int64),
-                          n_states=3, n_episodes=1, gamma=gamma)
+    return TransitionStream(states=np.array([[0, 1, 2]]), next_states=np.array([[1, 2, 3]]),
+                            rewards=np.array([[1.0, 0.0, 2.0]]), terminated=np.array([[False, False, True]]),
+                            starts=np.array([[True, False, False]]), valid=np.ones((1, 3), bool),
+                            discounts=np.array([[gamma, gamma, 0.0]]), x=x, x_next=x_next, n_states=3, gamma=gamma)
 
 
 def test_ptd_matches_hand_computed_trace_and_update():
@@ -28,7 +42,7 @@ def test_ptd_matches_hand_computed_trace_and_update():
         e = beta[t] * x + g * (1 - beta[t]) * e
         delta = s.rewards[0, t] + s.discounts[0, t] * w @ xn - w @ x
         w = w + a * delta * e
-    out = peers.ptd(s, alpha=a, beta=beta, w0=np.array([0.2, -0.1]))
+    out = run("ptd", s, alpha=a, beta=beta, w0=np.array([0.2, -0.1]))
     np.testing.assert_allclose(out.weights[0, -1], w, rtol=0, atol=1e-14)
 
 
@@ -43,7 +57,7 @@ def test_etd_matches_hand_computed_follow_on_emphasis_and_trace():
         e = g * lam[t] * e + M * x
         w = w + a * (s.rewards[0, t] + s.discounts[0, t] * w @ xn - w @ x) * e
         Ms.append(M)
-    out = peers.etd(s, alpha=a, lam=lam, interest=interest)
+    out = run("etd", s, alpha=a, lam=lam, interest=interest)
     np.testing.assert_allclose(out.weights[0, -1], w, atol=1e-14)
     np.testing.assert_allclose(out.extras["emphasis"][0], Ms, atol=1e-15)
     np.testing.assert_allclose(Ms, [0.5, 0.0, 0.5 * 2.0 + 0.5 * (0.9 * 0.45 + 2.0)], atol=1e-15)
@@ -58,33 +72,33 @@ def walk():
 def test_ptd_with_beta_one_is_td0(walk):
     _, s = walk
     a = np.array([0.05, 0.1, 0.2, 0.4])
-    np.testing.assert_array_equal(peers.ptd(s, alpha=a, beta=1.0).weights, peers.td0(s, alpha=a).weights)
+    np.testing.assert_array_equal(run("ptd", s, alpha=a, beta=1.0).weights, run("td0", s, alpha=a).weights)
 
 
 def test_ortd_with_beta_one_is_td0(walk):
     _, s = walk
     for boot in ("v", "vbeta"):
-        np.testing.assert_allclose(peers.ortd(s, alpha=0.1, beta=1.0, bootstrap=boot).weights,
-                                   peers.td0(s, alpha=0.1).weights, atol=1e-14)
+        np.testing.assert_allclose(run("ortd", s, alpha=0.1, beta=1.0, bootstrap=boot).weights,
+                                   run("td0", s, alpha=0.1).weights, atol=1e-14)
 
 
 def test_rtd_with_beta_saturated_at_one_and_frozen_is_td0(walk):
     _, s = walk  # one-hot features: omega . x = 40 on every state, sigmoid(40) == 1.0 exactly
-    out = peers.rtd(s, alpha=0.1, alpha_beta=0.0, omega0=40.0)
-    np.testing.assert_allclose(out.weights, peers.td0(s, alpha=0.1).weights, atol=1e-14)
+    out = run("rtd", s, alpha=0.1, alpha_beta=0.0, omega0=40.0)
+    np.testing.assert_allclose(out.weights, run("td0", s, alpha=0.1).weights, atol=1e-14)
 
 
 def test_etd_with_interest_one_and_lambda_one_is_td_one(walk):
     # lambda = 1: M_t = i(S_t) = 1, so e_t = gamma e_{t-1} + x_t, TD(1)'s trace.
     _, s = walk
-    np.testing.assert_allclose(peers.etd(s, alpha=0.05, lam=1.0, interest=1.0).weights,
-                               peers.td_lambda_sd(s, alpha=0.05, lam=1.0).weights, atol=1e-14)
+    np.testing.assert_allclose(run("etd", s, alpha=0.05, lam=1.0, interest=1.0).weights,
+                               run("td_lambda_sd", s, alpha=0.05, lam=1.0).weights, atol=1e-14)
 
 
 def test_etd_follow_on_with_unit_interest_counts_steps_when_gamma_is_one(walk):
     # gamma = 1, i = 1: F_t = t + 1 and M_t = lambda + (1 - lambda)(t + 1) at step t of an episode.
     _, s = walk
-    out = peers.etd(s, alpha=0.0, lam=0.25, interest=1.0)
+    out = run("etd", s, alpha=0.0, lam=0.25, interest=1.0)
     t = np.where(s.valid, np.cumsum(s.valid, axis=1) - 1, 0)
     starts = np.maximum.accumulate(np.where(s.first, np.arange(s.shape[1]), 0), axis=1)
     step_in_episode = np.arange(s.shape[1]) - starts
@@ -98,10 +112,10 @@ def test_state_dependent_lambda_constant_equals_td_lambda_of_td_module(walk):
     trans, _ = _noise_streams(3, 4)
     episodes = sample_episodes(task.mdp, trans, 30)
     ref = td.td_lambda(episodes, task.phi, alpha=0.1, lam=0.7, gamma=1.0)
-    got = peers.td_lambda_sd(s, alpha=0.1, lam=np.full(task.n_states, 0.7))
+    got = run("td_lambda_sd", s, alpha=0.1, lam=np.full(task.n_states, 0.7))
     np.testing.assert_allclose(got.weights, ref.weights, atol=1e-13)
     ref_to = td.true_online_td_lambda(episodes, task.phi, alpha=0.1, lam=0.7, gamma=1.0)
-    np.testing.assert_allclose(peers.true_online(s, alpha=0.1, lam=0.7).weights, ref_to.weights, atol=1e-13)
+    np.testing.assert_allclose(run("true_online_td_lambda", s, alpha=0.1, lam=0.7).weights, ref_to.weights, atol=1e-13)
 
 
 def _returns_regression(s, b, upto):
@@ -121,14 +135,14 @@ def _returns_regression(s, b, upto):
 def test_lstd_one_is_the_monte_carlo_least_squares_solution(walk):
     # gamma = 1, lambda = 1: A = sum x_t x_t^T (the trace telescopes), b = sum x_t G_t.
     _, s = walk
-    out = peers.lstd_lambda(s, lam=1.0)
+    out = run("lstd_lambda", s, lam=1.0)
     for b in range(2):
         np.testing.assert_allclose(out.weights[b, -1], _returns_regression(s, b, s.n_episodes), atol=1e-9)
 
 
 def test_lstd_zero_is_the_td_fixed_point_of_the_sample(walk):
     _, s = walk
-    out = peers.lstd_lambda(s, lam=0.0)
+    out = run("lstd_lambda", s, lam=0.0)
     b = 1
     m = s.valid[b]
     X, Xn, R, D = s.x[b][m], s.x_next[b][m], s.rewards[b][m], s.discounts[b][m]
@@ -146,8 +160,7 @@ def test_a_seed_in_a_batch_equals_the_seed_alone():
     for name, kw in [("ptd", dict(alpha=0.1, beta=task.params["beta"])),
                      ("etd", dict(alpha=0.3, lam=task.params["lam_etd"], interest=task.params["interest_variable"])),
                      ("rtd", dict(alpha=0.1, alpha_beta=0.5))]:
-        fn = peers.LEARNERS[name]["fn"]
-        np.testing.assert_array_equal(fn(big, **kw).weights[0], fn(alone, **kw).weights[0])
+        np.testing.assert_array_equal(run(name, big, **kw).weights[0], run(name, alone, **kw).weights[0])
 
 
 def test_per_row_step_sizes_equal_separate_runs():
@@ -155,38 +168,36 @@ def test_per_row_step_sizes_equal_separate_runs():
     s = sample_feature_streams(task, seed=2, seeds=2, episodes=10)
     rows = s.select([0, 1, 0, 1])
     a = np.array([0.1, 0.1, 0.3, 0.3])
-    both = peers.ptd(rows, alpha=a, beta=task.params["beta"]).weights
-    np.testing.assert_array_equal(both[2:], peers.ptd(s, alpha=0.3, beta=task.params["beta"]).weights)
+    both = run("ptd", rows, alpha=a, beta=task.params["beta"]).weights
+    np.testing.assert_array_equal(both[2:], run("ptd", s, alpha=0.3, beta=task.params["beta"]).weights)
 
 
 def test_divergence_is_marked_and_the_row_frozen_at_finite_weights():
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=0, seeds=2, episodes=100)
-    out = peers.etd(s, alpha=np.array([0.01, 50.0]), lam=task.params["lam_etd"], interest=1.0)
+    with divergence_bound(1e6):
+        out = run("etd", s, alpha=np.array([0.01, 50.0]), lam=task.params["lam_etd"], interest=1.0)
     assert out.diverged_at[0] == -1 and out.diverged_at[1] >= 0
-    assert np.all(np.abs(out.weights) <= peers.MAX_WEIGHT)
+    assert np.all(np.abs(out.weights) <= 1e6)
     with pytest.raises(Exception, match="etd diverged"):
-        peers.etd(s, alpha=50.0, lam=task.params["lam_etd"], interest=1.0, on_divergence="raise")
+        run("etd", s, alpha=50.0, lam=task.params["lam_etd"], interest=1.0, on_divergence="raise")
 
 
 def test_bad_per_state_parameter_is_a_one_line_value_error():
     s = tiny_stream()
     with pytest.raises(ValueError, match=r"beta must hold values in \[0, 1\]"):
-        peers.ptd(s, alpha=0.1, beta=[0.5, 2.0, 0.1])
+        run("ptd", s, alpha=0.1, beta=[0.5, 2.0, 0.1])
     with pytest.raises(ValueError, match="lam must be a scalar, shape"):
-        peers.td_lambda_sd(s, alpha=0.1, lam=[0.5, 0.5])
-    with pytest.raises(TypeError, match="streams must be a FeatureStreams"):
-        peers.td0("nope", alpha=0.1)
+        run("td_lambda_sd", s, alpha=0.1, lam=[0.5, 0.5])
+    with pytest.raises(TypeError, match="stream must be a TransitionStream"):
+        run("td0", "nope", alpha=0.1)
 
 
 def test_every_registered_learner_returns_weights_for_every_episode():
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=0, seeds=2, episodes=7)
-    p = task.params
-    per_state = dict(beta=p["beta"], lam=p["lam_td"], interest=p["interest_variable"])
-    for name, spec in peers.LEARNERS.items():
-        kw = {k: (per_state[k] if v == "per-state" else v) for k, v in spec["hyper"].items()}
-        out = spec["fn"](s, **kw)
+    for name in learner_names("task"):
+        out, _ = run_task(task, name, s, {})
         assert out.weights.shape == (2, 8, 3), name
         if name == "gru":                      # no weight vector: NaN weights, predictions along paths
             assert np.all(np.isnan(out.weights)) and out.diverged_at.tolist() == [-1, -1]
@@ -195,33 +206,33 @@ def test_every_registered_learner_returns_weights_for_every_episode():
 
 
 def test_rtd_step_with_beta_on_the_value_features_is_the_linear_rtd0_step():
+    from rvf_tabular.learners import _rtd_stream
     from rvf_tabular.linear.rtd_linear import rtd0_linear_step
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=4, seeds=3, episodes=8)
     B, F = 3, 3
-    w, om = np.zeros((B, F)), np.full((B, F), 0.3)
-    ew, eo, vb = np.zeros((B, F)), np.zeros((B, F)), np.zeros(B)
-    ref = (w.copy(), om.copy(), ew.copy(), eo.copy(), vb.copy())
     a, ab = np.full(B, 0.1), np.full(B, 0.5)
+    init, step = _rtd_stream(dict(alpha=a, alpha_beta=ab, lam=np.zeros(B), bootstrap="vbeta", omega0=0.3), B, 1.0)
+    c = init(np.zeros((B, F)), None)
+    w, om = np.zeros((B, F)), np.full((B, F), 0.3)
+    ref = (w.copy(), om.copy(), np.zeros((B, F)), np.zeros((B, F)), np.zeros(B))
     for k in range(s.shape[1]):
         args = (s.rewards[:, k], s.discounts[:, k])
         first, act = s.first[:, k], s.valid[:, k]
-        ew, eo = np.where(first[:, None], 0, ew), np.where(first[:, None], 0, eo)
-        w, om, ew, eo, vb, _ = peers.rtd_step(w, om, ew, eo, vb, s.x[:, k], s.x[:, k], *args, s.x_next[:, k],
-                                              s.x_next[:, k], a, ab, first, act, "vbeta")
+        c = step(c, s.x[:, k], *args, s.x_next[:, k], first, act, s.states[:, k], s.next_states[:, k])
         r = list(ref)
         r[2], r[3] = np.where(first[:, None], 0, r[2]), np.where(first[:, None], 0, r[3])
         out = rtd0_linear_step(r[0], r[1], r[2], r[3], r[4], s.x[:, k], *args, s.x_next[:, k], a, ab, first, act,
                                "vbeta")
         ref = out[:5]
-    np.testing.assert_allclose(w, ref[0], atol=1e-12)
-    np.testing.assert_allclose(om, ref[1], atol=1e-12)
+    np.testing.assert_allclose(c.theta, ref[0], atol=1e-12)
+    np.testing.assert_allclose(c.omega, ref[1], atol=1e-12)
 
 
 def test_rtd_with_observation_type_features_learns_one_omega_per_kind():
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=0, seeds=2, episodes=5)
-    out = peers.rtd(s, alpha=0.1, alpha_beta=1.0, beta_features=task.observation_type_features())
+    out = run("rtd", s, alpha=0.1, alpha_beta=1.0, beta_features=task.observation_type_features())
     assert out.extras["omega"].shape == (2, 6, 2)
     noisy = np.append(task.noisy, False)[s.states] & s.valid & ~s.first
     om = out.extras["omega"]

@@ -1,4 +1,7 @@
-"""experiments.ptd_figure and experiments.suite end to end on tiny runs, and their argument errors."""
+"""experiments.ptd_figure and experiments.suite end to end on tiny runs, and their argument errors.
+
+Methods are registry specs: the earlier ``etd_fixed`` / ``rtd_typed`` given on the command line are
+``etd:interest=fixed`` / ``rtd:beta_features=observation_type`` in the results."""
 import json
 import subprocess
 import sys
@@ -16,16 +19,16 @@ def test_ptd_figure_writes_rows_curves_and_figure(tmp_path):
     data = json.loads((tmp_path / "results.json").read_text())
     assert (tmp_path / "ptd_figure.png").stat().st_size > 0
     rows = {r["method"]: r for r in data["rows"]}
-    assert set(rows) == {"ptd", "etd_fixed", "rtd_typed"}
+    assert set(rows) == {"ptd", "etd:interest=fixed", "rtd:beta_features=observation_type"}
     for r in rows.values():
         assert {"task", "length", "method", "final_mean", "final_se", "seeds"} <= set(r)
         assert r["task"] == "ychain" and r["length"] == 5 and r["seeds"] == 3
-    assert rows["ptd"]["hyper"] == {"alpha": 0.1} and rows["etd_fixed"]["hyper"] == {"alpha": 3.0}
+    assert rows["ptd"]["hyper"] == {"alpha": 0.1} and rows["etd:interest=fixed"]["hyper"] == {"alpha": 3.0}
     curve = data["curves"]["ychain"]["5"]["ptd"]
     assert len(curve["mean"]) == 7  # before the first episode and after each of 6
     assert curve["mean"][0] == pytest.approx((0.5 ** 2 + 2 ** 2 + 1) / 3)  # zero weights
-    assert "rtd_typed" in data["searches"]["ychain"]["5"]
-    assert set(data["learned_beta"]["ychain"]["5"]["rtd_typed"]) >= {"fully_observed", "noisy"}
+    assert "rtd:beta_features=observation_type" in data["searches"]["ychain"]["5"]
+    assert set(data["learned_beta"]["ychain"]["5"]["rtd:beta_features=observation_type"]) >= {"fully_observed", "noisy"}
 
 
 def test_suite_writes_table_and_grid_and_matches_a_rerun(tmp_path):

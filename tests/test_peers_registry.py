@@ -1,4 +1,7 @@
-"""The RVF's peers run through the one learner interface: evaluate(mdp, "ptd" | "etd" | ...)."""
+"""The RVF's peers run through the one learner interface: evaluate(mdp, "ptd" | "etd" | ...).
+
+The GRU on streams of per-visit features is the registry's ``gru`` through the one step driver's
+entry ``learners.run_stream`` (formerly ``peers.gru_value``; now ``gru.gru_stream``)."""
 import numpy as np
 import pytest
 
@@ -32,7 +35,7 @@ def test_a_per_state_parameter_of_the_wrong_shape_is_one_line_naming_it():
 
 def test_the_gru_on_one_hot_feature_streams_learns_exactly_as_the_tabular_gru():
     from rvf_tabular.gru import PARAM_NAMES, gru
-    from rvf_tabular.peers import feature_streams_from_episodes, gru_value
+    from rvf_tabular.learners import run_stream
     from rvf_tabular.envs import y_chain
     from rvf_tabular.sampling import sample_episodes, seed_streams
 
@@ -41,13 +44,13 @@ def test_the_gru_on_one_hot_feature_streams_learns_exactly_as_the_tabular_gru():
     phi_obs = np.vstack([np.eye(mdp.n_obs), np.zeros(mdp.n_obs)])           # one-hot of the observation
     phi = phi_obs[np.append(mdp.obs, mdp.n_obs)]                             # per state, zero terminal row
     a = gru(ep, alpha=0.5, lam=0.9, hidden=5)
-    b = gru_value(feature_streams_from_episodes(ep, phi, mdp.gamma), alpha=0.5, lam=0.9, hidden=5)
+    b = run_stream("gru", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.5, lam=0.9, hidden=5)
     for name in PARAM_NAMES:
         np.testing.assert_allclose(b.extras["params"][name], a.extras["params"][name], rtol=0, atol=1e-12)
 
 
 def test_the_gru_s_error_on_observed_states_is_measured_along_evaluation_episodes():
-    from rvf_tabular.peers import gru_value
+    from rvf_tabular.gru import gru_stream as gru_value
     from rvf_tabular.ptd_tasks import make_task, sample_feature_streams
 
     task = make_task("ychain", 5)

@@ -138,11 +138,12 @@ def _instance_json(case, params, gamma):
 
 def simulate(case: str, inst: dict, *, alpha: float = 1e-4, episodes: int = 2000, seeds: int = 5, seed: int = 0,
              max_weight: float = 1e6) -> dict:
-    """Run the case's online learner (``rvf_tabular.peers``) on sampled episodes of an instance with zero
+    """Run the case's online learner (the registry's ``td_lambda_sd`` / ``etd`` / ``ptd``) on sampled episodes of an instance with zero
     rewards (so ``w* = 0``), from ``w0 = 1``: how many seeds diverge (weights above ``max_weight``) and
     how many end with ``|w|`` above ten times its start (diverged ones included). A negative eigenvalue
     of ``A`` predicts growth for any small step."""
-    from rvf_tabular import peers
+    from rvf_tabular.errors import divergence_bound
+    from rvf_tabular.learners import run_stream
     from rvf_tabular.mdp import TabularMDP
     from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
 
@@ -152,14 +153,15 @@ def simulate(case: str, inst: dict, *, alpha: float = 1e-4, episodes: int = 2000
     task = NoisyTask(f"{case}_instance", mdp, np.vstack([phi, np.zeros(F)]), np.zeros(n, dtype=bool), np.zeros(n),
                      np.arange(n), episodes=episodes)
     streams = sample_feature_streams(task, seed=seed, seeds=seeds)
-    kw = dict(alpha=alpha, w0=1.0, max_weight=max_weight)
+    kw = dict(alpha=alpha, w0=1.0, on_divergence="mark")
     method = CASES[case][0]
-    if method == "td_lambda":
-        out = peers.td_lambda_sd(streams, lam=np.asarray(inst["lam"]), **kw)
-    elif method == "etd":
-        out = peers.etd(streams, lam=np.asarray(inst["lam"]), interest=np.asarray(inst["interest"]), **kw)
-    else:
-        out = peers.ptd(streams, beta=np.asarray(inst["beta"]), **kw)
+    with divergence_bound(max_weight):
+        if method == "td_lambda":
+            out = run_stream("td_lambda_sd", streams, lam=np.asarray(inst["lam"]), **kw)
+        elif method == "etd":
+            out = run_stream("etd", streams, lam=np.asarray(inst["lam"]), interest=np.asarray(inst["interest"]), **kw)
+        else:
+            out = run_stream("ptd", streams, beta=np.asarray(inst["beta"]), **kw)
     ok = out.diverged_at < 0
     norms = np.linalg.norm(out.weights, axis=2)                  # (seeds, episodes + 1)
     grew = (norms[:, -1] > 10 * norms[:, 0]) | ~ok

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import expit
 
-from .rtd_linear import rvf_recursion
+from ..rvf import rvf_window_recursion
 
 __all__ = ["rmsve", "rmsve_vbeta", "mean_and_stderr"]
 
@@ -44,7 +44,7 @@ def rmsve_vbeta(theta: np.ndarray, omega: np.ndarray, features, history: np.ndar
         Xh = features(history[lo:hi]).reshape((hi - lo) * L, F)
         v = (Xh @ Th).reshape(hi - lo, L, B * K).transpose(2, 0, 1)          # (BK, n, L)
         beta = expit(Xh @ Om).reshape(hi - lo, L, B * K).transpose(2, 0, 1)
-        vb, w0 = rvf_recursion(v, beta, history_valid[lo:hi][None])
+        vb, w0 = rvf_window_recursion(v, beta, history_valid[lo:hi][None])
         sq += ((vb - v_true[lo:hi]) ** 2).sum(axis=1)
         trunc += (w0 * (ages[lo:hi] >= L)).sum(axis=1)
     return np.sqrt(sq / N).reshape(B, K), (trunc / N).reshape(B, K)

@@ -19,11 +19,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
-from ..learners import get_learner, run_stream, stream_labels
+from ..errors import divergence_bound
+from ..learners import get_learner, learner_names, run_stream
 from .metrics import mean_and_stderr, rmsve_vbeta
 
 __all__ = ["PAPER_GRIDS", "grid", "GroundTruth", "Evaluation", "evaluate", "best_config",
            "paired_difference", "verdict", "Progress"]
+
+#: the bound of the one divergence rule on the learners' weights over CartPole's features (weights of
+#: 1e6 are a blow-up that overflows a few hundred transitions later); predictions are held to ``bound``
+WEIGHT_BOUND = 1e6
 
 PAPER_GRIDS = {"alpha": (1e-4, 5e-4, 1e-3, 5e-3, 1e-2, 5e-2),
                "alpha_beta": (1e-4, 1e-3, 5e-3, 1e-2),
@@ -39,8 +44,8 @@ def grid(method: str, grids: dict = PAPER_GRIDS) -> list[dict]:
         return [{"alpha": a, "lam": l} for a, l in itertools.product(grids["alpha"], grids["lam"])]
     if method == "rtd":
         return [{"alpha": a, "alpha_beta": b} for a, b in itertools.product(grids["alpha"], grids["alpha_beta"])]
-    if method not in stream_labels():
-        raise ValueError(f"method must be one of {list(stream_labels())}, got {method!r}")
+    if method not in learner_names("stream"):
+        raise ValueError(f"method must be one of {learner_names('stream')}, got {method!r}")
     keys = [k for k in get_learner(method).defaults if k in grids]     # a learner registered by a user
     return [dict(zip(keys, v)) for v in itertools.product(*(grids[k] for k in keys))]
 
@@ -105,8 +110,11 @@ def evaluate(method: str, stream, features, configs: list, truth: GroundTruth, *
     for k in ("alpha", "alpha_beta"):
         if k in per_row:
             per_row[k] = per_row[k] * float(step_scale)
-    out = run_stream(method, stream, features, gamma=gamma, checkpoints=ck, rows=rows,
-                             bootstrap=bootstrap, on_divergence="mark", **per_row)
+    if method == "rtd":
+        per_row.setdefault("lam", 0.0)   # CartPole's RTD is RTD(0) (the paper's appendix)
+    with divergence_bound(WEIGHT_BOUND):
+        out = run_stream(method, stream, features, gamma=gamma, checkpoints=ck, rows=rows,
+                         bootstrap=bootstrap, on_divergence="mark", **per_row)
     X = features(truth.observed)
     with np.errstate(over="ignore", invalid="ignore"):
         pred = np.einsum("bkf,nf->bkn", out.weights, X)

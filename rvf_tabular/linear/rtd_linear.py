@@ -10,12 +10,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..rtd import RTDConfig, RTDState, RTDStepInput, rtd_step
-from ..rvf import BOOTSTRAPS, rvf_window_recursion, sigmoid
+from ..rvf import BOOTSTRAPS, sigmoid
 from ..td import dot
 
-__all__ = ["BOOTSTRAPS", "rtd0_linear_step", "rvf_recursion"]
-
-rvf_recursion = rvf_window_recursion  # Eq. (value) along truncated windows (``rvf_tabular.rvf``)
+__all__ = ["BOOTSTRAPS", "rtd0_linear_step"]
 
 
 def rtd0_linear_step(theta, omega, e_theta, e_omega, vbeta_prev, x, r, discount, x_next, alpha,

@@ -545,11 +545,12 @@ def main(argv=None) -> int:
     for k, r in results["summary"].items():
         log(f"{r['label']}: final RMSVE {_fmt(r['rmsve_mean'], r['rmsve_stderr'])}, "
             f"{r['diverged_samples']} diverged")
-    for line in results["comparison"]["verdicts"]:
-        log(line)
     c = results["comparison"]
+    for line in c.get("verdicts", [c.get("note", "")]):
+        log(line)
+    holds = {True: "yes", False: "no", None: "not compared"}[c.get("paper_ordering_holds")]
     log(f"done in {results['seconds_total']:.1f} s; paper ordering (RVF about equal to TD(lambda), both better "
-        f"than TD(0)) holds: {'yes' if c['paper_ordering_holds'] else 'no'}")
+        f"than TD(0)) holds: {holds}")
     print(f"wrote {jpath} and {ppath}")
     return 0
 

@@ -1,0 +1,209 @@
+"""One registry, one stream type, one step driver, one divergence rule, and your own learner from the
+command line in every experiment."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rvf_tabular import LEARNERS, evaluate
+from rvf_tabular.envs import random_walk
+from rvf_tabular.learners import Learner, learner_names, register_learner
+from rvf_tabular.ptd_tasks import make_task
+from rvf_tabular.td import LearnerOutput
+
+ROOT = Path(__file__).resolve().parents[1]
+MC = str(ROOT / "examples" / "every_visit_mc.py")
+
+LAMBDA_PLUGIN = '''
+import numpy as np
+from dataclasses import dataclass
+from rvf_tabular.learners import Learner, register_learner
+from rvf_tabular.td import td_lambda_step
+
+@dataclass
+class C:
+    theta: np.ndarray
+    z: np.ndarray
+
+def steps(hyper, B, gamma):
+    alpha, decay = hyper["alpha"], gamma * hyper["lam"]
+    def step(c, x, r, d, xn, start, active):
+        z = np.where(start[:, None], 0.0, c.z)
+        c.theta, c.z = td_lambda_step(c.theta, z, x, r, d, xn, alpha, decay, active)
+        return c
+    return (lambda th, om: C(th, np.zeros_like(th))), step
+
+register_learner(Learner("my_td_lambda", "my TD(lambda)", stream=steps, defaults={"alpha": 0.1, "lam": 0.9},
+                         stream_hyper=("alpha", "lam")))
+'''
+
+
+@pytest.fixture
+def clean_registry():
+    """Plugins registered by a test are removed afterwards (and their modules forgotten)."""
+    before, mods = dict(LEARNERS), set(sys.modules)
+    yield
+    LEARNERS.clear()
+    LEARNERS.update(before)
+    for m in set(sys.modules) - mods:
+        if m.startswith("rvf_plugin_"):
+            del sys.modules[m]
+
+
+def test_grep_finds_one_learner_table_and_one_stream_type():
+    for path in list((ROOT / "rvf_tabular").rglob("*.py")) + list((ROOT / "experiments").glob("*.py")):
+        text = path.read_text()
+        assert "class FeatureStreams" not in text and "peers.LEARNERS" not in text, path
+        if path.name != "learners.py":
+            assert "LEARNERS = {" not in text and "LEARNERS: dict" not in text, path
+    assert not (ROOT / "rvf_tabular" / "linear" / "learners.py").exists()
+
+
+@pytest.mark.parametrize("name", [n for n in learner_names("task")])
+def test_evaluate_and_the_suite_give_the_same_final_errors(name, tmp_path):
+    from experiments import suite
+    assert suite.main(["--tasks", "ychain:5", "--methods", name, "--seeds", "3", "--search-seeds", "2",
+                       "--episodes", "6", "--out", str(tmp_path)]) == 0
+    row = json.loads((tmp_path / "results.json").read_text())["rows"][0]
+    task = make_task("ychain", 5)
+    res = evaluate(task, name, seeds=3, seed=0, episodes=6, on_divergence="mark", **row["hyper"])
+    ok = res.diverged_at < 0
+    final = res.rms_error(states=list(task.observed))[ok, -1] ** 2
+    assert row["seeds"] == int(ok.sum())
+    np.testing.assert_allclose(final.mean(), row["final_mean"], rtol=1e-10, err_msg=name)
+
+
+def test_the_mc_example_is_a_plugin_of_the_suite_from_a_fresh_shell(tmp_path):
+    cmd = [sys.executable, "-m", "experiments.suite", "--plugin", "examples/every_visit_mc.py", "--methods",
+           "mc,ptd,rtd", "--tasks", "ychain:5", "--seeds", "3", "--out", str(tmp_path)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "| ychain:5 | every-visit MC |" in proc.stdout
+    rows = json.loads((tmp_path / "results.json").read_text())["rows"]
+    mc = next(r for r in rows if r["method"] == "mc")
+    assert mc["seeds"] == 3 and mc["final_mean"] is not None and "alpha" in mc["hyper"]
+    assert "mc" in json.loads((tmp_path / "results.json").read_text())["searches"]["ychain:5"]
+
+
+def test_every_visit_mc_is_the_offline_monte_carlo_update(clean_registry):
+    import importlib.util
+    from rvf_tabular.learners import run_stream
+    from rvf_tabular.sampling import sample_episodes, seed_streams
+    spec = importlib.util.spec_from_file_location("rvf_plugin_mc_test", MC)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["rvf_plugin_mc_test"] = mod
+    spec.loader.exec_module(mod)
+    mdp = random_walk(5)
+    ep, phi = sample_episodes(mdp, seed_streams(0, 2), 40), mdp.one_hot_features()
+    out = run_stream("mc", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.02)
+    for b in range(2):                       # w <- w + alpha sum_t (G_t - w . x_t) x_t once per episode
+        w = np.zeros(5)
+        for e in range(40):
+            L = ep.lengths[b, e]
+            S, G = ep.states[b, e, :L], np.cumsum(ep.rewards[b, e, :L][::-1])[::-1]
+            w = w + 0.02 * sum((G[t] - w[S[t]]) * phi[S[t]] for t in range(L))
+            np.testing.assert_allclose(out.weights[b, e + 1], w, atol=1e-12)
+    res = evaluate(mdp, "mc", episodes=1000, seeds=4, alpha=0.002)
+    assert res.rms_error()[:, -1].max() < 0.12 and res.rms_error()[:, 0].min() > 0.3
+
+
+@pytest.mark.parametrize("module,args", [
+    ("ychain", ["--seeds", "2", "--episodes", "3", "--methods", "td0,mc", "--no-plot"]),
+    ("ptd_figure", ["--tasks", "ychain", "--lengths", "5", "--methods", "ptd,mc", "--seeds", "2",
+                    "--search-seeds", "2", "--episodes", "4"]),
+    ("suite", ["--tasks", "ychain:5", "--methods", "mc", "--seeds", "2", "--search-seeds", "2", "--episodes", "4"]),
+    ("cartpole", ["--samples", "2", "--transitions", "100", "--gt-states", "20", "--rollouts", "5",
+                  "--eval-every", "50", "--vbeta-every", "100", "--features", "fourier", "--order", "1",
+                  "--methods", "td0,mc"]),
+    ("cartpole_po", ["--samples", "2", "--transitions", "100", "--gt-states", "20", "--rollouts", "5",
+                     "--features", "fourier", "--window", "4", "--noises", "0.3", "--methods", "td0,mc"]),
+])
+def test_plugin_works_in_every_experiment(module, args, tmp_path, clean_registry):
+    import importlib
+    mod = importlib.import_module(f"experiments.{module}")
+    assert mod.main(["--plugin", MC] + args + ["--out", str(tmp_path)]) == 0
+    text = json.dumps(json.loads((tmp_path / "results.json").read_text()))
+    assert '"mc' in text
+
+
+def test_plugin_works_in_the_random_walk(tmp_path, clean_registry):
+    from experiments import random_walk as rw
+    plugin = tmp_path / "my_td.py"
+    plugin.write_text(LAMBDA_PLUGIN)
+    assert rw.main(["--plugin", str(plugin), "--methods", "my_td_lambda", "--runs", "2", "--alphas", "3",
+                    "--lambdas", "0", "0.9", "--episodes", "3", "--out", str(tmp_path / "rw")]) == 0
+    res = json.loads((tmp_path / "rw" / "results.json").read_text())
+    assert "my_td_lambda" in json.dumps(res)
+
+
+@pytest.mark.parametrize("body,message", [
+    ("raise ImportError('no such thing')", "failed to import: ImportError: no such thing"),
+    ("x = 1", "registers no learner"),
+    ("from rvf_tabular.learners import Learner, register_learner, LEARNERS\n"
+     "register_learner(Learner('td0', 'mine', stream=LEARNERS['td0'].stream, defaults={'alpha': 0.1}), replace=True)",
+     "the name of a built-in method"),
+])
+def test_a_bad_plugin_is_a_one_line_error(body, message, tmp_path, capsys, clean_registry):
+    from experiments import suite
+    plugin = tmp_path / "bad.py"
+    plugin.write_text(body + "\n")
+    with pytest.raises(SystemExit) as exc:
+        suite.main(["--plugin", str(plugin), "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert LEARNERS["td0"].label == "TD(0)"                     # a clash leaves the built-in in place
+
+
+def test_a_missing_plugin_file_or_module_is_a_one_line_error(tmp_path, capsys):
+    from experiments import ychain
+    for source in (str(tmp_path / "nope.py"), "no_such_module_xyz"):
+        with pytest.raises(SystemExit) as exc:
+            ychain.main(["--plugin", source, "--out", str(tmp_path / "o")])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--plugin" in err[0]
+
+
+def test_earlier_names_say_once_what_they_now_mean(tmp_path, capsys):
+    from experiments import suite
+    from rvf_tabular import learners
+    learners._SAID.discard("etd_fixed")
+    assert suite.main(["--tasks", "ychain:5", "--methods", "etd_fixed,etd_fixed", "--seeds", "2",
+                       "--search-seeds", "2", "--episodes", "3", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("note: 'etd_fixed' now means 'etd:interest=fixed'") == 1
+    rows = json.loads((tmp_path / "results.json").read_text())["rows"]
+    assert [r["method"] for r in rows] == ["etd:interest=fixed"]
+
+
+def test_mark_catches_a_finite_blow_up_by_the_one_bound():
+    mdp = random_walk(19)
+    res = evaluate(mdp, "td_lambda", alpha=1.0, lam=1.0, episodes=100, seeds=10, on_divergence="mark")
+    big = np.abs(res.values).max(axis=(1, 2)) > 1e3
+    assert res.diverged_at.max() >= 0
+    assert np.all(res.diverged_at[big] >= 0)           # no seed runs away unflagged
+    ok = res.diverged_at < 0
+    assert np.all(np.isfinite(res.rms_error()[ok]))
+
+
+def _nan_learner(episodes, phi, w0=0.0, *, alpha=0.1, on_divergence="raise"):
+    B, E, _ = episodes.shape
+    return LearnerOutput(np.full((B, E + 1, phi.shape[1]), np.nan), np.full(B, -1))
+
+
+def _wrong_shape(episodes, phi, w0=0.0, *, alpha=0.1, on_divergence="raise"):
+    B, E, _ = episodes.shape
+    return LearnerOutput(np.zeros((B, E + 1, phi.shape[1] + 2)), np.full(B, -1))
+
+
+def test_nan_weights_are_flagged_and_a_wrong_shape_is_one_line(clean_registry):
+    register_learner(Learner("nan_td", "NaN", _nan_learner, {"alpha": 0.1}))
+    register_learner(Learner("wide_td", "wide", _wrong_shape, {"alpha": 0.1}))
+    res = evaluate(random_walk(5), "nan_td", episodes=3, seeds=2, on_divergence="mark")
+    assert np.all(res.diverged_at >= 0)
+    with pytest.raises(ValueError, match=r"learner 'wide_td' returned weights of shape \(2, 4, 7\); expected \(2, K, 5\)"):
+        evaluate(random_walk(5), "wide_td", episodes=3, seeds=2)

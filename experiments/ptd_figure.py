@@ -17,8 +17,8 @@ grid; best mean area under the curve, no diverged seed):
     ortd                                    O-RTD(0), beta = PTD's beta (given)
     rtd                                     RTD(0), beta = sigmoid(omega . x) learned on the value's features
     rtd:beta_features=observation_type      RTD(0), beta learned on the observation type [fully observed, noisy]
-    rtd:lam=0.9:view=offline                RTD(lambda) with lambda-return targets (forward view)
-    rtd:lam=0.9:view=offline:beta_features=observation_type   the same, beta on the observation type
+    ortd:lam=0.9:view=offline               O-RTD(lambda), beta given, lambda-return targets (forward view)
+    rtd:lam=0.9:view=offline                RTD(lambda), beta learned, lambda-return targets (forward view)
     gru                                     the GRU on the per-visit features
 
 Any other registered learner with a step or streams driver (``--plugin FILE_OR_MODULE`` for your
@@ -50,7 +50,8 @@ from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_c
                            load_plugins, parse_methods, run_method, search, summarize)
 
 PAPER_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed")
-SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "gru")
+SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "ortd:lam=0.9:view=offline",
+                    "rtd:lam=0.9:view=offline", "gru")
 ALL_METHODS = PAPER_METHODS + SEARCHED_METHODS
 TASK_NAMES = ("ychain", "elevator")
 #: the PTD paper's learning rates for lengths 5, 10, 15, 20, 25

@@ -46,7 +46,8 @@ from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_c
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
 DEFAULT_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "td0",
-                   "true_online_td_lambda", "lstd_lambda", "ortd", "rtd", "rtd:beta_features=observation_type", "gru")
+                   "true_online_td_lambda", "lstd_lambda", "ortd", "rtd", "rtd:beta_features=observation_type",
+                   "ortd:lam=0.9:view=offline", "rtd:lam=0.9:view=offline", "gru")
 
 
 def parse_task(text: str) -> tuple[str, int | None]:

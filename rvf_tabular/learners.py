@@ -564,7 +564,8 @@ def run_stream(method: str, stream: TransitionStream, features=None, *, gamma: f
             raise ValueError(f"rows must be a non-empty 1-d array of stream rows in [0, {n_samples}), got {rows!r:.60}")
         if rows.size == n_samples and np.array_equal(rows, np.arange(n_samples)):
             rows = None
-    if learner.stream is None:                       # a whole-stream learner (the GRU)
+    if learner.stream is None or (learner.stream_fn is not None and _needs_episodes(hyper)):
+        # a whole-stream learner (the GRU), or RTD with an option only whole episodes allow
         if features is not None:
             if not isinstance(features, np.ndarray):
                 raise ValueError(f"method {method!r} needs per-visit features or a feature table")
@@ -576,9 +577,21 @@ def run_stream(method: str, stream: TransitionStream, features=None, *, gamma: f
             stream = stream.select(rows)
         if checkpoints is not None:
             raise ValueError(f"method {method!r} records per episode only (checkpoints=None)")
-        out = learner.stream_fn(stream, on_divergence=on_divergence, **{**learner.defaults, **hyper})
+        kw = {**learner.defaults, **hyper}
+        if "gamma" in inspect.signature(learner.stream_fn).parameters or learner.stream_fn is _rtd.rtd_stream:
+            kw["gamma"] = gamma_f
+        if not (isinstance(w0, (int, float)) and w0 == 0.0):
+            kw["w0"] = w0
+        out = learner.stream_fn(stream, on_divergence=on_divergence, **kw)
         return _checked_output(learner, out, stream.shape[0], stream.n_features)
     return _drive(learner, stream, features, gamma_f, checkpoints, w0, rows, on_divergence, check_every, hyper)
+
+
+def _needs_episodes(hyper: dict) -> bool:
+    """RTD options that need whole episodes (``rtd.rtd_stream``): the forward view, the exact gradient,
+    the threshold C, the reward-adjusted recursion."""
+    return (hyper.get("view") == "offline" or hyper.get("grad") == "exact"
+            or float(hyper.get("threshold") or 0.0) > 0.0 or bool(hyper.get("reward_adjust", False)))
 
 
 def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergence, check_every, hyper):
@@ -752,11 +765,9 @@ def _rtd_stream(hyper, B, gamma):
     and ``beta = sigmoid(omega . x_beta)`` learned (``x_beta``: the value's features at this visit,
     or the per-state table ``beta_features``), or ``beta`` given per state (O-RTD). ``lam`` is the
     target (0: TD(0)'s, > 0: the lambda-return by the backward view). Records ``beta`` and ``vbeta``."""
-    if hyper.get("grad", "trace") != "trace" or hyper.get("view") not in (None, "online"):
-        raise ValueError("on streams RTD runs the online view of Eq. (trace): grad='trace', view='online' "
-                         f"(got grad={hyper.get('grad')!r}, view={hyper.get('view')!r})")
-    if float(hyper.get("threshold", 0.0) or 0.0) > 0.0 or hyper.get("reward_adjust", False):
-        raise ValueError("on streams RTD takes threshold=0 and reward_adjust=False")
+    if _needs_episodes(hyper):
+        raise ValueError("RTD's step driver runs the online view (grad='trace', view='online', threshold 0, "
+                         "no reward adjustment); run_stream sends the other options to rtd.rtd_stream")
     fixed = hyper.get("beta")
     table = hyper.get("beta_features")
     if fixed is not None and table is not None:
@@ -816,6 +827,7 @@ def _register_builtins():
     rtd_defaults = {k: getattr(_rtd.RTDConfig(), k) for k in _rtd.OPTIONS if k not in ("gamma", "beta")}
     rtd_defaults.update(alpha=0.5, lam=0.9, beta_features=None)
     register_learner(Learner("rtd", "RTD", _rtd.rtd, rtd_defaults, predicts="paths", stream=_rtd_stream,
+                             stream_fn=_rtd.rtd_stream,
                              stream_hyper=("alpha", "alpha_beta", "lam"),
                              description="Recurrent TD (Algorithm 1), learned beta; prediction V^beta",
                              search={"alpha": (0.03, 0.1, 0.3), "alpha_beta": (0.1, 1.0, 3.0, 10.0),
@@ -823,7 +835,8 @@ def _register_builtins():
     ortd_defaults = {k: v for k, v in rtd_defaults.items() if k not in ("alpha_beta", "omega0", "beta_reg",
                                                                          "beta_features")}
     register_learner(Learner("ortd", "O-RTD", _rtd.ortd, dict(ortd_defaults, beta=None), predicts="paths",
-                             stream=_ortd_stream, stream_hyper=("alpha", "lam"), per_state=("beta",),
+                             stream=_ortd_stream, stream_fn=_rtd.rtd_stream, stream_hyper=("alpha", "lam"),
+                             per_state=("beta",),
                              task_params={"beta": "beta"},
                              description="RTD with beta fixed (per observation on an MDP, per state on a stream); "
                                          "prediction V^beta",

@@ -20,13 +20,14 @@ COLORS = {"true_online_td_lambda": "tab:olive", "lambda_return": "tab:orange", "
           "a2c": "tab:gray", "ra2c": "tab:purple", "td_lambda_sd": "seagreen", "lstd_lambda": "tab:gray",
           "etd:interest=variable": "tab:pink", "etd:interest=fixed": "goldenrod",
           "rtd:beta_features=observation_type": "darkred", "rtd:lam=0.9:view=offline": "salmon",
-          "rtd:lam=0.9:view=offline:beta_features=observation_type": "sienna", "mc": "black",
+          "ortd:lam=0.9:view=offline": "orchid", "mc": "black",
           "rtd_vbeta": "darkred"}
 MARKERS = {"true_online_td_lambda": "v", "lambda_return": "<", "ppo": "o", "rppo": "s", "rppo-separate": "D", "td0": "o", "td_lambda": "^", "true_online": "v",
            "rtd": "s", "ortd": "D", "gru": "x", "ptd": "P", "etd": "*", "lstd": ".", "ppo_large": "^",
            "gru_ppo_window": "x", "gru_ppo_episode": "+", "a2c": "v", "ra2c": "P", "td_lambda_sd": "^",
            "lstd_lambda": ".", "etd:interest=variable": "*", "etd:interest=fixed": "X",
-           "rtd:beta_features=observation_type": "s", "rtd:lam=0.9:view=offline": "d", "mc": "o"}
+           "rtd:beta_features=observation_type": "s", "rtd:lam=0.9:view=offline": "d",
+           "ortd:lam=0.9:view=offline": "d", "mc": "o"}
 _LABELS = {"ppo": "PPO", "rppo": "R-PPO", "rppo-separate": "R-PPO (separate clip)", "td0": "TD(0)",
            "td_lambda": r"TD($\lambda$)", "true_online": r"true online TD($\lambda$)",
            "true_online_td_lambda": r"true online TD($\lambda$)", "lambda_return": r"offline $\lambda$-return", "rtd": "RTD",

@@ -10,8 +10,9 @@ observation (O-RTD). The equations live in ``rvf_tabular.rvf`` (re-exported here
 * ``RTDState``       what a step carries: theta, omega, the traces and the last ``V^beta``;
 * ``rtd_step``       one step of Algorithm 1 for every batch row (online or forward-view target);
 * ``rtd_exact_update`` one episode with Eq. (grad_rvf) by backpropagation (``grad="exact"``);
-* ``rtd`` / ``ortd`` the episode drivers over an ``Episodes`` batch (``rvf_tabular.linear`` drives
-  ``rtd_step`` over transition streams).
+* ``rtd`` / ``ortd`` the episode drivers over an ``Episodes`` batch; ``rtd_stream`` the same over a
+  ``TransitionStream`` of per-visit features (every option, the forward view included); the one step
+  driver ``learners.run_stream`` runs ``rtd_step`` (online view) over any stream.
 
 Bootstrapping. ``bootstrap="vbeta"`` (default) bootstraps the targets on ``V^beta(s_{t+1})``;
 ``bootstrap="v"`` on the plain ``V(s_{t+1})`` as in the convergence section. The aliased Y-chain needs
@@ -34,7 +35,7 @@ from .rvf import (BOOTSTRAPS, omega_trace_step, rtd_td_error, rvf_backward, rvf_
 from .sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_episode_inputs, check_rate, dot
 
-__all__ = ["RTDConfig", "RTDState", "RTDStepInput", "rtd_step", "rtd_exact_update", "rtd", "ortd",
+__all__ = ["RTDConfig", "RTDState", "RTDStepInput", "rtd_step", "rtd_exact_update", "rtd", "ortd", "rtd_stream",
            "GRADS", "VIEWS", "BOOTSTRAPS", "sigmoid", "rvf_values", "rvf_weights", "rvf_trace_step",
            "omega_trace_step", "omega_local_gradient", "rvf_backward", "rtd_td_error"]
 
@@ -449,3 +450,73 @@ def _feature_table(name, table, n):
         raise ValueError(f"{name} must be finite, got non-finite entries in rows "
                          f"{sorted(set(np.nonzero(~np.isfinite(arr))[0].tolist()))}")
     return arr
+
+
+# ---- RTD on streams of per-visit features, whole episodes at a time (forward view, exact gradient) -------
+def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) -> LearnerOutput:
+    """RTD / O-RTD over a ``sampling.TransitionStream`` of per-visit features, one episode at a time, so
+    every option of ``RTDConfig`` applies: ``view="offline"`` (the forward view: lambda-return targets
+    from the episode's starting parameters) and ``grad="exact"`` included (``_episode``, as ``rtd``).
+
+    ``beta_features``: None (beta learned on the value's features at each visit), an
+    ``(n_states + 1, F_beta)`` table indexed by state; ``beta``: a fixed emphasis per state (scalar or
+    ``(n_states,)``, O-RTD). Returns ``LearnerOutput(weights (B, E + 1, F), diverged_at, extras)``
+    with ``omega (B, E + 1, F_beta)`` (learned beta) and ``beta (B, K)``: the emphasis of each step
+    with the parameters of its episode's start (1 at a start, 0 on padding).
+    """
+    from .gru import episodes_of
+
+    options = {k: v for k, v in options.items() if k in OPTIONS or k == "w0"}
+    w0 = options.pop("w0", 0.0)
+    if stream.gamma is not None:
+        options.setdefault("gamma", stream.gamma)
+    cfg = RTDConfig(**options)
+    x, R, D, M, S, lengths = episodes_of(stream)
+    B, E, T, F = x.shape
+    n = stream.n_states
+    cfg = cfg.for_batch(B)
+    theta = np.broadcast_to(np.asarray(w0, dtype=np.float64), (B, F)).copy()
+    em = Emphasis.__new__(Emphasis)
+    em.learn, em.obs_table = cfg.learn_beta, None
+    if cfg.learn_beta:
+        em.table = None if beta_features is None else _feature_table("beta_features", beta_features, n)
+        F_b = F if em.table is None else em.table.shape[1]
+        om = np.asarray(cfg.omega0, dtype=np.float64)
+        if om.ndim > 1 or (om.ndim == 1 and om.shape != (F_b,)) or not np.all(np.isfinite(om)):
+            raise ValueError(f"omega0 must be a finite scalar or have shape ({F_b},), got {cfg.omega0!r}")
+        em.omega0 = np.broadcast_to(om, (F_b,)).copy()
+    else:
+        if beta_features is not None:
+            raise ValueError("beta_features only applies to a learned beta; got a fixed beta as well")
+        b = np.asarray(cfg.beta, dtype=np.float64)
+        b = np.full(n, float(b)) if b.ndim == 0 else b
+        em.beta_tab = np.append(_check_beta_array(b, n), 1.0)
+        em.table, em.omega0 = None, np.zeros(0)
+    monitor = DivergenceMonitor("rtd" if cfg.learn_beta else "ortd", B, on_divergence)
+    W = np.empty((B, E + 1, F))
+    W[:, 0] = theta
+    Om = np.empty((B, E + 1, em.omega0.size))
+    Om[:, 0] = omega = np.broadcast_to(em.omega0, (B, em.omega0.size)).copy()
+    BT = np.zeros((B, E, T))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for e in range(E):
+            L = max(int(lengths[:, e].max()), 1)
+            X = np.concatenate([x[:, e, :L], np.zeros((B, 1, F))], axis=1)           # zero: the terminal state
+            Ob = np.concatenate([S[:, e, :L], np.full((B, 1), n)], axis=1)
+            XB = X if em.table is None else em.table[Ob]
+            BT[:, e, :L] = np.where(np.arange(L) == 0, 1.0, em.of(omega, XB, Ob)[:, :L])
+            th, om_ = _episode(theta, omega, X, XB, Ob, R[:, e, :L], D[:, e, :L], M[:, e, :L] & monitor.alive[:, None],
+                               L, cfg, em)
+            both = np.concatenate([th, om_], axis=1)
+            monitor.check(e, both, np.concatenate([W[:, e], Om[:, e]], axis=1))
+            theta, omega = both[:, :F], both[:, F:]
+            W[:, e + 1], Om[:, e + 1] = theta, omega
+    K = stream.shape[1]
+    idx = np.broadcast_to(np.arange(K), (B, K))
+    pos = idx - np.maximum.accumulate(np.where(stream.starts, idx, 0), axis=1)
+    ep = np.maximum(stream.episode, 0)
+    beta = np.where(stream.valid, BT[np.arange(B)[:, None], ep, np.minimum(pos, T - 1)], 0.0)
+    extras = {"beta": beta}
+    if cfg.learn_beta:
+        extras["omega"] = Om
+    return LearnerOutput(W, monitor.diverged_at, extras)

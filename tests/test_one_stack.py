@@ -62,7 +62,8 @@ def test_grep_finds_one_learner_table_and_one_stream_type():
     assert not (ROOT / "rvf_tabular" / "linear" / "learners.py").exists()
 
 
-@pytest.mark.parametrize("name", [n for n in learner_names("task")])
+@pytest.mark.parametrize("name", learner_names("task") + ["etd:interest=fixed", "rtd:lam=0.9:view=offline",
+                                                          "ortd:lam=0.9:view=offline"])
 def test_evaluate_and_the_suite_give_the_same_final_errors(name, tmp_path):
     from experiments import suite
     assert suite.main(["--tasks", "ychain:5", "--methods", name, "--seeds", "3", "--search-seeds", "2",
@@ -207,3 +208,34 @@ def test_nan_weights_are_flagged_and_a_wrong_shape_is_one_line(clean_registry):
     assert np.all(res.diverged_at >= 0)
     with pytest.raises(ValueError, match=r"learner 'wide_td' returned weights of shape \(2, 4, 7\); expected \(2, K, 5\)"):
         evaluate(random_walk(5), "wide_td", episodes=3, seeds=2)
+
+
+def test_rtd_lambda_forward_view_on_streams_is_the_episode_driver_s():
+    from rvf_tabular.envs import y_chain
+    from rvf_tabular.learners import run_stream
+    from rvf_tabular.rtd import ortd, rtd
+    from rvf_tabular.sampling import sample_episodes, seed_streams
+    mdp = y_chain(0.9)
+    ep, phi = sample_episodes(mdp, seed_streams(3, 3), 10), mdp.one_hot_features()
+    for boot in ("v", "vbeta"):
+        a = rtd(ep, phi, alpha=0.3, alpha_beta=0.5, lam=0.9, gamma=mdp.gamma, view="offline", bootstrap=boot)
+        b = run_stream("rtd", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.3, alpha_beta=0.5, lam=0.9,
+                       view="offline", bootstrap=boot)
+        np.testing.assert_array_equal(a.weights, b.weights)
+        np.testing.assert_array_equal(a.extras["omega"], b.extras["omega"])
+    beta_obs = np.linspace(0.2, 1.0, mdp.n_obs)
+    a = ortd(ep, phi, alpha=0.3, lam=0.9, gamma=mdp.gamma, view="offline", beta=beta_obs)
+    b = run_stream("ortd", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.3, lam=0.9, view="offline",
+                   beta=beta_obs[mdp.obs])
+    np.testing.assert_array_equal(a.weights, b.weights)
+
+
+def test_ptd_figure_has_rtd_lambda_rows_with_given_and_learned_beta(tmp_path):
+    from experiments import ptd_figure
+    specs = "ortd:lam=0.9:view=offline,rtd:lam=0.9:view=offline"
+    assert ptd_figure.main(["--tasks", "ychain,elevator", "--lengths", "5", "--methods", specs, "--seeds", "2",
+                            "--search-seeds", "2", "--episodes", "4", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "results.json").read_text())
+    rows = {(r["task"], r["method"]) for r in data["rows"] if r["final_mean"] is not None}
+    assert rows == {(t, m) for t in ("ychain", "elevator") for m in specs.split(",")}
+    assert "alpha_beta" in data["searches"]["elevator"]["5"]["rtd:lam=0.9:view=offline"]["best"]["setting"]

@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import DivergenceMonitor
 from .returns import lambda_returns
-from .rvf import (BOOTSTRAPS, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step, rvf_values,
+from .rvf import (BOOTSTRAPS, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step, rvf_value_step, rvf_values,
                   rvf_weights, sigmoid, omega_local_gradient)
 from .sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_episode_inputs, check_rate, dot
@@ -183,7 +183,7 @@ def rtd_step(s: RTDState, inp: RTDStepInput, cfg: RTDConfig):
     bt = np.where(first, 1.0, inp.beta)
     v = dot(s.theta, inp.x)
     prev = np.where(first, v, s.vbeta - inp.r_prev if cfg.reward_adjust else s.vbeta)
-    vb = bt * v + (1.0 - bt) * prev                                   # Eq. (value)
+    vb = rvf_value_step(v, bt, prev)                                  # Eq. (value)
     e_th = rvf_trace_step(np.where(first[:, None], 0.0, s.e_theta), inp.x, bt)   # Eq. (trace)
     grad_th = e_th if inp.grad_theta is None else inp.grad_theta
     e_om = s.e_omega
@@ -195,7 +195,7 @@ def rtd_step(s: RTDState, inp: RTDStepInput, cfg: RTDConfig):
         z_om = decay[:, None] * np.where(first[:, None], 0.0, s.z_omega) + e_om
         v1 = dot(s.theta, inp.x_next)
         b1 = inp.beta_next
-        vb1 = b1 * v1 + (1.0 - b1) * (vb - inp.r if cfg.reward_adjust else vb)
+        vb1 = rvf_value_step(v1, b1, vb - inp.r if cfg.reward_adjust else vb)
         delta = rtd_td_error(inp.r, inp.discount, v1, vb1, vb, cfg.lam, cfg.bootstrap)
     else:                                                             # forward view
         z_th, z_om = grad_th, e_om

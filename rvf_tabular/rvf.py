@@ -68,7 +68,7 @@ def rvf_values(v_t, beta_t, r_t=None):
     out[..., 0] = v_t[..., 0]
     for t in range(1, v_t.shape[-1]):
         prev = out[..., t - 1] if r_t is None else out[..., t - 1] - r_t[..., t - 1]
-        out[..., t] = beta_t[..., t] * v_t[..., t] + (1.0 - beta_t[..., t]) * prev
+        out[..., t] = rvf_value_step(v_t[..., t], beta_t[..., t], prev)
     return out
 
 
@@ -91,13 +91,13 @@ def rvf_online(v, beta, episode_start, vb_prev=0.0) -> np.ndarray:
         out = [0.0] * len(vl)
         vb = float(vb_prev)
         for t in range(len(vl)):
-            vb = vl[t] if sl[t] else bl[t] * vl[t] + (1.0 - bl[t]) * vb
+            vb = vl[t] if sl[t] else rvf_value_step(vl[t], bl[t], vb)
             out[t] = vb
         return np.asarray(out, dtype=np.float64)
     out = np.empty_like(v)
     vb = np.broadcast_to(np.asarray(vb_prev, dtype=np.float64), v.shape[:-1])
     for t in range(v.shape[-1]):
-        vb = np.where(start[..., t], v[..., t], beta[..., t] * v[..., t] + (1.0 - beta[..., t]) * vb)
+        vb = np.where(start[..., t], v[..., t], rvf_value_step(v[..., t], beta[..., t], vb))
         out[..., t] = vb
     return out
 

@@ -43,8 +43,8 @@ from rvf_tabular.linear.features import (FEATURE_KINDS, FourierBasis, Observatio
                                          REFERENCE_SQUARED_NORM, mean_squared_norm, train_mlp_features)
 from rvf_tabular.learners import LEARNERS, PluginError, get_learner, load_plugin
 from rvf_tabular.linear.metrics import mean_and_stderr
-from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, Progress, best_config, evaluate, grid,
-                                            paired_difference, verdict)
+from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, Progress, best_config, grid,
+                                            paired_difference, score_configs, verdict)
 from rvf_tabular import plotting
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
@@ -258,7 +258,7 @@ def search(stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
     table, best = {}, {}
     for method in METHODS:
         configs = grid(method)
-        ev = evaluate(method, stream, features, configs, truth, gamma=gamma, checkpoints=[T], bound=bound,
+        ev = score_configs(method, stream, features, configs, truth, gamma=gamma, checkpoints=[T], bound=bound,
                       bootstrap=bootstrap, step_scale=scale)
         i, means = best_config(ev)
         table[method] = [{**c, "final_rmsve_mean": None if m is None else round(m, 4),
@@ -279,7 +279,7 @@ def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=l
     vb_ck = ck[(ck % a.vbeta_every == 0) | (ck == T)]
     out = {}
     for method in METHODS:
-        ev = evaluate(method, stream, features, [hyper[method]], truth, gamma=gamma, checkpoints=ck, bound=bound,
+        ev = score_configs(method, stream, features, [hyper[method]], truth, gamma=gamma, checkpoints=ck, bound=bound,
                       vbeta_checkpoints=vb_ck, bootstrap=a.rtd_bootstrap, step_scale=scale)
         ok = ev.ok[0]
         entry = {"label": LABELS.get(method, METHODS[method]), "hyper": hyper[method],

@@ -32,7 +32,7 @@ from rvf_tabular.errors import DIVERGENCE_FACTOR, value_bound
 from rvf_tabular.linear.cartpole import LinearPolicy, sample_streams
 from rvf_tabular.linear.features import FourierBasis, Observation, observe_stream
 from rvf_tabular.linear.metrics import mean_and_stderr
-from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, best_config, evaluate, grid,
+from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, best_config, grid, score_configs,
                                             paired_difference, verdict)
 from rvf_tabular import plotting
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
@@ -100,7 +100,7 @@ def run_case(a, obs, ss, base, gamma, bound):
     grids = {**PAPER_GRIDS, "alpha_beta": tuple(a.beta_rates)}
     for method in METHODS:
         configs = grid(method, grids)
-        ev = evaluate(method, s_obs, features, configs, truth, **kw)
+        ev = score_configs(method, s_obs, features, configs, truth, **kw)
         scores = ["rmsve"] + (["rmsve_vbeta"] if method == "rtd" else [])
         chosen = []
         for score in scores:
@@ -113,7 +113,7 @@ def run_case(a, obs, ss, base, gamma, bound):
             best[key] = configs[i]
             chosen.append((key, score, configs[i]))
         for key, score, cfg in chosen:
-            ev_e = evaluate(method, e_obs, features, [cfg], truth, **kw)
+            ev_e = score_configs(method, e_obs, features, [cfg], truth, **kw)
             finals[key] = getattr(ev_e, score)[0, :, -1]
             diverged[key] = ~ev_e.ok[0]
             if method == "rtd":

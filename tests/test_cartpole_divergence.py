@@ -75,12 +75,12 @@ def _cartpole_case(n=2, T=500):
 
 
 def test_cartpole_evaluation_marks_values_beyond_the_bound_the_learner_does_not_see():
-    from rvf_tabular.linear.policy_eval import best_config, evaluate
+    from rvf_tabular.linear.policy_eval import best_config, score_configs
     stream, f, truth = _cartpole_case()
     cfg = [{"alpha": 0.005, "alpha_beta": 1e300}, {"alpha": 0.005, "alpha_beta": 0.001}]
     kw = dict(gamma=0.95, checkpoints=np.arange(0, 501, 50), vbeta_checkpoints=[0, 500])
-    loose = evaluate("rtd", stream, f, cfg, truth, bound=math.inf, **kw)
-    tight = evaluate("rtd", stream, f, cfg, truth, bound=200.0, **kw)
+    loose = score_configs("rtd", stream, f, cfg, truth, bound=math.inf, **kw)
+    tight = score_configs("rtd", stream, f, cfg, truth, bound=200.0, **kw)
     # sample 1's weights stay below the learner's 1e6 and finite, but its values reach 1e5
     assert loose.diverged_at[0, 1] == -1 and tight.diverged_at[0, 1] > 0
     assert tight.diverged_at[0, 0] <= loose.diverged_at[0, 0]
@@ -89,10 +89,10 @@ def test_cartpole_evaluation_marks_values_beyond_the_bound_the_learner_does_not_
 
 
 def test_a_grid_point_scores_the_same_in_a_batch_as_alone():
-    from rvf_tabular.linear.policy_eval import evaluate
+    from rvf_tabular.linear.policy_eval import score_configs
     stream, f, truth = _cartpole_case(T=200)
     kw = dict(gamma=0.95, checkpoints=[0, 100, 200], bound=200.0, step_scale=0.1)
-    both = evaluate("td_lambda", stream, f, [{"alpha": 0.01, "lam": 0.4}, {"alpha": 0.05, "lam": 0.9}], truth, **kw)
-    alone = evaluate("td_lambda", stream, f, [{"alpha": 0.05, "lam": 0.9}], truth, **kw)
+    both = score_configs("td_lambda", stream, f, [{"alpha": 0.01, "lam": 0.4}, {"alpha": 0.05, "lam": 0.9}], truth, **kw)
+    alone = score_configs("td_lambda", stream, f, [{"alpha": 0.05, "lam": 0.9}], truth, **kw)
     np.testing.assert_allclose(both.rmsve[1], alone.rmsve[0], rtol=1e-12)
     assert not np.allclose(both.rmsve[0], both.rmsve[1])

@@ -11,8 +11,13 @@ Modules (each maps to a piece of the paper's "Asymptotic convergence" section an
 * ``theory.checks``    per-instance checks of Theorem 1 and the adversarial search.
 * ``theory.verify``    ``python -m theory.verify``: the checks on random and adversarial chains.
 * ``theory.markov``    ergodicity checks, stationary and time-reversed chains, sampling.
+* ``theory.expected_update`` / ``theory.verify_peers``  the expected linear updates of TD(lambda), ETD
+  and PTD and the search for unstable ones (``python -m theory.verify_peers``).
 
-Needs only NumPy and SciPy (no dependency on ``rvf_tabular``).
+The operator, the checks, ``select_c`` and ``markov`` need only NumPy and SciPy. ``simulate`` uses the
+RVF core (``rvf_tabular.rvf``), ``verify`` / ``verify_peers`` the shared plumbing of ``rvf_tabular``
+(command line, output, figures) and ``verify_peers`` / ``expected_update`` the tasks and learners of
+``rvf_tabular`` for their online runs; ``rvf_tabular`` never imports ``theory``.
 """
 from .operator import RTDOperator, rtd_operator
 

@@ -4,7 +4,7 @@ observed) and ``experiments.cartpole_po`` (partially observed).
 
 * ``PAPER_GRIDS`` / ``grid(method)``: the grid each method is searched on (appendix "Policy Evaluation").
 * ``GroundTruth``: Monte Carlo values of on-policy states and what the learner observes of them.
-* ``evaluate(method, stream, features, configs, truth, ...)``: every config on every sample in one
+* ``score_configs(method, stream, features, configs, truth, ...)``: every config on every sample in one
   batch; RMSVE of V at checkpoints (and of V^beta for RTD); a sample whose prediction on a
   ground-truth state leaves ``[-bound, bound]`` (``rvf_tabular.errors.value_bound``) is diverged.
 * ``best_config``: the config with the lowest mean final RMSVE among those with no diverged sample.
@@ -23,7 +23,7 @@ from ..errors import divergence_bound
 from ..learners import get_learner, learner_names, run_stream
 from .metrics import mean_and_stderr, rmsve_vbeta
 
-__all__ = ["PAPER_GRIDS", "grid", "GroundTruth", "Evaluation", "evaluate", "best_config",
+__all__ = ["PAPER_GRIDS", "grid", "GroundTruth", "Evaluation", "score_configs", "best_config",
            "paired_difference", "verdict", "Progress"]
 
 #: the bound of the one divergence rule on the learners' weights over CartPole's features (weights of
@@ -91,7 +91,7 @@ class Evaluation:
         return self.diverged_at < 0
 
 
-def evaluate(method: str, stream, features, configs: list, truth: GroundTruth, *, gamma: float,
+def score_configs(method: str, stream, features, configs: list, truth: GroundTruth, *, gamma: float,
              checkpoints, bound: float, vbeta_checkpoints=None, bootstrap: str = "v",
              step_scale: float = 1.0) -> Evaluation:
     """Run every config of ``configs`` on every sample of ``stream`` as one batch and score it.

@@ -358,11 +358,7 @@ class Emphasis:
         self.learn = cfg.learn_beta
         if self.learn:
             self.table = phi if beta_features is None else _feature_table("beta_features", beta_features, n)
-            om = np.asarray(cfg.omega0, dtype=np.float64)
-            F_b = self.table.shape[1]
-            if om.ndim > 1 or (om.ndim == 1 and om.shape != (F_b,)) or not np.all(np.isfinite(om)):
-                raise ValueError(f"omega0 must be a finite scalar or have shape ({F_b},), got {cfg.omega0!r}")
-            self.omega0 = np.broadcast_to(om, (F_b,)).copy()
+            self.omega0 = _omega0(cfg, self.table.shape[1])
         else:
             if beta_features is not None:
                 raise ValueError("beta_features only applies to a learned beta; got a fixed beta as well")
@@ -433,6 +429,14 @@ def ortd(episodes: Episodes, phi, w0=0.0, config: RTDConfig | None = None, *, be
                on_divergence=on_divergence, method_name="ortd", **options)
 
 
+def _omega0(cfg: RTDConfig, F_b: int) -> np.ndarray:
+    """``cfg.omega0`` as a finite ``(F_b,)`` vector (a scalar is broadcast); one ``ValueError`` otherwise."""
+    om = np.asarray(cfg.omega0, dtype=np.float64)
+    if om.ndim > 1 or (om.ndim == 1 and om.shape != (F_b,)) or not np.all(np.isfinite(om)):
+        raise ValueError(f"omega0 must be a finite scalar or have shape ({F_b},), got {cfg.omega0!r}")
+    return np.broadcast_to(om, (F_b,)).copy()
+
+
 def _check_beta_array(beta, n_obs):
     arr = np.asarray(beta, dtype=np.float64)
     if arr.shape != (n_obs,):
@@ -480,11 +484,7 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
     em.learn, em.obs_table = cfg.learn_beta, None
     if cfg.learn_beta:
         em.table = None if beta_features is None else _feature_table("beta_features", beta_features, n)
-        F_b = F if em.table is None else em.table.shape[1]
-        om = np.asarray(cfg.omega0, dtype=np.float64)
-        if om.ndim > 1 or (om.ndim == 1 and om.shape != (F_b,)) or not np.all(np.isfinite(om)):
-            raise ValueError(f"omega0 must be a finite scalar or have shape ({F_b},), got {cfg.omega0!r}")
-        em.omega0 = np.broadcast_to(om, (F_b,)).copy()
+        em.omega0 = _omega0(cfg, F if em.table is None else em.table.shape[1])
     else:
         if beta_features is not None:
             raise ValueError("beta_features only applies to a learned beta; got a fixed beta as well")

@@ -406,7 +406,9 @@ def run_episodes(name: str, episodes, phi, w0=0.0, *, mdp=None, probe=None, on_d
     if learner.predicts == "paths" and probe is not None and isinstance(out, LearnerOutput) \
             and "probe_predictions" not in out.extras:
         raise ValueError(f"learner {name!r} predicts along paths but returned no extras['probe_predictions']")
-    return _checked_output(learner, out, episodes.shape[0], np.asarray(phi).shape[1])
+    rows = kwargs.get("rows")
+    B = episodes.shape[0] if rows is None else int(np.asarray(rows).size)
+    return _checked_output(learner, out, B, np.asarray(phi).shape[1])
 
 
 def _check_known(learner: Learner, hyper: dict) -> None:

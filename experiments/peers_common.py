@@ -13,7 +13,7 @@ import numpy as np
 
 from rvf_tabular import stats
 from rvf_tabular.cli import add_plugin_argument, check_out_dir, load_plugins  # noqa: F401  (for the peers CLIs)
-from rvf_tabular.evaluate import run_task
+from rvf_tabular.evaluate import run_task, run_task_batch
 from rvf_tabular.learners import (get_learner, learner_names, method_key, method_label, parse_method, resolve_alias,
                                   search_grid)
 from rvf_tabular.output import write_bytes_atomic
@@ -21,7 +21,7 @@ from rvf_tabular.rvf import sigmoid
 from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
 
 __all__ = ["run_method", "error_curves", "summarize", "grid", "search", "check_out_dir", "write_text_atomic",
-           "Progress", "learned_beta_summary", "parse_methods", "load_plugins", "add_plugin_argument", "label"]
+           "Progress", "learned_beta_summary", "parse_methods", "search_tasks", "load_plugins", "add_plugin_argument", "label"]
 
 
 def parse_methods(parser, text: str, *, context: str = "tasks") -> list[str]:
@@ -95,35 +95,49 @@ def search(method: str, task: NoisyTask, *, seed: int, seeds: int, episodes: int
     apart from the evaluation seed), over the learner's declared grid (``learners.search_grid``)
     less the settings the spec fixes: every setting runs in one batch (settings x seeds rows); the
     best setting has the smallest mean area under the curve among those with no diverged seed."""
+    return search_tasks(method, {None: task}, seed=seed, seeds=seeds, episodes=episodes, grid_spec=grid_spec)[None]
+
+
+def search_tasks(method: str, tasks: dict, *, seed: int, seeds: int, episodes: int | None = None,
+                 grid_spec: dict | None = None) -> dict:
+    """``search`` on several tasks at once (``{key: task}``, e.g. a chain at several lengths): each
+    string-valued choice of the grid is one lock-step batch over every task, setting and seed
+    (``evaluate.run_task_batch``); the results are those of ``search`` on each task alone."""
     name, fixed = parse_method(method)
     learner = get_learner(name)
     spec = {k: v for k, v in search_grid(learner).items() if k not in fixed} if grid_spec is None else grid_spec
     settings = grid(spec)
-    streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
+    streams = {k: sample_feature_streams(t, seed=seed, seeds=seeds, episodes=episodes) for k, t in tasks.items()}
     H = len(settings)
     by_kind = {}
     for i, s in enumerate(settings):  # string-valued choices (bootstrap) need one call each
         kind = tuple((k, v) for k, v in s.items() if isinstance(v, str))
         by_kind.setdefault(kind, []).append(i)
-    scores = [None] * H
+    scores = {k: [None] * H for k in tasks}
     for kind, idx in by_kind.items():
-        sub = streams.select(np.tile(np.arange(seeds), len(idx))) if len(idx) > 1 else streams
         hyper = dict(kind)
         for k in settings[idx[0]]:
             if k not in hyper:
                 vals = np.repeat([settings[i][k] for i in idx], seeds)
                 hyper[k] = vals[:, None] if k in learner.per_state else vals  # a per-row constant
-        out, err = run_task(task, method, sub, hyper, on_divergence="mark")
-        err = err.reshape(len(idx), seeds, -1)
-        div = out.diverged_at.reshape(len(idx), seeds)
-        for j, i in enumerate(idx):
-            ok = not (div[j] >= 0).any()
-            scores[i] = dict(setting=settings[i], auc=float(err[j, :, 1:].mean()) if ok else None,
-                             final=float(err[j, :, -1].mean()) if ok else None, diverged=int((div[j] >= 0).sum()))
-    valid = [s for s in scores if s["auc"] is not None]
-    best = min(valid, key=lambda s: s["auc"]) if valid else None
-    return dict(method=method, seed=seed, seeds=seeds, criterion="mean area under the curve", best=best,
-                settings=scores)
+        subs = {k: (st.select(np.tile(np.arange(seeds), len(idx))) if len(idx) > 1 else st)
+                for k, st in streams.items()}
+        items = [(tasks[k], subs[k], hyper) for k in tasks]
+        for k, (out, err) in zip(tasks, run_task_batch(items, method, on_divergence="mark")):
+            err = err.reshape(len(idx), seeds, -1)
+            div = out.diverged_at.reshape(len(idx), seeds)
+            for j, i in enumerate(idx):
+                ok = not (div[j] >= 0).any()
+                scores[k][i] = dict(setting=settings[i], auc=float(err[j, :, 1:].mean()) if ok else None,
+                                    final=float(err[j, :, -1].mean()) if ok else None,
+                                    diverged=int((div[j] >= 0).sum()))
+    res = {}
+    for k in tasks:
+        valid = [s for s in scores[k] if s["auc"] is not None]
+        best = min(valid, key=lambda s: s["auc"]) if valid else None
+        res[k] = dict(method=method, seed=seed, seeds=seeds, criterion="mean area under the curve", best=best,
+                      settings=scores[k])
+    return res
 
 
 def learned_beta_summary(task: NoisyTask, streams, out) -> dict:

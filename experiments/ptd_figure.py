@@ -42,12 +42,13 @@ import numpy as np
 
 from rvf_tabular import plotting
 from rvf_tabular.cli import OneLineParser, nonnegative_int, positive_int
+from rvf_tabular.evaluate import run_task_batch
 from rvf_tabular.learners import parse_method
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.ptd_tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
 
 from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_curves, label, learned_beta_summary,
-                           load_plugins, parse_methods, run_method, search, summarize)
+                           load_plugins, parse_methods, run_method, search, search_tasks, summarize)
 
 PAPER_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed")
 SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "ortd:lam=0.9:view=offline",
@@ -69,16 +70,46 @@ def paper_alpha(task: str, method: str, length: int) -> float:
     return PAPER_ALPHAS[task][method][i]
 
 
-def run_cell(task_name: str, length: int, methods, args, progress: Progress) -> tuple[list, dict, dict, dict]:
-    """One task and length: every method on the same ``args.seeds`` seeds (common random numbers)."""
-    task = make_task(task_name, length)
-    streams = sample_feature_streams(task, seed=args.seed, seeds=args.seeds, episodes=args.episodes)
+def paper_runs(task_name: str, lengths, methods, args) -> dict:
+    """The methods run at the paper's rates, at every length, as one lock-step batch per learner
+    (``evaluate.run_task_batch``: the lengths' streams stacked, ETD's two interest settings together).
+    Returns ``{(length, method): (task, streams, out, err)}``; every number is that of a run per
+    length and method (rows are independent)."""
+    tasks = {n: make_task(task_name, n) for n in lengths}
+    streams = {n: sample_feature_streams(tasks[n], seed=args.seed, seeds=args.seeds, episodes=args.episodes)
+               for n in lengths}
+    by_learner: dict = {}
+    for m in methods:
+        if m in PAPER_ALPHAS[task_name]:
+            name, fixed = parse_method(m)
+            by_learner.setdefault(name, []).append((m, fixed))
+    done = {}
+    for name, specs in by_learner.items():
+        keys = [(n, m) for m, _ in specs for n in lengths]
+        items = [(tasks[n], streams[n], dict(fixed, alpha=paper_alpha(task_name, m, n)))
+                 for m, fixed in specs for n in lengths]
+        for (n, m), (t, st, _), (out, err) in zip(keys, items, run_task_batch(items, name)):
+            done[(n, m)] = (t, st, out, err)
+    return done, tasks, streams
+
+
+def run_cell(task_name: str, length: int, methods, args, progress: Progress, paper=None, task=None,
+             streams=None, found_searches=None) -> tuple[list, dict, dict, dict]:
+    """One task and length: every method on the same ``args.seeds`` seeds (common random numbers);
+    ``paper``: the runs at the paper's rates already done (``paper_runs``); ``found_searches``: the
+    searches already done (``search_tasks``, every length at once)."""
+    found_searches = {} if found_searches is None else found_searches
+    task = make_task(task_name, length) if task is None else task
+    if streams is None:
+        streams = sample_feature_streams(task, seed=args.seed, seeds=args.seeds, episodes=args.episodes)
+    paper = {} if paper is None else paper
     rows, curves, searches, betas = [], {}, {}, {}
     for m in methods:
         if m in PAPER_ALPHAS[task_name]:
             hyper = dict(alpha=paper_alpha(task_name, m, length))
         else:
-            found = search(m, task, seed=args.search_seed, seeds=args.search_seeds, episodes=args.episodes)
+            found = found_searches[m] if m in found_searches else \
+                search(m, task, seed=args.search_seed, seeds=args.search_seeds, episodes=args.episodes)
             searches[m] = found
             if found["best"] is None:
                 rows.append(dict(task=task_name, length=length, method=m, final_mean=None, final_se=None,
@@ -86,8 +117,11 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress) -> 
                 progress.step(f"{task.name} {m}: every setting diverged in the search")
                 continue
             hyper = dict(found["best"]["setting"])
-        out = run_method(m, task, streams, hyper)
-        err = error_curves(task, out)
+        if (length, m) in paper:
+            out, err = paper[(length, m)][2:]
+        else:
+            out = run_method(m, task, streams, hyper)
+            err = error_curves(task, out)
         s = summarize(err, out.diverged_at)
         rows.append(dict(task=task_name, length=length, method=m, final_mean=s["final_mean"], final_se=s["final_se"],
                          seeds=s["seeds"], diverged=s["diverged"], final_median=s["final_median"], auc_mean=s["auc_mean"], auc_se=s["auc_se"],
@@ -198,8 +232,16 @@ def main(argv=None) -> int:
                                episodes=args.episodes, paper_alphas=PAPER_ALPHAS, gamma=1.0, plugins=args.plugin,
                                error="mean over the fully observed states of (w . x(s) - v_pi(s))^2"))
     for t in args.tasks:
+        paper, tasks, streams = paper_runs(t, args.lengths, args.methods, args)
+        found = {}
+        for m in args.methods:
+            if m not in PAPER_ALPHAS[t]:
+                for n, f in search_tasks(m, tasks, seed=args.search_seed, seeds=args.search_seeds,
+                                         episodes=args.episodes).items():
+                    found.setdefault(n, {})[m] = f
         for n in args.lengths:
-            rows, curves, searches, betas = run_cell(t, n, args.methods, args, progress)
+            rows, curves, searches, betas = run_cell(t, n, args.methods, args, progress, paper, tasks[n], streams[n],
+                                                     found.get(n))
             results["rows"] += rows
             results["curves"].setdefault(t, {})[str(n)] = curves
             results["searches"].setdefault(t, {})[str(n)] = searches

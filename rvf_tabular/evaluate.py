@@ -21,14 +21,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
-from .learners import get_learner, parse_method, run_episodes, run_stream
+from .learners import _needs_episodes, get_learner, parse_method, run_episodes, run_stream
+from .peers import PER_STATE_UPPER, state_table
+from .td import LearnerOutput
 from .mdp import TabularMDP
 from .sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
                        paths_from_episodes, sample_episodes, seed_streams)
 from .td import check_features
 
 __all__ = ["evaluate", "EvaluationResult", "initial_weights", "evaluation_paths", "predictions_from_paths",
-           "run_task", "mdp_bound", "GRU_EVAL_SEED", "GRU_EVAL_EPISODES"]
+           "run_task", "run_task_batch", "mdp_bound", "GRU_EVAL_SEED", "GRU_EVAL_EPISODES"]
 
 DEFAULT_EVAL_EPISODES = 50
 #: on a task, a streams learner's evaluation episodes (the GRU): drawn once per row from this seed, never learned from
@@ -228,13 +230,7 @@ def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_di
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
     name, fixed = parse_method(method)
     learner = get_learner(name)
-    kw = {**learner.defaults, **fixed, **hyper}
-    for h, key in learner.task_params.items():
-        if h not in fixed and h not in hyper:
-            kw[h] = task.params[key]
-    for h, v in list(kw.items()):
-        if isinstance(v, str) and (h in learner.per_state or h == "beta_features"):
-            kw[h] = task.parameter(h, v)
+    kw = _task_kwargs(task, learner, fixed, hyper)
     if learner.stream is None and learner.stream_fn is not None:
         import inspect
         if "eval_streams" in inspect.signature(learner.stream_fn).parameters:
@@ -245,6 +241,90 @@ def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_di
         out = run_stream(name, streams, on_divergence=on_divergence, **kw)
     err = out.extras["observed_error"] if "observed_error" in out.extras else task.error(out.weights)
     return out, err
+
+
+def _task_kwargs(task, learner, fixed: dict, hyper: dict) -> dict:
+    """A learner's keyword arguments on ``task``: its defaults, the spec's settings, ``hyper``, the
+    task's per-state parameters unless given, and string values resolved by the task."""
+    kw = {**learner.defaults, **fixed, **hyper}
+    for h, key in learner.task_params.items():
+        if h not in fixed and h not in hyper:
+            kw[h] = task.params[key]
+    for h, v in list(kw.items()):
+        if isinstance(v, str) and (h in learner.per_state or h == "beta_features"):
+            kw[h] = task.parameter(h, v)
+    return kw
+
+
+def run_task_batch(items, method: str, *, on_divergence: str = "mark"):
+    """``run_task`` for several ``(task, streams, hyper)`` items in one lock-step batch: the same
+    method on tasks of different sizes (a chain at several lengths) with the same feature count and
+    number of episodes, its rows stacked (states renumbered so that every item's terminal state is the
+    largest one's, per-state parameters padded with zeros, streams padded at the end). Rows are
+    independent, so every item's numbers are those of ``run_task`` on it alone. Returns the list of
+    ``(LearnerOutput, error)``. Learners without a step driver (the GRU, RTD's forward view) run item
+    by item."""
+    name, fixed = parse_method(method)
+    learner = get_learner(name)
+    kws = [_task_kwargs(t, learner, fixed, h) for t, _, h in items]
+    tasks = [t for t, _, _ in items]
+    streams = [s for _, s, _ in items]
+    same = (len({t.n_features for t in tasks}) == 1 and len({s.n_episodes for s in streams}) == 1
+            and len({t.divergence_bound for t in tasks}) == 1 and learner.stream is not None
+            and not (learner.stream_fn is not None and any(_needs_episodes(k) for k in kws)))
+    scalar_keys = [k for k in kws[0] if k not in learner.per_state and k not in learner.stream_hyper]
+    same = same and all(_same_value(k0[k], k1[k]) for k0 in kws[:1] for k1 in kws[1:] for k in scalar_keys)
+    if len(items) == 1 or not same:
+        return [run_task(t, method, s, h, on_divergence=on_divergence) for t, s, h in items]
+    N = max(t.n_states for t in tasks)
+    K = max(s.shape[1] for s in streams)
+    Bs = [s.shape[0] for s in streams]
+    merged = _stack_streams(streams, N, K)
+    kw = {k: kws[0][k] for k in scalar_keys}
+    for k in learner.stream_hyper:
+        if k not in learner.per_state:
+            kw[k] = np.concatenate([np.broadcast_to(np.asarray(kk[k], dtype=np.float64), (b,)) for kk, b in zip(kws, Bs)])
+    for k in learner.per_state:
+        if kws[0].get(k) is None:
+            continue
+        parts = []
+        for kk, t, b in zip(kws, tasks, Bs):
+            tab = state_table(k, kk[k], b, t.n_states, upper=PER_STATE_UPPER.get(k, 1.0))[:, :t.n_states]
+            parts.append(np.pad(tab, ((0, 0), (0, N - t.n_states))))
+        kw[k] = np.concatenate(parts)
+    with divergence_bound(tasks[0].divergence_bound):
+        out = run_stream(name, merged, on_divergence=on_divergence, **kw)
+    res, lo = [], 0
+    for t, s, b in zip(tasks, streams, Bs):
+        sl = slice(lo, lo + b)
+        lo += b
+        extras = {k: (v[sl, : s.shape[1]] if v.ndim == 2 else v[sl]) for k, v in out.extras.items()}
+        o = LearnerOutput(out.weights[sl], out.diverged_at[sl], extras)
+        res.append((o, t.error(o.weights)))
+    return res
+
+
+def _same_value(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
+    return a == b
+
+
+def _stack_streams(streams, N: int, K: int) -> TransitionStream:
+    """Streams of tasks of different sizes as one batch: terminal / padding state ``N``, padded to ``K``."""
+    def pad(a, fill):
+        width = [(0, 0), (0, K - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
+        return np.pad(a, width, constant_values=fill)
+
+    def renum(a, n):
+        return np.where(a >= n, N, a)
+    cat = lambda f: np.concatenate([f(s) for s in streams])  # noqa: E731
+    return TransitionStream(cat(lambda s: pad(renum(s.states, s.n_states), N)),
+                            cat(lambda s: pad(renum(s.next_states, s.n_states), N)),
+                            cat(lambda s: pad(s.rewards, 0.0)), cat(lambda s: pad(s.terminated, False)),
+                            cat(lambda s: pad(s.starts, False)), cat(lambda s: pad(s.valid, False)),
+                            cat(lambda s: pad(s.discounts, 0.0)), cat(lambda s: pad(s.x, 0.0)),
+                            cat(lambda s: pad(s.x_next, 0.0)), N, streams[0].gamma)
 
 
 def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):

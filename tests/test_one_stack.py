@@ -239,3 +239,20 @@ def test_ptd_figure_has_rtd_lambda_rows_with_given_and_learned_beta(tmp_path):
     rows = {(r["task"], r["method"]) for r in data["rows"] if r["final_mean"] is not None}
     assert rows == {(t, m) for t in ("ychain", "elevator") for m in specs.split(",")}
     assert "alpha_beta" in data["searches"]["elevator"]["5"]["rtd:lam=0.9:view=offline"]["best"]["setting"]
+
+
+def test_a_lock_step_batch_over_lengths_gives_each_length_s_numbers():
+    from rvf_tabular.evaluate import run_task, run_task_batch
+    from rvf_tabular.ptd_tasks import sample_feature_streams
+    for name in ("ychain", "elevator"):
+        tasks = [make_task(name, n) for n in (5, 10, 15)]
+        streams = [sample_feature_streams(t, seed=0, seeds=3, episodes=12) for t in tasks]
+        for method, hyper in [("ptd", {"alpha": 0.1}), ("etd", {"alpha": 50.0, "interest": "fixed"}),
+                              ("td_lambda_sd", {"alpha": 0.05}), ("lstd_lambda", {}),
+                              ("rtd", {"alpha": 0.1, "alpha_beta": 1.0, "lam": 0.0}), ("gru", {"alpha": 0.1})]:
+            items = [(t, s, hyper) for t, s in zip(tasks, streams)]
+            for (t, s, h), (out, err) in zip(items, run_task_batch(items, method)):
+                ref, ref_err = run_task(t, method, s, h)
+                np.testing.assert_array_equal(out.weights, ref.weights)
+                np.testing.assert_array_equal(err, ref_err)
+                np.testing.assert_array_equal(out.diverged_at, ref.diverged_at)

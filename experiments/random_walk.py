@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular import plotting, stats
-from rvf_tabular.cli import (OneLineParser, check_distinct, check_names, check_out_dir, int_in, nonnegative_int,
-                             positive_int, unit_float)
+from rvf_tabular.cli import (OneLineParser, add_plugin_argument, check_distinct, check_names, check_out_dir, int_in,
+                             load_plugins, nonnegative_int, positive_int, unit_float)
 from rvf_tabular.envs import random_walk
 from rvf_tabular.learners import LEARNERS, get_learner, run_episodes
 from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
@@ -102,6 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="number of alphas on a grid over [0, 1] (default 21)")
     p.add_argument("--methods", nargs="+", default=list(METHODS),
                    help=f"registered learners taking alpha and lam, each once (default {' '.join(METHODS)})")
+    add_plugin_argument(p)
     p.add_argument("--out", type=Path, default=Path("runs/random_walk"),
                    help="output folder, checked before the run (default runs/random_walk)")
     return p
@@ -110,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    load_plugins(parser, args.plugin)
     usable = [k for k, v in LEARNERS.items() if {"alpha", "lam"} <= set(v.defaults)]
     try:
         args.methods = check_names(args.methods, usable, "registered learners taking alpha and lam", sep=" ")

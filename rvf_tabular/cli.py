@@ -9,8 +9,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["clock_text", "OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
-           "nonnegative_int", "int_in", "name_list", "check_names", "check_distinct", "check_out_dir"]
+__all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
+           "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
+           "parse_names", "check_names", "check_distinct", "check_out_dir"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -135,6 +136,16 @@ def name_list(allowed, aliases=None, what: str = "names"):
     return parse
 
 
+def parse_names(parser, flag: str, text: str, allowed, aliases=None, what: str = "names") -> list:
+    """``name_list``'s check after parsing, for a list whose allowed names are known only then (the
+    ``--methods`` of an experiment, once its ``--plugin`` modules have registered their learners):
+    the names as a list, or ``parser.error`` (one line, exit 2) naming ``flag``."""
+    try:
+        return name_list(allowed, aliases, what)(text)
+    except argparse.ArgumentTypeError as exc:
+        parser.error(f"argument {flag}: {exc}")
+
+
 def check_distinct(parser, flag: str, values) -> list:
     """``values`` (of an ``nargs`` flag) as a list, or ``parser.error`` (one line, exit 2) naming ``flag``
     and the first value given more than once."""
@@ -159,3 +170,25 @@ def check_out_dir(parser, out, flag: str = "--out") -> Path:
     except OSError as exc:
         parser.error(f"{flag} {out} is not a writable folder: {exc.strerror or exc}")
     return out
+
+
+def add_plugin_argument(parser) -> None:
+    """``--plugin MODULE_OR_FILE`` (repeatable), the same in every experiment."""
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                        help="import a Python module or .py file that registers learners "
+                             "(rvf_tabular.learners.register_learner); their names then work in --methods "
+                             "(repeatable)")
+
+
+def load_plugins(parser, plugins) -> list:
+    """Load each ``--plugin`` (``learners.load_plugin``); a failure is the parser's one-line error (exit 2).
+    Returns the names the plugins registered."""
+    from .learners import PluginError, load_plugin
+
+    names = []
+    for p in plugins or []:
+        try:
+            names += load_plugin(p)
+        except PluginError as exc:
+            parser.error(f"--plugin: {exc}")
+    return names

@@ -34,22 +34,24 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular.cli import OneLineParser
+from rvf_tabular.deep import algos
+from rvf_tabular.deep.losses import TRUNCATIONS
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
+from rvf_tabular.deep.optim import SCHEDULES
+from rvf_tabular.deep.ppo import ADV_NORMS, MAX_TOTAL_STEPS
+from rvf_tabular.deep.rppo import CLIPS, MAX_BACKPROP_STEPS
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
-BASELINES = ("ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")
-ALGOS = ("ppo", "rppo") + BASELINES
 ROLLOUT = 2048
-MAX_STEPS = 10**9
-RPPO_FLAGS = ("backprop_steps", "beta_lr", "clip", "beta_max_grad_norm", "beta_lr_schedule")
-RPPO_DEFAULTS = {"backprop_steps": 5, "beta_lr": 3e-4, "clip": "joint", "beta_max_grad_norm": 0.5,
-                 "beta_lr_schedule": "main"}
+MAX_STEPS = MAX_TOTAL_STEPS
+CRITIC_FLAGS = ("backprop_steps", "beta_lr", "clip", "beta_max_grad_norm", "beta_lr_schedule")   # R-PPO's
 
 
 def run_name(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
-    """ENV_ALGO_noiseSIGMA_seedS, with _OBSERVE after ALGO when the run does not observe everything."""
+    """ENV_ALGO_noiseSIGMA_seedS, with _OBSERVE after ALGO when the run does not observe everything
+    (a MODULE:ID env is named MODULE_ID)."""
     obs = "" if observe == "all" else f"_{observe}"
-    return f"{env_id}_{algo}{obs}_noise{noise:g}_seed{seed}"
+    return f"{env_id.replace(':', '_')}_{algo}{obs}_noise{noise:g}_seed{seed}"
 
 
 def default_out(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
@@ -128,30 +130,18 @@ def versions() -> dict:
 
 
 # ------------------------------------------------------------------------------------ the run
-def train_algo(env_id: str, algo: str, cfg, seed: int, *, critic_kwargs=None, **kwargs) -> dict:
-    """Train ``algo`` (one of ALGOS) with its config: ``ppo.train`` for ppo / rppo, else the baseline's
-    trainer (``baselines.train_baseline``); ``kwargs`` are the keyword arguments they share."""
-    if algo in BASELINES:
-        from rvf_tabular.deep.baselines import train_baseline
-
-        return train_baseline(algo, env_id, cfg, seed, **kwargs)
-    from rvf_tabular.deep.ppo import train
-
-    return train(env_id, cfg, seed, algo=algo, critic_kwargs=critic_kwargs, **kwargs)
-
-
 def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_kwargs=None,
                    resume: bool = False, eval_episodes: int = 10, checkpoint_every: int = 1, log=None,
                    stop_after_iterations=None, argv=None) -> dict:
-    """Train (``ppo.train`` with a run folder), evaluate, write results.json and the PNG; return the results.
+    """Train (``algos.train_algo`` with a run folder), evaluate, write results.json and the PNG; return the results.
 
     Inputs are the CLI's, already checked (``main``). Raises the library's ValueErrors
     (CheckpointError, CheckpointMismatch, RunLocked, a bad env) and DivergenceError.
     """
     kwargs = {} if log is None else {"log": log}
-    res = train_algo(env_id, algo, cfg, seed, critic_kwargs=critic_kwargs, run_dir=out, resume=resume,
-                     checkpoint_every=checkpoint_every, eval_episodes=eval_episodes,
-                     stop_after_iterations=stop_after_iterations, **kwargs)
+    res = algos.train_algo(algo, env_id, cfg, seed, critic_kwargs=critic_kwargs, run_dir=out, resume=resume,
+                           checkpoint_every=checkpoint_every, eval_episodes=eval_episodes,
+                           stop_after_iterations=stop_after_iterations, **kwargs)
     cols = list(res["curve"][0].keys()) if res["curve"] else []
     results = {
         **run_header("experiments.mujoco", argv, seed=int(seed)),
@@ -178,12 +168,18 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
 def build_parser() -> OneLineParser:
     p = OneLineParser(
         prog="python -m experiments.mujoco",
-        description="Train PPO (CleanRL's ppo_continuous_action, in NumPy) or R-PPO on a gymnasium MuJoCo task.")
-    p.add_argument("--env", default="Hopper-v4", help="gymnasium id of a MuJoCo task, v4 or v5 (default Hopper-v4)")
-    p.add_argument("--algo", default="ppo", choices=ALGOS,
-                   help="ppo; rppo (PPO with the recurrent value function critic V^beta); the baselines "
-                        "ppo_large (PPO with about R-PPO's parameter count), gru_ppo_episode / "
-                        "gru_ppo_window (GRU policy: whole trajectories / 5-step truncation), a2c, ra2c")
+        description="Train PPO (CleanRL's ppo_continuous_action, in NumPy), R-PPO or a baseline on a "
+                    "continuous-control gymnasium task.")
+    p.add_argument("--env", default="Hopper-v4",
+                   help="gymnasium id of a continuous-action task, e.g. a MuJoCo task (v4 or v5), "
+                        "Pendulum-v1, or MODULE:ID for a task your own module registers (imported "
+                        "first; default Hopper-v4)")
+    p.add_argument("--algo", default="ppo", metavar="ALGO",
+                   help="; ".join(f"{e.name}: {e.summary}" for e in map(algos.entry, algos.BUILT_IN))
+                        + "; or a name a --plugin registers (default ppo)")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                   help="import this module (or FILE.py) first; it registers algorithms with "
+                        "rvf_tabular.deep.algos.register_critic / register_algorithm (repeatable)")
     p.add_argument("--steps", type=int, default=1_000_000,
                    help=f"environment steps, rounded up to whole {ROLLOUT}-step rollouts (default 1000000)")
     p.add_argument("--seed", type=int, default=0, help="one integer seed for everything (default 0)")
@@ -201,34 +197,50 @@ def build_parser() -> OneLineParser:
                         "the partially observable task), or velocities only; composes with --noise")
     p.add_argument("--checkpoint-every", type=int, default=1, metavar="ITERS",
                    help=f"checkpoint every ITERS iterations of {ROLLOUT} steps (default 1)")
-    p.add_argument("--adv-norm", choices=("batch", "minibatch", "none"), default=None,
+    p.add_argument("--adv-norm", choices=ADV_NORMS, default=None,
                    help="advantage normalisation: once over the rollout (default, the RVF authors' code) "
                         "or per minibatch (CleanRL); PPO-family algorithms only")
-    p.add_argument("--truncation", choices=("cut", "bootstrap", "terminate"), default="cut",
+    p.add_argument("--truncation", choices=TRUNCATIONS, default=None,
                    help="time-limit truncation in GAE: cut the recursion, advantage 0 (default, the "
                         "authors'), bootstrap from V(final obs), or treat as termination (CleanRL)")
     r = p.add_argument_group("R-PPO (only with --algo rppo)")
     r.add_argument("--backprop-steps", type=int, default=None, metavar="N",
-                   help="truncation window N of the V^beta recursion in the update (default 5; <= 1000)")
+                   help=f"truncation window N of the V^beta recursion in the update (default 5; "
+                        f"<= {MAX_BACKPROP_STEPS})")
     r.add_argument("--beta-lr", type=float, default=None,
                    help="Adam learning rate of beta's parameter group (default 3e-4)")
-    r.add_argument("--clip", choices=("joint", "separate"), default=None,
+    r.add_argument("--clip", choices=CLIPS, default=None,
                    help="gradient-norm clip: one joint clip over actor + V + beta (default, the "
                         "authors'), or actor + V and beta clipped separately")
     r.add_argument("--beta-max-grad-norm", type=float, default=None,
                    help="beta's own gradient-norm clip (only with --clip separate; default 0.5)")
-    r.add_argument("--beta-lr-schedule", choices=("main", "own", "constant"), default=None,
+    r.add_argument("--beta-lr-schedule", choices=SCHEDULES, default=None,
                    help="what the lr decay does to beta's rate: follow the main schedule (default, the "
-                        "authors'), decay beta-lr itself, or keep it constant")
+                        "authors'), decay beta-lr itself (own), or keep it constant")
     return p
+
+
+def load_plugins(p: OneLineParser, plugins) -> None:
+    """Import every ``--plugin`` (``algos.load_plugin``); one line and exit 2 if one fails."""
+    for spec in plugins:
+        try:
+            algos.load_plugin(spec)
+        except algos.PluginError as e:
+            p.error(f"--plugin: {e}")
 
 
 def check_args(p: OneLineParser, args) -> None:
     """Every check of the command line, once, before any computation (p.error exits 2 with one line)."""
-    import gymnasium
+    from rvf_tabular.deep.envs import EnvError, check_env_id
 
-    if args.env not in gymnasium.registry:
-        p.error(f"--env must be a registered gymnasium id such as Hopper-v4, got {args.env!r}")
+    load_plugins(p, args.plugin)
+    if args.algo not in algos.names():
+        p.error(f"--algo must be one of {', '.join(algos.names())} (or a name a --plugin registers), "
+                f"got {args.algo!r}")
+    try:
+        check_env_id(args.env)
+    except EnvError as e:
+        p.error(f"--{e}")
     if not math.isfinite(args.noise) or not 0 <= args.noise <= 10:
         p.error(f"--noise must be a finite sigma in [0, 10], got {args.noise}")
     if not 1 <= args.steps <= MAX_STEPS:
@@ -243,21 +255,26 @@ def check_args(p: OneLineParser, args) -> None:
         p.error(f"--eval-episodes must be in [0, 10000], got {args.eval_episodes}")
     if args.checkpoint_every < 1:
         p.error(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
-    if args.adv_norm is not None and args.algo in ("a2c", "ra2c"):
-        p.error(f"--adv-norm does not apply to --algo {args.algo} (A2C does not normalise advantages)")
-    given = [k for k in RPPO_FLAGS if getattr(args, k) is not None]
-    if args.algo != "rppo" and given:
-        p.error(f"--{given[0].replace('_', '-')} applies only to --algo rppo")
+    options = algos.entry(args.algo).options
+    for k in algos.OPTIONS:
+        if getattr(args, k) is not None and k not in options:
+            p.error(f"--{k.replace('_', '-')} does not apply to --algo {args.algo}"
+                    + (" (A2C does not normalise advantages)" if k == "adv_norm" else ""))
+    defaults = algos.critic_defaults(args.algo)
+    given = [k for k in CRITIC_FLAGS if getattr(args, k) is not None and k not in defaults]
+    if given:
+        users = [n for n in algos.names() if given[0] in algos.critic_defaults(n)]
+        p.error(f"--{given[0].replace('_', '-')} applies only to --algo {' / '.join(users)}")
     if args.beta_max_grad_norm is not None and args.clip != "separate":
         p.error("--beta-max-grad-norm applies only with --clip separate")
-    for k in RPPO_FLAGS:
-        if getattr(args, k) is None:
-            setattr(args, k, RPPO_DEFAULTS[k])
-    if not 1 <= args.backprop_steps <= 1000:
-        p.error(f"--backprop-steps must be an integer in [1, 1000], got {args.backprop_steps}")
+    for k in CRITIC_FLAGS:
+        if getattr(args, k) is None and k in defaults:
+            setattr(args, k, defaults[k])
+    if args.backprop_steps is not None and not 1 <= args.backprop_steps <= MAX_BACKPROP_STEPS:
+        p.error(f"--backprop-steps must be an integer in [1, {MAX_BACKPROP_STEPS}], got {args.backprop_steps}")
     for name in ("beta_lr", "beta_max_grad_norm"):
         v = getattr(args, name)
-        if not (math.isfinite(v) and 0 < v <= 1e3):
+        if v is not None and not (math.isfinite(v) and 0 < v <= 1e3):
             p.error(f"--{name.replace('_', '-')} must be a finite number in (0, 1000], got {v}")
     args.out = args.out or default_out(args.env, args.algo, args.noise, args.seed, args.observe)
     out = Path(args.out)
@@ -272,19 +289,19 @@ def check_args(p: OneLineParser, args) -> None:
 
 
 def make_config(args):
-    """The algorithm's config from the command line (the baselines' from ``baselines.baseline_config``)."""
-    from rvf_tabular.deep.ppo import PPOConfig
-
-    kw = {"total_steps": args.steps, "noise": args.noise, "truncation": args.truncation}
+    """The algorithm's config from the command line (``algos.make_config``)."""
+    kw = {"total_steps": args.steps, "noise": args.noise}
     if args.observe != "all":
         kw["observe"] = args.observe
-    if args.adv_norm is not None:
-        kw["adv_norm"] = args.adv_norm
-    if args.algo in ("ppo", "rppo"):
-        return PPOConfig(**kw)
-    from rvf_tabular.deep.baselines import baseline_config
+    for k in algos.OPTIONS:
+        if getattr(args, k) is not None:
+            kw[k] = getattr(args, k)
+    return algos.make_config(args.algo, **kw)
 
-    return baseline_config(args.algo, args.env, **kw)
+
+def critic_kwargs(args) -> dict:
+    """The critic's settings from the command line (the flags ``algos.critic_defaults`` names)."""
+    return {k: getattr(args, k) for k in CRITIC_FLAGS if k in algos.critic_defaults(args.algo)}
 
 
 def main(argv=None) -> int:
@@ -304,10 +321,9 @@ def main(argv=None) -> int:
     ckpt = Path(args.out) / "checkpoint.npz"
     if args.restart and ckpt.exists():
         print(f"note: --restart: the existing checkpoint is kept as {set_aside(ckpt)}", file=sys.stderr)
-    critic_kwargs = {k: getattr(args, k) for k in RPPO_FLAGS} if args.algo == "rppo" else {}
     set_blas_threads(1)      # small matrices: a BLAS thread pool only slows them down (see blas.py)
     try:
-        res = run_experiment(args.env, args.algo, cfg, args.seed, args.out, critic_kwargs=critic_kwargs,
+        res = run_experiment(args.env, args.algo, cfg, args.seed, args.out, critic_kwargs=critic_kwargs(args),
                              resume=args.resume, eval_episodes=args.eval_episodes,
                              checkpoint_every=args.checkpoint_every, argv=argv)
     except CheckpointError as e:

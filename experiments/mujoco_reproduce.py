@@ -45,22 +45,13 @@ def load_run(run_dir: str) -> dict:
 
 
 def config_from_signature(algo: str, signature: dict):
-    """The training config a run recorded in its signature (PPOConfig, or the baseline's config).
+    """The training config a run recorded in its signature (``algos.config_from_signature``).
 
     ValueError (one line) if the signature does not make a config of this version.
     """
-    from rvf_tabular.deep.baselines import BASELINES, baseline_config
-    from rvf_tabular.deep.ppo import PPOConfig
+    from rvf_tabular.deep import algos
 
-    try:
-        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in signature["config"].items()}
-        if algo in BASELINES:
-            total, noise = kw.pop("total_steps"), kw.pop("noise")
-            return baseline_config(algo, signature["env_id"], total_steps=total, noise=noise, **kw)
-        return PPOConfig(**kw)
-    except (KeyError, TypeError, AttributeError, ValueError) as e:
-        raise ValueError(f"the recorded configuration does not make a config of this version "
-                         f"({type(e).__name__}: {e})") from None
+    return algos.config_from_signature(algo, signature)
 
 
 def first_difference(recorded: dict, curve: list, rows: int):
@@ -86,12 +77,12 @@ def prepare(run_dir: str, iterations: int) -> dict:
     Returns {"run_dir", "summary", "config"}; ValueError (one line, naming the folder) otherwise.
     """
     import gymnasium
-    from experiments.mujoco import ALGOS
+    from rvf_tabular.deep import algos
 
     d = load_run(run_dir)
     algo, sig = d["algo"], d["signature"]
-    if algo not in ALGOS:
-        raise ValueError(f"RUN_DIR {run_dir}: algo {algo!r} is not one of {ALGOS}")
+    if algo not in algos.names():
+        raise ValueError(f"RUN_DIR {run_dir}: algo {algo!r} is not one of {algos.names()}")
     if sig.get("env_id") not in gymnasium.registry:
         raise ValueError(f"RUN_DIR {run_dir}: env {sig.get('env_id')!r} is not a registered gymnasium id")
     try:
@@ -106,13 +97,13 @@ def prepare(run_dir: str, iterations: int) -> dict:
 
 def reproduce(run: dict, iterations: int, log=None) -> tuple[bool, str]:
     """Retrain the first ``iterations`` curve rows of a ``prepare``d run; (identical?, one-line verdict)."""
-    from experiments.mujoco import train_algo
+    from rvf_tabular.deep.algos import train_algo
 
     run_dir, d = run["run_dir"], run["summary"]
     sig, recorded = d["signature"], d["curve"]
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        res = train_algo(sig["env_id"], d["algo"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
+        res = train_algo(d["algo"], sig["env_id"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
                          run_dir=tmp, log=log, stop_after_iterations=int(recorded["iteration"][iterations - 1]))
     wall = time.perf_counter() - t0
     if json.loads(json.dumps(res["signature"])) != sig:
@@ -139,7 +130,7 @@ def main(argv=None) -> int:
     except ValueError as e:
         p.error(str(e))
     from rvf_tabular.deep.blas import set_blas_threads
-    from rvf_tabular.deep.ppo import stderr_log
+    from rvf_tabular.deep.common import stderr_log
     from rvf_tabular.errors import DivergenceError
 
     set_blas_threads(1)               # as experiments.mujoco trains

@@ -35,17 +35,25 @@ from pathlib import Path
 
 
 from rvf_tabular.cli import OneLineParser, clock_text
+from rvf_tabular.deep.envs import EnvError, check_env_id
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 
 from rvf_tabular.output import run_header, write_bytes_atomic, write_json_atomic
 
 RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")
 
-# sweep entries: name -> (experiments.mujoco --algo, extra flags). "rppo" is the authors' R-PPO (one
-# joint gradient clip); "rppo-separate" clips beta's gradient on its own.
-VARIANTS = {"ppo": ("ppo", []), "rppo": ("rppo", ["--clip", "joint"]),
-            "rppo-separate": ("rppo", ["--clip", "separate"]),
-            **{b: (b, []) for b in ("ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")}}
+# sweep entries beyond the algorithm table's names: name -> (experiments.mujoco --algo, extra flags).
+# "rppo" is the authors' R-PPO (one joint gradient clip); "rppo-separate" clips beta's gradient on its own.
+SETTINGS = {"rppo": ("rppo", ["--clip", "joint"]), "rppo-separate": ("rppo", ["--clip", "separate"])}
+
+
+def variants() -> dict:
+    """Every sweep entry: each algorithm of ``rvf_tabular.deep.algos`` (with those --plugin
+    registered) under its own name, plus ``SETTINGS``."""
+    from rvf_tabular.deep import algos
+
+    table = {name: (name, []) for name in algos.names()}
+    return {**table, **SETTINGS}
 
 
 def run_name(spec: dict) -> str:
@@ -57,13 +65,18 @@ def run_name(spec: dict) -> str:
 
 def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
     """The ``experiments.mujoco`` command line of one run (``--resume`` or ``--restart``)."""
-    algo, extra = VARIANTS[spec["algo"]]
-    argv = ["--env", spec["env"], "--algo", algo, "--steps", str(spec["steps"]),
-            "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
-            "--eval-episodes", str(spec["eval_episodes"])] + extra
+    from rvf_tabular.deep import algos
+
+    argv = [a for p in spec.get("plugins", ()) for a in ("--plugin", p)]
+    for p in spec.get("plugins", ()):
+        algos.load_plugin(p)
+    algo, extra = variants()[spec["algo"]]
+    argv += ["--env", spec["env"], "--algo", algo, "--steps", str(spec["steps"]),
+             "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
+             "--eval-episodes", str(spec["eval_episodes"])] + extra
     if spec.get("observe", "all") != "all":
         argv += ["--observe", spec["observe"]]
-    if algo == "rppo":
+    if "backprop_steps" in algos.critic_defaults(algo):
         argv += ["--backprop-steps", str(spec["backprop_steps"])]
     return argv + (["--resume"] if resume else ["--restart"])
 
@@ -294,22 +307,29 @@ def summarise(specs: list[dict], records: list[dict], out: Path) -> dict:
     return {"runs": runs, **R.report(groups)}, groups
 
 
-def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes, observe="all") -> list[dict]:
+def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes, observe="all",
+                plugins=()) -> list[dict]:
     """Every (seed, env, noise, algo), seed-major: a sweep cut short has every cell at equal depth.
-    ``observe`` (``experiments.mujoco --observe``) is the same for every run; "all" is not recorded."""
+    ``observe`` (``experiments.mujoco --observe``) is the same for every run; "all" is not recorded;
+    ``plugins`` (``--plugin``, recorded only if any) are imported by every run."""
     obs = {} if observe == "all" else {"observe": observe}
+    plug = {"plugins": list(plugins)} if plugins else {}
     return [dict(env=e, algo=a, noise=float(n), seed=int(s), steps=int(steps),
-                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes), **obs)
+                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes), **obs, **plug)
             for s, e, n, a in itertools.product(seeds, envs, noises, algos)]
 
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
     p.add_argument("--envs", nargs="+", default=["Hopper-v4"], help="gymnasium MuJoCo ids (default Hopper-v4)")
-    p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], choices=list(VARIANTS),
+    p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], metavar="ALGO",
                    help="ppo, rppo (the authors' R-PPO: one joint gradient clip), rppo-separate "
-                        "(beta's gradient clipped on its own), and the baselines of experiments.mujoco "
-                        "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) (default ppo rppo)")
+                        "(beta's gradient clipped on its own), the other algorithms of experiments.mujoco "
+                        "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) and any a --plugin "
+                        "registers (default ppo rppo)")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                   help="import this module (or FILE.py), which registers algorithms "
+                        "(experiments.mujoco --plugin), here and in every run (repeatable)")
     p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help="sensor noise sigmas (default 0 0.1)")
     p.add_argument("--observe", choices=OBSERVATIONS, default="all",
                    help="what every run's agent observes (experiments.mujoco --observe; default all): "
@@ -334,6 +354,17 @@ def main(argv=None) -> int:
             p.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     if args.first_seed < 0:
         p.error(f"--first-seed must be >= 0, got {args.first_seed}")
+    from rvf_tabular.deep import algos
+
+    plugins = [str(Path(x).resolve()) if x.endswith(".py") else x for x in args.plugin]
+    for spec in plugins:
+        try:
+            algos.load_plugin(spec)
+        except algos.PluginError as e:
+            p.error(f"--plugin: {e}")
+    bad = [a for a in args.algos if a not in variants()]
+    if bad:
+        p.error(f"--algos must be among {', '.join(variants())}, got {bad[0]!r}")
     if args.eval_episodes < 0:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.steps < 2048:
@@ -353,15 +384,17 @@ def main(argv=None) -> int:
         if dup:
             p.error(f"--{name} lists {dup[0]!r} more than once")
     for env in args.envs:
-        if env not in gymnasium.registry:
-            p.error(f"--envs: unknown gymnasium id {env!r}")
+        try:
+            check_env_id(env)
+        except EnvError as e:
+            p.error(f"--envs: {e}")
         try:
             check_observe(args.observe, env)
         except ValueError as e:
             p.error(f"--{e}")
     specs = build_specs(args.envs, args.algos, args.noises,
                         range(args.first_seed, args.first_seed + args.seeds), args.steps,
-                        args.backprop_steps, args.eval_episodes, args.observe)
+                        args.backprop_steps, args.eval_episodes, args.observe, plugins)
     t0 = time.time()
     try:
         records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)

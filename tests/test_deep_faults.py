@@ -95,20 +95,20 @@ def test_a_run_folder_is_locked_while_a_process_trains_it(tmp_path):
 
 @pytest.mark.parametrize("algo", ["a2c", "gru_ppo_window"])
 def test_the_baselines_lock_their_run_folder_and_resume_only_when_asked(algo, tmp_path):
-    from rvf_tabular.deep.baselines import baseline_config, train_baseline
+    from rvf_tabular.deep.algos import make_config, train_algo as train
 
     small = {"hidden": (8, 8)} if algo == "a2c" else {"hidden": (8, 8), "num_steps": 128,
                                                       "num_minibatches": 4, "update_epochs": 1}
-    cfg = baseline_config(algo, ENV, total_steps=2 * (80 if algo == "a2c" else 128), **small)
+    cfg = make_config(algo, total_steps=2 * (80 if algo == "a2c" else 128), **small)
     with RunLock(tmp_path):
         with pytest.raises(RunLocked, match=str(os.getpid())):
-            train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)
-    first = train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)
+            train(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)
+    first = train(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)
     assert (tmp_path / "checkpoint.npz").exists() and (tmp_path / "curve.csv").exists()
-    again = train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)            # no resume: trains anew
+    again = train(algo, ENV, cfg, 0, run_dir=tmp_path, log=None)            # no resume: trains anew
     assert len(again["curve"]) == len(first["curve"])
     np.testing.assert_array_equal(again["agent"].params.data, first["agent"].params.data)
-    done = train_baseline(algo, ENV, cfg, 0, run_dir=tmp_path, resume=True, log=None)   # finished: nothing to do
+    done = train(algo, ENV, cfg, 0, run_dir=tmp_path, resume=True, log=None)   # finished: nothing to do
     assert done["curve"] == again["curve"] and done["finished"]                   # wall times too
 
 

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from rvf_tabular.deep.normalize import ObservationNormalizer, RewardScaler, RunningMeanStd
-from rvf_tabular.deep.ppo import gae_advantages
+from rvf_tabular.deep.losses import gae_advantages
 
 
 def test_gae_matches_hand_computed_vector_with_termination_and_truncation():

@@ -7,8 +7,9 @@ from hypothesis import given, settings, strategies as st
 
 from rvf_tabular.deep.distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from rvf_tabular.deep.nn import MLP, FusedMLPs, ParamLayout, dense_backward, dense_forward, tanh_backward
-from rvf_tabular.deep.ppo import (PPOConfig, Rollout, clipped_surrogate_loss, clipped_value_loss,
-                                  make_agent, ppo_loss_and_grad)
+from rvf_tabular.deep.losses import clipped_surrogate_loss, clipped_value_loss
+from rvf_tabular.deep.ppo import PPOConfig, make_agent, ppo_loss_and_grad
+from rvf_tabular.deep.rollout import Rollout
 
 from gradcheck import rel_err, num_grad
 H = 1e-6

@@ -74,7 +74,8 @@ def test_unknown_task_or_setting_is_one_line():
 
 
 def test_ppo_trains_on_positions_with_noise_and_records_it():
-    from rvf_tabular.deep.ppo import PPOConfig, run_signature, train
+    from rvf_tabular.deep.common import run_signature
+    from rvf_tabular.deep.ppo import PPOConfig, train
 
     cfg = PPOConfig(total_steps=2 * 256, num_steps=256, num_minibatches=4, update_epochs=1,
                     observe="positions", noise=0.1)

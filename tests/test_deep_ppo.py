@@ -9,7 +9,9 @@ pytest.importorskip("mujoco")
 
 from rvf_tabular.deep import ppo as P
 from rvf_tabular.deep.envs import make_env
-from rvf_tabular.deep.ppo import PPOConfig, load_checkpoint, save_checkpoint, train
+from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint, save_checkpoint
+from rvf_tabular.deep.common import seed_streams
+from rvf_tabular.deep.ppo import PPOConfig, train
 
 TIMING_KEYS = {"wall_time", "sps", "rollout_s", "update_s"}
 
@@ -91,9 +93,9 @@ def test_same_seed_is_bit_identical_and_another_seed_differs():
 def test_resume_refuses_a_checkpoint_of_another_configuration(tmp_path):
     d = tmp_path / "c"
     train("InvertedPendulum-v4", _short_cfg(), 1, run_dir=d, log=None, stop_after_iterations=1)
-    with pytest.raises(P.CheckpointMismatch, match="noise"):
+    with pytest.raises(CheckpointMismatch, match="noise"):
         train("InvertedPendulum-v4", _short_cfg(noise=0.1), 1, run_dir=d, resume=True, log=None)
-    with pytest.raises(P.CheckpointMismatch, match="seed"):
+    with pytest.raises(CheckpointMismatch, match="seed"):
         train("InvertedPendulum-v4", _short_cfg(), 2, run_dir=d, resume=True, log=None)
 
 
@@ -210,11 +212,11 @@ def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
     assert opt.groups[0].sl.stop == opt.groups[1].sl.start == agent.params.prefix_slice("beta/").start
     assert agent.n_heads == 2                       # V and beta both evaluated in the rollout
     obs_dim = make_env("InvertedPendulum-v4").observation_space.shape[0]
-    twin = P.make_agent(obs_dim, 1, cfg, P.seed_streams(0)["init"], _CriticWithBeta)   # train's init
+    twin = P.make_agent(obs_dim, 1, cfg, seed_streams(0)["init"], _CriticWithBeta)   # train's init
     before = twin.critic.beta.W[0].copy()
-    from rvf_tabular.deep.critics import ALGOS, register_critic
+    from rvf_tabular.deep.algos import names, register_critic
 
-    if "with_beta_test" not in ALGOS:
+    if "with_beta_test" not in names():
         register_critic("with_beta_test", _CriticWithBeta)
     res = train("InvertedPendulum-v4", cfg, 0, algo="with_beta_test", critic_kwargs={"beta_lr": 1e-3},
                 run_dir=tmp_path, log=None)
@@ -229,8 +231,8 @@ def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_ep
     from rvf_tabular.errors import DivergenceError
 
     real_make_env = P.make_env
-    monkeypatch.setattr(P, "make_env", lambda env_id: gym.wrappers.TransformReward(
-        real_make_env(env_id), lambda r: float("nan")))
+    monkeypatch.setattr(P, "make_env", lambda env_id, observe="all": gym.wrappers.TransformReward(
+        real_make_env(env_id, observe), lambda r: float("nan")))
     cfg = PPOConfig(total_steps=1024, num_steps=512, num_minibatches=4, update_epochs=1)
     with pytest.raises(DivergenceError, match=r"ppo diverged .* seed 3 in episode \d+: .*iteration 1"):
         train("InvertedPendulum-v4", cfg, 3, log=None)

@@ -12,7 +12,7 @@ pytest.importorskip("mujoco")
 
 from experiments import mujoco as M
 from experiments import mujoco_reproduce as R
-from rvf_tabular.deep.ppo import signature_config
+from rvf_tabular.deep.common import signature_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

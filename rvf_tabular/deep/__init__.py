@@ -3,9 +3,10 @@
 Modules: ``nn`` (flat parameters, MLP, fused rollout forward), ``optim`` (Adam with parameter groups,
 global-norm clipping), ``distributions`` (diagonal Gaussian), ``normalize`` (gymnasium-identical
 observation / reward normalisation), ``envs`` (env construction, exact MuJoCo snapshots), ``ppo``
-(GAE, losses, update, training loop). No autograd: every gradient is written by hand and checked
+(the config, agent and update; ``loop`` trains every algorithm, ``algos`` names them). No autograd: every gradient is written by hand and checked
 against finite differences in tests/test_deep_*.py.
 """
-from .ppo import PPOConfig, MLPCritic, make_agent, train
+from .critics import MLPCritic
+from .ppo import PPOConfig, make_agent, train
 
 __all__ = ["PPOConfig", "MLPCritic", "make_agent", "train"]

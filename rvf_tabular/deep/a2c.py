@@ -32,28 +32,27 @@ with either critic), ``train_a2c`` / ``train_ra2c`` (the loop).
 """
 from __future__ import annotations
 
-import contextlib
 import math
-import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .blas import single_blas_thread
-from .resume import TrainingRun
+from .common import run_signature, seed_streams, stderr_log
+from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
+from .losses import TRUNCATIONS, explained_variance
+from .loop import train_loop
 from .observe import OBSERVATIONS
 from .optim import Adam, ParamGroup, clip_by_global_norm
-from .ppo import (TRUNCATIONS, MLPCritic, evaluate_policy, explained_variance, make_agent, progress_text,
-                  evaluating_text, recent_return, return_text, run_signature, seed_streams, stderr_log,
-                  training_result)
+from .ppo import make_agent
+from .rollout import evaluate_policy
 from .rppo import (RecurrentCritic, rvf_window_backward, rvf_window_coefficients, rvf_window_forward,
                    sigmoid, window_indices)
 from .vec_env import EnvStreams
 
 __all__ = ["A2CConfig", "nstep_returns", "RMSprop", "make_rmsprop", "A2CBatch", "rvf_stream",
-           "a2c_loss_and_grad", "train_a2c", "train_ra2c"]
+           "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
 
 
 @dataclass(frozen=True)
@@ -239,6 +238,8 @@ class A2CBatch:
     returns: np.ndarray      # [T, N] n-step returns (float64)
     starts: np.ndarray       # [T, N] bool: s_t is an episode's first observation
     vb_prev: Optional[np.ndarray] = None   # [N] R-A2C: V^beta before the rollout (detached)
+    rewards: Optional[np.ndarray] = None   # [T, N] the scaled rewards the returns were built from
+    episodes: list = field(default_factory=list)   # episodes finished while collecting
 
 
 def _recurrent_value_loss_and_grad(critic: RecurrentCritic, X, batch: A2CBatch, cfg: A2CConfig):
@@ -315,130 +316,118 @@ def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
             "explained_variance": explained_variance(pred.astype(np.float64), batch.returns.reshape(M)), **extra}
 
 
-# ------------------------------------------------------------------------------ training loop
-@single_blas_thread
-def _train(env_id: str, cfg: A2CConfig, seed: int, algo: str, log, run_dir, checkpoint_every, resume,
-           eval_episodes, stop_after_updates) -> dict:
-    from ..errors import DivergenceError
+# ----------------------------------------------------------------------------- the algorithm
+class A2C:
+    """A2C, or R-A2C with ``recurrent`` (critic V^beta), as a ``loop.Algorithm``, named a2c / ra2c.
 
-    if not isinstance(cfg, A2CConfig):
-        raise TypeError(f"cfg must be an A2CConfig, got {type(cfg).__name__}")
-    rs = seed_streams(seed)
-    streams = EnvStreams(env_id, cfg.num_envs, gamma=cfg.gamma, obs_clip=cfg.obs_clip,
-                         reward_clip=cfg.reward_clip, noise=cfg.noise, dtype=cfg.dtype,
-                         env_rng=rs["env"], noise_rng=rs["noise"], observe=cfg.observe)
-    D, A, N, T = streams.obs_dim, streams.act_dim, cfg.num_envs, cfg.num_steps
-    recurrent = algo == "ra2c"
-    if recurrent:
-        agent = make_agent(D, A, cfg, rs["init"], RecurrentCritic, backprop_steps=cfg.backprop_steps)
-    else:
-        agent = make_agent(D, A, cfg, rs["init"], MLPCritic)
-    opt = make_rmsprop(agent, cfg)
-    signature = run_signature(env_id, algo, seed, cfg)
-    dt = agent.params.dtype
-    act_rng = rs["act"]
-    obs_buf, act_buf = np.empty((T, N, D), dt), np.empty((T, N, A), dt)
-    v_buf, fv_buf = np.empty((T, N)), np.zeros((T, N))
-    rew, term, trunc, starts = np.empty((T, N)), np.zeros((T, N), bool), np.zeros((T, N), bool), np.zeros((T, N), bool)
-    keys = ("loss", "policy_loss", "value_loss", "entropy", "grad_norm", "explained_variance") + (
-        ("beta_mean", "beta_std", "vbeta_minus_v_abs") if recurrent else ())
-    sums, n_sum, steps_row = dict.fromkeys(keys, 0.0), 0, 0
-    rngs = {"act": act_rng}
-    tag = f"[{algo} {env_id} seed {seed}]"
-    with contextlib.ExitStack() as cleanup:
-        cleanup.callback(streams.close)
-        run = cleanup.enter_context(TrainingRun(run_dir, signature=signature, opt=opt, params=agent.params.data,
-                                                rngs=rngs, runner=streams,
-                                                counters=("update", "global_step", "wall_time")))
-        st = run.start(resume)
-        vb_prev = np.array(st["state"].get("vb_prev", np.zeros(N)), dtype=np.float64)
-        if st["resumed"] and log:
-            log(f"{tag} resumed at update {st['update']} (step {st['global_step']})")
-        curve, episodes, start_update, global_step = st["curve"], st["episodes"], st["update"], st["global_step"]
-        n_up = cfg.num_updates
-        t_start = time.perf_counter() - st["wall_time"]
-        t_session = t_row = time.perf_counter()
-        for update in range(start_update + 1, n_up + 1):
-            if cfg.anneal_lr:
-                opt.set_lr_fraction(1.0 - (update - 1.0) / n_up)
-            fused = agent.fused
-            fused.refresh()
-            sigma = np.exp(agent.actor.log_std)
-            for t in range(T):
-                out = fused.forward1(streams.obs)
-                obs_buf[t], starts[t] = streams.obs, streams.episode_start
-                v_buf[t] = out[:, A]
-                act_buf[t] = out[:, :A] + sigma * act_rng.standard_normal((N, A)).astype(dt)
-                res = streams.step(act_buf[t], global_step)
-                global_step += N
-                rew[t], term[t], trunc[t] = res.rewards, res.terminated, res.truncated
-                done = res.terminated | res.truncated
-                if cfg.truncation == "bootstrap" and done.any():
-                    fv_buf[t, done] = fused.forward1(res.final_obs[done])[:, A]
-                episodes.extend(res.episodes)
-            last_v = fused.forward1(streams.obs)[:, A]
-            R = nstep_returns(rew, v_buf, last_v, term, trunc, cfg.gamma, cfg.truncation, fv_buf)
-            batch = A2CBatch(obs_buf, act_buf, R, starts.copy(), vb_prev if recurrent else None)
-            info = a2c_loss_and_grad(agent, batch, cfg)
-            norms = opt.step(agent.params.data, agent.params.grad)
-            info["grad_norm"] = norms["joint"]
-            if recurrent:
-                vb_prev = info.pop("vb_last")
-            if not (math.isfinite(info["loss"]) and np.isfinite(agent.params.data).all()):
-                raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at update "
-                                      f"{update} (step {global_step}) of {env_id}")
-            for k in keys:
-                sums[k] += info[k]
-            n_sum += 1
-            steps_row += T * N
-            if update % cfg.log_every == 0 or update == n_up:
-                now = time.perf_counter()
-                row = {"iteration": update, "global_step": global_step, "wall_time": now - t_start,
-                       "sps": steps_row / (now - t_row), "lr": opt.groups[0].lr, "episodes": len(episodes),
-                       "return_recent": recent_return(episodes), **{k: s / n_sum for k, s in sums.items()}}
-                curve.append(row)
-                sums, n_sum, steps_row, t_row = dict.fromkeys(keys, 0.0), 0, 0, now
-                if log:
-                    log(f"{tag} update {update}/{n_up} step {global_step} sps {row['sps']:.0f} "
-                        f"{progress_text(row['wall_time'], t_session, update - start_update, n_up - update)} "
-                        f"return(last10) {return_text(row['return_recent'])} "
-                        f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f}"
-                        + (f" beta {row['beta_mean']:.3f}+-{row['beta_std']:.3f}" if recurrent else ""))
-                if len(curve) % checkpoint_every == 0 or update == n_up:
-                    run.save({"update": update, "global_step": global_step, "wall_time": row["wall_time"]},
-                             curve, episodes, {"vb_prev": vb_prev})
-            if stop_after_updates is not None and update >= stop_after_updates:
-                break
-        finished = bool(curve) and curve[-1]["iteration"] == n_up
-        eval_returns, eval_lengths = [], []
-        if eval_episodes > 0 and finished:                 # on the first training env, reset per episode
-            if log:
-                log(f"{tag} {evaluating_text(eval_episodes)}")
-            eval_returns, eval_lengths = evaluate_policy(streams.envs[0], agent, streams.obs_norm, eval_episodes,
-                                                         int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
-    return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
-                           streams.obs_norm)
-
-
-def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = stderr_log,
-              run_dir=None, checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
-              stop_after_updates: Optional[int] = None) -> dict:
-    """Train A2C on ``env_id``; returns ``ppo.train``'s result dict (one curve row per ``log_every`` updates).
-
-    Random streams from SeedSequence(seed).spawn (``ppo.seed_streams``): init, act, noise, env, eval.
-    With ``run_dir`` the full training state goes to RUN_DIR/checkpoint.npz every
-    ``checkpoint_every`` curve rows and at the end, with curve.csv / episodes.csv beside it and the
-    folder locked (``resume.TrainingRun``); ``resume`` continues from it bit for bit
-    (CheckpointMismatch for another configuration). ``stop_after_updates`` ends early, as if killed
-    (updates after the last row are lost).
+    Random streams from ``common.seed_streams``: init, act, noise, env, eval. ``cfg.num_envs`` envs
+    (``vec_env.EnvStreams``); an update collects ``cfg.num_steps`` steps of each and takes one RMSprop
+    step; a curve row averages ``cfg.log_every`` updates. R-A2C carries V^beta of each env's last step
+    (checkpoint entry vb_prev). Evaluation runs on the first training env.
     """
-    return _train(env_id, cfg, seed, "a2c", log, run_dir, checkpoint_every, resume, eval_episodes,
-                  stop_after_updates)
+
+    unit, time_columns = "update", ("sps",)
+
+    def __init__(self, env_id: str, cfg: A2CConfig, seed: int, *, recurrent: bool = False):
+        if not isinstance(cfg, A2CConfig):
+            raise TypeError(f"cfg must be an A2CConfig, got {type(cfg).__name__}")
+        rs = seed_streams(seed)
+        self.runner = EnvStreams(env_id, cfg.num_envs, gamma=cfg.gamma, obs_clip=cfg.obs_clip,
+                                 reward_clip=cfg.reward_clip, noise=cfg.noise, dtype=cfg.dtype,
+                                 env_rng=rs["env"], noise_rng=rs["noise"], observe=cfg.observe)
+        D, A = self.runner.obs_dim, self.runner.act_dim
+        self.recurrent = bool(recurrent)
+        if self.recurrent:
+            self.agent = make_agent(D, A, cfg, rs["init"], RecurrentCritic, backprop_steps=cfg.backprop_steps)
+        else:
+            self.agent = make_agent(D, A, cfg, rs["init"], MLPCritic)
+        self.opt = make_rmsprop(self.agent, cfg)
+        self.name, self.env_id, self.seed, self.cfg = "ra2c" if recurrent else "a2c", env_id, int(seed), cfg
+        self.signature = run_signature(env_id, self.name, seed, cfg)
+        self.rngs, self.eval_rng = {"act": rs["act"]}, rs["eval"]
+        self.num_updates, self.steps_per_update, self.rows_every = cfg.num_updates, cfg.batch_size, cfg.log_every
+        T, N, dt = cfg.num_steps, cfg.num_envs, self.agent.params.dtype
+        self._obs, self._act = np.empty((T, N, D), dt), np.empty((T, N, A), dt)
+        self._v, self._fv = np.empty((T, N)), np.zeros((T, N))
+        self._rew, self._starts = np.empty((T, N)), np.zeros((T, N), bool)
+        self._term, self._trunc = np.zeros((T, N), bool), np.zeros((T, N), bool)
+        self.vb_prev = np.zeros(N)
+        self._keys = ("loss", "policy_loss", "value_loss", "entropy", "grad_norm", "explained_variance") + (
+            ("beta_mean", "beta_std", "vbeta_minus_v_abs") if self.recurrent else ())
+        self._sums, self._n = dict.fromkeys(self._keys, 0.0), 0
+
+    def collect(self, step0: int) -> A2CBatch:
+        """``num_steps`` steps of every env with the fused forward; the n-step returns from V."""
+        streams, fused, cfg = self.runner, self.agent.fused, self.cfg
+        T, N, A = cfg.num_steps, cfg.num_envs, self.runner.act_dim
+        dt, act_rng = self.agent.params.dtype, self.rngs["act"]
+        fused.refresh()
+        sigma = np.exp(self.agent.actor.log_std)
+        episodes, gs = [], step0
+        for t in range(T):
+            out = fused.forward1(streams.obs)
+            self._obs[t], self._starts[t] = streams.obs, streams.episode_start
+            self._v[t] = out[:, A]
+            self._act[t] = out[:, :A] + sigma * act_rng.standard_normal((N, A)).astype(dt)
+            res = streams.step(self._act[t], gs)
+            gs += N
+            self._rew[t], self._term[t], self._trunc[t] = res.rewards, res.terminated, res.truncated
+            done = res.terminated | res.truncated
+            if cfg.truncation == "bootstrap" and done.any():
+                self._fv[t, done] = fused.forward1(res.final_obs[done])[:, A]
+            episodes.extend(res.episodes)
+        last_v = fused.forward1(streams.obs)[:, A]
+        R = nstep_returns(self._rew, self._v, last_v, self._term, self._trunc, cfg.gamma, cfg.truncation, self._fv)
+        return A2CBatch(self._obs, self._act, R, self._starts.copy(), self.vb_prev if self.recurrent else None,
+                        self._rew, episodes)
+
+    def update(self, batch: A2CBatch) -> float:
+        info = a2c_loss_and_grad(self.agent, batch, self.cfg)
+        info["grad_norm"] = self.opt.step(self.agent.params.data, self.agent.params.grad)["joint"]
+        if self.recurrent:
+            self.vb_prev = info.pop("vb_last")
+        for k in self._keys:
+            self._sums[k] += info[k]
+        self._n += 1
+        return info["loss"]
+
+    def row_stats(self) -> dict:
+        """The means over the row's updates (then reset)."""
+        row = {k: v / self._n for k, v in self._sums.items()}
+        self._sums, self._n = dict.fromkeys(self._keys, 0.0), 0
+        return row
+
+    def log_text(self, row: dict) -> str:
+        return (f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f}"
+                + (f" beta {row['beta_mean']:.3f}+-{row['beta_std']:.3f}" if self.recurrent else ""))
+
+    def state(self) -> dict:
+        return {"vb_prev": self.vb_prev}
+
+    def load(self, d: dict) -> None:
+        self.vb_prev = np.array(d.get("vb_prev", np.zeros(self.cfg.num_envs)), dtype=np.float64)
+
+    def evaluate(self, episodes: int, seed: int, rng):
+        return evaluate_policy(self.runner.envs[0], self.agent, self.runner.obs_norm, episodes, seed,
+                               self.cfg.noise, rng)
 
 
-def train_ra2c(env_id: str, cfg: A2CConfig, seed: int, *, log: Optional[Callable[[str], None]] = stderr_log,
-               run_dir=None, checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
-               stop_after_updates: Optional[int] = None) -> dict:
-    """Train R-A2C (critic V^beta, module docstring); as ``train_a2c``, curve rows add beta_mean / beta_std."""
-    return _train(env_id, cfg, seed, "ra2c", log, run_dir, checkpoint_every, resume, eval_episodes,
-                  stop_after_updates)
+def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, recurrent: bool = False,
+              log: Optional[Callable[[str], None]] = stderr_log, run_dir=None, checkpoint_every: int = 1,
+              resume: bool = False, eval_episodes: int = 0, stop_after_updates: Optional[int] = None) -> dict:
+    """Train A2C, or R-A2C with ``recurrent``, on ``env_id``: ``loop.train_loop`` over ``A2C``.
+
+    One curve row per ``cfg.log_every`` updates. With ``run_dir`` the full training state goes to
+    RUN_DIR/checkpoint.npz every ``checkpoint_every`` curve rows and at the end, with curve.csv /
+    episodes.csv beside it and the folder locked; ``resume`` continues from it bit for bit
+    (CheckpointMismatch for another configuration). ``stop_after_updates`` ends early, as if killed
+    (updates after the last row are lost). Returns ``common.training_result``'s dict.
+    """
+    return train_loop(A2C(env_id, cfg, seed, recurrent=recurrent), run_dir=run_dir, resume=resume,
+                      checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
+                      stop_after=stop_after_updates)
+
+
+def train_ra2c(env_id: str, cfg: A2CConfig, seed: int, **kwargs) -> dict:
+    """``train_a2c(..., recurrent=True)``: R-A2C, curve rows add beta_mean / beta_std / vbeta_minus_v_abs."""
+    return train_a2c(env_id, cfg, seed, recurrent=True, **kwargs)

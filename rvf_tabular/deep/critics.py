@@ -1,13 +1,13 @@
-"""Critics: the one piece in which PPO's variants differ, their protocol, and the registry.
+"""Critics: the one piece in which PPO's variants differ, and their protocol.
 
-An algorithm is a name plus a critic class: ``ppo`` -> ``MLPCritic``, ``rppo`` ->
-``rppo.RecurrentCritic``. A run's checkpoint records the name, and ``critic_class`` gives the
-class back from it, so ``ppo.restore_agent(checkpoint)`` needs nothing else. ``register_critic``
-adds an algorithm of your own; ``ppo.train(..., algo=NAME)`` then trains it.
+A PPO-family algorithm is a name plus a critic class: ``ppo`` -> ``MLPCritic``, ``rppo`` ->
+``rppo.RecurrentCritic`` (the table ``algos``). A run's checkpoint records the name, and
+``algos.critic_class`` gives the class back from it, so ``ppo.restore_agent(checkpoint)`` needs
+nothing else. ``algos.register_critic`` adds an algorithm of your own; ``ppo.train(..., algo=NAME)``
+and ``experiments.mujoco --algo NAME`` then train it.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Protocol
 
 import numpy as np
@@ -15,7 +15,7 @@ import numpy as np
 from .losses import clipped_value_loss, gae_advantages
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 
-__all__ = ["Critic", "MLPCritic", "ALGOS", "critic_class", "register_critic"]
+__all__ = ["Critic", "MLPCritic"]
 
 
 class Critic(Protocol):
@@ -102,30 +102,3 @@ class MLPCritic:
 
     def config(self) -> dict:
         return {}
-
-
-# ------------------------------------------------------------------------------------ registry
-_REGISTRY: dict[str, object] = {"ppo": MLPCritic, "rppo": "rvf_tabular.deep.rppo:RecurrentCritic"}
-ALGOS = tuple(_REGISTRY)
-
-
-def register_critic(algo: str, cls) -> None:
-    """Make ``algo`` (a new name) train with critic class ``cls`` (see ``Critic``)."""
-    global ALGOS
-    if not isinstance(algo, str) or not algo.replace("-", "_").isidentifier():
-        raise ValueError(f"algo must be a name of letters, digits, '_' or '-', got {algo!r}")
-    if algo in _REGISTRY:
-        raise ValueError(f"algo {algo!r} is already registered")
-    _REGISTRY[algo] = cls
-    ALGOS = tuple(_REGISTRY)
-
-
-def critic_class(algo: str):
-    """The critic class of algorithm ``algo`` (ValueError naming the allowed names otherwise)."""
-    if algo not in _REGISTRY:
-        raise ValueError(f"algo must be one of {tuple(_REGISTRY)}, got {algo!r}")
-    entry = _REGISTRY[algo]
-    if isinstance(entry, str):                      # imported on first use: rppo imports this module
-        module, name = entry.split(":")
-        entry = _REGISTRY[algo] = getattr(importlib.import_module(module), name)
-    return entry

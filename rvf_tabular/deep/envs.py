@@ -17,11 +17,34 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["make_env", "env_state", "set_env_state", "is_mujoco_env", "EnvError"]
+__all__ = ["make_env", "check_env_id", "env_state", "set_env_state", "is_mujoco_env", "EnvError"]
 
 
 class EnvError(ValueError):
     """An environment id that cannot be made, or an env that is not continuous control."""
+
+
+def check_env_id(env_id: str) -> None:
+    """EnvError (one line) unless ``env_id`` is a registered gymnasium id, or MODULE:ID whose MODULE
+    imports and registers ID (gymnasium's own "module:Env-v0" form; ``gymnasium.make`` imports
+    MODULE the same way). Does not build the env (``make_env`` checks its spaces)."""
+    import importlib
+
+    import gymnasium
+
+    if not isinstance(env_id, str) or not env_id:
+        raise EnvError(f"env must be a gymnasium environment id such as 'Hopper-v4', got {env_id!r}")
+    module, _, name = env_id.rpartition(":")
+    if module:
+        try:
+            importlib.import_module(module)
+        except Exception as e:
+            msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise EnvError(f"env {env_id!r}: module {module!r} cannot be imported ({msg})") from None
+    if name not in gymnasium.registry:
+        where = f" (module {module} registers no {name})" if module else ""
+        raise EnvError(f"env must be a registered gymnasium id such as Hopper-v4 or MODULE:ID{where}, "
+                       f"got {env_id!r}")
 
 
 def make_env(env_id: str, observe: str = "all"):

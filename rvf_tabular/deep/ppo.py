@@ -15,45 +15,32 @@ separate clips per group, ``make_optimizer``).
 
 Data flows one way: ``losses`` (the maths) <- ``critics`` (V, and R-PPO's V^beta in ``rppo``) <-
 ``rollout`` (collecting a batch) <- ``resume`` (checkpoints) <- this module: the config, the agent,
-the update and the training loop. An algorithm is a critic (``critics.critic_class``).
+the update and ``PPO``, what ``loop.train_loop`` trains. An algorithm is a critic
+(``algos.critic_class``).
 """
 from __future__ import annotations
 
-import contextlib
-import dataclasses
 import math
-import sys
-import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
-from .blas import single_blas_thread
-from ..cli import clock_text
-from ..errors import DivergenceError
-from .checkpoint import CheckpointError, CheckpointMismatch, join_arrays, load_checkpoint, save_checkpoint
-from .critics import MLPCritic, critic_class
+from .checkpoint import CheckpointError, join_arrays, load_checkpoint
+from .common import frozen_normalizer, run_signature, seed_streams, stderr_log
+from .algos import config_from_signature, critic_class
+from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .envs import make_env
 from .observe import OBSERVATIONS
-from .losses import (TRUNCATIONS, clipped_surrogate_loss, clipped_value_loss, explained_variance,
-                     gae_advantages, normalize_advantages)
+from .losses import TRUNCATIONS, clipped_surrogate_loss, explained_variance, normalize_advantages
+from .loop import train_loop
 from .nn import MLP, SQRT2, FlatParams, FusedMLPs, ParamLayout
-from .normalize import ObservationNormalizer
 from .optim import Adam, ParamGroup
-from .resume import TrainingRun
 from .rollout import EnvRunner, Rollout, evaluate_policy
 
-__all__ = [
-    "PPOConfig", "GaussianActor", "Agent", "make_agent", "make_optimizer", "ppo_loss_and_grad",
-    "ppo_update", "seed_streams", "run_signature", "signature_config", "recent_return", "return_text", "stderr_log",
-    "evaluating_text", "training_result", "train", "restore_agent",
-    # re-exported for convenience
-    "MLPCritic", "Rollout", "EnvRunner", "evaluate_policy", "gae_advantages", "clipped_surrogate_loss",
-    "clipped_value_loss", "explained_variance", "CheckpointMismatch", "CheckpointError",
-    "save_checkpoint", "load_checkpoint",
-]
+__all__ = ["PPOConfig", "ADV_NORMS", "GaussianActor", "Agent", "make_agent", "make_optimizer",
+           "ppo_loss_and_grad", "ppo_update", "PPO", "train", "restore_agent"]
 
 MAX_TOTAL_STEPS = 10**9
 
@@ -277,162 +264,84 @@ def ppo_update(agent: Agent, opt: Adam, ro: Rollout, adv: np.ndarray, ret: np.nd
     return {k: v / n for k, v in sums.items()}
 
 
-# ---------------------------------------------------------------------------------- the loop
-STREAMS = ("init", "act", "noise", "shuffle", "env", "eval")
+# ------------------------------------------------------------------------------ the algorithm
+class PPO:
+    """PPO with the critic of ``algo`` (``algos.critic_class``), as a ``loop.Algorithm``.
+
+    Random streams (``common.seed_streams``): init, actions, sensor noise, minibatch shuffle, env,
+    evaluation. One env (``rollout.EnvRunner``); one iteration collects ``cfg.num_steps`` steps,
+    computes the critic's targets and runs ``ppo_update``; a curve row per iteration holds the
+    update's means, the explained variance and the critic's ``iteration_stats``. ``algo`` is the
+    name the signature records, ``name`` the one the log shows (default ``algo``);
+    ``fit_config(cfg, obs_dim, act_dim)``, if given, sets the config from the env's dimensions
+    before the agent is built (the larger PPO's widths).
+    """
+
+    unit, rows_every, time_columns = "iteration", 1, ("sps", "rollout_s", "update_s")
+
+    def __init__(self, env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_cls=None,
+                 critic_kwargs: Optional[dict] = None, name: Optional[str] = None, fit_config=None):
+        if not isinstance(cfg, PPOConfig):
+            raise TypeError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
+        critic_cls = critic_cls or critic_class(algo)
+        rs = seed_streams(seed)
+        env = make_env(env_id, cfg.observe)
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        if fit_config is not None:
+            cfg = fit_config(cfg, obs_dim, act_dim)
+        self.agent = make_agent(obs_dim, act_dim, cfg, rs["init"], critic_cls, **(critic_kwargs or {}))
+        self.opt = make_optimizer(self.agent, cfg)
+        self.runner = EnvRunner(env, cfg, int(rs["env"].integers(2**31 - 1)), rs["noise"])
+        self.name, self.env_id, self.seed, self.cfg = name or algo, env_id, int(seed), cfg
+        self.signature = run_signature(env_id, algo, seed, cfg, self.agent.critic)
+        self.rngs, self.eval_rng = {"act": rs["act"], "shuffle": rs["shuffle"]}, rs["eval"]
+        self.num_updates, self.steps_per_update = cfg.num_iterations, cfg.num_steps
+        self._row = {}
+
+    def collect(self, step0: int) -> Rollout:
+        return self.runner.collect(self.agent, self.cfg.num_steps, self.rngs["act"], step0=step0)
+
+    def update(self, ro: Rollout) -> float:
+        adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
+        stats = ppo_update(self.agent, self.opt, ro, adv, ret, pred_old, self.cfg, self.rngs["shuffle"])
+        self._row = {"explained_variance": explained_variance(pred_old, ret), **stats,
+                     **self.agent.critic.iteration_stats()}
+        return stats["loss"]
+
+    def row_stats(self) -> dict:
+        return self._row
+
+    def log_text(self, row: dict) -> str:
+        return (f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f} kl {row['approx_kl']:.4f} "
+                f"clip {row['clipfrac']:.3f}")
+
+    def state(self) -> dict:
+        return self.agent.critic.state()
+
+    def load(self, d: dict) -> None:
+        self.agent.critic.load(d)
+
+    def evaluate(self, episodes: int, seed: int, rng):
+        return evaluate_policy(self.runner.env, self.agent, self.runner.obs_norm, episodes, seed, self.cfg.noise,
+                               rng)
 
 
-def seed_streams(seed: int) -> dict:
-    """One independent Generator per use, from SeedSequence(seed).spawn (see ``STREAMS``)."""
-    return dict(zip(STREAMS, map(np.random.default_rng, np.random.SeedSequence(int(seed)).spawn(len(STREAMS)))))
-
-
-# Config fields added after the first runs were recorded, with the value those runs had: a field at
-# that value is left out of the signature, so earlier checkpoints still resume and earlier
-# summaries still rebuild their config.
-LATER_FIELDS = {"observe": "all"}
-
-
-def signature_config(cfg) -> dict:
-    """A config (any dataclass with a ``hidden`` tuple) as a run signature records it: JSON types,
-    ``LATER_FIELDS`` at their old value left out."""
-    c = dataclasses.asdict(cfg)
-    c["hidden"] = list(c["hidden"])
-    for k, old in LATER_FIELDS.items():
-        if c.get(k, old) == old:
-            c.pop(k, None)
-    return c
-
-
-def run_signature(env_id: str, algo: str, seed: int, cfg, critic=None) -> dict:
-    """What must be identical for a checkpoint to be resumed: env, algorithm, seed, the config
-    (``signature_config``) and, if given, the critic's ``config()``."""
-    sig = {"env_id": env_id, "algo": algo, "seed": int(seed), "config": signature_config(cfg)}
-    if critic is not None:
-        sig["critic"] = critic.config()
-    return sig
-
-
-def recent_return(episodes: list, n: int = 10) -> Optional[float]:
-    """Mean raw return of the last ``n`` finished episodes ((step, return, length) tuples); None if none."""
-    recent = [e[1] for e in episodes[-n:]]
-    return float(np.mean(recent)) if recent else None
-
-
-def return_text(value: Optional[float]) -> str:
-    """An iteration line's return: one decimal, or "n/a" before the first finished episode."""
-    return "n/a" if value is None else f"{value:.1f}"
-
-
-def stderr_log(msg: str) -> None:
-    """The trainers' default ``log``: one line to stderr, flushed."""
-    print(msg, file=sys.stderr, flush=True)
-
-
-def evaluating_text(episodes: int) -> str:
-    """The line a trainer logs before evaluating its deterministic policy."""
-    return f"evaluating the deterministic policy on {episodes} episode{'s' if episodes != 1 else ''} ..."
-
-
-def training_result(signature: dict, curve: list, episodes: list, finished: bool, evaluation: tuple,
-                    agent, obs_norm) -> dict:
-    """The dict every trainer returns; ``evaluation`` is (returns, lengths), empty if not evaluated."""
-    eval_returns, eval_lengths = evaluation
-    return {"signature": signature, "curve": curve, "episodes": episodes, "finished": finished,
-            "eval_returns": eval_returns, "eval_lengths": eval_lengths, "agent": agent,
-            "obs_norm": obs_norm, "wall_time": curve[-1]["wall_time"] if curve else 0.0}
-
-
-def progress_text(wall_time: float, session_start: float, done_in_session: int, remaining: int) -> str:
-    """"elapsed M:SS eta M:SS" for an iteration line: the run's total wall time so far, and the time
-    left at this session's rate (``session_start`` from ``time.perf_counter()``)."""
-    rate = (time.perf_counter() - session_start) / max(done_in_session, 1)
-    return f"elapsed {clock_text(wall_time)} eta {clock_text(rate * remaining)}"
-
-
-@single_blas_thread
 def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_kwargs: Optional[dict] = None,
           run_dir=None, resume: bool = False, checkpoint_every: int = 1, eval_episodes: int = 0,
           log: Optional[Callable[[str], None]] = stderr_log, stop_after_iterations: Optional[int] = None,
           critic_cls=None) -> dict:
-    """Train PPO, or the variant ``algo`` names (its critic, ``critics.critic_class``), on ``env_id``.
+    """Train PPO, or the variant ``algo`` names (its critic, ``algos.critic_class``), on ``env_id``.
 
-    Random streams (``seed_streams``): init, actions, sensor noise, minibatch shuffle, env,
-    evaluation. With ``run_dir`` the run checkpoints into RUN_DIR/checkpoint.npz every
-    ``checkpoint_every`` iterations and keeps RUN_DIR/curve.csv and episodes.csv current, holding
-    the folder's lock (``resume.TrainingRun``); ``resume=True`` continues from the checkpoint if
-    there is one.
+    ``loop.train_loop`` over ``PPO``: with ``run_dir`` the run checkpoints into RUN_DIR/checkpoint.npz
+    every ``checkpoint_every`` iterations and keeps RUN_DIR/curve.csv and episodes.csv current,
+    holding the folder's lock; ``resume=True`` continues from the checkpoint if there is one.
     ``stop_after_iterations`` ends early (as if killed after a checkpoint), for tests of resume.
     ``critic_cls`` overrides the registry (tests). Returns the curve (one row per iteration), the
     finished episodes, the evaluation returns and the final agent / normaliser.
     """
-    critic_cls = critic_cls or critic_class(algo)
-    rs = seed_streams(seed)
-    env = make_env(env_id, cfg.observe)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    agent = make_agent(obs_dim, act_dim, cfg, rs["init"], critic_cls, **(critic_kwargs or {}))
-    opt = make_optimizer(agent, cfg)
-    runner = EnvRunner(env, cfg, int(rs["env"].integers(2**31 - 1)), rs["noise"])
-    signature = run_signature(env_id, algo, seed, cfg, agent.critic)
-    rngs = {"act": rs["act"], "shuffle": rs["shuffle"]}
-    tag = f"[{algo} {env_id} seed {seed}]"
-    with contextlib.ExitStack() as cleanup:
-        cleanup.callback(env.close)
-        run = cleanup.enter_context(TrainingRun(run_dir, signature=signature, opt=opt, params=agent.params.data,
-                                                rngs=rngs, runner=runner))
-        state = run.start(resume)
-        if state["resumed"]:
-            agent.critic.load(state["state"])
-            if log:
-                log(f"{tag} resumed at iteration {state['iteration']} (step {state['global_step']})"
-                    + ("" if state["env_exact"] else "; the env episode restarts (not MuJoCo)"))
-        curve, episodes, global_step = state["curve"], state["episodes"], state["global_step"]
-        n_iter = cfg.num_iterations
-        t_start = time.perf_counter() - state["wall_time"]
-        t_session, it_session = time.perf_counter(), 0
-        for iteration in range(state["iteration"] + 1, n_iter + 1):
-            t0 = time.perf_counter()
-            if cfg.anneal_lr:
-                opt.set_lr_fraction(1.0 - (iteration - 1.0) / n_iter)
-            ro = runner.collect(agent, cfg.num_steps, rngs["act"], step0=global_step)
-            global_step += cfg.num_steps
-            episodes.extend(ro.episodes)
-            t1 = time.perf_counter()
-            if not np.isfinite(ro.rewards).all():
-                raise DivergenceError(algo, seed, len(episodes), f"non-finite reward in the rollout of "
-                                      f"iteration {iteration} (step {global_step}) of {env_id}")
-            adv, ret, pred_old = agent.critic.targets(ro, cfg)
-            stats = ppo_update(agent, opt, ro, adv, ret, pred_old, cfg, rngs["shuffle"])
-            t2 = time.perf_counter()
-            if not (np.isfinite(agent.params.data).all() and np.isfinite(stats["loss"])):
-                raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at "
-                                      f"iteration {iteration} (step {global_step}) of {env_id}")
-            row = {"iteration": iteration, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
-                   "sps": cfg.num_steps / (t2 - t0), "rollout_s": t1 - t0, "update_s": t2 - t1,
-                   "lr": opt.groups[0].lr, "episodes": len(episodes), "return_recent": recent_return(episodes),
-                   "explained_variance": explained_variance(pred_old, ret), **stats,
-                   **agent.critic.iteration_stats()}
-            curve.append(row)
-            it_session += 1
-            if log:
-                log(f"{tag} iter {iteration}/{n_iter} step {global_step} sps {row['sps']:.0f} "
-                    f"{progress_text(row['wall_time'], t_session, it_session, n_iter - iteration)} "
-                    f"return(last10) {return_text(row['return_recent'])} "
-                    f"pl {stats['policy_loss']:+.4f} vl {stats['value_loss']:.4f} kl {stats['approx_kl']:.4f} "
-                    f"clip {stats['clipfrac']:.3f}")
-            if iteration % checkpoint_every == 0 or iteration == n_iter:
-                run.save({"iteration": iteration, "global_step": global_step, "wall_time": row["wall_time"]},
-                         curve, episodes, agent.critic.state())
-            if stop_after_iterations is not None and iteration >= stop_after_iterations:
-                break
-        finished = bool(curve) and curve[-1]["iteration"] == n_iter
-        eval_returns, eval_lengths = [], []
-        if eval_episodes > 0 and finished:
-            if log:
-                log(f"{tag} {evaluating_text(eval_episodes)}")
-            eval_returns, eval_lengths = evaluate_policy(env, agent, runner.obs_norm, eval_episodes,
-                                                         int(rs["eval"].integers(2**31 - 1)), cfg.noise, rs["eval"])
-    return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
-                           runner.obs_norm)
+    ppo = PPO(env_id, cfg, seed, algo=algo, critic_cls=critic_cls, critic_kwargs=critic_kwargs)
+    return train_loop(ppo, run_dir=run_dir, resume=resume, checkpoint_every=checkpoint_every,
+                      eval_episodes=eval_episodes, log=log, stop_after=stop_after_iterations)
 
 
 def restore_agent(checkpoint_path: str):
@@ -445,9 +354,7 @@ def restore_agent(checkpoint_path: str):
     meta, arrays = load_checkpoint(checkpoint_path, required=("params", "obs_mean", "obs_var"))
     try:
         sig = meta["signature"]
-        c = dict(sig["config"])
-        c["hidden"] = tuple(c["hidden"])
-        cfg = PPOConfig(**c)
+        cfg = config_from_signature(sig["algo"], sig)
         critic_cls, critic_kwargs = critic_class(sig["algo"]), sig["critic"]
         env = make_env(sig["env_id"], cfg.observe)
     except (KeyError, TypeError, ValueError) as e:
@@ -458,7 +365,6 @@ def restore_agent(checkpoint_path: str):
     agent.params.data[...] = arrays["params"]
     agent.critic.load(join_arrays(meta.get("critic_state", {}), arrays, "state_"))
     agent.fused.refresh()
-    norm = ObservationNormalizer((obs_dim,), clip=cfg.obs_clip)
-    norm.rms.load({"mean": arrays["obs_mean"], "var": arrays["obs_var"], "count": meta["runner"]["obs_count"]})
-    norm.update = False
+    norm = frozen_normalizer({"mean": arrays["obs_mean"], "var": arrays["obs_var"],
+                              "count": meta["runner"]["obs_count"]}, cfg.obs_clip)
     return agent, norm, meta

@@ -42,28 +42,26 @@ re-runs), ``recurrent_ppo_loss_and_grad``, ``train_recurrent_ppo``.
 """
 from __future__ import annotations
 
-import contextlib
-import math
-import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
-from .blas import single_blas_thread
-from .resume import TrainingRun
+from .common import frozen_copy, run_signature, seed_streams, stderr_log
+from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
+from .losses import clipped_surrogate_loss, explained_variance, normalize_advantages
+from .loop import train_loop
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
-from .ppo import (MLPCritic, PPOConfig, Rollout, progress_text, clipped_surrogate_loss, explained_variance,
-                  make_optimizer, normalize_advantages, recent_return, return_text, run_signature,
-                  seed_streams, evaluating_text, stderr_log, training_result)
+from .ppo import PPOConfig, make_optimizer
+from .rollout import Rollout
 from .rppo import sigmoid, window_indices
 from .vec_env import EnvStreams
 
 __all__ = ["RecurrentPPOConfig", "VARIANTS", "gru_sequence_forward", "gru_sequence_backward",
            "GRUGaussianActor", "RecurrentAgent", "make_recurrent_agent", "SequenceBatch",
            "episode_batch", "window_batch", "trajectory_bounds", "minibatches", "recurrent_ppo_loss_and_grad",
-           "recurrent_ppo_update", "collect", "train_recurrent_ppo", "evaluate_recurrent_policy"]
+           "recurrent_ppo_update", "collect", "RecurrentPPO", "train_recurrent_ppo", "evaluate_recurrent_policy"]
 
 VARIANTS = ("episode", "window")
 
@@ -397,18 +395,11 @@ def collect(agent: RecurrentAgent, streams: EnvStreams, h: np.ndarray, T: int, r
     return ro, h_prev, h
 
 
-def evaluate_recurrent_policy(env_id: str, agent: RecurrentAgent, obs_norm, episodes: int, seed: int,
-                              noise: float = 0.0, noise_rng: Optional[np.random.Generator] = None,
-                              observe: str = "all"):
-    """Raw returns / lengths of the deterministic policy a = clip(mu(h_t)), h reset per episode; frozen
-    statistics; ``observe`` as in training (``make_env``)."""
-    from .envs import make_env
-    from .normalize import ObservationNormalizer
-
-    env = make_env(env_id, observe)
-    norm = ObservationNormalizer(obs_norm.rms.mean.shape, clip=obs_norm.clip)
-    norm.rms.load(obs_norm.rms.state())
-    norm.update = False
+def evaluate_recurrent_policy(env, agent: RecurrentAgent, obs_norm, episodes: int, seed: int,
+                              noise: float = 0.0, noise_rng: Optional[np.random.Generator] = None):
+    """Raw returns / lengths of the deterministic policy a = clip(mu(h_t)) on ``env``, h reset per
+    episode; frozen statistics (``common.frozen_copy``); episode i resets ``env`` with seed ``seed + i``."""
+    norm = frozen_copy(obs_norm)
     dt = agent.params.dtype
     low, high = env.action_space.low, env.action_space.high
     returns, lengths = [], []
@@ -427,90 +418,77 @@ def evaluate_recurrent_policy(env_id: str, agent: RecurrentAgent, obs_norm, epis
             done = term or trunc
         returns.append(float(total))
         lengths.append(n)
-    env.close()
     return returns, lengths
 
 
-# ------------------------------------------------------------------------------- training loop
-@single_blas_thread
+# ----------------------------------------------------------------------------- the algorithm
+class RecurrentPPO:
+    """PPO with the GRU policy (variant ``cfg.variant``) as a ``loop.Algorithm``, named gru_ppo_VARIANT.
+
+    Random streams from ``common.seed_streams``: init, act, noise, shuffle, env, eval. One env
+    (``vec_env.EnvStreams`` with n = 1); the GRU state entering the next rollout is the carried state
+    (checkpoint entry gru_h). Evaluation runs on the training env.
+    """
+
+    unit, rows_every, time_columns = "iteration", 1, ("sps", "rollout_s", "update_s")
+
+    def __init__(self, env_id: str, cfg: RecurrentPPOConfig, seed: int):
+        if not isinstance(cfg, RecurrentPPOConfig):
+            raise TypeError(f"cfg must be a RecurrentPPOConfig, got {type(cfg).__name__}")
+        rs = seed_streams(seed)
+        self.runner = EnvStreams(env_id, 1, gamma=cfg.gamma, obs_clip=cfg.obs_clip, reward_clip=cfg.reward_clip,
+                                 noise=cfg.noise, dtype=cfg.dtype, env_rng=rs["env"], noise_rng=rs["noise"],
+                                 observe=cfg.observe)
+        self.agent = make_recurrent_agent(self.runner.obs_dim, self.runner.act_dim, cfg, rs["init"])
+        self.opt = make_optimizer(self.agent, cfg)
+        self.name, self.env_id, self.seed, self.cfg = f"gru_ppo_{cfg.variant}", env_id, int(seed), cfg
+        self.signature = run_signature(env_id, self.name, seed, cfg)
+        self.rngs, self.eval_rng = {"act": rs["act"], "shuffle": rs["shuffle"]}, rs["eval"]
+        self.num_updates, self.steps_per_update = cfg.num_iterations, cfg.num_steps
+        self.h = np.zeros((1, cfg.gru_hidden), self.agent.params.dtype)
+        self._h_prev, self._row = None, {}
+
+    def collect(self, step0: int) -> Rollout:
+        ro, self._h_prev, self.h = collect(self.agent, self.runner, self.h, self.cfg.num_steps, self.rngs["act"],
+                                           step0)
+        return ro
+
+    def update(self, ro: Rollout) -> float:
+        adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
+        stats = recurrent_ppo_update(self.agent, self.opt, ro, self._h_prev, adv, ret, pred_old, self.cfg,
+                                     self.rngs["shuffle"])
+        self._row = {"explained_variance": explained_variance(pred_old, ret), **stats}
+        return stats["loss"]
+
+    def row_stats(self) -> dict:
+        return self._row
+
+    def log_text(self, row: dict) -> str:
+        return f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f} kl {row['approx_kl']:.4f}"
+
+    def state(self) -> dict:
+        return {"gru_h": self.h}
+
+    def load(self, d: dict) -> None:
+        self.h[...] = d["gru_h"]
+
+    def evaluate(self, episodes: int, seed: int, rng):
+        return evaluate_recurrent_policy(self.runner.envs[0], self.agent, self.runner.obs_norm, episodes, seed,
+                                         self.cfg.noise, rng)
+
+
 def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
                         log: Optional[Callable[[str], None]] = stderr_log, run_dir=None,
                         checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
                         stop_after_iterations: Optional[int] = None) -> dict:
-    """Train PPO with the GRU policy on ``env_id`` (variant ``cfg.variant``); ``ppo.train``'s loop and result.
+    """Train PPO with the GRU policy on ``env_id``: ``loop.train_loop`` over ``RecurrentPPO``.
 
-    Random streams from SeedSequence(seed).spawn (``ppo.seed_streams``): init, act, noise, shuffle,
-    env, eval. With ``run_dir`` the full training state goes to RUN_DIR/checkpoint.npz every
+    With ``run_dir`` the full training state goes to RUN_DIR/checkpoint.npz every
     ``checkpoint_every`` iterations and at the end, with curve.csv / episodes.csv beside it and the
-    folder locked (``resume.TrainingRun``); ``resume`` continues from it bit for bit (MuJoCo envs
-    continue the same episode; CheckpointMismatch if it was written by another configuration).
-    ``stop_after_iterations`` ends early (as if killed after a checkpoint). Returns {"signature",
-    "curve", "episodes", "finished", "eval_returns", "eval_lengths", "agent", "obs_norm", "wall_time"}.
+    folder locked; ``resume`` continues from it bit for bit (MuJoCo envs continue the same episode;
+    CheckpointMismatch if it was written by another configuration). ``stop_after_iterations`` ends
+    early (as if killed after a checkpoint). Returns ``common.training_result``'s dict.
     """
-    from ..errors import DivergenceError
-
-    if not isinstance(cfg, RecurrentPPOConfig):
-        raise TypeError(f"cfg must be a RecurrentPPOConfig, got {type(cfg).__name__}")
-    algo = f"gru_ppo_{cfg.variant}"
-    rs = seed_streams(seed)
-    streams = EnvStreams(env_id, 1, gamma=cfg.gamma, obs_clip=cfg.obs_clip, reward_clip=cfg.reward_clip,
-                         noise=cfg.noise, dtype=cfg.dtype, env_rng=rs["env"], noise_rng=rs["noise"],
-                         observe=cfg.observe)
-    agent = make_recurrent_agent(streams.obs_dim, streams.act_dim, cfg, rs["init"])
-    opt = make_optimizer(agent, cfg)
-    signature = run_signature(env_id, algo, seed, cfg)
-    h = np.zeros((1, cfg.gru_hidden), agent.params.dtype)
-    rngs = {"act": rs["act"], "shuffle": rs["shuffle"]}
-    tag = f"[{algo} {env_id} seed {seed}]"
-    with contextlib.ExitStack() as cleanup:
-        cleanup.callback(streams.close)
-        run = cleanup.enter_context(TrainingRun(run_dir, signature=signature, opt=opt, params=agent.params.data,
-                                                rngs=rngs, runner=streams))
-        st = run.start(resume)
-        if st["resumed"]:
-            h[...] = st["state"]["gru_h"]
-            if log:
-                log(f"{tag} resumed at iteration {st['iteration']} (step {st['global_step']})")
-        curve, episodes, start_iter, global_step = st["curve"], st["episodes"], st["iteration"], st["global_step"]
-        n_iter = cfg.num_iterations
-        t_start = time.perf_counter() - st["wall_time"]
-        t_session = time.perf_counter()
-        for iteration in range(start_iter + 1, n_iter + 1):
-            t0 = time.perf_counter()
-            if cfg.anneal_lr:
-                opt.set_lr_fraction(1.0 - (iteration - 1.0) / n_iter)
-            ro, h_prev, h = collect(agent, streams, h, cfg.num_steps, rs["act"], global_step)
-            global_step += cfg.num_steps
-            episodes.extend(ro.episodes)
-            t1 = time.perf_counter()
-            adv, ret, pred_old = agent.critic.targets(ro, cfg)
-            stats = recurrent_ppo_update(agent, opt, ro, h_prev, adv, ret, pred_old, cfg, rs["shuffle"])
-            t2 = time.perf_counter()
-            if not (np.isfinite(agent.params.data).all() and math.isfinite(stats["loss"])):
-                raise DivergenceError(algo, seed, len(episodes), f"non-finite parameters or loss at "
-                                      f"iteration {iteration} (step {global_step}) of {env_id}")
-            row = {"iteration": iteration, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
-                   "sps": cfg.num_steps / (t2 - t0), "rollout_s": t1 - t0, "update_s": t2 - t1,
-                   "lr": opt.groups[0].lr, "episodes": len(episodes), "return_recent": recent_return(episodes),
-                   "explained_variance": explained_variance(pred_old, ret), **stats}
-            curve.append(row)
-            if log:
-                log(f"{tag} iter {iteration}/{n_iter} step {global_step} sps {row['sps']:.0f} "
-                    f"{progress_text(row['wall_time'], t_session, iteration - start_iter, n_iter - iteration)} "
-                    f"return(last10) {return_text(row['return_recent'])} "
-                    f"pl {stats['policy_loss']:+.4f} vl {stats['value_loss']:.4f} kl {stats['approx_kl']:.4f}")
-            if iteration % checkpoint_every == 0 or iteration == n_iter:
-                run.save({"iteration": iteration, "global_step": global_step, "wall_time": row["wall_time"]},
-                         curve, episodes, {"gru_h": h})
-            if stop_after_iterations is not None and iteration >= stop_after_iterations:
-                break
-    finished = bool(curve) and curve[-1]["iteration"] == n_iter
-    eval_returns, eval_lengths = [], []
-    if eval_episodes > 0 and finished:
-        if log:
-            log(f"{tag} {evaluating_text(eval_episodes)}")
-        eval_returns, eval_lengths = evaluate_recurrent_policy(
-            env_id, agent, streams.obs_norm, eval_episodes, int(rs["eval"].integers(2**31 - 1)),
-            cfg.noise, rs["eval"], observe=cfg.observe)
-    return training_result(signature, curve, episodes, finished, (eval_returns, eval_lengths), agent,
-                           streams.obs_norm)
+    return train_loop(RecurrentPPO(env_id, cfg, seed), run_dir=run_dir, resume=resume,
+                      checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
+                      stop_after=stop_after_iterations)

@@ -14,10 +14,11 @@ from typing import Optional
 import numpy as np
 
 from .distributions import gaussian_log_prob
+from .common import frozen_copy
 from .envs import env_state, set_env_state
 from .normalize import ObservationNormalizer, RewardScaler
 
-__all__ = ["Rollout", "EnvRunner", "PolicyEpisode", "evaluate_policy", "frozen_copy"]
+__all__ = ["Rollout", "EnvRunner", "PolicyEpisode", "evaluate_policy"]
 
 
 @dataclass
@@ -131,6 +132,9 @@ class EnvRunner:
         return Rollout(obs_buf, act_buf, mean_buf, logp, rewards, terms, truncs, starts, heads,
                        next_heads, episodes)
 
+    def close(self) -> None:
+        self.env.close()
+
     # checkpointing ------------------------------------------------------------------------------
     def state(self) -> tuple[dict, dict]:
         """(JSON-able meta, arrays) of everything needed to continue, including the env if MuJoCo."""
@@ -160,14 +164,6 @@ class EnvRunner:
             raw, _ = self.env.reset()
             self.obs = self._observe(raw, None)
             self.episode_start, self.ep_return, self.ep_length = True, 0.0, 0
-
-
-def frozen_copy(obs_norm: ObservationNormalizer) -> ObservationNormalizer:
-    """A copy of an observation normaliser with its statistics frozen (update=False)."""
-    norm = ObservationNormalizer(obs_norm.rms.mean.shape, clip=obs_norm.clip)
-    norm.rms.load(obs_norm.rms.state())
-    norm.update = False
-    return norm
 
 
 class PolicyEpisode:

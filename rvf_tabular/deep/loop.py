@@ -1,0 +1,137 @@
+"""The one training loop of every deep algorithm (PPO and its critics, GRU-policy PPO, A2C / R-A2C).
+
+``train_loop(algo, ...)`` reads top to bottom: start or resume the run folder, then per update
+collect, update, record a curve row, check for divergence, checkpoint, stop; at the end evaluate the
+deterministic policy. What differs between algorithms is supplied by ``algo`` (the ``Algorithm``
+protocol): how a batch is collected and learnt from, the statistics of a curve row and the carried
+state of a checkpoint.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from typing import Callable, Optional, Protocol
+
+import numpy as np
+
+from ..errors import DivergenceError
+from .blas import single_blas_thread
+from .common import evaluating_text, progress_text, recent_return, return_text, stderr_log, training_result
+from .resume import TrainingRun
+
+__all__ = ["Algorithm", "train_loop"]
+
+
+class Algorithm(Protocol):
+    """What an algorithm gives ``train_loop`` (built once per run, with its env runner).
+
+      name, env_id, seed, cfg    the run's algorithm name, env, seed and config (``cfg.anneal_lr``)
+      signature                  ``common.run_signature`` of the run (checked on resume)
+      agent, opt, rngs, runner   the parameters (``agent.params``), the optimiser, the Generators to
+                                 checkpoint and the ``rollout.EnvRunner`` (closed by the loop)
+      eval_rng                   the Generator of the evaluation (its reset seed, then sensor noise)
+      unit                       "iteration" (PPO family) or "update" (A2C): the loop counter's
+                                 checkpoint entry and log word ("iter" / "update")
+      num_updates, steps_per_update, rows_every
+                                 updates in the run, env steps per update, updates per curve row
+      time_columns               which of "sps", "rollout_s", "update_s" a curve row holds
+      collect(step0) -> batch    one rollout (``batch.rewards``, ``batch.episodes``)
+      update(batch) -> float     learn from it (the optimiser steps); returns the loss
+      row_stats() -> dict        the algorithm's columns of a curve row (over the row's updates)
+      log_text(row) -> str       the end of an iteration line
+      state() / load(d)          carried values for a checkpoint
+      evaluate(episodes, seed, rng) -> (returns, lengths)
+                                 the deterministic policy on the runner's first env
+    """
+
+    name: str
+    unit: str
+    num_updates: int
+    steps_per_update: int
+    rows_every: int
+    time_columns: tuple
+
+    def collect(self, step0: int): ...
+    def update(self, batch) -> float: ...
+    def row_stats(self) -> dict: ...
+    def log_text(self, row: dict) -> str: ...
+    def state(self) -> dict: ...
+    def load(self, d: dict) -> None: ...
+    def evaluate(self, episodes: int, seed: int, rng: np.random.Generator): ...
+
+
+@single_blas_thread
+def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: int = 1, eval_episodes: int = 0,
+               log: Optional[Callable[[str], None]] = stderr_log, stop_after: Optional[int] = None) -> dict:
+    """Train ``algo`` (an ``Algorithm``) to its end; returns ``common.training_result``'s dict.
+
+    With ``run_dir`` the run checkpoints into RUN_DIR/checkpoint.npz every ``checkpoint_every`` curve
+    rows and at the end, keeps RUN_DIR/curve.csv and episodes.csv current and holds the folder's lock
+    (``resume.TrainingRun``); ``resume`` continues from the checkpoint bit for bit. ``stop_after``
+    ends after that many updates, as if killed (updates after the last checkpoint are lost).
+    """
+    unit, n = algo.unit, algo.num_updates
+    tag = f"[{algo.name} {algo.env_id} seed {algo.seed}]"
+    word = "iter" if unit == "iteration" else unit
+    with contextlib.ExitStack() as cleanup:
+        cleanup.callback(algo.runner.close)
+        run = cleanup.enter_context(TrainingRun(run_dir, signature=algo.signature, opt=algo.opt,
+                                                params=algo.agent.params.data, rngs=algo.rngs, runner=algo.runner,
+                                                counters=(unit, "global_step", "wall_time")))
+        st = run.start(resume)
+        if st["resumed"]:
+            algo.load(st["state"])
+            if log:
+                log(f"{tag} resumed at {unit} {st[unit]} (step {st['global_step']})"
+                    + ("" if st["env_exact"] else "; the env episode restarts (not MuJoCo)"))
+        curve, episodes, first, global_step = st["curve"], st["episodes"], st[unit], st["global_step"]
+        t_start = time.perf_counter() - st["wall_time"]
+        t_session = time.perf_counter()
+        times, steps_row = {"rollout_s": 0.0, "update_s": 0.0}, 0
+        for i in range(first + 1, n + 1):
+            t0 = time.perf_counter()
+            if steps_row == 0:
+                t_row = t0
+            if algo.cfg.anneal_lr:
+                algo.opt.set_lr_fraction(1.0 - (i - 1.0) / n)
+            batch = algo.collect(global_step)                           # collect
+            global_step += algo.steps_per_update
+            steps_row += algo.steps_per_update
+            episodes.extend(batch.episodes)
+            t1 = time.perf_counter()
+            if not np.isfinite(batch.rewards).all():
+                raise DivergenceError(algo.name, algo.seed, len(episodes), f"non-finite reward in the rollout "
+                                      f"of {unit} {i} (step {global_step}) of {algo.env_id}")
+            loss = algo.update(batch)                                   # update
+            t2 = time.perf_counter()
+            times["rollout_s"] += t1 - t0
+            times["update_s"] += t2 - t1
+            if not (np.isfinite(algo.agent.params.data).all() and math.isfinite(loss)):   # divergence
+                raise DivergenceError(algo.name, algo.seed, len(episodes), f"non-finite parameters or loss "
+                                      f"at {unit} {i} (step {global_step}) of {algo.env_id}")
+            if i % algo.rows_every == 0 or i == n:                      # record the row
+                timing = {"sps": steps_row / (t2 - t_row), **times}
+                row = {"iteration": i, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
+                       **{k: timing[k] for k in algo.time_columns}, "lr": algo.opt.groups[0].lr,
+                       "episodes": len(episodes), "return_recent": recent_return(episodes), **algo.row_stats()}
+                curve.append(row)
+                times, steps_row = {"rollout_s": 0.0, "update_s": 0.0}, 0
+                if log:
+                    log(f"{tag} {word} {i}/{n} step {global_step} sps {row['sps']:.0f} "
+                        f"{progress_text(row['wall_time'], t_session, i - first, n - i)} "
+                        f"return(last10) {return_text(row['return_recent'])} {algo.log_text(row)}")
+                if len(curve) % checkpoint_every == 0 or i == n:          # checkpoint
+                    run.save({unit: i, "global_step": global_step, "wall_time": row["wall_time"]},
+                             curve, episodes, algo.state())
+            if stop_after is not None and i >= stop_after:              # stop
+                break
+        finished = bool(curve) and curve[-1]["iteration"] == n
+        evaluation = [], []
+        if eval_episodes > 0 and finished:                              # evaluate
+            if log:
+                log(f"{tag} {evaluating_text(eval_episodes)}")
+            rng = algo.eval_rng
+            evaluation = algo.evaluate(eval_episodes, int(rng.integers(2**31 - 1)), rng)
+    return training_result(algo.signature, curve, episodes, finished, evaluation, algo.agent,
+                           algo.runner.obs_norm)

@@ -96,16 +96,16 @@ def timed_train(env_id: str, iterations: int, seed: int = 0) -> dict:
     """A training run like ``train_sps``'s with the env's step / reset timed and its actions kept."""
     from unittest import mock
 
-    from rvf_tabular.deep import ppo
+    from rvf_tabular.deep import rollout
     from rvf_tabular.deep.envs import make_env
 
     box = []
 
-    def make_timed(name):
-        box.append(_Timed(make_env(name)))
+    def make_timed(name, observe="all"):
+        box.append(_Timed(make_env(name, observe)))
         return box[-1]
 
-    with mock.patch.object(ppo, "make_env", make_timed):
+    with mock.patch.object(rollout, "make_env", make_timed):
         cfg, res, wall = _train(env_id, iterations, seed)
     env, curve = box[0], res["curve"]
     return {"steps": cfg.total_steps, "wall_s": wall, "env_s": env.seconds, "actions": env.actions,

@@ -196,17 +196,15 @@ def test_with_beta_fixed_at_one_the_ra2c_update_equals_the_a2c_update_exactly(dt
     assert np.array_equal(ra2c.params.data[n_main:], beta0)
 
 
-# ------------------------------------------------------------------------------- env streams
-def test_one_env_stream_matches_ppo_env_runner_bit_for_bit():
+# ------------------------------------------------------------------------------- env runner
+def test_stepping_one_env_matches_ppo_collect_bit_for_bit():
     pytest.importorskip("mujoco")
-    from rvf_tabular.deep.envs import make_env
-    from rvf_tabular.deep.vec_env import EnvStreams
+    from rvf_tabular.deep.rollout import EnvRunner
 
     cfg = P.PPOConfig(num_steps=200, noise=0.1)
-    seed = int(np.random.default_rng(5).integers(2**31 - 1, size=1)[0])
-    runner = P.EnvRunner(make_env("Hopper-v4"), cfg, seed, np.random.default_rng(9))
-    streams = EnvStreams("Hopper-v4", 1, gamma=cfg.gamma, obs_clip=10.0, reward_clip=10.0, noise=0.1,
-                         dtype="float32", env_rng=np.random.default_rng(5), noise_rng=np.random.default_rng(9))
+    runner = EnvRunner.from_config("Hopper-v4", cfg, np.random.default_rng(5), np.random.default_rng(9))
+    streams = EnvRunner("Hopper-v4", 1, gamma=cfg.gamma, obs_clip=10.0, reward_clip=10.0, noise=0.1,
+                        dtype="float32", env_rng=np.random.default_rng(5), noise_rng=np.random.default_rng(9))
     agent = P.make_agent(11, 3, cfg, np.random.default_rng(0))
     ro = runner.collect(agent, 200, np.random.default_rng(1))
     obs, rew, starts = [], [], []

@@ -67,7 +67,7 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     assert not part["finished"] and len(part["curve"]) == 2
     meta, _ = load_checkpoint(ck)
     assert meta["iteration"] == 2
-    assert meta["runner"]["env_exact"] and meta["runner"]["ep_length"] > 0   # killed mid-episode
+    assert meta["runner"]["env_exact"] and meta["runner"]["ep_length"][0] > 0   # killed mid-episode
     assert not list((tmp_path / "b").glob(".checkpoint.npz.*"))                # no temporary file left
     resumed = train(env_id, cfg, 7, run_dir=tmp_path / "b", resume=True, log=None, eval_episodes=2)
 
@@ -121,13 +121,15 @@ def test_truncated_episode_bootstraps_from_the_final_observation_or_is_cut():
     """A rollout that crosses a time limit stores V(final obs) for the truncated step; "cut" zeroes A there."""
     gym = pytest.importorskip("gymnasium")
     cfg = PPOConfig(total_steps=64, num_steps=64, num_minibatches=2, truncation="bootstrap")
-    env = make_env("InvertedPendulum-v4")
-    env = gym.wrappers.TimeLimit(env.unwrapped, max_episode_steps=5)   # every episode truncates at 5
+    from rvf_tabular.deep.rollout import EnvRunner
+
+    runner = EnvRunner.from_config("InvertedPendulum-v4", cfg, np.random.default_rng(0), np.random.default_rng(1))
+    runner.envs[0] = gym.wrappers.TimeLimit(runner.env.unwrapped, max_episode_steps=5)   # every episode truncates at 5
+    runner.obs[0] = runner.obs_norm(runner.env.reset(seed=0)[0])
     rng = np.random.default_rng(0)
     agent = P.make_agent(4, 1, cfg, rng)
     agent.actor.log_std[...] = -20.0          # near-deterministic, near-zero actions keep it balanced
     agent.actor.mean.W[-1][...] = 0.0
-    runner = P.EnvRunner(env, cfg, 0, np.random.default_rng(1))
     ro = runner.collect(agent, 64, rng)
     assert ro.truncated.sum() >= 10 and not ro.terminated.any()
     t = int(np.flatnonzero(ro.truncated)[0])
@@ -148,8 +150,10 @@ def test_truncated_episode_bootstraps_from_the_final_observation_or_is_cut():
 
 def test_sensor_noise_is_added_after_normalisation_with_its_own_stream_except_at_a_reset():
     cfg0, cfg1 = PPOConfig(num_steps=256), PPOConfig(num_steps=256, noise=0.1)
-    clean = P.EnvRunner(make_env("Hopper-v4"), cfg0, 5, np.random.default_rng(9))
-    noisy = P.EnvRunner(make_env("Hopper-v4"), cfg1, 5, np.random.default_rng(9))
+    from rvf_tabular.deep.rollout import EnvRunner
+
+    clean = EnvRunner.from_config("Hopper-v4", cfg0, np.random.default_rng(5), np.random.default_rng(9))
+    noisy = EnvRunner.from_config("Hopper-v4", cfg1, np.random.default_rng(5), np.random.default_rng(9))
     agent = P.make_agent(11, 3, cfg0, np.random.default_rng(0))
     agent.actor.mean.W[-1][...] = 0.0          # actions ignore the observation: both runners act alike
     ro_c = clean.collect(agent, 256, np.random.default_rng(1))
@@ -230,9 +234,33 @@ def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_ep
     import gymnasium as gym
     from rvf_tabular.errors import DivergenceError
 
-    real_make_env = P.make_env
-    monkeypatch.setattr(P, "make_env", lambda env_id, observe="all": gym.wrappers.TransformReward(
+    from rvf_tabular.deep import rollout
+
+    real_make_env = rollout.make_env
+    monkeypatch.setattr(rollout, "make_env", lambda env_id, observe="all": gym.wrappers.TransformReward(
         real_make_env(env_id, observe), lambda r: float("nan")))
     cfg = PPOConfig(total_steps=1024, num_steps=512, num_minibatches=4, update_epochs=1)
     with pytest.raises(DivergenceError, match=r"ppo diverged .* seed 3 in episode \d+: .*iteration 1"):
         train("InvertedPendulum-v4", cfg, 3, log=None)
+
+
+def test_a_checkpoint_in_the_earlier_one_env_format_resumes_bit_for_bit(tmp_path):
+    """PPO checkpoints written before the env runners merged hold one env's state (runner_obs, env_blob,
+    scalar episode counters); they resume and finish exactly as the run that was never stopped."""
+    cfg = PPOConfig(total_steps=3 * 256, num_steps=256, num_minibatches=4, update_epochs=2, noise=0.1)
+    whole = train("Hopper-v4", cfg, 4, log=None)
+    train("Hopper-v4", cfg, 4, run_dir=tmp_path, log=None, stop_after_iterations=2)
+    path = str(tmp_path / "checkpoint.npz")
+    meta, arrays = load_checkpoint(path)
+    r = meta["runner"]
+    assert r["env_exact"] and len(r["returns"]) == 1
+    assert r["reward"]["ret"] == r["returns"][0]          # the one env's return is the scaler's
+    meta["runner"] = {"obs_count": r["obs_count"], "reward": r["reward"], "episode_start": r["episode_start"][0],
+                      "ep_return": r["ep_return"][0], "ep_length": r["ep_length"][0], "noise_rng": r["noise_rng"],
+                      "env_exact": True, "env": r["env"][0]}
+    arrays["runner_obs"] = arrays.pop("streams_obs")[0]
+    arrays["env_blob"] = arrays.pop("env_blob_0")
+    save_checkpoint(path, meta, arrays)
+    res = train("Hopper-v4", cfg, 4, run_dir=tmp_path, resume=True, log=None)
+    np.testing.assert_array_equal(res["agent"].params.data, whole["agent"].params.data)
+    assert res["episodes"] == whole["episodes"]

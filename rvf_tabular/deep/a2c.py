@@ -1,7 +1,7 @@
 """A2C and R-A2C for continuous control in NumPy: the paper's A2C comparison ("R-A2C").
 
 A2C as in pytorch-a2c-ppo-acktr, the code the RVF authors built on (Mnih et al. 2016, synchronous):
-16 envs stepped in turn (``vec_env.EnvStreams``: shared observation normaliser, reward scaling by the
+16 envs stepped in turn (``rollout.EnvRunner``: shared observation normaliser, reward scaling by the
 std of each env's discounted return), 5 steps per env per update (80 transitions), returns
 bootstrapped from V after 5 steps, one gradient step per rollout on
 
@@ -46,10 +46,9 @@ from .loop import train_loop
 from .observe import OBSERVATIONS
 from .optim import Adam, ParamGroup, clip_by_global_norm
 from .ppo import make_agent
-from .rollout import evaluate_policy
+from .rollout import EnvRunner, evaluate_policy
 from .rppo import (RecurrentCritic, rvf_window_backward, rvf_window_coefficients, rvf_window_forward,
                    sigmoid, window_indices)
-from .vec_env import EnvStreams
 
 __all__ = ["A2CConfig", "nstep_returns", "RMSprop", "make_rmsprop", "A2CBatch", "rvf_stream",
            "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
@@ -321,7 +320,7 @@ class A2C:
     """A2C, or R-A2C with ``recurrent`` (critic V^beta), as a ``loop.Algorithm``, named a2c / ra2c.
 
     Random streams from ``common.seed_streams``: init, act, noise, env, eval. ``cfg.num_envs`` envs
-    (``vec_env.EnvStreams``); an update collects ``cfg.num_steps`` steps of each and takes one RMSprop
+    (one ``rollout.EnvRunner``); an update collects ``cfg.num_steps`` steps of each and takes one RMSprop
     step; a curve row averages ``cfg.log_every`` updates. R-A2C carries V^beta of each env's last step
     (checkpoint entry vb_prev). Evaluation runs on the first training env.
     """
@@ -332,9 +331,7 @@ class A2C:
         if not isinstance(cfg, A2CConfig):
             raise TypeError(f"cfg must be an A2CConfig, got {type(cfg).__name__}")
         rs = seed_streams(seed)
-        self.runner = EnvStreams(env_id, cfg.num_envs, gamma=cfg.gamma, obs_clip=cfg.obs_clip,
-                                 reward_clip=cfg.reward_clip, noise=cfg.noise, dtype=cfg.dtype,
-                                 env_rng=rs["env"], noise_rng=rs["noise"], observe=cfg.observe)
+        self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"], n_envs=cfg.num_envs)
         D, A = self.runner.obs_dim, self.runner.act_dim
         self.recurrent = bool(recurrent)
         if self.recurrent:

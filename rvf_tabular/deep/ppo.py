@@ -285,13 +285,12 @@ class PPO:
             raise TypeError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
         critic_cls = critic_cls or critic_class(algo)
         rs = seed_streams(seed)
-        env = make_env(env_id, cfg.observe)
-        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"])
+        obs_dim, act_dim = self.runner.obs_dim, self.runner.act_dim
         if fit_config is not None:
             cfg = fit_config(cfg, obs_dim, act_dim)
         self.agent = make_agent(obs_dim, act_dim, cfg, rs["init"], critic_cls, **(critic_kwargs or {}))
         self.opt = make_optimizer(self.agent, cfg)
-        self.runner = EnvRunner(env, cfg, int(rs["env"].integers(2**31 - 1)), rs["noise"])
         self.name, self.env_id, self.seed, self.cfg = name or algo, env_id, int(seed), cfg
         self.signature = run_signature(env_id, algo, seed, cfg, self.agent.critic)
         self.rngs, self.eval_rng = {"act": rs["act"], "shuffle": rs["shuffle"]}, rs["eval"]

@@ -54,9 +54,8 @@ from .losses import clipped_surrogate_loss, explained_variance, normalize_advant
 from .loop import train_loop
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
 from .ppo import PPOConfig, make_optimizer
-from .rollout import Rollout
+from .rollout import EnvRunner, Rollout
 from .rppo import sigmoid, window_indices
-from .vec_env import EnvStreams
 
 __all__ = ["RecurrentPPOConfig", "VARIANTS", "gru_sequence_forward", "gru_sequence_backward",
            "GRUGaussianActor", "RecurrentAgent", "make_recurrent_agent", "SequenceBatch",
@@ -361,7 +360,7 @@ def recurrent_ppo_update(agent, opt, ro, h_prev, adv, ret, pred_old, cfg, rng) -
 
 
 # ------------------------------------------------------------------------------------ rollout
-def collect(agent: RecurrentAgent, streams: EnvStreams, h: np.ndarray, T: int, rng, step0: int):
+def collect(agent: RecurrentAgent, streams: EnvRunner, h: np.ndarray, T: int, rng, step0: int):
     """T steps of one env: (Rollout, h_prev[T, H] the state entering each step, h after the last)."""
     actor, dt = agent.actor, agent.params.dtype
     A = agent.act_dim
@@ -426,7 +425,7 @@ class RecurrentPPO:
     """PPO with the GRU policy (variant ``cfg.variant``) as a ``loop.Algorithm``, named gru_ppo_VARIANT.
 
     Random streams from ``common.seed_streams``: init, act, noise, shuffle, env, eval. One env
-    (``vec_env.EnvStreams`` with n = 1); the GRU state entering the next rollout is the carried state
+    (``rollout.EnvRunner``, stepped with ``step``); the GRU state entering the next rollout is the carried state
     (checkpoint entry gru_h). Evaluation runs on the training env.
     """
 
@@ -436,9 +435,7 @@ class RecurrentPPO:
         if not isinstance(cfg, RecurrentPPOConfig):
             raise TypeError(f"cfg must be a RecurrentPPOConfig, got {type(cfg).__name__}")
         rs = seed_streams(seed)
-        self.runner = EnvStreams(env_id, 1, gamma=cfg.gamma, obs_clip=cfg.obs_clip, reward_clip=cfg.reward_clip,
-                                 noise=cfg.noise, dtype=cfg.dtype, env_rng=rs["env"], noise_rng=rs["noise"],
-                                 observe=cfg.observe)
+        self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"])
         self.agent = make_recurrent_agent(self.runner.obs_dim, self.runner.act_dim, cfg, rs["init"])
         self.opt = make_optimizer(self.agent, cfg)
         self.name, self.env_id, self.seed, self.cfg = f"gru_ppo_{cfg.variant}", env_id, int(seed), cfg

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from rvf_tabular.deep import ppo as P
-from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, RMSprop, a2c_loss_and_grad, make_rmsprop,
-                                  nstep_returns, rvf_stream, train_a2c, train_ra2c)
+from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_loss_and_grad, make_rmsprop, nstep_returns,
+                                  train_a2c, train_ra2c)
+from rvf_tabular.deep.optim import RMSprop
 from rvf_tabular.deep.optim import ParamGroup
 from rvf_tabular.deep.rppo import RecurrentCritic, rvf_online
 from gradcheck import rel_err
@@ -37,18 +38,6 @@ def test_nstep_returns_match_hand_computation_with_termination_and_truncation():
     np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "terminate")[:, 0], [2, 2, 3, 8])
     with pytest.raises(ValueError, match="truncation"):
         nstep_returns(r, v, np.array([8.0]), term, trunc, g, "clip")
-
-
-def test_rvf_stream_equals_the_online_recursion_per_env():
-    rng = np.random.default_rng(0)
-    T, N = 9, 4
-    v, beta = rng.normal(size=(T, N)), rng.uniform(0.05, 0.95, (T, N))
-    start = rng.random((T, N)) < 0.25
-    carry = rng.normal(size=N)
-    vb = rvf_stream(v, beta, start, carry)
-    for e in range(N):
-        np.testing.assert_allclose(vb[:, e], rvf_online(v[:, e], beta[:, e], start[:, e], carry[e]),
-                                   rtol=0, atol=1e-15)
 
 
 def test_rmsprop_two_steps_match_hand_computation_and_torch_semantics():

@@ -89,7 +89,10 @@ def test_the_vbeta_window_of_n_steps_starts_from_the_stored_vbeta_n_steps_back()
     starts = np.zeros(T, bool)
     stored = np.array([0.7, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0])   # V^beta_{-1}, V^beta_0.. (made up)
     idx = np.array([5, 1])
-    _, vb = agent.critic.window_loss_and_grads(obs, starts, stored, idx, np.zeros(2), np.zeros(2), c, 1.0)
+    from rvf_tabular.deep.losses import clipped_value_loss
+
+    clipped = lambda vb: clipped_value_loss(vb, np.zeros(2), np.zeros(2), c.clip_coef, c.clip_vloss)   # noqa: E731
+    _, vb = agent.critic.window_loss_and_grads(obs, starts, stored, idx, clipped, 1.0)
     b = sigmoid(logit)
     # t = 5: from the stored V^beta_2 (= stored[3] = 30) through steps 3, 4, 5
     x = 30.0

@@ -108,7 +108,7 @@ def test_truncated_bptt_value_loss_gradient_matches_finite_differences(n, seed):
 
     def loss():
         p.grad[:] = 0.0
-        return c.window_loss_and_grads(ro.obs, ro.episode_start, c._vb_ext, idx, ret_mb, pred_old, cfg, 1.0)[0]
+        return c.value_loss_and_grad(ro, idx, ro.obs[idx], ret_mb, pred_old, cfg, 1.0)
 
     loss()
     g = p.grad.copy()
@@ -137,8 +137,10 @@ def test_window_of_one_step_recomputes_only_the_current_mix():
     ro = synthetic_rollout(agent, rng, 128)
     _, ret, vb_old = agent.critic.targets(ro, cfg)
     idx = np.arange(128)
-    _, vb = agent.critic.window_loss_and_grads(ro.obs, ro.episode_start, agent.critic._vb_ext, idx,
-                                               ret, vb_old, cfg, 1.0)
+    from rvf_tabular.deep.losses import clipped_value_loss
+
+    clipped = lambda v: clipped_value_loss(v, vb_old, ret, cfg.clip_coef, cfg.clip_vloss)   # noqa: E731
+    _, vb = agent.critic.window_loss_and_grads(ro.obs, ro.episode_start, agent.critic._vb_ext, idx, clipped, 1.0)
     np.testing.assert_allclose(vb, vb_old, rtol=0, atol=1e-13)   # same parameters -> the stored V^beta
 
 

@@ -24,11 +24,14 @@ The target is the same 5-step return R_t (bootstrapped from the plain V, as R-PP
 advantage R_t - V^beta_t, and the value loss mean (R_t - V^beta_t)^2 differentiated through the
 recursion over the window of the last ``backprop_steps`` (5) steps of the rollout, starting from the
 stored (detached) V^beta before the window (the previous rollout's last V^beta at the rollout start):
-Eq. (grad_rvf), truncated, with ``rppo.rvf_window_forward`` / ``rvf_window_backward``. With beta = 1
-the R-A2C update is A2C's exactly (tested).
+Eq. (grad_rvf), truncated. Both critics are used through the ``critics.Critic`` protocol
+(``stream_loss_and_grad``, with the loss ``losses.squared_error_loss`` passed in); R-PPO's critic
+computes the window (``rppo.RecurrentCritic.window_loss``, Eq. (value) from ``rvf_tabular.rvf``).
+With beta = 1 the R-A2C update is A2C's exactly (tested).
 
-Pieces: ``nstep_returns`` (the targets), ``RMSprop`` (the optimiser), ``a2c_loss_and_grad`` (the loss,
-with either critic), ``train_a2c`` / ``train_ra2c`` (the loop).
+Pieces: ``nstep_returns`` (the targets), ``optim.RMSprop`` (the optimiser, ``make_rmsprop``),
+``a2c_loss_and_grad`` (the loss, with either critic), ``A2C`` (what ``loop.train_loop`` trains),
+``train_a2c`` / ``train_ra2c``.
 """
 from __future__ import annotations
 
@@ -41,17 +44,15 @@ import numpy as np
 from .common import run_signature, seed_streams, stderr_log
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
-from .losses import TRUNCATIONS, explained_variance
+from .losses import TRUNCATIONS, explained_variance, squared_error_loss
 from .loop import train_loop
 from .observe import OBSERVATIONS
-from .optim import Adam, ParamGroup, clip_by_global_norm
+from .optim import ParamGroup, RMSprop
 from .ppo import make_agent
 from .rollout import EnvRunner, evaluate_policy
-from .rppo import (RecurrentCritic, rvf_window_backward, rvf_window_coefficients, rvf_window_forward,
-                   sigmoid, window_indices)
+from .rppo import RecurrentCritic
 
-__all__ = ["A2CConfig", "nstep_returns", "RMSprop", "make_rmsprop", "A2CBatch", "rvf_stream",
-           "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
+__all__ = ["A2CConfig", "nstep_returns", "make_rmsprop", "A2CBatch", "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,10 @@ def nstep_returns(rewards, values, last_values, terminated, truncated, gamma: fl
     ``truncation``, "cut" R_t = V(s_t) (``values``; pytorch-a2c-ppo-acktr's proper time limits),
     "bootstrap" R_t = r_t + gamma V(s'_t) (``final_values``, V at the final observation), "terminate"
     R_t = r_t. Returns R[T, N] in float64.
+
+    Algebraically these are ``returns.gae`` with lambda = 1 plus V, but not in floating point (the
+    GAE form adds and subtracts V_t at every step; on a random 5 x 16 rollout half the entries differ
+    in the last bits), so the recorded A2C runs keep this recursion.
     """
     if truncation not in TRUNCATIONS:
         raise ValueError(f"truncation must be one of {TRUNCATIONS}, got {truncation!r}")
@@ -153,71 +158,7 @@ def nstep_returns(rewards, values, last_values, terminated, truncated, gamma: fl
     return R
 
 
-def rvf_stream(v, beta, start, vb_prev):
-    """Eq. (value) online along N streams at once, [T, N]: V^beta_t = beta_t V_t + (1 - beta_t) V^beta_{t-1}.
-
-    V^beta_t = V_t at a start; ``vb_prev`` [N] is V^beta_{-1} (carried). Returns V^beta [T, N].
-    """
-    a, c = rvf_window_coefficients(beta, start, np.ones(start.shape, bool))
-    last, prev = rvf_window_forward(v, a, c, vb_prev)
-    return np.concatenate([prev[1:], last[None]])
-
-
 # ------------------------------------------------------------------------------------ optimiser
-class RMSprop:
-    """RMSprop over groups of a flat vector, as torch.optim.RMSprop (centered=False, momentum=0).
-
-    Checkpoint keys rms_v, rms_t, rms_lr (``state_prefix``).
-
-    v <- alpha v + (1 - alpha) g^2;   p <- p - lr g / (sqrt(v) + eps).
-    The gradient is first clipped jointly over all groups if ``joint_max_grad_norm`` is set (torch's
-    ``clip_grad_norm_``), then each group to its own ``max_grad_norm`` if set.
-    """
-
-    def __init__(self, size: int, groups: Sequence[ParamGroup], alpha: float = 0.99, eps: float = 1e-5,
-                 dtype=np.float32, joint_max_grad_norm: Optional[float] = None):
-        if not 0.0 <= alpha < 1.0:
-            raise ValueError(f"alpha must be in [0, 1), got {alpha!r}")
-        if not eps > 0:
-            raise ValueError(f"eps must be > 0, got {eps!r}")
-        if joint_max_grad_norm is not None and not joint_max_grad_norm > 0:
-            raise ValueError(f"joint_max_grad_norm must be > 0 or None, got {joint_max_grad_norm}")
-        self.groups, self.alpha, self.eps = list(groups), float(alpha), float(eps)
-        self.joint_max_grad_norm = joint_max_grad_norm
-        self.v = np.zeros(size, dtype=dtype)
-        self.t = 0
-
-    set_lr_fraction = Adam.set_lr_fraction        # the same linear schedule as Adam's
-
-    def step(self, params: np.ndarray, grad: np.ndarray) -> dict:
-        """Clip, then one RMSprop step in place. Returns the pre-clip norms ("joint" / group names)."""
-        self.t += 1
-        norms = {}
-        if self.joint_max_grad_norm is not None:
-            norms["joint"] = clip_by_global_norm(*(grad[g.sl] for g in self.groups),
-                                                 max_norm=self.joint_max_grad_norm)
-        for g in self.groups:
-            gr = grad[g.sl]
-            if g.max_grad_norm is not None:
-                norms[g.name] = clip_by_global_norm(gr, max_norm=g.max_grad_norm)
-            v = self.v[g.sl]
-            v *= self.alpha
-            v += (1.0 - self.alpha) * (gr * gr)
-            params[g.sl] -= g.lr * (gr / (np.sqrt(v) + self.eps))
-        return norms
-
-    state_prefix = "rms"
-
-    def state_dict(self) -> dict:
-        return {"v": self.v.copy(), "t": self.t, "lr": [g.lr for g in self.groups]}
-
-    def load_state_dict(self, d: dict) -> None:
-        self.v[...] = d["v"]
-        self.t = int(d["t"])
-        for g, lr in zip(self.groups, d["lr"]):
-            g.lr = float(lr)
-
-
 def make_rmsprop(agent, cfg: A2CConfig) -> RMSprop:
     """RMSprop over "main" (actor + V) and, for R-A2C, "beta" (lr ``cfg.beta_lr`` or ``cfg.lr``); one joint clip."""
     p = agent.params
@@ -241,68 +182,23 @@ class A2CBatch:
     episodes: list = field(default_factory=list)   # episodes finished while collecting
 
 
-def _recurrent_value_loss_and_grad(critic: RecurrentCritic, X, batch: A2CBatch, cfg: A2CConfig):
-    """R-A2C's value loss mean (R - V^beta)^2 on windows of the rollout, and its gradient (truncated BPTT).
-
-    V^beta_t of element (t, e) is recomputed over rollout steps t-n+1..t (those >= 0) from the stored
-    V^beta before the window; the gradients of every window are summed per state and backpropagated
-    through V and beta once. Writes vf_coef * dL/dtheta, vf_coef * dL/domega. Returns (L, V^beta [M], stats).
-    """
-    T, N = batch.starts.shape
-    M, n = T * N, min(critic.n, T)
-    dt = X.dtype
-    vout, vhs = critic.v.forward(X)
-    bout, bhs = critic.beta.forward(X)
-    v, beta = vout[:, 0], sigmoid(bout[:, 0])
-    starts = batch.starts.reshape(M)
-    vb_online = rvf_stream(v.reshape(T, N).astype(np.float64), beta.reshape(T, N).astype(np.float64),
-                           batch.starts, batch.vb_prev)
-    vb_ext = np.concatenate([np.asarray(batch.vb_prev, np.float64)[None], vb_online])   # [T+1, N]
-    t_idx = np.repeat(np.arange(T), N)                            # element m = t N + e
-    e_idx = np.tile(np.arange(N), T)
-    Kt, active = window_indices(t_idx, n)                         # [n, M] rollout steps of each window
-    Kf = Kt * N + e_idx[None, :]
-    vb_init = vb_ext[np.maximum(t_idx - (n - 1), 0), e_idx].astype(dt)
-    vw, bw, sw = v[Kf], beta[Kf], starts[Kf]
-    a, c = rvf_window_coefficients(bw, sw, active)
-    vb, prev = rvf_window_forward(vw, a, c, vb_init)
-    err = vb - batch.returns.reshape(M).astype(dt)
-    loss = float(np.dot(err, err)) / M
-    g = err * (2.0 / M)
-    dvw, dbw = rvf_window_backward(g, vw, a, c, bw, sw, active, prev)
-    dv = np.zeros(M, dt)
-    dlogit = np.zeros(M, dt)
-    np.add.at(dv, Kf.ravel(), dvw.ravel())
-    np.add.at(dlogit, Kf.ravel(), (dbw * bw * (1.0 - bw)).ravel())     # sigmoid' = beta (1 - beta)
-    critic.v.backward(vhs, dv[:, None], scale=cfg.vf_coef)
-    critic.beta.backward(bhs, dlogit[:, None], scale=cfg.vf_coef)
-    stats = {"beta_mean": float(beta.mean()), "beta_std": float(beta.std()),
-             "vbeta_minus_v_abs": float(np.abs(vb - v).mean()), "vb_last": vb_online[-1]}
-    return loss, vb, stats
-
-
 def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
     """A2C's loss on one rollout and its gradient (into ``agent.params.grad``), module docstring.
 
-    L = -mean A log pi(a|s) + c_v mean (R - V)^2 - c_e H,  A = R - V held fixed; with R-A2C's critic
-    (``rppo.RecurrentCritic``) V is V^beta over the truncated window (``_recurrent_value_loss_and_grad``).
-    Returns the loss terms, the explained variance of R by the prediction (and for R-A2C the beta
-    statistics and the last V^beta per env).
+    L = -mean A log pi(a|s) + c_v mean (R - V)^2 - c_e H,  A = R - V held fixed, V the critic's
+    prediction (``stream_loss_and_grad`` of the ``critics.Critic`` protocol with
+    ``losses.squared_error_loss``: V for A2C, V^beta over the truncated window for R-A2C). Returns
+    the loss terms, the explained variance of R by the prediction and the critic's statistics (for
+    R-A2C beta's and the last V^beta per env).
     """
     T, N, D = batch.obs.shape
     M = T * N
     X = batch.obs.reshape(M, D)
     critic, actor = agent.critic, agent.actor
-    extra = {}
-    if isinstance(critic, RecurrentCritic):
-        v_loss, pred, extra = _recurrent_value_loss_and_grad(critic, X, batch, cfg)
-    else:
-        vout, vhs = critic.v.forward(X)
-        pred = vout[:, 0]
-        err = pred - batch.returns.reshape(M).astype(pred.dtype)
-        v_loss = float(np.dot(err, err)) / M
-        critic.v.backward(vhs, (err * (2.0 / M))[:, None], scale=cfg.vf_coef)
-    adv = batch.returns.reshape(M).astype(pred.dtype) - pred
+    R = batch.returns.reshape(M)
+    v_loss, pred, extra = critic.stream_loss_and_grad(X, batch.starts, batch.vb_prev,
+                                                      lambda p: squared_error_loss(p, R), cfg.vf_coef)
+    adv = R.astype(pred.dtype) - pred
     mean, hs = actor.mean.forward(X)
     logp, z = gaussian_log_prob(batch.actions.reshape(M, -1), mean, actor.log_std)
     pg_loss = -float(np.dot(adv, logp)) / M
@@ -312,7 +208,7 @@ def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
     entropy = gaussian_entropy(actor.log_std)
     return {"loss": pg_loss + cfg.vf_coef * v_loss - cfg.ent_coef * entropy, "policy_loss": pg_loss,
             "value_loss": v_loss, "entropy": entropy,
-            "explained_variance": explained_variance(pred.astype(np.float64), batch.returns.reshape(M)), **extra}
+            "explained_variance": explained_variance(pred.astype(np.float64), R), **extra}
 
 
 # ----------------------------------------------------------------------------- the algorithm

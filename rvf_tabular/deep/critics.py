@@ -37,6 +37,11 @@ class Critic(Protocol):
       value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale) -> float
                         the value loss of minibatch ``idx``; writes scale * dL/dtheta into all of
                         the critic's grad views
+      stream_loss_and_grad(obs, starts, carry, loss_fn, scale) -> (loss, predictions, stats)
+                        A2C's: the loss ``loss_fn(pred) -> (L, dL/dpred)`` of the critic's
+                        predictions at all T x N states of a rollout of N streams (``obs`` [T N, D]
+                        time-major, ``starts`` [T, N], ``carry`` what the critic carries between
+                        rollouts or None); writes scale * dL/dtheta
       iteration_stats() -> dict   extra columns of the per-iteration curve
       state() / load(d) carried state for checkpoints (floats, lists, arrays)
       config() -> dict  the constructor's keyword arguments (must match on resume)
@@ -84,12 +89,22 @@ class MLPCritic:
                              cfg.gamma, cfg.gae_lambda, cfg.truncation)
         return adv, adv + v, v
 
+    def loss_and_grad(self, obs, loss_fn, scale: float):
+        """``loss_fn(V(obs)) -> (L, dL/dV)``; writes scale * dL/dtheta_V. Returns (L, V(obs))."""
+        out, hs = self.v.forward(obs)
+        loss, dv = loss_fn(out[:, 0])
+        self.v.backward(hs, dv[:, None], scale=scale)
+        return loss, out[:, 0]
+
     def value_loss_and_grad(self, ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale: float):
         """L^V of the minibatch (``clipped_value_loss`` on V(s)); grads scale * dL^V/dtheta_V."""
-        out, hs = self.v.forward(obs_mb)
-        loss, dv = clipped_value_loss(out[:, 0], pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)
-        self.v.backward(hs, dv[:, None], scale=scale)
-        return loss
+        clipped = lambda v: clipped_value_loss(v, pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)  # noqa: E731
+        return self.loss_and_grad(obs_mb, clipped, scale)[0]
+
+    def stream_loss_and_grad(self, obs, starts, carry, loss_fn, scale: float):
+        """A2C's value loss on V at every state (``loss_and_grad``); no carried state, no statistics."""
+        loss, pred = self.loss_and_grad(obs, loss_fn, scale)
+        return loss, pred, {}
 
     def iteration_stats(self) -> dict:
         return {}

@@ -1,5 +1,5 @@
 """PPO's maths as small pure functions: GAE with time limits, advantage normalisation, the clipped
-losses (each returning (loss, gradient)), explained variance.
+losses and A2C's squared error (each returning (loss, gradient)), explained variance.
 
 Nothing here knows about networks or environments; ``ppo`` and the critics call these.
 """
@@ -12,7 +12,7 @@ import numpy as np
 from ..returns import TRUNCATIONS, gae
 
 __all__ = ["TRUNCATIONS", "gae_advantages", "normalize_advantages", "clipped_surrogate_loss",
-           "clipped_value_loss", "explained_variance"]
+           "clipped_value_loss", "squared_error_loss", "explained_variance"]
 
 
 def gae_advantages(rewards, values, next_values, terminated, truncated, gamma: float, lam: float,
@@ -68,6 +68,14 @@ def clipped_value_loss(v: np.ndarray, v_old: np.ndarray, ret: np.ndarray, clip: 
     grad = np.where(use1, err, err_c * (np.abs(dv) <= clip))
     grad *= 1.0 / n
     return loss, grad
+
+
+def squared_error_loss(pred: np.ndarray, target: np.ndarray):
+    """A2C's value loss L = mean_i (pred_i - R_i)^2 (no 1/2, as pytorch-a2c-ppo-acktr), ``target`` cast
+    to ``pred``'s dtype. Returns (L, dL/dpred = 2 (pred - R) / n)."""
+    n = pred.shape[0]
+    err = pred - np.asarray(target).astype(pred.dtype)
+    return float(np.dot(err, err)) / n, err * (2.0 / n)
 
 
 def explained_variance(pred: np.ndarray, target: np.ndarray):

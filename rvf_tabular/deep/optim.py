@@ -17,7 +17,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["global_norm", "clip_by_global_norm", "ParamGroup", "Adam", "SCHEDULES"]
+__all__ = ["global_norm", "clip_by_global_norm", "ParamGroup", "Adam", "RMSprop", "SCHEDULES"]
 
 SCHEDULES = ("own", "main", "constant")
 
@@ -165,3 +165,57 @@ def _runs(mask: np.ndarray) -> list:
     """The maximal runs of True in a boolean vector, as slices in order."""
     edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
     return [slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+class RMSprop:
+    """RMSprop over groups of a flat vector, as torch.optim.RMSprop (centered=False, momentum=0).
+
+    Checkpoint keys rms_v, rms_t, rms_lr (``state_prefix``).
+
+    v <- alpha v + (1 - alpha) g^2;   p <- p - lr g / (sqrt(v) + eps).
+    The gradient is first clipped jointly over all groups if ``joint_max_grad_norm`` is set (torch's
+    ``clip_grad_norm_``), then each group to its own ``max_grad_norm`` if set.
+    """
+
+    def __init__(self, size: int, groups: Sequence[ParamGroup], alpha: float = 0.99, eps: float = 1e-5,
+                 dtype=np.float32, joint_max_grad_norm: Optional[float] = None):
+        if not 0.0 <= alpha < 1.0:
+            raise ValueError(f"alpha must be in [0, 1), got {alpha!r}")
+        if not eps > 0:
+            raise ValueError(f"eps must be > 0, got {eps!r}")
+        if joint_max_grad_norm is not None and not joint_max_grad_norm > 0:
+            raise ValueError(f"joint_max_grad_norm must be > 0 or None, got {joint_max_grad_norm}")
+        self.groups, self.alpha, self.eps = list(groups), float(alpha), float(eps)
+        self.joint_max_grad_norm = joint_max_grad_norm
+        self.v = np.zeros(size, dtype=dtype)
+        self.t = 0
+
+    set_lr_fraction = Adam.set_lr_fraction        # the same linear schedule as Adam's
+
+    def step(self, params: np.ndarray, grad: np.ndarray) -> dict:
+        """Clip, then one RMSprop step in place. Returns the pre-clip norms ("joint" / group names)."""
+        self.t += 1
+        norms = {}
+        if self.joint_max_grad_norm is not None:
+            norms["joint"] = clip_by_global_norm(*(grad[g.sl] for g in self.groups),
+                                                 max_norm=self.joint_max_grad_norm)
+        for g in self.groups:
+            gr = grad[g.sl]
+            if g.max_grad_norm is not None:
+                norms[g.name] = clip_by_global_norm(gr, max_norm=g.max_grad_norm)
+            v = self.v[g.sl]
+            v *= self.alpha
+            v += (1.0 - self.alpha) * (gr * gr)
+            params[g.sl] -= g.lr * (gr / (np.sqrt(v) + self.eps))
+        return norms
+
+    state_prefix = "rms"
+
+    def state_dict(self) -> dict:
+        return {"v": self.v.copy(), "t": self.t, "lr": [g.lr for g in self.groups]}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.v[...] = d["v"]
+        self.t = int(d["t"])
+        for g, lr in zip(self.groups, d["lr"]):
+            g.lr = float(lr)

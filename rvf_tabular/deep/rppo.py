@@ -108,14 +108,27 @@ class RecurrentCritic:
                        "vbeta_minus_v_abs": float(np.abs(vb - v).mean())}
         return adv + (v - vb), adv + v, vb
 
-    def window_loss_and_grads(self, obs, starts, vb_ext, idx, ret_mb, pred_old_mb, cfg,
-                              scale: float):
-        """Clipped value loss on V^beta_t recomputed over the window (truncated BPTT), and its gradients.
+    @staticmethod
+    def window_loss(v, beta, start, active, vb_init, loss_fn):
+        """The loss on V^beta_t of windows [n, B] (Eq. (value) truncated, ``rvf_window_forward``, from
+        the detached ``vb_init``) and its gradient by Eq. (grad_rvf) (``rvf_window_backward``).
 
-        L = ``clipped_value_loss``(V^beta_t(theta, omega), V^beta_old_t, G_t), V^beta_t from
-        ``rvf_window_forward`` starting at the stored V^beta_{t-N} (V^beta_{-1} before the rollout);
-        writes scale * dL/dtheta and scale * dL/domega into the grad views. One forward / backward of
-        each net over all N*B window states. Returns (L, V^beta_t).
+        ``loss_fn(V^beta_t) -> (L, dL/dV^beta_t)``. Returns (L, V^beta_t [B], dL/dV [n, B], dL/dlogit
+        [n, B]), the logit being beta's pre-sigmoid output.
+        """
+        a, c = rvf_window_coefficients(beta, start, active)
+        vb, prev = rvf_window_forward(v, a, c, vb_init)
+        loss, g = loss_fn(vb)
+        dv, dbeta = rvf_window_backward(g, v, a, c, beta, start, active, prev)
+        return loss, vb, dv, dbeta * beta * (1.0 - beta)         # sigmoid' = beta (1 - beta)
+
+    def window_loss_and_grads(self, obs, starts, vb_ext, idx, loss_fn, scale: float):
+        """R-PPO's minibatch loss on V^beta_t recomputed over each index's window (truncated BPTT).
+
+        ``window_loss`` with ``loss_fn`` (PPO's: ``clipped_value_loss`` around V^beta_old_t, to G_t)
+        on V^beta_t from the stored V^beta_{t-N} (V^beta_{-1} before the rollout); writes scale *
+        dL/dtheta and scale * dL/domega into the grad views. One forward / backward of each net over
+        all N*B window states. Returns (L, V^beta_t).
         """
         n, B = self.n, idx.shape[0]
         K, active = window_indices(idx, n)
@@ -134,11 +147,7 @@ class RecurrentCritic:
         start = starts[K]
         k0 = np.maximum(idx - (n - 1), 0)
         vb_init = vb_ext[k0].astype(v.dtype)                 # stored V^beta_{k0-1}, detached
-        a, c = rvf_window_coefficients(beta, start, active)
-        vb, prev = rvf_window_forward(v, a, c, vb_init)
-        loss, g = clipped_value_loss(vb, pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)
-        dv, dbeta = rvf_window_backward(g, v, a, c, beta, start, active, prev)
-        dlogit = dbeta * beta * (1.0 - beta)                 # sigmoid' = beta (1 - beta)
+        loss, vb, dv, dlogit = self.window_loss(v, beta, start, active, vb_init, loss_fn)
         self.beta.backward(bhs, dlogit.reshape(-1, 1), scale=scale)
         gv = self._grad[self.v.slice]
         if n > 1:
@@ -154,9 +163,41 @@ class RecurrentCritic:
         vb_ext = self._vb_ext
         if vb_ext is None or vb_ext.shape[0] != ro.obs.shape[0] + 1:
             raise RuntimeError("RecurrentCritic.targets must run on this rollout before the update")
-        loss, _ = self.window_loss_and_grads(ro.obs, ro.episode_start, vb_ext, np.asarray(idx),
-                                             ret_mb, pred_old_mb, cfg, scale)
+        clipped = lambda vb: clipped_value_loss(vb, pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)  # noqa: E731
+        loss, _ = self.window_loss_and_grads(ro.obs, ro.episode_start, vb_ext, np.asarray(idx), clipped, scale)
         return loss
+
+    def stream_loss_and_grad(self, obs, starts, carry, loss_fn, scale: float):
+        """R-A2C's loss on V^beta at every state of T steps of N streams (``window_loss``).
+
+        V and beta run once over all M = T N states (``obs`` [M, D], time-major: element t N + e);
+        V^beta online along each stream (Eq. (value), ``rvf_online``) from ``carry`` [N] (V^beta before
+        the rollout, detached) gives each window's start; the window gradients are summed per state
+        and backpropagated through V and beta once. Returns (L, V^beta [M], stats with "vb_last" [N],
+        the V^beta to carry).
+        """
+        T, N = starts.shape
+        M, n = T * N, min(self.n, T)
+        dt = obs.dtype
+        vout, vhs = self.v.forward(obs)
+        bout, bhs = self.beta.forward(obs)
+        v, beta = vout[:, 0], sigmoid(bout[:, 0])
+        vb_online = rvf_online(v.reshape(T, N).T.astype(np.float64), beta.reshape(T, N).T.astype(np.float64),
+                               starts.T, carry).T                       # [T, N]
+        vb_ext = np.concatenate([np.asarray(carry, np.float64)[None], vb_online])   # [T+1, N]
+        t_idx, e_idx = np.repeat(np.arange(T), N), np.tile(np.arange(N), T)
+        Kt, active = window_indices(t_idx, n)                           # [n, M] rollout steps of each window
+        Kf = Kt * N + e_idx[None, :]
+        vb_init = vb_ext[np.maximum(t_idx - (n - 1), 0), e_idx].astype(dt)
+        loss, vb, dvw, dlw = self.window_loss(v[Kf], beta[Kf], starts.reshape(M)[Kf], active, vb_init, loss_fn)
+        dv, dlogit = np.zeros(M, dt), np.zeros(M, dt)
+        np.add.at(dv, Kf.ravel(), dvw.ravel())
+        np.add.at(dlogit, Kf.ravel(), dlw.ravel())
+        self.v.backward(vhs, dv[:, None], scale=scale)
+        self.beta.backward(bhs, dlogit[:, None], scale=scale)
+        stats = {"beta_mean": float(beta.mean()), "beta_std": float(beta.std()),
+                 "vbeta_minus_v_abs": float(np.abs(vb - v).mean()), "vb_last": vb_online[-1].copy()}
+        return loss, vb, stats
 
     def iteration_stats(self) -> dict:
         """Mean and standard deviation of beta over the rollout (and mean |V^beta - V|)."""

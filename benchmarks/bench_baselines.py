@@ -4,11 +4,10 @@ Trains each algorithm for ``--iterations`` x 2048 environment steps (A2C / R-A2C
 steps in updates of 16 envs x 5 steps) end to end through its train function, and prints its
 steps/s and the ratio to PPO's in the same run:
 
-    python -m benchmarks.bench_baselines [--env Hopper-v4] [--iterations 2] [--algos ppo,gru_window,...]
+    python -m benchmarks.bench_baselines [--env Hopper-v4] [--iterations 2] [--algos ppo,gru_ppo_window,...]
 
-Algorithms: ppo, ppo_large (PPO with R-PPO's parameter count, ``capacity.matching_ppo_width``), rppo,
-gru_window (recurrent policy, PPO buffer, 5-step BPTT), gru_episode (recurrent policy, whole
-trajectories), a2c, ra2c. BLAS runs single-threaded (``rvf_tabular.deep.blas``), as experiments.mujoco.
+Algorithms: the names of the algorithm table ``rvf_tabular.deep.algos`` (ppo, rppo, ppo_large,
+gru_ppo_episode, gru_ppo_window, a2c, ra2c), each trained with ``algos.train_algo``. BLAS runs single-threaded (``rvf_tabular.deep.blas``), as experiments.mujoco.
 Short runs on a shared machine: the absolute rates depend on its load; the ratios are more stable.
 
 A few iterations from scratch see only the short episodes of an untrained policy. ``--episode-length L``
@@ -24,25 +23,15 @@ import time
 
 from rvf_tabular.cli import OneLineParser
 
-ALGOS = ("ppo", "ppo_large", "rppo", "gru_window", "gru_episode", "a2c", "ra2c")
+from rvf_tabular.deep import algos as table
+
+ALGOS = table.BUILT_IN
 
 
 def train_once(env_id: str, algo: str, steps: int, seed: int = 0) -> tuple[int, float]:
     """(steps trained, wall-clock seconds) of one training run of at least ``steps`` steps."""
-    from rvf_tabular.deep import a2c, capacity, ppo, recurrent_policy as rp
-
     t0 = time.perf_counter()
-    if algo in ("ppo", "rppo"):
-        res = ppo.train(env_id, ppo.PPOConfig(total_steps=steps), seed, algo=algo, log=None)
-    elif algo == "ppo_large":
-        D, A = capacity.env_dims(env_id)
-        H = capacity.matching_ppo_width(D, A, capacity.param_count(D, A, "rppo"))
-        res = ppo.train(env_id, ppo.PPOConfig(total_steps=steps, hidden=(H, H)), seed, log=None)
-    elif algo.startswith("gru_"):
-        res = rp.train_recurrent_ppo(env_id, rp.RecurrentPPOConfig(total_steps=steps, variant=algo[4:]), seed, log=None)
-    else:
-        cfg = a2c.A2CConfig(total_steps=steps)
-        res = (a2c.train_a2c if algo == "a2c" else a2c.train_ra2c)(env_id, cfg, seed, log=None)
+    res = table.train_algo(algo, env_id, table.make_config(algo, total_steps=steps), seed, log=None)
     return res["curve"][-1]["global_step"], time.perf_counter() - t0
 
 
@@ -51,6 +40,8 @@ def update_seconds(env_id: str, variant: str, episode_length: int, seed: int = 0
     import numpy as np
 
     from rvf_tabular.deep import capacity, ppo, recurrent_policy as rp
+    from rvf_tabular.deep.distributions import gaussian_log_prob
+    from rvf_tabular.deep.rollout import Rollout
 
     D, A = capacity.env_dims(env_id)
     cfg = rp.RecurrentPPOConfig(variant=variant)
@@ -66,10 +57,10 @@ def update_seconds(env_id: str, variant: str, episode_length: int, seed: int = 0
         h, mu = agent.actor.step(obs[t:t + 1], h, starts[t:t + 1])
         means[t] = mu[0]
     actions = (means + rng.standard_normal((T, A))).astype(dt)
-    logp, _ = ppo.gaussian_log_prob(actions, means, agent.actor.log_std)
+    logp, _ = gaussian_log_prob(actions, means, agent.actor.log_std)
     v = agent.critic.v.forward(obs)[0]
     term = np.r_[starts[1:], False]
-    ro = ppo.Rollout(obs, actions, means, logp, rng.standard_normal(T), term, np.zeros(T, bool), starts,
+    ro = Rollout(obs, actions, means, logp, rng.standard_normal(T), term, np.zeros(T, bool), starts,
                      v, np.r_[v[1:], v[:1]], [])
     adv, ret, pred = agent.critic.targets(ro, cfg)
     opt = ppo.make_optimizer(agent, cfg)
@@ -105,7 +96,7 @@ def main(argv=None) -> int:
     if args.episode_length is not None:
         for variant in ("window", "episode"):
             sec = update_seconds(args.env, variant, args.episode_length)
-            print(f"gru_{variant:8s} one update (10 epochs) on 2048 steps, episodes of {args.episode_length}: "
+            print(f"gru_ppo_{variant:8s} one update (10 epochs) on 2048 steps, episodes of {args.episode_length}: "
                   f"{sec:6.2f} s", flush=True)
         return 0
     steps = args.iterations * 2048

@@ -9,7 +9,7 @@ bootstrapped from V after 5 steps, one gradient step per rollout on
 
 (note the value loss has no 1/2, as in that code), the gradient clipped to norm 0.5 over all
 parameters, RMSprop (lr 1e-4, the paper's best of {1e-5, 1e-4, 1e-3, 1e-2}; alpha 0.99, eps 1e-5).
-Networks: ``ppo.GaussianActor`` and ``ppo.MLPCritic`` (separate 64-64 tanh MLPs, state-independent
+Networks: ``ppo.GaussianActor`` and ``critics.MLPCritic`` (separate 64-64 tanh MLPs, state-independent
 log std). Entropy coefficient 0 by default (``A2CConfig.ent_coef``; pytorch-a2c-ppo-acktr's default is
 0.01, our PPO and the authors' MuJoCo runs use 0). Time-limit truncations as PPOConfig.truncation
 (default "cut": the truncated step's return is its own value, the authors' proper time limits).

@@ -18,7 +18,7 @@ over sequences of one network. Init: W = [W_z W_r W_n] and U = [U_z U_r U_n] ort
 biases 0 (as the recurrent base of pytorch-a2c-ppo-acktr), mean head orthogonal with gain 0.01 and
 log sigma 0 (as ``ppo.GaussianActor``).
 
-The value function is ``ppo.MLPCritic``: a 64-64 tanh MLP on the current observation (not recurrent),
+The value function is ``critics.MLPCritic``: a 64-64 tanh MLP on the current observation (not recurrent),
 trained with PPO's clipped value loss on GAE targets, exactly as in PPO.
 
 Training variants (``RecurrentPPOConfig.variant``), both on PPO's 2048-step rollouts of one env with

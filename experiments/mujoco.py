@@ -1,8 +1,13 @@
-"""PPO and R-PPO on a gymnasium MuJoCo task, with sensor noise, resume and fault handling.
+"""PPO, R-PPO and the deep baselines on a gymnasium MuJoCo task (or any continuous-control task),
+with sensor noise, resume and fault handling.
 
     python -m experiments.mujoco --env Hopper-v4 --algo ppo --steps 1000000 --seed 0 \\
         [--out DIR] [--resume | --restart] [--eval-episodes K] [--noise SIGMA] [--checkpoint-every ITERS]
-        [--observe all|positions|velocities]
+        [--observe all|positions|velocities] [--plugin MODULE_OR_FILE ...]
+
+``--algo`` names an algorithm of the table ``rvf_tabular.deep.algos``; ``--plugin`` imports a module
+or .py file first, which may register more (``algos.register_critic``). ``--env MODULE:ID`` imports
+MODULE, which registers the gymnasium task ID.
 
 ``--observe positions`` hides the joint velocities from the agent (the partially observable "-P"
 tasks), ``--observe velocities`` shows only them (indices per task: ``rvf_tabular.deep.observe``);

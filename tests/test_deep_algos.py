@@ -146,3 +146,16 @@ def test_the_cli_imports_a_users_module_for_its_env(tmp_path):
                         ("tests.point_mass:NoTask-v0", "registers no NoTask-v0")):
         proc = run_cli("--env", env, "--steps", "2048", "--out", str(tmp_path / "bad"))
         assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_plugin_loads_once_and_its_algorithm_is_a_sweep_entry_whose_runs_import_it():
+    from experiments import mujoco_sweep as sweep
+
+    path = os.path.join(ROOT, "tests", "plugin_critic.py")
+    assert algos.load_plugin(path) == ("ppo_unclipped_v",)
+    assert algos.load_plugin(path) == ("ppo_unclipped_v",)           # again: not imported twice
+    assert sweep.variants()["ppo_unclipped_v"] == ("ppo_unclipped_v", [])
+    spec, = sweep.build_specs(["Pendulum-v1"], ["ppo_unclipped_v"], [0.0], [0], 2048, 5, 0, plugins=[path])
+    argv = sweep.run_argv(spec, "OUT", resume=False)
+    assert argv[:2] == ["--plugin", path] and argv[argv.index("--algo") + 1] == "ppo_unclipped_v"
+    assert "--backprop-steps" not in argv                              # not a setting of this critic

@@ -73,7 +73,16 @@ BETA_COMPARISONS = (("rppo", "rppo-separate"),)     # beta at the end of trainin
 METHOD_ORDER = ("ppo", "rppo", "rppo-separate", "ppo_large", "gru_ppo_window", "gru_ppo_episode", "a2c", "ra2c")
 LEVEL = 0.05                                          # significance level of the Welch tests
 A2C_METHODS = ("a2c", "ra2c")                         # plotted in a figure of their own (another budget)
-KNOWN_ALGOS = ("ppo", "rppo", "ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")  # experiments.mujoco's
+
+
+def known_algos() -> tuple:
+    """The algorithm names a run may have: the deep algorithm table's (``rvf_tabular.deep.algos``),
+    built-in and registered."""
+    from rvf_tabular.deep.algos import names
+
+    return names()
+
+
 OBSERVE = ("all", "positions", "velocities")          # a run's observation setting ("all" when not recorded)
 OBSERVE_TEXT = {"all": "full observations", "positions": "positions only (joint velocities removed)",
                 "velocities": "velocities only"}
@@ -135,8 +144,8 @@ def check_run(res: dict) -> str | None:
                                               for k in ("beta_std", "global_step")):
             return "has a 'curve' whose beta_mean, beta_std and global_step are not lists of one length"
         algo = res.get("algo", res.get("signature", {}).get("algo"))
-        if algo not in KNOWN_ALGOS:
-            return f"is a run of an unknown algo {algo!r} (known: {', '.join(KNOWN_ALGOS)})"
+        if algo not in known_algos():
+            return f"is a run of an unknown algo {algo!r} (known: {', '.join(known_algos())})"
         method_of(res)
         observe_of(res)
     except ValueError as e:

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from rvf_tabular.deep import ppo as P
-from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, RMSprop, a2c_loss_and_grad, make_rmsprop,
-                                  nstep_returns, rvf_stream, train_a2c, train_ra2c)
+from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_loss_and_grad, make_rmsprop, nstep_returns,
+                                  train_a2c, train_ra2c)
+from rvf_tabular.deep.optim import RMSprop
 from rvf_tabular.deep.optim import ParamGroup
 from rvf_tabular.deep.rppo import RecurrentCritic, rvf_online
 from gradcheck import rel_err
@@ -37,18 +38,6 @@ def test_nstep_returns_match_hand_computation_with_termination_and_truncation():
     np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "terminate")[:, 0], [2, 2, 3, 8])
     with pytest.raises(ValueError, match="truncation"):
         nstep_returns(r, v, np.array([8.0]), term, trunc, g, "clip")
-
-
-def test_rvf_stream_equals_the_online_recursion_per_env():
-    rng = np.random.default_rng(0)
-    T, N = 9, 4
-    v, beta = rng.normal(size=(T, N)), rng.uniform(0.05, 0.95, (T, N))
-    start = rng.random((T, N)) < 0.25
-    carry = rng.normal(size=N)
-    vb = rvf_stream(v, beta, start, carry)
-    for e in range(N):
-        np.testing.assert_allclose(vb[:, e], rvf_online(v[:, e], beta[:, e], start[:, e], carry[e]),
-                                   rtol=0, atol=1e-15)
 
 
 def test_rmsprop_two_steps_match_hand_computation_and_torch_semantics():
@@ -196,17 +185,15 @@ def test_with_beta_fixed_at_one_the_ra2c_update_equals_the_a2c_update_exactly(dt
     assert np.array_equal(ra2c.params.data[n_main:], beta0)
 
 
-# ------------------------------------------------------------------------------- env streams
-def test_one_env_stream_matches_ppo_env_runner_bit_for_bit():
+# ------------------------------------------------------------------------------- env runner
+def test_stepping_one_env_matches_ppo_collect_bit_for_bit():
     pytest.importorskip("mujoco")
-    from rvf_tabular.deep.envs import make_env
-    from rvf_tabular.deep.vec_env import EnvStreams
+    from rvf_tabular.deep.rollout import EnvRunner
 
     cfg = P.PPOConfig(num_steps=200, noise=0.1)
-    seed = int(np.random.default_rng(5).integers(2**31 - 1, size=1)[0])
-    runner = P.EnvRunner(make_env("Hopper-v4"), cfg, seed, np.random.default_rng(9))
-    streams = EnvStreams("Hopper-v4", 1, gamma=cfg.gamma, obs_clip=10.0, reward_clip=10.0, noise=0.1,
-                         dtype="float32", env_rng=np.random.default_rng(5), noise_rng=np.random.default_rng(9))
+    runner = EnvRunner.from_config("Hopper-v4", cfg, np.random.default_rng(5), np.random.default_rng(9))
+    streams = EnvRunner("Hopper-v4", 1, gamma=cfg.gamma, obs_clip=10.0, reward_clip=10.0, noise=0.1,
+                        dtype="float32", env_rng=np.random.default_rng(5), noise_rng=np.random.default_rng(9))
     agent = P.make_agent(11, 3, cfg, np.random.default_rng(0))
     ro = runner.collect(agent, 200, np.random.default_rng(1))
     obs, rew, starts = [], [], []

@@ -222,7 +222,8 @@ def write_random_scores(path, scores):
 def test_known_algos_and_observation_settings_are_the_trainers(tmp_path):
     from experiments import mujoco as M
     from rvf_tabular.deep.observe import OBSERVATIONS
-    assert set(R.KNOWN_ALGOS) == set(M.ALGOS) and R.OBSERVE == tuple(OBSERVATIONS)
+    assert set(R.known_algos()) >= {"ppo", "rppo", "ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c"}
+    assert R.OBSERVE == tuple(OBSERVATIONS)
     assert M.run_name("Hopper-v4", "ppo", 0.1, 2, "positions") == "Hopper-v4_ppo_positions_noise0.1_seed2"
 
 

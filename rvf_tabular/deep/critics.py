@@ -1,13 +1,13 @@
-"""Critics: the one piece in which PPO's variants differ, their protocol, and the registry.
+"""Critics: the one piece in which PPO's variants differ, and their protocol.
 
-An algorithm is a name plus a critic class: ``ppo`` -> ``MLPCritic``, ``rppo`` ->
-``rppo.RecurrentCritic``. A run's checkpoint records the name, and ``critic_class`` gives the
-class back from it, so ``ppo.restore_agent(checkpoint)`` needs nothing else. ``register_critic``
-adds an algorithm of your own; ``ppo.train(..., algo=NAME)`` then trains it.
+A PPO-family algorithm is a name plus a critic class: ``ppo`` -> ``MLPCritic``, ``rppo`` ->
+``rppo.RecurrentCritic`` (the table ``algos``). A run's checkpoint records the name, and
+``algos.critic_class`` gives the class back from it, so ``ppo.restore_agent(checkpoint)`` needs
+nothing else. ``algos.register_critic`` adds an algorithm of your own; ``ppo.train(..., algo=NAME)``
+and ``experiments.mujoco --algo NAME`` then train it.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Protocol
 
 import numpy as np
@@ -15,7 +15,7 @@ import numpy as np
 from .losses import clipped_value_loss, gae_advantages
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 
-__all__ = ["Critic", "MLPCritic", "ALGOS", "critic_class", "register_critic"]
+__all__ = ["Critic", "MLPCritic"]
 
 
 class Critic(Protocol):
@@ -37,6 +37,11 @@ class Critic(Protocol):
       value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale) -> float
                         the value loss of minibatch ``idx``; writes scale * dL/dtheta into all of
                         the critic's grad views
+      stream_loss_and_grad(obs, starts, carry, loss_fn, scale) -> (loss, predictions, stats)
+                        A2C's: the loss ``loss_fn(pred) -> (L, dL/dpred)`` of the critic's
+                        predictions at all T x N states of a rollout of N streams (``obs`` [T N, D]
+                        time-major, ``starts`` [T, N], ``carry`` what the critic carries between
+                        rollouts or None); writes scale * dL/dtheta
       iteration_stats() -> dict   extra columns of the per-iteration curve
       state() / load(d) carried state for checkpoints (floats, lists, arrays)
       config() -> dict  the constructor's keyword arguments (must match on resume)
@@ -84,12 +89,22 @@ class MLPCritic:
                              cfg.gamma, cfg.gae_lambda, cfg.truncation)
         return adv, adv + v, v
 
+    def loss_and_grad(self, obs, loss_fn, scale: float):
+        """``loss_fn(V(obs)) -> (L, dL/dV)``; writes scale * dL/dtheta_V. Returns (L, V(obs))."""
+        out, hs = self.v.forward(obs)
+        loss, dv = loss_fn(out[:, 0])
+        self.v.backward(hs, dv[:, None], scale=scale)
+        return loss, out[:, 0]
+
     def value_loss_and_grad(self, ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, scale: float):
         """L^V of the minibatch (``clipped_value_loss`` on V(s)); grads scale * dL^V/dtheta_V."""
-        out, hs = self.v.forward(obs_mb)
-        loss, dv = clipped_value_loss(out[:, 0], pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)
-        self.v.backward(hs, dv[:, None], scale=scale)
-        return loss
+        clipped = lambda v: clipped_value_loss(v, pred_old_mb, ret_mb, cfg.clip_coef, cfg.clip_vloss)  # noqa: E731
+        return self.loss_and_grad(obs_mb, clipped, scale)[0]
+
+    def stream_loss_and_grad(self, obs, starts, carry, loss_fn, scale: float):
+        """A2C's value loss on V at every state (``loss_and_grad``); no carried state, no statistics."""
+        loss, pred = self.loss_and_grad(obs, loss_fn, scale)
+        return loss, pred, {}
 
     def iteration_stats(self) -> dict:
         return {}
@@ -102,30 +117,3 @@ class MLPCritic:
 
     def config(self) -> dict:
         return {}
-
-
-# ------------------------------------------------------------------------------------ registry
-_REGISTRY: dict[str, object] = {"ppo": MLPCritic, "rppo": "rvf_tabular.deep.rppo:RecurrentCritic"}
-ALGOS = tuple(_REGISTRY)
-
-
-def register_critic(algo: str, cls) -> None:
-    """Make ``algo`` (a new name) train with critic class ``cls`` (see ``Critic``)."""
-    global ALGOS
-    if not isinstance(algo, str) or not algo.replace("-", "_").isidentifier():
-        raise ValueError(f"algo must be a name of letters, digits, '_' or '-', got {algo!r}")
-    if algo in _REGISTRY:
-        raise ValueError(f"algo {algo!r} is already registered")
-    _REGISTRY[algo] = cls
-    ALGOS = tuple(_REGISTRY)
-
-
-def critic_class(algo: str):
-    """The critic class of algorithm ``algo`` (ValueError naming the allowed names otherwise)."""
-    if algo not in _REGISTRY:
-        raise ValueError(f"algo must be one of {tuple(_REGISTRY)}, got {algo!r}")
-    entry = _REGISTRY[algo]
-    if isinstance(entry, str):                      # imported on first use: rppo imports this module
-        module, name = entry.split(":")
-        entry = _REGISTRY[algo] = getattr(importlib.import_module(module), name)
-    return entry

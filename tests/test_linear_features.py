@@ -101,7 +101,30 @@ def test_mlp_gradients_match_central_finite_differences():
         np.testing.assert_allclose(np.ravel(g[k]), num, rtol=1e-6, atol=1e-8, err_msg=k)
 
 
+def hidden_rounding_bound(params, states):
+    """A bound on |computed - exact| of the MLP features of ``states``, for any order of summation.
+
+    A dot product of length K plus a bias, computed in any order with or without FMA, is within
+    gamma_{K+1} sum |terms| of the exact value (gamma_n = n u / (1 - n u), u = 2^-53); tanh is
+    1-Lipschitz and NumPy's tanh is within 2 ulp (<= 4u here, |tanh| < 1); the first layer's error
+    reaches the second through the column sums of |W2|. Two computations differ by at most twice this.
+    """
+    u = 2.0 ** -53
+    gamma = lambda n: n * u / (1 - n * u)
+    z = 2.0 * normalise_state(states) - 1.0
+    W1, b1, W2, b2 = params["W1"], params["b1"], params["W2"], params["b2"]
+    h1 = np.tanh(z @ W1 + b1)
+    e1 = gamma(W1.shape[0] + 1) * (np.abs(z) @ np.abs(W1) + np.abs(b1)).max() + 4 * u
+    e2 = gamma(W2.shape[0] + 1) * ((np.abs(h1) + e1) @ np.abs(W2) + np.abs(b2)).max()
+    return e2 + np.abs(W2).sum(0).max() * e1 + 4 * u
+
+
+@pytest.mark.bitwise
 def test_mlp_features_are_a_frozen_hidden_layer_that_fits_its_targets():
+    """Bit-identity is asserted only where it holds on any machine: the same states in the same
+    shape give the same features (one BLAS kernel per shape and thread count), and the constant
+    feature is a stored 1.0 (no arithmetic). Another batch shape is compared within the rounding
+    bound of ``hidden_rounding_bound``."""
     rng = np.random.default_rng(1)
     S = states(rng, (600,)) / 1.3
     target = 10 + 5 * np.tanh(3 * normalise_state(S)[:, 0] - 1.5)   # a smooth function of x
@@ -113,7 +136,10 @@ def test_mlp_features_are_a_frozen_hidden_layer_that_fits_its_targets():
     assert np.all(np.abs(X[:, :-1]) < 1.0)
     w = np.linalg.lstsq(X, target, rcond=None)[0]                  # a linear head on the frozen layer
     assert np.sqrt(np.mean((X @ w - target) ** 2)) < 0.3 * target.std()
-    np.testing.assert_array_equal(f(S[:3]), X[:3])                 # frozen: same features every call
+    np.testing.assert_array_equal(f(S), X)                         # frozen: same features every call
+    # A 3-row batch takes other BLAS paths than the 600-row one (kernels and blocking depend on the
+    # shape), so its dot products may round differently; both are within the forward error bound.
+    np.testing.assert_allclose(f(S[:3]), X[:3], rtol=0, atol=2 * hidden_rounding_bound(f.params, S[:3]))
     with pytest.raises(ValueError, match="targets"):
         train_mlp_features(S, target[:-1], rng)
 

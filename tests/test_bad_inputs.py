@@ -51,7 +51,10 @@ def test_bad_learner_input_is_one_line_naming_the_argument(call, message):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.bitwise
 def test_rtd_config_validates_once_and_is_reusable():
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     mdp, ep = _batch()
     cfg = RTDConfig(alpha=0.5, lam=0.9, gamma=1.0)
     a = rtd(ep, mdp.one_hot_features(), config=cfg)

@@ -90,7 +90,10 @@ def test_a_tiny_run_writes_results_and_figure(tmp_path, capsys):
     assert not list(out.glob(".*.tmp"))
 
 
+@pytest.mark.bitwise
 def test_the_same_seed_gives_identical_results(tmp_path):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     argv = ["--samples", "2", "--transitions", "100", "--gt-states", "20", "--rollouts", "10", "--eval-every", "50",
             "--vbeta-every", "50", "--features", "fourier", "--order", "1", "--search-samples", "2"]
     a, b = cartpole.run(cartpole.parse_args(argv)), cartpole.run(cartpole.parse_args(argv))

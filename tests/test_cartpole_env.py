@@ -101,7 +101,11 @@ def test_stream_transitions_are_gymnasium_steps_under_the_policy(streams):
     assert abs(greedy / n - 0.75) < 5 * np.sqrt(0.75 * 0.25 / n)
 
 
+@pytest.mark.bitwise
 def test_streams_are_reproducible_and_each_sample_depends_only_on_its_seed(streams):
+    """Bit-identical on any machine: gymnasium's vector CartPole steps each row elementwise, each
+    sample draws from its own generator, and the default gains (0, 0, 1, 0.5) make the policy's
+    gains . s one rounded addition (the other products are exact), the same in any BLAS kernel."""
     seeds = np.random.SeedSequence(7).spawn(3)
     alone = sample_streams(LinearPolicy(), [np.random.default_rng(seeds[2])], 1500)
     np.testing.assert_array_equal(alone.states[0], streams.states[2])

@@ -170,8 +170,12 @@ def _prediction(agent, batch, cfg, init=None):
     return out.reshape(-1), before
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_with_beta_fixed_at_one_the_ra2c_update_equals_the_a2c_update_exactly(dtype):
+    """Bit-identical on any machine: the shared actor and V networks multiply arrays of the same shapes
+    in both agents (one BLAS kernel per shape), and beta = sigmoid(40) = 1.0 exactly makes the
+    extra terms exact zeros."""
     cfg = A2CConfig(hidden=(8, 8), dtype=dtype, num_envs=4, num_steps=5)
     a2c, batch = _problem(cfg, False, seed=3)
     ra2c, batch_r = _problem(cfg, True, seed=3, beta_one=True)
@@ -197,7 +201,10 @@ def test_with_beta_fixed_at_one_the_ra2c_update_equals_the_a2c_update_exactly(dt
 
 
 # ------------------------------------------------------------------------------- env streams
+@pytest.mark.bitwise
 def test_one_env_stream_matches_ppo_env_runner_bit_for_bit():
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     pytest.importorskip("mujoco")
     from rvf_tabular.deep.envs import make_env
     from rvf_tabular.deep.vec_env import EnvStreams
@@ -225,8 +232,11 @@ def _strip(curve):
     return [{k: v for k, v in r.items() if k not in {"wall_time", "sps"}} for r in curve]
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("train", [train_a2c, train_ra2c])
 def test_training_is_bit_identical_for_a_seed_and_differs_for_another(train):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     pytest.importorskip("mujoco")
     cfg = A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10, noise=0.1)
     a = train("InvertedPendulum-v4", cfg, 3, log=None)
@@ -279,8 +289,12 @@ def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(train):
     assert np.mean(res["eval_returns"]) > 3 * random_ret
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("train", [train_a2c, train_ra2c])
 def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(train, tmp_path):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count. The checkpoint
+    stores every array exactly."""
     pytest.importorskip("mujoco")
     from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint
 

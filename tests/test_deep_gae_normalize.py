@@ -90,7 +90,11 @@ def test_gae_equals_cleanrl_when_episodes_only_terminate(T, seed, gamma, lam):
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.bitwise
 def test_running_mean_std_single_sample_update_is_bitwise_the_batch_update():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows. The mean and variance of a batch of one sample
+    are that sample and 0, exactly."""
     rng = np.random.default_rng(0)
     a, b = RunningMeanStd((4,)), RunningMeanStd((4,))
     for _ in range(200):
@@ -112,12 +116,16 @@ def test_running_mean_std_converges_to_the_sample_moments():
     np.testing.assert_allclose(rms.var, x.var(0), rtol=1e-3)
 
 
+@pytest.mark.bitwise
 def test_normalisers_reproduce_gymnasium_wrappers_along_a_hopper_trajectory():
     """Same env, seed and actions: our numbers vs NormalizeObservation / NormalizeReward.
 
     Rewards agree bit for bit. Observations agree to 1 float32 ulp: gymnasium >= 1.0 starts its
     observation statistics in float32 (CleanRL's gymnasium 0.29 in float64, as we do), which moves
     the first update by a rounding error.
+
+    Reward scaling is elementwise arithmetic in the wrappers' order (no BLAS), bit-identical on any
+    machine.
     """
     gym = pytest.importorskip("gymnasium")
     pytest.importorskip("mujoco")

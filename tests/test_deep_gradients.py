@@ -51,10 +51,16 @@ def test_mlp_backward_matches_finite_differences_for_every_parameter_and_input(s
     assert rel_err(dx, num_grad(f, x)) < 1e-6
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("n_out", [1, 3])
 def test_mlp_backward_is_the_plain_chain_rule_bit_for_bit_in_float32(n_out):
     """The backward pass (with its shortcut for a one-output layer) gives exactly the numbers of
-    dense_backward / tanh_backward chained by hand."""
+    dense_backward / tanh_backward chained by hand.
+
+    Bit-identical on any machine: the weight gradients are the same products of the same shapes; the
+    one-output shortcut replaces a product with inner dimension 1, a single multiplication per entry
+    in any kernel, by the same multiplication broadcast.
+    """
     rng = np.random.default_rng(4)
     layout = ParamLayout()
     mlp = MLP(layout, "net", [11, 64, 64, n_out])

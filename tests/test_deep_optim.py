@@ -78,7 +78,10 @@ def _adam_per_group(p, m, v, g, groups, t, b1=0.9, b2=0.999, eps=1e-5):
         p[sl] -= m[sl] / (np.sqrt(v[sl]) / bc2_sqrt + eps) * (lr / bc1)
 
 
+@pytest.mark.bitwise
 def test_adam_one_pass_over_adjacent_groups_is_bit_identical_to_a_pass_per_group_and_skips_gaps():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows."""
     rng = np.random.default_rng(3)
     size, groups = 9, [(slice(5, 8), 1e-3), (slice(0, 2), 3e-4), (slice(2, 5), 7e-2)]   # index 8 in no group
     opt = Adam(size, [ParamGroup(str(i), sl, lr) for i, (sl, lr) in enumerate(groups)])

@@ -55,7 +55,11 @@ def _strip(curve):
     return [{k: v for k, v in row.items() if k not in TIMING_KEYS} for row in curve]
 
 
+@pytest.mark.bitwise
 def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(tmp_path):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count. The checkpoint
+    stores every array exactly."""
     cfg = _short_cfg(noise=0.1)
     env_id = "InvertedPendulum-v4"
     full = train(env_id, cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
@@ -78,7 +82,10 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     assert resumed["eval_returns"] == full["eval_returns"]
 
 
+@pytest.mark.bitwise
 def test_same_seed_is_bit_identical_and_another_seed_differs():
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     cfg = PPOConfig(total_steps=2 * 512, num_steps=512, num_minibatches=8, update_epochs=2)
     a = train("InvertedPendulum-v4", cfg, 3, log=None)
     b = train("InvertedPendulum-v4", cfg, 3, log=None)
@@ -144,7 +151,10 @@ def test_truncated_episode_bootstraps_from_the_final_observation_or_is_cut():
                                          - float(ro.heads[t - 1, 0]), rel=1e-12)
 
 
+@pytest.mark.bitwise
 def test_sensor_noise_is_added_after_normalisation_with_its_own_stream_except_at_a_reset():
+    """Bit-identical on any machine: with the last layer's W = 0 the action mean is its bias (every
+    product term an exact zero), and the noise is added elementwise after normalisation."""
     cfg0, cfg1 = PPOConfig(num_steps=256), PPOConfig(num_steps=256, noise=0.1)
     clean = P.EnvRunner(make_env("Hopper-v4"), cfg0, 5, np.random.default_rng(9))
     noisy = P.EnvRunner(make_env("Hopper-v4"), cfg1, 5, np.random.default_rng(9))

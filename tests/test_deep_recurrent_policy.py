@@ -169,8 +169,11 @@ def _strip(curve):
             for row in curve]
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("variant", ["window", "episode"])
 def test_training_is_bit_identical_for_a_seed_and_differs_for_another(variant):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     pytest.importorskip("mujoco")
     cfg = RecurrentPPOConfig(total_steps=2 * 256, num_steps=256, num_minibatches=4, update_epochs=2,
                              hidden=(8, 8), gru_hidden=8, variant=variant, noise=0.1)
@@ -202,8 +205,12 @@ def test_window_variant_learns_inverted_pendulum_above_the_random_policy():
     assert np.mean(res["eval_returns"]) > 5 * random_ret
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("variant", ["window", "episode"])
 def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(variant, tmp_path):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count. The checkpoint
+    stores every array exactly."""
     pytest.importorskip("mujoco")
     from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint
 

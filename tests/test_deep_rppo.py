@@ -143,8 +143,12 @@ def test_window_of_one_step_recomputes_only_the_current_mix():
 
 
 # ------------------------------------------------------------------- beta = 1 is exactly PPO
+@pytest.mark.bitwise
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_with_beta_fixed_at_one_the_rppo_update_equals_the_ppo_update_exactly(dtype):
+    """Bit-identical on any machine: the shared actor and V networks multiply arrays of the same shapes
+    in both agents (one BLAS kernel per shape), and beta = sigmoid(40) = 1.0 exactly makes the
+    extra terms exact zeros."""
     cfg = small_cfg(dtype=dtype)
     ppo = P.make_agent(OBS, ACT, cfg, np.random.default_rng(1))
     rppo = P.make_agent(OBS, ACT, cfg, np.random.default_rng(1), RecurrentCritic, backprop_steps=5)
@@ -172,7 +176,11 @@ def test_with_beta_fixed_at_one_the_rppo_update_equals_the_ppo_update_exactly(dt
 
 
 # --------------------------------------------------------------- online V^beta in training
+@pytest.mark.bitwise
 def test_vbeta_resets_at_episode_starts_and_carries_across_rollouts():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows. V^beta is the online recursion of the computed
+    V and beta."""
     rng = np.random.default_rng(2)
     cfg = small_cfg(dtype="float64")
     agent = P.make_agent(OBS, ACT, cfg, rng, RecurrentCritic)

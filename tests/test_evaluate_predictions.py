@@ -46,7 +46,11 @@ def test_unvisited_states_are_nan_listed_and_never_averaged():
     assert np.isfinite(res.rms_error(states=[0, 3])).all()
 
 
+@pytest.mark.bitwise
 def test_predictions_average_the_visits_of_each_state_along_the_paths():
+    """Bit-identical on any machine: predictions_from_paths sums visits by a product with a 0/1 matrix;
+    one visit is a copy and two visits one addition (the other terms are exact zeros), exact in
+    any summation order."""
     mdp = y_chain()
     probe = [path_from_start(mdp, 4), path_from_start(mdp, 7)]
     res = evaluate(mdp, "rtd", episodes=3, seeds=2, probe=probe)
@@ -55,7 +59,12 @@ def test_predictions_average_the_visits_of_each_state_along_the_paths():
     np.testing.assert_array_equal(res.predictions[..., 0], (pp[:, :, 0, 0] + pp[:, :, 1, 0]) / 2)
 
 
+@pytest.mark.bitwise
 def test_a_seed_gets_the_same_predictions_alone_and_in_a_batch():
+    """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
+    in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS. predictions_from_paths multiplies each seed's (K, P L) block by the same
+    0/1 matrix: the same shapes alone and in the batch."""
     mdp = two_corridors()
     both = evaluate(mdp, "rtd", episodes=5, seeds=3, seed=4)
     alone = evaluate(mdp, "rtd", episodes=5, seeds=1, seed=4)

@@ -56,7 +56,11 @@ def test_gru_rows_run_in_lock_step_exactly_as_alone():
         np.testing.assert_allclose(both.extras["params"][name][2:], alone.extras["params"][name], rtol=1e-13, atol=1e-14)
 
 
+@pytest.mark.bitwise
 def test_gru_with_zero_learning_rate_keeps_its_predictions_and_is_reproducible():
+    """Bit-identical on any machine: alpha = 0 adds exact zeros; the rerun is both runs do the same
+    operations on arrays of the same shapes in one process, and NumPy and BLAS use one kernel per
+    shape and thread count."""
     mdp = y_chain()
     ep = sample_episodes(mdp, seed_streams(1, 2), 4)
     probe = np.array([[0, 1, 2, 6, 7]])

@@ -144,7 +144,10 @@ def test_mlp_features_are_a_frozen_hidden_layer_that_fits_its_targets():
         train_mlp_features(S, target[:-1], rng)
 
 
+@pytest.mark.bitwise
 def test_observation_identity_hidden_velocities_and_noise_on_the_normalised_state():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows. The same generator gives the same noise."""
     from rvf_tabular.linear.features import Observation
     rng = np.random.default_rng(3)
     S = states(rng, (4000,)) / 1.3
@@ -167,7 +170,11 @@ def test_observation_identity_hidden_velocities_and_noise_on_the_normalised_stat
         Observation(noise=0.1)(S)
 
 
+@pytest.mark.bitwise
 def test_observed_streams_see_one_observation_per_time_step():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows. Each sample's noise comes from its own
+    generator; the rest are copies."""
     from rvf_tabular.linear.cartpole import LinearPolicy, sample_streams
     from rvf_tabular.linear.features import Observation, observe_stream
     stream = sample_streams(LinearPolicy(), [np.random.default_rng(s) for s in (0, 1)], 300)

@@ -223,7 +223,11 @@ def test_bad_learner_inputs_raise_value_errors():
         run_stream_learner("td0", ep, f, gamma=0.9, alpha=0.1, checkpoints=[1])
 
 
+@pytest.mark.bitwise
 def test_rows_share_streams_for_a_hyper_parameter_grid():
+    """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
+    in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS."""
     mdp, ep, stream = tabular_problem(4, seeds=2)
     f = OneHotFeatures(mdp.one_hot_features())
     T = stream.shape[1]

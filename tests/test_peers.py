@@ -55,7 +55,10 @@ def walk():
     return task, sample_feature_streams(task, seed=3, seeds=4, episodes=30)
 
 
+@pytest.mark.bitwise
 def test_ptd_with_beta_one_is_td0(walk):
+    """Bit-identical on any machine: beta = 1 makes PTD's extra terms exact zeros, and both learners
+    take the same row-wise np.einsum products (no BLAS)."""
     _, s = walk
     a = np.array([0.05, 0.1, 0.2, 0.4])
     np.testing.assert_array_equal(peers.ptd(s, alpha=a, beta=1.0).weights, peers.td0(s, alpha=a).weights)
@@ -137,7 +140,11 @@ def test_lstd_zero_is_the_td_fixed_point_of_the_sample(walk):
     np.testing.assert_allclose(A @ w, X.T @ R, atol=1e-9)  # the TD(0) fixed point of the data
 
 
+@pytest.mark.bitwise
 def test_a_seed_in_a_batch_equals_the_seed_alone():
+    """Bit-identical on any machine: np.einsum (optimize=False, the default: no BLAS) reduces each row
+    over its own feature axis with one loop for one length, so a row does not depend on the rows
+    batched with it."""
     task = ptd_y_chain(5)
     big = sample_feature_streams(task, seed=11, seeds=5, episodes=20)
     alone = sample_feature_streams(task, seed=11, seeds=1, episodes=20)
@@ -150,7 +157,11 @@ def test_a_seed_in_a_batch_equals_the_seed_alone():
         np.testing.assert_array_equal(fn(big, **kw).weights[0], fn(alone, **kw).weights[0])
 
 
+@pytest.mark.bitwise
 def test_per_row_step_sizes_equal_separate_runs():
+    """Bit-identical on any machine: np.einsum (optimize=False, the default: no BLAS) reduces each row
+    over its own feature axis with one loop for one length, so a row does not depend on the rows
+    batched with it."""
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=2, seeds=2, episodes=10)
     rows = s.select([0, 1, 0, 1])

@@ -47,7 +47,10 @@ def test_noisy_states_show_fresh_gaussian_vectors_and_observed_states_their_one_
     assert np.all(s.x_next[s.valid & (s.next_states == task.n_states)] == 0.0)
 
 
+@pytest.mark.bitwise
 def test_same_seed_same_streams_and_error_measure():
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     task = ptd_elevator(5)
     a = sample_feature_streams(task, seed=7, seeds=2, episodes=5)
     b = sample_feature_streams(task, seed=7, seeds=2, episodes=5)

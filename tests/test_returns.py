@@ -59,7 +59,10 @@ def test_lambda_return_recursion_equals_weighted_sum_of_n_step_returns(T, lam, g
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.bitwise
 def test_per_step_lambda_matches_scalar_lambda_and_batch_axes():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows."""
     rng = np.random.default_rng(1)
     r, v = rng.standard_normal((2, 3, 5)), rng.standard_normal((2, 3, 5))
     d = np.full((2, 3, 5), 0.8)
@@ -115,9 +118,12 @@ def _stream(seed, shape):
             u < 0.1, (u >= 0.1) & (u < 0.2))
 
 
+@pytest.mark.bitwise
 @settings(max_examples=30)
 @given(seed=st.integers(0, 2**31 - 1), T=st.integers(1, 40), gamma=st.floats(0.0, 1.0), lam=st.floats(0.0, 1.0))
 def test_gae_is_bit_identical_to_the_deep_ppo_loop_in_bootstrap_and_terminate_modes(seed, T, gamma, lam):
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows. Both run the same backward recursion."""
     r, v, vn, term, trunc = _stream(seed, (3, T))
     for mode, boot in (("bootstrap", True), ("terminate", False)):
         batch = gae(r, v, vn, term, trunc, gamma, lam, truncation=mode)
@@ -127,7 +133,10 @@ def test_gae_is_bit_identical_to_the_deep_ppo_loop_in_bootstrap_and_terminate_mo
             np.testing.assert_array_equal(batch[b], ref)
 
 
+@pytest.mark.bitwise
 def test_gae_cut_mode_restarts_at_truncated_steps():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows."""
     r = np.array([1.0, 2.0, 3.0, 4.0])
     v = np.array([0.5, 0.25, 1.0, 2.0])
     vn = np.array([0.25, 1.0, 9.0, 0.0])                     # step 2 truncated (next obs worth 9)

@@ -46,9 +46,15 @@ variants = st.fixed_dictionaries(dict(
 @settings(max_examples=30)
 @given(seed=st.integers(0, 10_000), lam=st.sampled_from([0.0, 0.3, 0.9, 1.0]) | st.floats(0.0, 1.0),
        alpha=st.floats(0.01, 0.5), aliased=st.booleans(), var=variants)
+@pytest.mark.bitwise
 def test_beta_one_everywhere_gives_exactly_the_td_method_it_extends(seed, lam, alpha, aliased, var):
     """beta = 1: online trace == TD(lambda) (and TD(0) at lambda = 0), offline forward view == the
-    offline lambda-return algorithm, bit for bit; exact gradient == offline summed TD(lambda)."""
+    offline lambda-return algorithm, bit for bit; exact gradient == offline summed TD(lambda).
+
+    Bit-identical on any machine: with one-hot features every dot product has one nonzero term
+    (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS. beta = 1.0 exactly (sigmoid(40) in float64) turns the RVF mix into a copy.
+    """
     mdp, ep = _process(seed, aliased)
     phi = mdp.one_hot_features()
     if var["learned"]:  # sigmoid(40) == 1.0 exactly and its derivative is 0: omega never moves
@@ -138,7 +144,10 @@ def test_reward_adjusted_recursion_is_used_when_on():
     np.testing.assert_allclose(on.extras["vbeta"][:, e], np.where(ep.mask[:, e], expect, 0.0), rtol=1e-13, atol=1e-13)
 
 
+@pytest.mark.bitwise
 def test_evaluate_exposes_v_beta_and_vbeta_per_seed():
+    """Bit-identical on any machine: aliased states read the same weight (a copy), and a fixed beta of
+    0s and 1s is stored, not computed."""
     mdp = y_chain()
     res = evaluate(mdp, "rtd", episodes=7, seeds=3, alpha=0.5, lam=0.9, alpha_beta=1.0, probe=YC_PROBE)
     assert res.values.shape == (3, 8, 9)  # V per state (aliased states share their observation's value)
@@ -156,7 +165,11 @@ def test_evaluate_exposes_v_beta_and_vbeta_per_seed():
     np.testing.assert_array_equal(o.extras["beta_obs"][0, -1], Y_CHAIN_ORTD_BETA)
 
 
+@pytest.mark.bitwise
 def test_each_seed_and_step_size_row_is_independent_of_the_batch():
+    """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
+    in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS."""
     mdp = random_walk(5)
     ep = sample_episodes(mdp, seed_streams(4, 3), 5)
     phi = mdp.one_hot_features()
@@ -167,7 +180,11 @@ def test_each_seed_and_step_size_row_is_independent_of_the_batch():
     np.testing.assert_array_equal(both.extras["omega"][1], np.zeros_like(both.extras["omega"][1]))
 
 
+@pytest.mark.bitwise
 def test_divergence_is_reported_per_seed_and_other_seeds_finish():
+    """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
+    in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS."""
     mdp = random_walk(5)
     ep = sample_episodes(mdp, seed_streams(0, 2), 30)
     phi = mdp.one_hot_features()

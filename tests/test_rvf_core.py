@@ -46,9 +46,12 @@ def test_window_forward_and_backward_match_rppo_bit_for_bit(seed, T, n, f32):
         assert x.dtype == y.dtype
 
 
+@pytest.mark.bitwise
 @settings(max_examples=25)
 @given(seed=st.integers(0, 2**31 - 1), T=st.integers(1, 40))
 def test_online_recursion_matches_rppo_and_a_batch_matches_each_stream(seed, T):
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows."""
     rng = np.random.default_rng(seed)
     v, beta = rng.standard_normal((3, T)), rng.random((3, T))
     start = rng.random((3, T)) < 0.2
@@ -70,7 +73,11 @@ def test_online_recursion_on_a_hand_computed_stream():
         rvf.rvf_online(v, beta[:3], start)
 
 
+@pytest.mark.bitwise
 def test_index_trace_step_equals_the_one_hot_trace_step_exactly():
+    """Bit-identical on any machine: elementwise arithmetic, the same operations in the same order per
+    element, no BLAS and no reduction across rows. Multiplying by a one-hot row is a copy or an
+    exact zero."""
     rng = np.random.default_rng(3)
     e = rng.random((5, 4))
     s = rng.integers(0, 4, 5)

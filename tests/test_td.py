@@ -108,7 +108,11 @@ def test_tabular_lambda_return_with_lambda_one_moves_each_visit_towards_the_retu
                                            ("td_lambda", dict(lam=0.8, trace="replacing")),
                                            ("true_online_td_lambda", dict(lam=0.8)),
                                            ("lambda_return", dict(lam=0.8))])
+@pytest.mark.bitwise
 def test_running_seeds_in_a_batch_gives_exactly_what_each_seed_gives_alone(method, hyper):
+    """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
+    in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS."""
     mdp = random_walk(19)
     ep = sample_episodes(mdp, seed_streams(11, 4), 5)
     phi = mdp.one_hot_features()
@@ -180,7 +184,11 @@ def test_divergence_raises_naming_method_seed_and_episode():
 
 @pytest.mark.parametrize("method, kw", [("td0", {}), ("td_lambda", {"trace": "accumulating"}),
                                         ("td_lambda", {"trace": "replacing"})])
+@pytest.mark.bitwise
 def test_one_hot_index_path_gives_the_same_floats_as_the_feature_vector_path(method, kw, monkeypatch):
+    """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
+    in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS. The index path reads w[s]: the one nonzero term."""
     from rvf_tabular import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(5, 4), 6)
@@ -215,9 +223,15 @@ def test_trace_groups_lay_rows_sharing_an_episode_and_a_lambda_on_one_trace():
     assert (L, A) == (1, 3) and np.unique(slot).size == run.size
 
 
+@pytest.mark.bitwise
 @pytest.mark.parametrize("method", ["td0", "td_lambda"])
 def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method, monkeypatch):
-    """Runs with different numbers of learner rows and lambdas (padding in the trace grid)."""
+    """Runs with different numbers of learner rows and lambdas (padding in the trace grid).
+
+    Bit-identical on any machine: with one-hot features every dot product has one nonzero term
+    (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS.
+    """
     from rvf_tabular import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(11, 5), 5)
@@ -251,10 +265,16 @@ def test_index_path_names_the_learner_row_that_diverged(monkeypatch):
     assert fast.value.episode == slow.value.episode
 
 
+@pytest.mark.bitwise
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n_rows=st.integers(1, 12), trace=st.sampled_from(["accumulating", "replacing"]))
 def test_index_path_equals_the_feature_path_on_any_row_layout(seed, n_rows, trace):
-    """Any assignment of learner rows to episode rows, lambdas (with repeats) and step sizes."""
+    """Any assignment of learner rows to episode rows, lambdas (with repeats) and step sizes.
+
+    Bit-identical on any machine: with one-hot features every dot product has one nonzero term
+    (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
+    never calls BLAS.
+    """
     from rvf_tabular import td as td_mod
     rng = np.random.default_rng(seed)
     mdp = random_walk(5)

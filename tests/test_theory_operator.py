@@ -123,7 +123,10 @@ def test_batch_equals_one_by_one():
             np.testing.assert_allclose(batch.b[i], one.b, atol=1e-14)
 
 
+@pytest.mark.bitwise
 def test_monte_carlo_is_bit_identical_for_the_same_seed():
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     P, r, beta = _instance(3, 3)
     a = rtd_operator(P, r, beta, 0.5, 0.2, method="monte_carlo", seed=11, n_steps=5000)
     b = rtd_operator(P, r, beta, 0.5, 0.2, method="monte_carlo", seed=11, n_steps=5000)

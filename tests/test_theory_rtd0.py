@@ -1,5 +1,6 @@
 """theory.simulate: tabular RTD(0) with fixed beta and threshold C, as a stochastic approximation of T^beta."""
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from theory.checks import adversarial_search, fixed_point
@@ -35,7 +36,10 @@ def test_rtd0_with_c0_beta1_is_td0_and_lands_on_the_bellman_fixed_point():
     assert np.abs(run.V - V_bellman).max() <= 0.03
 
 
+@pytest.mark.bitwise
 def test_rtd0_is_bit_identical_for_the_same_seed():
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     rng = np.random.default_rng(2)
     P = random_ergodic_chains(3, 3, rng)
     r, beta = rng.uniform(1, 1.2, (3, 3)), rng.uniform(0.3, 1, (3, 3))

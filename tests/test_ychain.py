@@ -32,7 +32,9 @@ def test_bad_arguments_exit_with_status_2_and_a_one_line_message(argv, capsys, t
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.mark.bitwise
 def test_small_run_writes_results_json_and_the_figure(tmp_path, capsys):
+    """The fixed ORTD beta (0s and 1s) is stored and averaged over seeds: exact on any machine."""
     res = _run(tmp_path, "--seeds", "3", "--episodes", "30")
     assert f"wrote {tmp_path / 'results.json'}" in capsys.readouterr().out
     assert (tmp_path / "ychain.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -49,7 +51,10 @@ def test_small_run_writes_results_json_and_the_figure(tmp_path, capsys):
     np.testing.assert_array_equal(res["methods"]["ortd"]["final_beta"]["mean"], Y_CHAIN_ORTD_BETA)
 
 
+@pytest.mark.bitwise
 def test_same_seed_gives_bit_identical_curves(tmp_path):
+    """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
+    one process, and NumPy and BLAS use one kernel per shape and thread count."""
     a = _run(tmp_path / "a", "--seeds", "2", "--episodes", "12", "--no-plot")
     b = _run(tmp_path / "b", "--seeds", "2", "--episodes", "12", "--no-plot")
     for key in a["methods"]:

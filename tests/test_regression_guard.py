@@ -17,7 +17,7 @@ Regenerate a reference only for a deliberate change of results: ``python -m test
 Deterministic numbers are compared to a relative 1e-12 (the references were recorded on one machine;
 another BLAS kernel or SIMD level changes the last bits of a product, which these computations do not
 amplify). ``theory.verify``'s adversarial hill-climbs do amplify them: a search keeps a proposal when
-its score is higher, and on a plateau (the largest real eigenvalue sits at gamma for every chain) or
+its score is higher, and on a plateau (M 1 = gamma 1 for every instance, and the largest real eigenvalue stays at gamma) or
 between nearby local optima one rounding difference sends it elsewhere. Its search-dependent numbers
 (``SEARCH_PATHS``) are therefore compared by what the search claims (``theory_verify_search_failures``):
 the verdicts, the closed-form bounds and that it finds a case at least as bad as the reference.
@@ -74,7 +74,7 @@ def theory_verify_search_failures(ref: dict, new: dict) -> list:
     * spectral_radius: the climb ends in different local optima (0.744 with one BLAS kernel, 0.709
       with another), so only its verdicts are compared: above the claimed modulus (no norm gives the
       claim), below 1 (fixed-point iteration converges); and rho <= ||M||_inf of the same instance.
-    * max_real_eigenvalue: at least the reference - ATOL (gamma: every chain has this eigenvalue), below
+    * max_real_eigenvalue: at least the reference - ATOL (gamma, the eigenvalue of the constant vector: M 1 = gamma 1), below
       1 (RTD(0)'s mean ODE is stable), and Re(lambda) <= rho of the same instance.
     * every found instance: fixed-point iteration and RTD(0) approach the fixed point as in the
       reference (stable: the modulus and mapping searches end at the same boundary optimum on every

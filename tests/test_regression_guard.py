@@ -17,10 +17,11 @@ Regenerate a reference only for a deliberate change of results: ``python -m test
 Deterministic numbers are compared to a relative 1e-12 (the references were recorded on one machine;
 another BLAS kernel or SIMD level changes the last bits of a product, which these computations do not
 amplify). ``theory.verify``'s adversarial hill-climbs do amplify them: a search keeps a proposal when
-its score is higher, and on a plateau (M 1 = gamma 1 for every instance, and the largest real eigenvalue stays at gamma) or
-between nearby local optima one rounding difference sends it elsewhere. Its search-dependent numbers
-(``SEARCH_PATHS``) are therefore compared by what the search claims (``theory_verify_search_failures``):
-the verdicts, the closed-form bounds and that it finds a case at least as bad as the reference.
+its score is higher, and on a plateau (M 1 = gamma 1 for every instance, so the largest real
+eigenvalue stays at gamma) or between nearby local optima one rounding difference sends it elsewhere.
+Its search-dependent numbers (``SEARCH_PATHS``) are therefore compared by what the searches claim
+(``theory_verify_search_failures``): the verdicts, the closed-form bounds and that a search finds a
+case at least as bad as the reference.
 """
 from __future__ import annotations
 
@@ -74,15 +75,16 @@ def theory_verify_search_failures(ref: dict, new: dict) -> list:
     * spectral_radius: the climb ends in different local optima (0.744 with one BLAS kernel, 0.709
       with another), so only its verdicts are compared: above the claimed modulus (no norm gives the
       claim), below 1 (fixed-point iteration converges); and rho <= ||M||_inf of the same instance.
-    * max_real_eigenvalue: at least the reference - ATOL (gamma, the eigenvalue of the constant vector: M 1 = gamma 1), below
-      1 (RTD(0)'s mean ODE is stable), and Re(lambda) <= rho of the same instance.
+    * max_real_eigenvalue: at least the reference - ATOL (gamma, the eigenvalue of the constant
+      vector: M 1 = gamma 1), below 1 (RTD(0)'s mean ODE is stable), and Re(lambda) <= rho of the
+      same instance.
     * every found instance: fixed-point iteration and RTD(0) approach the fixed point as in the
       reference (stable: the modulus and mapping searches end at the same boundary optimum on every
       kernel tried; the eigenvalue searches keep P >= 0.02/n, so RTD(0) ends at <= 1% of its initial
       distance against the 20% threshold). The found instance's other numbers depend on which
       optimum the climb reached and are not compared.
     """
-    atol = 1e-9
+    from theory.checks import MODULUS_ATOL as atol
     out = []
 
     def check(ok: bool, what: str):
@@ -91,7 +93,8 @@ def theory_verify_search_failures(ref: dict, new: dict) -> list:
     claimed, sup = new["claimed_modulus"], new["sup_modulus_derived"]
     adv, radv = new["adversarial"], ref["adversarial"]
     top = {"modulus": "max_modulus_adversarial", "mapping": "min_map_margin_adversarial",
-           "spectral_radius": "max_spectral_radius_adversarial", "max_real_eigenvalue": "max_real_eigenvalue_adversarial"}
+           "spectral_radius": "max_spectral_radius_adversarial",
+           "max_real_eigenvalue": "max_real_eigenvalue_adversarial"}
     field = {"modulus": "modulus", "mapping": "map_margin", "spectral_radius": "spectral_radius",
              "max_real_eigenvalue": "max_real_eigenvalue"}
     for obj in SEARCH_OBJECTIVES:
@@ -105,7 +108,8 @@ def theory_verify_search_failures(ref: dict, new: dict) -> list:
     check(adv["modulus"]["modulus_within_claim"] == radv["modulus"]["modulus_within_claim"],
           "modulus search's verdict on the claimed modulus changed")
     check(new["max_modulus"] == max(m, new["max_modulus_random"]), "max_modulus is not max(random, adversarial)")
-    check(new["max_modulus"] >= ref["max_modulus"] - atol, f"max_modulus {new['max_modulus']} < reference {ref['max_modulus']}")
+    check(new["max_modulus"] >= ref["max_modulus"] - atol,
+          f"max_modulus {new['max_modulus']} < reference {ref['max_modulus']}")
     g, rg = new["min_map_margin_adversarial"], ref["min_map_margin_adversarial"]
     check(g <= rg + atol, f"mapping search found margin {g}, not as bad as the reference {rg}")
     check(adv["mapping"]["maps_X"] == radv["mapping"]["maps_X"], "mapping search's maps_X verdict changed")

@@ -1,5 +1,5 @@
 """Shared command-line plumbing: an argparse parser whose errors are one line and exit status 2,
-and argparse types for the usual ranges."""
+argparse types for the usual ranges, and checks of name and value lists (no empty name, none twice)."""
 from __future__ import annotations
 
 import argparse
@@ -9,8 +9,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["clock_text", "OneLineParser", "finite_float", "nonnegative_float", "unit_float", "positive_int",
-           "nonnegative_int", "int_in", "check_out_dir"]
+__all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
+           "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
+           "parse_names", "check_names", "check_distinct", "check_out_dir"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -96,6 +97,65 @@ def int_in(lo: int, hi: int):
     return parse
 
 
+def check_names(names, allowed, what: str = "names", sep: str = ",") -> list:
+    """``names`` as a list, checked: no empty name, each one of ``allowed``, none twice (``sep`` joins
+    them in a message: "," for a comma-separated flag, " " for an ``nargs`` one).
+
+    Raises ``argparse.ArgumentTypeError`` with a one-line message (the caller names the flag: argparse
+    does so for a ``type``, ``parser.error(f"argument --x: {exc}")`` otherwise).
+    """
+    names = list(names)
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected at least one of the {what} ({','.join(allowed)})")
+    if any(not n for n in names):
+        how = " separated by single commas" if sep == "," else ""
+        raise argparse.ArgumentTypeError(f"expected {what}{how}, got an empty name in {sep.join(names)!r}")
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise argparse.ArgumentTypeError(f"expected {what} from {sep.join(allowed)}, got {bad[0]!r}")
+    dup = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if dup is not None:
+        raise argparse.ArgumentTypeError(f"{dup!r} is listed more than once: each of the {what} may appear once")
+    return names
+
+
+def name_list(allowed, aliases=None, what: str = "names"):
+    """argparse type factory: a comma-separated list of distinct names from ``allowed`` (e.g. the
+    ``--methods`` of an experiment), returned as a list.
+
+    Spaces around a name are dropped; ``aliases`` maps earlier names to their current one before the
+    check (so ``rtd0,rtd`` is one method twice). An empty name (``td0,,rtd``), an unknown name or a
+    name given twice is a one-line error naming the flag.
+    """
+    aliases = dict(aliases or {})
+
+    def parse(text: str) -> list:   # ``allowed`` is read now: a registry may have grown since the factory call
+        names = [n.strip() for n in str(text).split(",")]
+        return check_names([aliases.get(n, n) for n in names], tuple(allowed), what)
+    parse.__name__ = f"comma-separated {what}"
+    return parse
+
+
+def parse_names(parser, flag: str, text: str, allowed, aliases=None, what: str = "names") -> list:
+    """``name_list``'s check after parsing, for a list whose allowed names are known only then (the
+    ``--methods`` of an experiment, once its ``--plugin`` modules have registered their learners):
+    the names as a list, or ``parser.error`` (one line, exit 2) naming ``flag``."""
+    try:
+        return name_list(allowed, aliases, what)(text)
+    except argparse.ArgumentTypeError as exc:
+        parser.error(f"argument {flag}: {exc}")
+
+
+def check_distinct(parser, flag: str, values) -> list:
+    """``values`` (of an ``nargs`` flag) as a list, or ``parser.error`` (one line, exit 2) naming ``flag``
+    and the first value given more than once."""
+    values = list(values)
+    dup = next((v for i, v in enumerate(values) if v in values[:i]), None)
+    if dup is not None:
+        parser.error(f"argument {flag}: {dup!r} is listed more than once: each value may appear once")
+    return values
+
+
 def check_out_dir(parser, out, flag: str = "--out") -> Path:
     """Fail fast, before any computation (one line, exit 2 through ``parser.error``), unless ``out`` is,
     or can be created as, a folder this process can write into; returns it as a ``Path``."""
@@ -110,3 +170,25 @@ def check_out_dir(parser, out, flag: str = "--out") -> Path:
     except OSError as exc:
         parser.error(f"{flag} {out} is not a writable folder: {exc.strerror or exc}")
     return out
+
+
+def add_plugin_argument(parser) -> None:
+    """``--plugin MODULE_OR_FILE`` (repeatable), the same in every experiment."""
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                        help="import a Python module or .py file that registers learners "
+                             "(rvf_tabular.learners.register_learner); their names then work in --methods "
+                             "(repeatable)")
+
+
+def load_plugins(parser, plugins) -> list:
+    """Load each ``--plugin`` (``learners.load_plugin``); a failure is the parser's one-line error (exit 2).
+    Returns the names the plugins registered."""
+    from .learners import PluginError, load_plugin
+
+    names = []
+    for p in plugins or []:
+        try:
+            names += load_plugin(p)
+        except PluginError as exc:
+            parser.error(f"--plugin: {exc}")
+    return names

@@ -20,23 +20,37 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .learners import LEARNERS, get_learner, register_learner, Learner, run_episodes
+from .errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
+from .learners import _needs_episodes, get_learner, parse_method, run_episodes, run_stream
+from .peers import PER_STATE_UPPER, state_table
+from .td import LearnerOutput
 from .mdp import TabularMDP
-from .sampling import (Episodes, Paths, as_paths, check_paths, evaluation_stream, paths_from_episodes,
-                       sample_episodes, seed_streams)
+from .sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
+                       paths_from_episodes, sample_episodes, seed_streams)
 from .td import check_features
 
-__all__ = ["evaluate", "EvaluationResult", "METHODS", "register_method", "initial_weights",
-           "evaluation_paths", "predictions_from_paths"]
+__all__ = ["evaluate", "EvaluationResult", "initial_weights", "evaluation_paths", "predictions_from_paths",
+           "run_task", "run_task_batch", "mdp_bound", "GRU_EVAL_SEED", "GRU_EVAL_EPISODES"]
 
-METHODS = LEARNERS  # the registry (name -> Learner); ``rvf_tabular.learners`` documents the protocol
 DEFAULT_EVAL_EPISODES = 50
+#: on a task, a streams learner's evaluation episodes (the GRU): drawn once per row from this seed, never learned from
+GRU_EVAL_SEED, GRU_EVAL_EPISODES = 7_777_777, 10
 
 
-def register_method(name: str, fn, *, label: str | None = None, defaults: dict | None = None,
-                    predicts: str = "values") -> Learner:
-    """Shorthand for ``learners.register_learner(Learner(name, label or name, fn, defaults, predicts))``."""
-    return register_learner(Learner(name, label or name, fn, dict(defaults or {}), predicts))
+def _count(name: str, value, lo: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r:.60}")
+    return int(value)
+
+
+def mdp_bound(mdp: TabularMDP, episodes: Episodes, v0=0.0) -> float:
+    """The divergence bound of ``evaluate``: ``errors.value_bound`` of the largest absolute reward
+    (the longest sampled episode as the horizon when gamma is 1), and at least ``DIVERGENCE_FACTOR``
+    times the largest initial value."""
+    r_max = float(max(np.abs(mdp.R).max(initial=0.0), np.abs(mdp.r_terminal).max(initial=0.0)))
+    horizon = int(episodes.lengths.max()) if mdp.gamma == 1.0 else None
+    b = value_bound(r_max, mdp.gamma, horizon=horizon) if r_max > 0 else 0.0
+    return max(b, DIVERGENCE_FACTOR * float(np.abs(np.asarray(v0, dtype=np.float64)).max(initial=0.0)), 1e-12)
 
 
 @dataclass
@@ -81,8 +95,10 @@ class EvaluationResult:
             if sel.ndim != 1 or sel.size == 0 or not np.issubdtype(sel.dtype, np.integer) or sel.min() < 0 \
                     or sel.max() >= n:
                 raise ValueError(f"states must be a non-empty list of states in [0, {n}), got {states!r}")
+            if np.unique(sel).size != sel.size:
+                raise ValueError(f"states must list each state once, got {np.asarray(states).tolist()!r:.80}")
             mu = np.zeros(n)
-            mu[sel] = 1.0 / np.unique(sel).size
+            mu[sel] = 1.0 / sel.size
         else:
             if states is not None:
                 raise ValueError("give state_weights or states, not both")
@@ -138,17 +154,19 @@ def predictions_from_paths(probe_predictions: np.ndarray, paths: Paths) -> np.nd
     return out
 
 
-def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 1, seed: int = 0,
+def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, seed: int = 0,
              v0=0.0, features=None, probe=None, eval_episodes: int = DEFAULT_EVAL_EPISODES,
              on_divergence: str = "raise", **hyper) -> EvaluationResult:
     """Run ``method`` on ``mdp`` for ``episodes`` episodes and ``seeds`` seeds in lock-step.
 
     Args:
-        mdp: the process to evaluate.
-        method: a registered learner name (``rvf_tabular.learners``; ``sorted(METHODS)``).
-        episodes, seeds, seed: episodes per seed; number of seeds; the one integer seed from which
-            every seed's stream is spawned (``seed_streams``). Seed ``i`` gives the same result
-            whatever ``seeds`` is.
+        mdp: the process to evaluate: a ``TabularMDP``, or a task with noisy observations
+            (``ptd_tasks.NoisyTask``: its streams of per-visit features, its per-state parameters,
+            its divergence bound; ``rms_error(states=task.observed)`` is then the task's error).
+        method: a registered learner name (``rvf_tabular.learners``), or a spec ``name:key=value``.
+        episodes, seeds, seed: episodes per seed (default 100, or the task's); number of seeds; the
+            one integer seed from which every seed's stream is spawned (``seed_streams``). Seed ``i``
+            gives the same result whatever ``seeds`` is.
         v0: initial value (scalar or per observation for one-hot features; see ``initial_weights``).
         features: ``(n_states + 1, F)`` feature table with a zero last row; default one-hot of the
             observation.
@@ -157,13 +175,25 @@ def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 
             ``(P, L)`` array padded with ``n_states``, or ``Paths``. Checked against ``mdp``.
         eval_episodes: number of evaluation episodes when ``probe`` is None (default 50).
         on_divergence: ``"raise"`` (``DivergenceError`` naming method, seed and episode) or
-            ``"mark"`` (record ``diverged_at`` per seed and go on).
+            ``"mark"`` (record ``diverged_at`` per seed and go on). The bound of the rule is the
+            caller's (``errors.divergence_bound``) or, outside such a block, ``mdp_bound``.
         **hyper: the method's hyper-parameters (``get_learner(method).defaults`` lists them with
             their defaults), e.g. ``alpha=0.1, lam=0.9, trace="replacing"``.
     """
+    from .ptd_tasks import NoisyTask
+
+    if not isinstance(method, str):
+        raise TypeError(f"method must be a string (a learner name), got {type(method).__name__}")
+    name, fixed = parse_method(method)
+    hyper = {**fixed, **hyper}
+    seeds, seed = _count("seeds", seeds), _count("seed", seed, 0)
+    if isinstance(mdp, NoisyTask):
+        return _evaluate_task(mdp, name, episodes, seeds, seed, on_divergence, hyper, features, probe)
     if not isinstance(mdp, TabularMDP):
-        raise TypeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}")
-    learner = get_learner(method)
+        raise TypeError(f"mdp must be a TabularMDP or a NoisyTask, got {type(mdp).__name__}")
+    episodes = 100 if episodes is None else _count("episodes", episodes)
+    _count("eval_episodes", eval_episodes)
+    learner = get_learner(name)
     phi = mdp.one_hot_features() if features is None else check_features("features", features, mdp.n_states)
     w0 = initial_weights(mdp, phi, v0)
     paths = None
@@ -171,15 +201,156 @@ def evaluate(mdp: TabularMDP, method: str, *, episodes: int = 100, seeds: int = 
         paths = evaluation_paths(mdp, seed, eval_episodes) if probe is None else \
             check_paths(as_paths(probe, mdp.n_states), mdp)
     batch = sample_episodes(mdp, seed_streams(seed, seeds), episodes)
-    out = run_episodes(method, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
+    bound = current_bound()
+    with divergence_bound(mdp_bound(mdp, batch, v0) if np.isinf(bound) else bound):
+        out = run_episodes(name, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
     values = out.weights @ phi[: mdp.n_states].T
     unvisited = []
-    if paths is None:
+    if paths is None or "probe_predictions" not in out.extras:
         predictions = values
     else:
         predictions = predictions_from_paths(out.extras["probe_predictions"], paths)
         unvisited = [s for s in range(mdp.n_states) if np.isnan(predictions[..., s]).all()]
     config = dict(method=method, episodes=episodes, seeds=seeds, seed=seed, v0=np.asarray(v0).tolist(),
                   **{**learner.defaults, **hyper})
-    return EvaluationResult(method, predictions, values, out.weights, mdp.true_values(), batch, config,
+    return EvaluationResult(name, predictions, values, out.weights, mdp.true_values(), batch, config,
                             out.diverged_at, out.extras, paths, unvisited)
+
+
+def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_divergence: str = "mark"):
+    """Run ``method`` on streams of ``task`` (a ``NoisyTask``) with ``hyper`` (scalars or ``(B,)``
+    arrays; per-state parameters ``(B, 1)`` for one constant per row), the task's per-state parameters
+    (``Learner.task_params``; a string value names one, ``NoisyTask.parameter``) and the task's
+    divergence bound. Returns ``(LearnerOutput, error (B, E + 1))``: the task's error before and after
+    each episode (the GRU's: of its mean prediction along evaluation episodes, ``gru.gru_stream``)."""
+    from .sampling import TransitionStream as _TS
+    from .ptd_tasks import sample_feature_streams
+
+    if not isinstance(streams, _TS):
+        raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
+    name, fixed = parse_method(method)
+    learner = get_learner(name)
+    kw = _task_kwargs(task, learner, fixed, hyper)
+    if learner.stream is None and learner.stream_fn is not None:
+        import inspect
+        if "eval_streams" in inspect.signature(learner.stream_fn).parameters:
+            kw.update(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=streams.shape[0],
+                                                          episodes=GRU_EVAL_EPISODES),
+                      observed=task.observed, v_true=task.true_values())
+    with divergence_bound(task.divergence_bound):
+        out = run_stream(name, streams, on_divergence=on_divergence, **kw)
+    err = out.extras["observed_error"] if "observed_error" in out.extras else task.error(out.weights)
+    return out, err
+
+
+def _task_kwargs(task, learner, fixed: dict, hyper: dict) -> dict:
+    """A learner's keyword arguments on ``task``: its defaults, the spec's settings, ``hyper``, the
+    task's per-state parameters unless given, and string values resolved by the task."""
+    kw = {**learner.defaults, **fixed, **hyper}
+    for h, key in learner.task_params.items():
+        if h not in fixed and h not in hyper:
+            kw[h] = task.params[key]
+    for h, v in list(kw.items()):
+        if isinstance(v, str) and (h in learner.per_state or h == "beta_features"):
+            kw[h] = task.parameter(h, v)
+    return kw
+
+
+def run_task_batch(items, method: str, *, on_divergence: str = "mark"):
+    """``run_task`` for several ``(task, streams, hyper)`` items in one lock-step batch: the same
+    method on tasks of different sizes (a chain at several lengths) with the same feature count and
+    number of episodes, its rows stacked (states renumbered so that every item's terminal state is the
+    largest one's, per-state parameters padded with zeros, streams padded at the end). Rows are
+    independent, so every item's numbers are those of ``run_task`` on it alone. Returns the list of
+    ``(LearnerOutput, error)``. Learners without a step driver (the GRU, RTD's forward view) run item
+    by item."""
+    name, fixed = parse_method(method)
+    learner = get_learner(name)
+    kws = [_task_kwargs(t, learner, fixed, h) for t, _, h in items]
+    tasks = [t for t, _, _ in items]
+    streams = [s for _, s, _ in items]
+    same = (len({t.n_features for t in tasks}) == 1 and len({s.n_episodes for s in streams}) == 1
+            and len({t.divergence_bound for t in tasks}) == 1 and learner.stream is not None
+            and not (learner.stream_fn is not None and any(_needs_episodes(k) for k in kws)))
+    scalar_keys = [k for k in kws[0] if k not in learner.per_state and k not in learner.stream_hyper]
+    same = same and all(_same_value(k0[k], k1[k]) for k0 in kws[:1] for k1 in kws[1:] for k in scalar_keys)
+    if len(items) == 1 or not same:
+        return [run_task(t, method, s, h, on_divergence=on_divergence) for t, s, h in items]
+    N = max(t.n_states for t in tasks)
+    K = max(s.shape[1] for s in streams)
+    Bs = [s.shape[0] for s in streams]
+    merged = _stack_streams(streams, N, K)
+    kw = {k: kws[0][k] for k in scalar_keys}
+    for k in learner.stream_hyper:
+        if k not in learner.per_state:
+            kw[k] = np.concatenate([np.broadcast_to(np.asarray(kk[k], dtype=np.float64), (b,)) for kk, b in zip(kws, Bs)])
+    for k in learner.per_state:
+        if kws[0].get(k) is None:
+            continue
+        parts = []
+        for kk, t, b in zip(kws, tasks, Bs):
+            tab = state_table(k, kk[k], b, t.n_states, upper=PER_STATE_UPPER.get(k, 1.0))[:, :t.n_states]
+            parts.append(np.pad(tab, ((0, 0), (0, N - t.n_states))))
+        kw[k] = np.concatenate(parts)
+    with divergence_bound(tasks[0].divergence_bound):
+        out = run_stream(name, merged, on_divergence=on_divergence, **kw)
+    res, lo = [], 0
+    for t, s, b in zip(tasks, streams, Bs):
+        sl = slice(lo, lo + b)
+        lo += b
+        extras = {k: (v[sl, : s.shape[1]] if v.ndim == 2 else v[sl]) for k, v in out.extras.items()}
+        o = LearnerOutput(out.weights[sl], out.diverged_at[sl], extras)
+        res.append((o, t.error(o.weights)))
+    return res
+
+
+def _same_value(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
+    return a == b
+
+
+def _stack_streams(streams, N: int, K: int) -> TransitionStream:
+    """Streams of tasks of different sizes as one batch: terminal / padding state ``N``, padded to ``K``."""
+    def pad(a, fill):
+        width = [(0, 0), (0, K - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
+        return np.pad(a, width, constant_values=fill)
+
+    def renum(a, n):
+        return np.where(a >= n, N, a)
+    cat = lambda f: np.concatenate([f(s) for s in streams])  # noqa: E731
+    return TransitionStream(cat(lambda s: pad(renum(s.states, s.n_states), N)),
+                            cat(lambda s: pad(renum(s.next_states, s.n_states), N)),
+                            cat(lambda s: pad(s.rewards, 0.0)), cat(lambda s: pad(s.terminated, False)),
+                            cat(lambda s: pad(s.starts, False)), cat(lambda s: pad(s.valid, False)),
+                            cat(lambda s: pad(s.discounts, 0.0)), cat(lambda s: pad(s.x, 0.0)),
+                            cat(lambda s: pad(s.x_next, 0.0)), N, streams[0].gamma)
+
+
+def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):
+    from .ptd_tasks import sample_feature_streams
+
+    if features is not None or probe is not None:
+        raise ValueError("features and probe do not apply to a task (its streams carry their features)")
+    episodes = task.episodes if episodes is None else _count("episodes", episodes)
+    streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
+    out, err = run_task(task, name, streams, hyper, on_divergence=on_divergence)
+    n = task.n_states
+    B, K = err.shape
+    v = task.true_values()
+    if "state_predictions" in out.extras:
+        pred = np.full((B, K, n), np.nan)
+        pred[..., task.observed] = out.extras["state_predictions"]
+        values = np.full((B, K, n), np.nan)
+    else:
+        values = np.full((B, K, n), np.nan)
+        values[..., task.observed] = out.weights @ task.phi[task.observed].T
+        pred = values
+    unvisited = [s for s in range(n) if np.isnan(pred[..., s]).all()]
+    learner = get_learner(name)
+    config = dict(method=name, task=task.name, episodes=episodes, seeds=seeds, seed=seed,
+                  **{**learner.defaults, **{k: v for k, v in hyper.items()}})
+    res = EvaluationResult(name, pred, values, out.weights, v, None, config, out.diverged_at, out.extras, None,
+                           unvisited)
+    res.extras["task_error"] = err
+    return res

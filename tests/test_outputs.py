@@ -50,6 +50,44 @@ def test_a_bad_out_is_one_line_naming_out_before_any_computation(module, kind, t
     assert len(err) == 1 and "--out" in err[0] and str(out) in err[0], err
 
 
+def test_the_header_records_the_machine_cpu_simd_and_blas():
+    from rvf_tabular.output import machine_info
+
+    m = run_header("x", [], 0)["machine"]
+    assert HEADER[-1] == "machine" and json.loads(json.dumps(m)) == m
+    assert set(m) >= {"cpu", "cpu_id", "arch", "libc", "python", "platform", "simd", "blas"}
+    assert set(m["simd"]) == {"baseline", "dispatched", "cpu_features"}
+    assert set(m["blas"]) == {"library", "version", "core", "threading_layer", "threads"}
+    import platform
+    assert m["python"] == platform.python_version() and m["arch"] == platform.machine()
+    if np.lib.NumpyVersion(np.__version__) >= "2.0.0":          # NumPy 2 has the run-time SIMD record
+        assert m["simd"]["baseline"] and isinstance(m["simd"]["dispatched"], list)
+        assert set(m["simd"]["dispatched"]) <= set(m["simd"]["cpu_features"])
+    assert machine_info() == machine_info() and machine_info() is not machine_info()
+
+
+def test_machine_info_never_fails_an_unknown_is_none(monkeypatch):
+    from rvf_tabular import output
+
+    def broken(*a, **k):
+        raise RuntimeError("not here")
+    output._static_machine_info.cache_clear()
+    for name in ("_cpu", "_numpy_simd", "_numpy_blas_build", "_threadpool_blas", "_openblas_call", "_blas_threads"):
+        monkeypatch.setattr(output, name, broken)
+    try:
+        m = output.machine_info()
+    finally:
+        output._static_machine_info.cache_clear()
+    assert m["cpu"] is None and m["simd"]["baseline"] is None and m["blas"]["core"] is None
+    assert m["blas"]["threads"] is None and m["python"]
+
+
+def test_the_machine_record_is_not_part_of_the_regression_comparison():
+    from tests.test_regression_guard import numbers
+
+    assert numbers({"machine": {"cpu_count": 2, "blas": {"threads": 1}}, "seed": 0}) == {"/seed": 0}
+
+
 def test_ychain_results_start_with_the_header_and_keep_every_seed(tmp_path):
     from experiments import ychain
 
@@ -135,3 +173,50 @@ def test_suite_scheduler_that_is_not_an_address_names_the_argument(tmp_path, cap
         suite.main(["--scheduler", "notaurl", "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert exc.value.code == 2 and len(err) == 1 and "--scheduler" in err[0] and "'notaurl'" in err[0], err
+
+
+def _pins(path) -> dict:
+    """{package: version} of a pip constraints file's ``name==version`` lines (comments left out)."""
+    pins = {}
+    for line in path.read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and name.strip() and version.strip(), f"not a name==version pin: {line!r}"
+            pins[name.strip().lower()] = version.strip()
+    return pins
+
+
+def test_the_results_constraints_pin_every_package_the_committed_headers_record():
+    import glob
+    import os
+    import re
+    from pathlib import Path
+
+    from rvf_tabular import __version__
+
+    root = Path(__file__).resolve().parent.parent
+    pins = _pins(root / "constraints" / "results.txt")
+    runs = sorted(glob.glob(str(root / "docs" / "mujoco" / "runs" / "*" / "results.json")))
+    others = sorted(set(glob.glob(str(root / "docs" / "*.json"))))
+    assert len(runs) >= 100
+    project = {"name": re.search(r'^name = "([^"]+)"', (root / "pyproject.toml").read_text(), re.M).group(1),
+               "version": __version__}
+    mujoco_versions = {}
+    for path in runs:                                     # the MuJoCo summaries' versions are the pins
+        for pkg, version in json.load(open(path))["versions"].items():
+            if pkg == project["name"]:
+                assert version == project["version"], path     # the project itself, from the checkout
+                continue
+            assert pins.get(pkg.lower()) == version, (path, pkg, version)
+            mujoco_versions[pkg] = version
+    recorded_by_others = 0
+    for path in others:
+        d = json.load(open(path))
+        versions = d.get("versions") if isinstance(d, dict) else None
+        for pkg, version in (versions or {}).items():
+            recorded_by_others += 1
+            assert pkg.lower() in pins, (os.path.basename(path), pkg)
+            if pkg not in mujoco_versions:
+                assert pins[pkg.lower()] == version, (os.path.basename(path), pkg, version)
+    assert recorded_by_others > 0 and {"numpy", "scipy", "gymnasium", "mujoco", "matplotlib"} <= set(pins)

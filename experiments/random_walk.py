@@ -24,7 +24,7 @@ import numpy as np
 from rvf_tabular import plotting, stats
 from rvf_tabular.cli import OneLineParser, check_out_dir, int_in, nonnegative_int, positive_int, unit_float
 from rvf_tabular.envs import random_walk
-from rvf_tabular.learners import LEARNERS, get_learner, run_episodes
+from rvf_tabular.learners import LEARNERS, LearnerOutput, get_learner, run_episodes
 from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
 from rvf_tabular.sampling import sample_episodes, seed_streams
 
@@ -35,19 +35,18 @@ FIGURES = {"lambda_return": "S&B Fig. 12.3", "td_lambda": "S&B Fig. 12.6", "true
 DEFAULT_LAMBDAS = (0.0, 0.4, 0.8, 0.9, 0.95, 0.975, 0.99, 1.0)
 
 
-def sweep(method: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_states: int = 19):
-    """Mean and standard error over runs of the episode-averaged RMS error, per (lambda, alpha)."""
+def sweep(method: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_states: int = 19, batch=None):
+    """Mean and standard error over runs of the episode-averaged RMS error, per (lambda, alpha).
+
+    ``batch``: the ``runs`` x ``episodes`` episodes of ``seed`` if already sampled (every method of a
+    comparison learns from the same ones); sampled here when None."""
     mdp = random_walk(n_states)
-    batch = sample_episodes(mdp, seed_streams(seed, runs), episodes)
-    # Common random numbers: every alpha sees the same episodes (row k * runs + j is seed j).
-    tiled = batch.select(np.tile(np.arange(runs), len(alphas)))
-    alpha_rows = np.repeat(np.asarray(alphas, dtype=np.float64), runs)
+    if batch is None:
+        batch = sample_episodes(mdp, seed_streams(seed, runs), episodes)
     phi, v_true = mdp.one_hot_features(), mdp.true_values()
+    bound = value_bound(1.0, mdp.gamma, horizon=1)  # one reward of +-1 per episode: |G| <= 1
     out = []
-    for lam in lambdas:
-        bound = value_bound(1.0, mdp.gamma, horizon=1)  # one reward of +-1 per episode: |G| <= 1
-        with divergence_bound(bound):
-            res = run_episodes(method, tiled, phi, mdp=mdp, alpha=alpha_rows, lam=lam, on_divergence="mark")
+    for lam, res in zip(lambdas, _learn(method, batch, phi, mdp, lambdas, alphas, runs, bound)):
         values = res.weights[:, 1:] @ phi[:n_states].T  # (rows, episodes, states)
         with np.errstate(over="ignore", invalid="ignore"):
             err = np.sqrt(((values - v_true) ** 2).mean(axis=-1)).mean(axis=-1).reshape(len(alphas), runs)
@@ -62,6 +61,30 @@ def sweep(method: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_s
                         stderr=np.array([np.nan if s["se"] is None else s["se"] for s in summ]),
                         diverged_runs=runs - ok.sum(axis=1), nonfinite_runs=(ok & ~fin).sum(axis=1)))
     return out
+
+
+def _learn(method, batch, phi, mdp, lambdas, alphas, runs, bound):
+    """The learner's output for each lambda, rows ``k * runs + j`` = alpha ``k`` on seed ``j``.
+
+    Common random numbers: every (lambda, alpha) learns from the same episodes. A learner that takes
+    ``rows=`` (each learner row names the episode row it reads) runs the whole grid as one batch on
+    the episodes as sampled, lambda outermost; any other runs once per lambda on the episodes tiled
+    once over the alphas. Rows are independent in both, so both give the same numbers."""
+    alpha_rows = np.repeat(np.asarray(alphas, dtype=np.float64), runs)
+    n = alpha_rows.size
+    if "rows" in get_learner(method).takes:
+        with divergence_bound(bound):
+            res = run_episodes(method, batch, phi, mdp=mdp, alpha=np.tile(alpha_rows, len(lambdas)),
+                               lam=np.repeat(np.asarray(lambdas, dtype=np.float64), n),
+                               rows=np.tile(np.arange(runs), len(lambdas) * len(alphas)), on_divergence="mark")
+        for i in range(len(lambdas)):
+            yield LearnerOutput(res.weights[i * n:(i + 1) * n], res.diverged_at[i * n:(i + 1) * n])
+        return
+    tiled = batch.select(np.tile(np.arange(runs), len(alphas)))
+    for lam in lambdas:
+        with divergence_bound(bound):
+            res = run_episodes(method, tiled, phi, mdp=mdp, alpha=alpha_rows, lam=lam, on_divergence="mark")
+        yield res
 
 
 def plot(results, alphas, path):
@@ -117,8 +140,9 @@ def main(argv=None) -> int:
     alphas = np.linspace(0.0, 1.0, args.alphas)
     t0 = time.time()
     results = {}
+    batch = sample_episodes(random_walk(19), seed_streams(args.seed, args.runs), args.episodes)
     for m in args.methods:
-        results[m] = sweep(m, args.lambdas, alphas, args.runs, args.episodes, args.seed)
+        results[m] = sweep(m, args.lambdas, alphas, args.runs, args.episodes, args.seed, batch=batch)
         print(f"[random_walk] {m} done ({time.time() - t0:.1f}s)", file=sys.stderr)
     best = {m: [dict(lam=c["lam"], alpha=float(alphas[np.nanargmin(np.where(c["diverged_runs"] > 0, np.nan, c["mean"]))]),
                      error=float(np.nanmin(np.where(c["diverged_runs"] > 0, np.nan, c["mean"]))))

@@ -142,24 +142,25 @@ class TransitionStream:
 
     @classmethod
     def from_episodes(cls, ep: "Episodes") -> "TransitionStream":
-        """Each seed's episodes of a tabular batch laid end to end (state indices, stored discounts)."""
+        """Each seed's episodes of a tabular batch laid end to end (state indices, stored discounts).
+
+        Pure data movement by boolean masks: the real transitions of seed ``b`` (``ep.mask[b]``, in
+        order of episode and step) fill the first ``sum_e L[b, e]`` places of row ``b``."""
         B, E, T = ep.shape
-        m = ep.mask.reshape(B, E * T)
-        K = int(m.sum(axis=1).max())
-        rows, cols = np.nonzero(m)
-        k = (np.cumsum(m, axis=1) - 1)[rows, cols]
+        per_row = ep.mask.reshape(B, E * T).sum(axis=1)
+        K = int(per_row.max())
+        valid = np.arange(K) < per_row[:, None]
 
         def lay(src, fill, dtype):
             out = np.full((B, K), fill, dtype=dtype)
-            out[rows, k] = src.reshape(B, E * T)[rows, cols]
+            out[valid] = src[ep.mask]
             return out
 
-        t = lay(np.broadcast_to(np.arange(T), (B, E, T)), -1, np.int64)
         next_states = lay(ep.states[:, :, 1:], ep.n_states, np.int64)
-        valid = t >= 0
         return cls(states=lay(ep.states[:, :, :-1], ep.n_states, np.int64), next_states=next_states,
                    rewards=lay(ep.rewards, 0.0, np.float64), terminated=valid & (next_states == ep.n_states),
-                   starts=t == 0, valid=valid, discounts=lay(ep.discounts, 0.0, np.float64))
+                   starts=lay(np.broadcast_to(np.arange(T) == 0, (B, E, T)), False, bool), valid=valid,
+                   discounts=lay(ep.discounts, 0.0, np.float64))
 
 
 TransitionStreams = TransitionStream  # the earlier name of the tabular layout

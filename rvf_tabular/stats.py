@@ -5,13 +5,17 @@ Bessel's correction over sqrt(n) (``scipy.stats.sem``); confidence intervals use
 Welch's unequal-variance t-test is ``scipy.stats.ttest_ind(equal_var=False)``. Inputs are 1-d
 samples of finite numbers (diverged runs are excluded by the caller and reported, never averaged);
 a non-finite value is a ValueError.
+
+``scipy.stats`` takes about a second to import, so it is imported only by the functions that call
+it; the standard error of a 1-d sample (``summary``, ``standard_error``) is ``scipy.stats.sem``'s
+own formula, ``std(ddof=1) / n ** 0.5``, in NumPy (the same float, checked against scipy in
+``tests/test_stats.py``), so a mean and standard error need no scipy.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from scipy import stats as _st
 
 __all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test", "t_critical",
            "mean_and_se"]
@@ -40,13 +44,25 @@ def mean_and_se(x, axis: int = 0):
     n = a.shape[axis]
     if n == 0:
         return None, None
-    return a.mean(axis=axis), (_st.sem(a, axis=axis, ddof=1) if n > 1 else None)
+    return a.mean(axis=axis), (_scipy_stats().sem(a, axis=axis, ddof=1) if n > 1 else None)
+
+
+def _scipy_stats():
+    """``scipy.stats``, imported on first use (it is slow to import)."""
+    from scipy import stats
+
+    return stats
+
+
+def _sem(a: np.ndarray) -> float:
+    """``scipy.stats.sem(a)`` of a finite 1-d sample of two or more values: ``std(a, ddof=1) / n ** 0.5``."""
+    return float(np.std(a, axis=0, ddof=1) / a.shape[0] ** 0.5)
 
 
 def standard_error(x) -> float | None:
     """s / sqrt(n) with the Bessel-corrected s; None for fewer than two values."""
     a = _sample(x, "x")
-    return float(_st.sem(a)) if a.size > 1 else None
+    return _sem(a) if a.size > 1 else None
 
 
 def summary(x) -> dict:
@@ -63,7 +79,7 @@ def confidence_interval(x, level: float = 0.95) -> tuple[float, float] | None:
     a = _sample(x, "x")
     if a.size < 2:
         return None
-    half = float(_st.t.ppf(0.5 + level / 2, a.size - 1)) * standard_error(a)
+    half = float(_scipy_stats().t.ppf(0.5 + level / 2, a.size - 1)) * standard_error(a)
     return float(a.mean() - half), float(a.mean() + half)
 
 
@@ -74,13 +90,13 @@ def paired_difference(a, b) -> dict:
         raise ValueError(f"a and b must be paired samples of the same length, got {x.size} and {y.size}")
     d = x - y
     out = summary(d)
-    out["p"] = float(_st.ttest_rel(x, y).pvalue) if d.size > 1 and d.std() > 0 else None
+    out["p"] = float(_scipy_stats().ttest_rel(x, y).pvalue) if d.size > 1 and d.std() > 0 else None
     return out
 
 
 def t_critical(dof: float, level: float = 0.05) -> float:
     """The two-sided critical value of Student's t at ``dof`` degrees of freedom and significance ``level``."""
-    return float(_st.t.ppf(1.0 - level / 2.0, dof))
+    return float(_scipy_stats().t.ppf(1.0 - level / 2.0, dof))
 
 
 def welch_test(a, b) -> dict:
@@ -89,7 +105,7 @@ def welch_test(a, b) -> dict:
     diff = float(x.mean() - y.mean()) if x.size and y.size else None
     if x.size < 2 or y.size < 2 or (x.std() == 0 and y.std() == 0):
         return {"diff": diff, "t": None, "dof": None, "p": None}
-    r = _st.ttest_ind(x, y, equal_var=False)
+    r = _scipy_stats().ttest_ind(x, y, equal_var=False)
     vx, vy = x.var(ddof=1) / x.size, y.var(ddof=1) / y.size
     dof = (vx + vy) ** 2 / (vx ** 2 / (x.size - 1) + vy ** 2 / (y.size - 1))
     return {"diff": diff, "t": float(r.statistic), "dof": float(dof), "p": float(r.pvalue)}

@@ -22,16 +22,18 @@ def python_command(*args: str) -> list[str]:
     return [sys.executable, *args]
 
 
-def time_process(cmd: list[str], cwd=None) -> float:
+def time_process(cmd: list[str], cwd=None, label: str | None = None) -> float:
     """Wall seconds of ``cmd`` run to its end as a fresh process; its output is discarded.
 
-    A failing command raises ``RuntimeError`` with the last line of its stderr."""
+    A failing command raises ``RuntimeError`` naming it (``label``, else the command) with the last
+    line of its stderr."""
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=cwd or ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         last = (proc.stderr.strip().splitlines() or ["(no stderr)"])[-1]
-        raise RuntimeError(f"{' '.join(map(str, cmd[:4]))} ... failed with status {proc.returncode}: {last}")
+        what = label or " ".join(map(str, cmd))
+        raise RuntimeError(f"{what} failed with status {proc.returncode}: {last}")
     return wall
 
 

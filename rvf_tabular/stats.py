@@ -6,10 +6,13 @@ Welch's unequal-variance t-test is ``scipy.stats.ttest_ind(equal_var=False)``. I
 samples of finite numbers (diverged runs are excluded by the caller and reported, never averaged);
 a non-finite value is a ValueError.
 
-``scipy.stats`` takes about a second to import, so it is imported only by the functions that call
-it; the standard error of a 1-d sample (``summary``, ``standard_error``) is ``scipy.stats.sem``'s
-own formula, ``std(ddof=1) / n ** 0.5``, in NumPy (the same float, checked against scipy in
-``tests/test_stats.py``), so a mean and standard error need no scipy.
+``scipy.stats`` takes about a second to import, so nothing here imports it at module level, and the
+common functions need no ``scipy.stats`` at all: the standard error (``summary``, ``standard_error``,
+``mean_and_se``) is ``scipy.stats.sem``'s own formula, ``std(ddof=1) / n ** 0.5`` along the sample
+axis moved last, in NumPy, and Student's t quantile (``confidence_interval``, ``t_critical``) is
+``scipy.special.stdtrit``, which ``scipy.stats.t.ppf`` calls (the same floats, checked against
+``scipy.stats`` in ``tests/test_stats.py``). The paired and Welch tests import ``scipy.stats`` when
+called.
 """
 from __future__ import annotations
 
@@ -33,7 +36,7 @@ def _sample(x, name: str) -> np.ndarray:
 def mean_and_se(x, axis: int = 0):
     """Mean and standard error of ``x`` along ``axis`` (the seeds), for curves: ``(mean, se)`` arrays.
 
-    se = s / sqrt(n) with the Bessel-corrected s (``scipy.stats.sem``); ``se`` is None for n < 2 and
+    se = s / sqrt(n) with the Bessel-corrected s (``scipy.stats.sem``'s formula); ``se`` is None for n < 2 and
     both are None for n = 0. Every entry must be finite (diverged runs are left out by the caller).
     """
     a = np.asarray(x, dtype=np.float64)
@@ -44,7 +47,7 @@ def mean_and_se(x, axis: int = 0):
     n = a.shape[axis]
     if n == 0:
         return None, None
-    return a.mean(axis=axis), (_scipy_stats().sem(a, axis=axis, ddof=1) if n > 1 else None)
+    return a.mean(axis=axis), (_sem(a, axis) if n > 1 else None)
 
 
 def _scipy_stats():
@@ -54,15 +57,24 @@ def _scipy_stats():
     return stats
 
 
-def _sem(a: np.ndarray) -> float:
-    """``scipy.stats.sem(a)`` of a finite 1-d sample of two or more values: ``std(a, ddof=1) / n ** 0.5``."""
-    return float(np.std(a, axis=0, ddof=1) / a.shape[0] ** 0.5)
+def _sem(a: np.ndarray, axis: int = 0):
+    """``scipy.stats.sem(a, axis, ddof=1)`` of finite samples (two or more along ``axis``), as scipy
+    computes it: the sample axis moved last, ``std(ddof=1) / n ** 0.5``."""
+    return np.std(np.moveaxis(a, axis, -1), axis=-1, ddof=1) / a.shape[axis] ** 0.5
+
+
+def _t_quantile(p: float, dof: float) -> float:
+    """Student's t quantile at probability ``p``: ``scipy.special.stdtrit(dof, p)``, the function
+    ``scipy.stats.t.ppf(p, dof)`` evaluates (loc 0, scale 1)."""
+    from scipy.special import stdtrit
+
+    return float(stdtrit(dof, p))
 
 
 def standard_error(x) -> float | None:
     """s / sqrt(n) with the Bessel-corrected s; None for fewer than two values."""
     a = _sample(x, "x")
-    return _sem(a) if a.size > 1 else None
+    return float(_sem(a)) if a.size > 1 else None
 
 
 def summary(x) -> dict:
@@ -79,7 +91,7 @@ def confidence_interval(x, level: float = 0.95) -> tuple[float, float] | None:
     a = _sample(x, "x")
     if a.size < 2:
         return None
-    half = float(_scipy_stats().t.ppf(0.5 + level / 2, a.size - 1)) * standard_error(a)
+    half = _t_quantile(0.5 + level / 2, a.size - 1) * standard_error(a)
     return float(a.mean() - half), float(a.mean() + half)
 
 
@@ -96,7 +108,7 @@ def paired_difference(a, b) -> dict:
 
 def t_critical(dof: float, level: float = 0.05) -> float:
     """The two-sided critical value of Student's t at ``dof`` degrees of freedom and significance ``level``."""
-    return float(_scipy_stats().t.ppf(1.0 - level / 2.0, dof))
+    return _t_quantile(1.0 - level / 2.0, dof)
 
 
 def welch_test(a, b) -> dict:

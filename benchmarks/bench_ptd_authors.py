@@ -12,7 +12,7 @@ project: clone the public repository and pass --ptd-code PATH (the clone or its 
 Here every one of those script runs happens in ONE interpreter (``runpy``), so process start-ups do
 not count against the authors' code; their results and plots go to a temporary folder. Their scripts
 import the old ``gym`` package only for its ``spaces``; if it is not installed, ``gymnasium`` stands
-in for it. ``--seeds S`` takes the first S seeds of ``seed.txt``.
+in for it, and a plot style later matplotlib renamed (``seaborn-white``) is looked up by its new name. ``--seeds S`` takes the first S seeds of ``seed.txt``.
 
 Against it, the whole command ``python -m experiments.ptd_figure --methods ptd,td_lambda,etd_variable,etd_fixed
 --seeds S`` (both tasks, lengths 5-25, results.json and the figure), as a fresh process. The two
@@ -46,6 +46,10 @@ except ImportError:
         sys.modules["gym" + name] = sys.modules["gymnasium" + name]
 import matplotlib
 matplotlib.use("Agg")
+import matplotlib.style
+for old, new in (("seaborn-white", "seaborn-v0_8-white"),):   # a style renamed by later matplotlib
+    if old not in matplotlib.style.library and new in matplotlib.style.library:
+        matplotlib.style.library[old] = matplotlib.style.library[new]
 sys.path.insert(0, linear)
 seeds = [s.strip() for s in open(os.path.join(linear, "seed.txt")) if s.strip()][:n_seeds]
 with tempfile.TemporaryDirectory() as tmp:

@@ -35,8 +35,11 @@ from pathlib import Path
 
 
 from rvf_tabular.cli import OneLineParser, clock_text
+from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 
 from rvf_tabular.output import run_header, write_bytes_atomic, write_json_atomic
+
+from .mujoco import MAX_NOISE
 
 RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")
 
@@ -48,7 +51,10 @@ VARIANTS = {"ppo": ("ppo", []), "rppo": ("rppo", ["--clip", "joint"]),
 
 
 def run_name(spec: dict) -> str:
-    return f"{spec['env']}_{spec['algo']}_noise{spec['noise']:g}_seed{spec['seed']}"
+    """The run's folder name, ``experiments.mujoco.run_name``."""
+    from experiments.mujoco import run_name as name
+
+    return name(spec["env"], spec["algo"], spec["noise"], spec["seed"], spec.get("observe", "all"))
 
 
 def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
@@ -57,6 +63,8 @@ def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
     argv = ["--env", spec["env"], "--algo", algo, "--steps", str(spec["steps"]),
             "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
             "--eval-episodes", str(spec["eval_episodes"])] + extra
+    if spec.get("observe", "all") != "all":
+        argv += ["--observe", spec["observe"]]
     if algo == "rppo":
         argv += ["--backprop-steps", str(spec["backprop_steps"])]
     return argv + (["--resume"] if resume else ["--restart"])
@@ -288,21 +296,28 @@ def summarise(specs: list[dict], records: list[dict], out: Path) -> dict:
     return {"runs": runs, **R.report(groups)}, groups
 
 
-def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes) -> list[dict]:
-    """Every (seed, env, noise, algo), seed-major: a sweep cut short has every cell at equal depth."""
+def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes, observe="all") -> list[dict]:
+    """Every (seed, env, noise, algo), seed-major: a sweep cut short has every cell at equal depth.
+    ``observe`` (``experiments.mujoco --observe``) is the same for every run; "all" is not recorded."""
+    obs = {} if observe == "all" else {"observe": observe}
     return [dict(env=e, algo=a, noise=float(n), seed=int(s), steps=int(steps),
-                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes))
+                 backprop_steps=int(backprop_steps), eval_episodes=int(eval_episodes), **obs)
             for s, e, n, a in itertools.product(seeds, envs, noises, algos)]
 
 
 def build_parser() -> OneLineParser:
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
-    p.add_argument("--envs", nargs="+", default=["Hopper-v4"], help="gymnasium MuJoCo ids (default Hopper-v4)")
+    p.add_argument("--envs", nargs="+", default=["Hopper-v4"],
+                   help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")
     p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], choices=list(VARIANTS),
                    help="ppo, rppo (the authors' R-PPO: one joint gradient clip), rppo-separate "
                         "(beta's gradient clipped on its own), and the baselines of experiments.mujoco "
                         "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) (default ppo rppo)")
-    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1], help="sensor noise sigmas (default 0 0.1)")
+    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1],
+                   help=f"sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0 0.1)")
+    p.add_argument("--observe", choices=OBSERVATIONS, default="all",
+                   help="what every run's agent observes (experiments.mujoco --observe; default all): "
+                        "positions hides the joint velocities")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per configuration (default 3)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--steps", type=int, default=1_000_000, help="environment steps per run (default 1M)")
@@ -327,10 +342,12 @@ def main(argv=None) -> int:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.steps < 2048:
         p.error(f"--steps must be >= 2048 (one rollout), got {args.steps}")
-    bad = [n for n in args.noises if not (math.isfinite(n) and n >= 0)]
+    bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
     if bad:
-        p.error(f"--noises must be finite sigmas >= 0, got {bad}")
+        p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
     import gymnasium
+
+    from rvf_tabular.deep.envs import EnvError, make_env
 
     if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
         p.error(f"--scheduler must be a Dask scheduler address such as tcp://HOST:8786, got {args.scheduler!r}")
@@ -344,9 +361,17 @@ def main(argv=None) -> int:
     for env in args.envs:
         if env not in gymnasium.registry:
             p.error(f"--envs: unknown gymnasium id {env!r}")
+        try:
+            check_observe(args.observe, env)
+        except ValueError as e:
+            p.error(f"--{e}")
+        try:                                    # continuous control, as every run will need: built once here
+            make_env(env, args.observe).close()
+        except EnvError as exc:
+            p.error(f"--envs: {exc}")
     specs = build_specs(args.envs, args.algos, args.noises,
                         range(args.first_seed, args.first_seed + args.seeds), args.steps,
-                        args.backprop_steps, args.eval_episodes)
+                        args.backprop_steps, args.eval_episodes, args.observe)
     t0 = time.time()
     try:
         records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)

@@ -8,13 +8,20 @@ statistical precipice") are NumPy only: the interquartile mean, the probability 
 performance profile, and their stratified bootstrap intervals (seeds resampled within each task). Inputs are 1-d
 samples of finite numbers (diverged runs are excluded by the caller and reported, never averaged);
 a non-finite value is a ValueError.
+
+``scipy.stats`` takes about a second to import, so nothing here imports it at module level, and the
+common functions need no ``scipy.stats`` at all: the standard error (``summary``, ``standard_error``,
+``mean_and_se``) is ``scipy.stats.sem``'s own formula, ``std(ddof=1) / n ** 0.5`` along the sample
+axis moved last, in NumPy, and Student's t quantile (``confidence_interval``, ``t_critical``) is
+``scipy.special.stdtrit``, which ``scipy.stats.t.ppf`` calls (the same floats, checked against
+``scipy.stats`` in ``tests/test_stats.py``). The paired and Welch tests import ``scipy.stats`` when
+called.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from scipy import stats as _st
 
 __all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test", "t_critical",
            "mean_and_se", "iqm", "stratified_bootstrap_indices", "percentile_interval", "iqm_ci",
@@ -34,7 +41,7 @@ def _sample(x, name: str) -> np.ndarray:
 def mean_and_se(x, axis: int = 0):
     """Mean and standard error of ``x`` along ``axis`` (the seeds), for curves: ``(mean, se)`` arrays.
 
-    se = s / sqrt(n) with the Bessel-corrected s (``scipy.stats.sem``); ``se`` is None for n < 2 and
+    se = s / sqrt(n) with the Bessel-corrected s (``scipy.stats.sem``'s formula); ``se`` is None for n < 2 and
     both are None for n = 0. Every entry must be finite (diverged runs are left out by the caller).
     """
     a = np.asarray(x, dtype=np.float64)
@@ -45,13 +52,34 @@ def mean_and_se(x, axis: int = 0):
     n = a.shape[axis]
     if n == 0:
         return None, None
-    return a.mean(axis=axis), (_st.sem(a, axis=axis, ddof=1) if n > 1 else None)
+    return a.mean(axis=axis), (_sem(a, axis) if n > 1 else None)
+
+
+def _scipy_stats():
+    """``scipy.stats``, imported on first use (it is slow to import)."""
+    from scipy import stats
+
+    return stats
+
+
+def _sem(a: np.ndarray, axis: int = 0):
+    """``scipy.stats.sem(a, axis, ddof=1)`` of finite samples (two or more along ``axis``), as scipy
+    computes it: the sample axis moved last, ``std(ddof=1) / n ** 0.5``."""
+    return np.std(np.moveaxis(a, axis, -1), axis=-1, ddof=1) / a.shape[axis] ** 0.5
+
+
+def _t_quantile(p: float, dof: float) -> float:
+    """Student's t quantile at probability ``p``: ``scipy.special.stdtrit(dof, p)``, the function
+    ``scipy.stats.t.ppf(p, dof)`` evaluates (loc 0, scale 1)."""
+    from scipy.special import stdtrit
+
+    return float(stdtrit(dof, p))
 
 
 def standard_error(x) -> float | None:
     """s / sqrt(n) with the Bessel-corrected s; None for fewer than two values."""
     a = _sample(x, "x")
-    return float(_st.sem(a)) if a.size > 1 else None
+    return float(_sem(a)) if a.size > 1 else None
 
 
 def summary(x) -> dict:
@@ -68,7 +96,7 @@ def confidence_interval(x, level: float = 0.95) -> tuple[float, float] | None:
     a = _sample(x, "x")
     if a.size < 2:
         return None
-    half = float(_st.t.ppf(0.5 + level / 2, a.size - 1)) * standard_error(a)
+    half = _t_quantile(0.5 + level / 2, a.size - 1) * standard_error(a)
     return float(a.mean() - half), float(a.mean() + half)
 
 
@@ -79,13 +107,13 @@ def paired_difference(a, b) -> dict:
         raise ValueError(f"a and b must be paired samples of the same length, got {x.size} and {y.size}")
     d = x - y
     out = summary(d)
-    out["p"] = float(_st.ttest_rel(x, y).pvalue) if d.size > 1 and d.std() > 0 else None
+    out["p"] = float(_scipy_stats().ttest_rel(x, y).pvalue) if d.size > 1 and d.std() > 0 else None
     return out
 
 
 def t_critical(dof: float, level: float = 0.05) -> float:
     """The two-sided critical value of Student's t at ``dof`` degrees of freedom and significance ``level``."""
-    return float(_st.t.ppf(1.0 - level / 2.0, dof))
+    return _t_quantile(1.0 - level / 2.0, dof)
 
 
 def welch_test(a, b) -> dict:
@@ -94,7 +122,7 @@ def welch_test(a, b) -> dict:
     diff = float(x.mean() - y.mean()) if x.size and y.size else None
     if x.size < 2 or y.size < 2 or (x.std() == 0 and y.std() == 0):
         return {"diff": diff, "t": None, "dof": None, "p": None}
-    r = _st.ttest_ind(x, y, equal_var=False)
+    r = _scipy_stats().ttest_ind(x, y, equal_var=False)
     vx, vy = x.var(ddof=1) / x.size, y.var(ddof=1) / y.size
     dof = (vx + vy) ** 2 / (vx ** 2 / (x.size - 1) + vy ** 2 / (y.size - 1))
     return {"diff": diff, "t": float(r.statistic), "dof": float(dof), "p": float(r.pvalue)}

@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from rvf_tabular import stats
-from rvf_tabular.cli import add_plugin_argument, check_out_dir, load_plugins  # noqa: F401  (for the peers CLIs)
+from rvf_tabular.cli import (add_plugin_argument, check_out_dir, load_plugins,  # noqa: F401  (for the peers CLIs)
+                             parse_names)
 from rvf_tabular.evaluate import run_task, run_task_batch
-from rvf_tabular.learners import (get_learner, learner_names, method_key, method_label, parse_method, resolve_alias,
-                                  search_grid)
+from rvf_tabular.learners import (ALIASES, LEARNERS, get_learner, learner_names, method_key, method_label,
+                                  parse_method, resolve_alias, search_grid)
 from rvf_tabular.output import write_bytes_atomic
 from rvf_tabular.rvf import sigmoid
 from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
@@ -26,24 +27,41 @@ __all__ = ["run_method", "error_curves", "summarize", "grid", "search", "check_o
 
 def parse_methods(parser, text: str, *, context: str = "tasks") -> list[str]:
     """``--methods``: comma-separated specs ``name[:key=value...]`` of learners that run on streams of
-    per-visit features; earlier names are accepted and say once what they now mean. Returns the
-    canonical specs, without repeats."""
-    items = [t.strip() for t in text.split(",") if t.strip()]
-    if not items:
-        parser.error("--methods must name at least one method")
-    out = []
+    per-visit features (call it after ``load_plugins``, so a plugin's names are allowed). Returns the
+    canonical specs (``learners.method_key``) in the given order.
+
+    An empty name (``td0,,rtd``), an unknown name, a name without a step or streams driver, a bad
+    setting, or a method given twice is ``parser.error`` (one line, exit 2) before anything runs.
+    Twice means the same canonical spec: an earlier name and its current spec (``etd_fixed`` and
+    ``etd:interest=fixed``), or the same settings in another order or spelling (``rtd:lam=0.9:view=offline``
+    and ``rtd:view=offline:lam=0.90``). Earlier names say once, after the check, what they now mean.
+    """
     allowed = learner_names("task")
+    items = [t.strip() for t in str(text).split(",")]
+    canonical, by_content = {}, {}
     for t in items:
-        spec = resolve_alias(t, context=context)
+        if not t or t in canonical:
+            continue                                   # empty or repeated: parse_names says so below
+        spec = ALIASES[t][0] if t in ALIASES else t    # the note waits until the whole list is good
+        name = spec.split(":")[0]
+        if name not in allowed:
+            if name in LEARNERS:
+                parser.error(f"argument --methods: {name!r} has no step or streams driver, so it cannot run "
+                             f"on these tasks; methods here: {','.join(allowed)}")
+            parser.error(f"argument --methods: expected methods from {','.join(allowed)} (optionally "
+                         f"name:key=value), got {t!r}")
         try:
             name, fixed = parse_method(spec)
         except ValueError as exc:
-            parser.error(f"--methods: {exc} (methods here: {','.join(allowed)}, optionally name:key=value)")
-        if name not in allowed:
-            parser.error(f"--methods: {name!r} has no step or streams driver, so it cannot run on these tasks; "
-                         f"methods here: {','.join(allowed)}")
-        out.append(method_key(name, fixed))
-    return list(dict.fromkeys(out))
+            parser.error(f"argument --methods: {exc}")
+        key = method_key(name, fixed)
+        # the same settings in another order are the same method: map both to the first one's spec
+        content = method_key(name, dict(sorted(fixed.items())))
+        canonical[t] = by_content.setdefault(content, key)
+    methods = parse_names(parser, "--methods", text, list(allowed) + list(canonical.values()), canonical, "methods")
+    for t in items:
+        resolve_alias(t, context=context)
+    return methods
 
 
 def label(spec: str) -> str:

@@ -165,6 +165,63 @@ def test_name_list_maps_aliases_and_refuses_empty_unknown_and_repeated_names():
             parse(text)
 
 
+@pytest.mark.parametrize("module", ["ptd_figure", "suite"])
+@pytest.mark.parametrize("methods, message", [
+    ("td0,,rtd", "argument --methods: expected methods separated by single commas, got an empty name in 'td0,,rtd'"),
+    ("ptd,", "got an empty name in 'ptd,'"),
+    ("", "got an empty name in ''"),
+    ("ptd,ptd", "argument --methods: 'ptd' is listed more than once"),
+    (" ptd , ptd", "'ptd' is listed more than once"),
+    ("etd_fixed,etd:interest=fixed", "'etd:interest=fixed' is listed more than once"),   # an earlier name
+    ("rtd_typed,ptd,rtd:beta_features=observation_type", "'rtd:beta_features=observation_type' is listed more"),
+    ("rtd:lam=0.9:view=offline,rtd:view=offline:lam=0.90", "'rtd:lam=0.9:view=offline' is listed more than once"),
+    ("ptd,nope", "argument --methods: expected methods from td0,"),
+    ("mc", "got 'mc'"),                                                   # a plugin's name, plugin not loaded
+])
+def test_method_lists_with_an_empty_unknown_or_repeated_name_exit_2_before_running(module, methods, message,
+                                                                                    tmp_path, capsys):
+    import importlib
+
+    from rvf_tabular import learners
+    learners._SAID.clear()
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        importlib.import_module(f"experiments.{module}").main(["--methods", methods, "--out", str(out)])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err       # no note about an earlier name before the error
+    assert captured.out == "" and not out.exists()           # refused before the output folder or any run
+
+
+@pytest.mark.parametrize("module", ["ptd_figure", "suite"])
+def test_method_lists_keep_settings_earlier_names_and_plugin_names(module, tmp_path):
+    import importlib
+    import sys
+    from pathlib import Path
+
+    from rvf_tabular.learners import LEARNERS
+
+    mod = importlib.import_module(f"experiments.{module}")
+    out = str(tmp_path / "out")
+    args = mod.parse_args(["--methods", " ptd , etd_fixed,rtd:lam=0.9:view=offline,ortd:lam=0.9:view=offline,"
+                           "rtd:view=offline", "--out", out])
+    assert args.methods == ["ptd", "etd:interest=fixed", "rtd:lam=0.9:view=offline", "ortd:lam=0.9:view=offline",
+                            "rtd:view=offline"]
+    defaults = getattr(mod, "ALL_METHODS", None) or getattr(mod, "DEFAULT_METHODS")
+    assert mod.parse_args(["--out", out]).methods == list(defaults)
+    plugin = str(Path(__file__).resolve().parents[1] / "examples" / "every_visit_mc.py")
+    before, modules = dict(LEARNERS), set(sys.modules)
+    try:                                     # the plugin's name is allowed once the plugin is loaded
+        assert mod.parse_args(["--plugin", plugin, "--methods", "mc,ptd", "--out", out]).methods == ["mc", "ptd"]
+    finally:
+        LEARNERS.clear()
+        LEARNERS.update(before)
+        for m in set(sys.modules) - modules:
+            if m.startswith("rvf_plugin_"):
+                del sys.modules[m]
+
+
 # ---- the experiments' sizes, the registry's records, evaluate's numbers --------------------------------
 @pytest.mark.parametrize("module,args,message", [
     ("ptd_figure", ["--lengths", "1000000000"], "--lengths must be integers in [2, 1000]"),

@@ -173,11 +173,12 @@ def test_earlier_names_say_once_what_they_now_mean(tmp_path, capsys):
     from experiments import suite
     from rvf_tabular import learners
     learners._SAID.discard("etd_fixed")
-    assert suite.main(["--tasks", "ychain:5", "--methods", "etd_fixed,etd_fixed", "--seeds", "2",
-                       "--search-seeds", "2", "--episodes", "3", "--out", str(tmp_path)]) == 0
+    for run in ("a", "b"):                       # twice in one process: the note comes the first time only
+        assert suite.main(["--tasks", "ychain:5", "--methods", "etd_fixed", "--seeds", "2",
+                           "--search-seeds", "2", "--episodes", "3", "--out", str(tmp_path / run)]) == 0
     err = capsys.readouterr().err
     assert err.count("note: 'etd_fixed' now means 'etd:interest=fixed'") == 1
-    rows = json.loads((tmp_path / "results.json").read_text())["rows"]
+    rows = json.loads((tmp_path / "b" / "results.json").read_text())["rows"]
     assert [r["method"] for r in rows] == ["etd:interest=fixed"]
 
 

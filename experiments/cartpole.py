@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, finite_float, nonnegative_float, positive_int, unit_float
+from rvf_tabular.cli import OneLineParser, finite_float, name_list, nonnegative_float, positive_int, unit_float
 from rvf_tabular.errors import DIVERGENCE_FACTOR, DivergenceError, value_bound
 from rvf_tabular.linear.cartpole import (GAMMA, LinearPolicy, mc_horizon, monte_carlo_values,
                                          sample_on_policy_states, sample_streams)
@@ -180,12 +180,11 @@ def select_methods(a):
             load_plugin(source)
         except PluginError as exc:
             raise ValueError(f"--plugin: {exc}") from None
-    names = list(dict.fromkeys(m.strip() for m in a.methods.split(",") if m.strip()))
     usable = [k for k, v in LEARNERS.items() if v.stream is not None and not v.per_state]
-    bad = [m for m in names if m not in usable]
-    if bad or not names:
-        raise ValueError(f"--methods must be a comma-separated list of learners with a step driver over "
-                         f"continuous states ({','.join(usable)}), got {a.methods!r}")
+    try:
+        names = name_list(usable, what="learners with a step driver over continuous states")(a.methods)
+    except argparse.ArgumentTypeError as exc:
+        raise ValueError(f"argument --methods: {exc}") from None
     METHODS.clear()
     METHODS.update({m: get_learner(m).label for m in names})
 

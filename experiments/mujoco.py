@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.cli import OneLineParser, load_plugins
 from rvf_tabular.deep import algos
 from rvf_tabular.deep.losses import TRUNCATIONS
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
@@ -228,20 +228,11 @@ def build_parser() -> OneLineParser:
     return p
 
 
-def load_plugins(p: OneLineParser, plugins) -> None:
-    """Import every ``--plugin`` (``algos.load_plugin``); one line and exit 2 if one fails."""
-    for spec in plugins:
-        try:
-            algos.load_plugin(spec)
-        except algos.PluginError as e:
-            p.error(f"--plugin: {e}")
-
-
 def check_args(p: OneLineParser, args) -> None:
     """Every check of the command line, once, before any computation (p.error exits 2 with one line)."""
     from rvf_tabular.deep.envs import EnvError, check_env_id
 
-    load_plugins(p, args.plugin)
+    load_plugins(p, args.plugin, algos.load_plugin)
     if args.algo not in algos.names():
         p.error(f"--algo must be one of {', '.join(algos.names())} (or a name a --plugin registers), "
                 f"got {args.algo!r}")

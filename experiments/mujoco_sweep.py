@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 
-from rvf_tabular.cli import OneLineParser, clock_text
+from rvf_tabular.cli import OneLineParser, clock_text, load_plugins
 from rvf_tabular.deep.envs import EnvError, check_env_id
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 
@@ -361,11 +361,7 @@ def main(argv=None) -> int:
     from rvf_tabular.deep import algos
 
     plugins = [str(Path(x).resolve()) if x.endswith(".py") else x for x in args.plugin]
-    for spec in plugins:
-        try:
-            algos.load_plugin(spec)
-        except algos.PluginError as e:
-            p.error(f"--plugin: {e}")
+    load_plugins(p, plugins, algos.load_plugin)
     bad = [a for a in args.algos if a not in variants()]
     if bad:
         p.error(f"--algos must be among {', '.join(variants())}, got {bad[0]!r}")

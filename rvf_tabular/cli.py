@@ -180,15 +180,18 @@ def add_plugin_argument(parser) -> None:
                              "(repeatable)")
 
 
-def load_plugins(parser, plugins) -> list:
-    """Load each ``--plugin`` (``learners.load_plugin``); a failure is the parser's one-line error (exit 2).
-    Returns the names the plugins registered."""
-    from .learners import PluginError, load_plugin
+def load_plugins(parser, plugins, load=None) -> list:
+    """Load each ``--plugin`` with ``load`` (default ``learners.load_plugin``; the deep experiments pass
+    ``deep.algos.load_plugin``); a failure is the parser's one-line error (exit 2). Returns the names
+    the plugins registered."""
+    from .plugins import PluginError
 
+    if load is None:
+        from .learners import load_plugin as load
     names = []
     for p in plugins or []:
         try:
-            names += load_plugin(p)
+            names += list(load(p))
         except PluginError as exc:
             parser.error(f"--plugin: {exc}")
     return names

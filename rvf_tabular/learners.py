@@ -63,12 +63,9 @@ Example::
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import inspect
 import sys
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -77,6 +74,7 @@ from . import gru as _gru
 from . import peers as _peers
 from . import rtd as _rtd
 from . import td as _td
+from .plugins import PluginError, import_plugin
 from .errors import DEFAULT_POLICY, DivergenceError, DivergenceMonitor, check_policy
 from .rvf import BOOTSTRAPS, sigmoid
 from .sampling import Episodes, TransitionStream
@@ -304,48 +302,19 @@ def method_label(spec: str) -> str:
 
 
 # ---- plugins ----------------------------------------------------------------------------------------
-class PluginError(ValueError):
-    """A plugin that cannot be imported, registers nothing, or clashes with a built-in name."""
-
-
 def load_plugin(source: str) -> list[str]:
-    """Import a module (``pkg.mod``) or a ``.py`` file that calls ``register_learner``; return the names
-    it registered. ``PluginError`` (one line) if it fails to import, registers nothing, or registers a
-    name that is built in."""
+    """Import a module (``pkg.mod``) or a ``.py`` file that calls ``register_learner``
+    (``plugins.import_plugin``); return the names it registered. ``PluginError`` (one line) if it fails
+    to import, registers nothing, or registers a name that is built in. A plugin imported before
+    returns the names it registered then."""
     before = dict(LEARNERS)
     try:
-        if source.endswith(".py") or "/" in source or Path(source).exists():
-            path = Path(source)
-            if not path.is_file():
-                raise PluginError(f"plugin {source!r}: no such file")
-            mod_name = f"rvf_plugin_{path.stem}_{abs(hash(str(path.resolve()))) % 10**8}"
-            if mod_name in sys.modules:
-                return [k for k, v in LEARNERS.items() if getattr(v, "_plugin", None) == mod_name] or \
-                    _plugin_names(sys.modules[mod_name])
-            spec = importlib.util.spec_from_file_location(mod_name, path)
-            if spec is None or spec.loader is None:
-                raise PluginError(f"plugin {source!r}: not a Python file")
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[mod_name] = module
-            try:
-                spec.loader.exec_module(module)
-            except BaseException:
-                sys.modules.pop(mod_name, None)
-                raise
-        else:
-            already = source in sys.modules
-            module = importlib.import_module(source)
-            if already:
-                return _plugin_names(module)
+        module, fresh = import_plugin(source)
     except PluginError:
-        raise
-    except SystemExit as exc:
-        raise PluginError(f"plugin {source!r} exited while importing (status {exc.code})") from None
-    except Exception as exc:  # noqa: BLE001  (any import-time failure is the plugin's, reported in one line)
-        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         _restore(before)
-        raise PluginError(f"plugin {source!r} failed to import: {type(exc).__name__}"
-                          + (f": {detail}" if detail else "")) from None
+        raise
+    if not fresh:
+        return _plugin_names(module)
     new = [k for k in LEARNERS if k not in before or LEARNERS[k] is not before[k]]
     clash = [k for k in new if k in _BUILTIN]
     if clash:

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .returns import real_array
+
 __all__ = ["TabularMDP"]
 
 _ATOL = 1e-12
@@ -22,15 +24,7 @@ _ATOL = 1e-12
 def _as_float_array(name: str, value, ndim: int) -> np.ndarray:
     """``value`` as a finite float64 array of ``ndim`` dimensions; a one-line TypeError for complex,
     string or other non-real entries (a complex value would otherwise lose its imaginary part)."""
-    arr = np.asarray(value)
-    if arr.dtype.kind == "O":
-        try:
-            arr = arr.astype(np.float64)
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must hold real numbers, got entries that are not") from None
-    if arr.dtype.kind not in "biuf":
-        raise TypeError(f"{name} must hold real numbers, got dtype {arr.dtype}")
-    arr = arr.astype(np.float64)
+    arr = real_array(name, value).copy()        # the MDP keeps its own copy
     if arr.ndim != ndim:
         raise ValueError(f"{name} must be a {ndim}-d array, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["lambda_returns", "n_step_returns", "discounted_returns", "gae", "TRUNCATIONS"]
+__all__ = ["lambda_returns", "n_step_returns", "discounted_returns", "gae", "TRUNCATIONS", "real_array"]
 
 
-def _real(name: str, x) -> np.ndarray:
+def real_array(name: str, x) -> np.ndarray:
     """``x`` as a float64 array; a one-line TypeError naming ``name`` for complex or non-numeric entries
     (a complex value would otherwise lose its imaginary part)."""
     arr = np.asarray(x)
@@ -33,7 +33,7 @@ def _check(r_t, discount_t, v_t):
     ``v_t`` may be non-finite on purpose: a batched learner calls this with every row, and a diverged
     row's values (reported by its divergence monitor, not here) must not stop the other rows; its
     returns come out non-finite."""
-    r_t, discount_t, v_t = (_real(n, x) for n, x in (("r_t", r_t), ("discount_t", discount_t), ("v_t", v_t)))
+    r_t, discount_t, v_t = (real_array(n, x) for n, x in (("r_t", r_t), ("discount_t", discount_t), ("v_t", v_t)))
     if r_t.ndim == 0 or r_t.shape[-1] == 0:
         raise ValueError(f"r_t must have a non-empty time axis (last axis), got shape {r_t.shape}")
     try:
@@ -49,7 +49,7 @@ def _check(r_t, discount_t, v_t):
 
 
 def _check_lambda(lambda_, shape):
-    lam = _real("lambda_", lambda_)
+    lam = real_array("lambda_", lambda_)
     if np.any(lam < 0.0) or np.any(lam > 1.0) or not np.all(np.isfinite(lam)):
         raise ValueError(f"lambda_ must be in [0, 1], got {lambda_!r}")
     return np.broadcast_to(lam, shape)

@@ -107,7 +107,7 @@ def test_a_plugin_file_registers_a_critic_that_the_cli_trains(tmp_path):
 
 
 @pytest.mark.parametrize("plugin, needle", [
-    ("tests/no_such_plugin.py", "not a file"),
+    ("tests/no_such_plugin.py", "no such file"),
     ("no_such_module_xyz", "failed to import"),
     ("json", "registers no algorithm"),
     ("tests/plugin_clash.py", "already registered"),

@@ -23,13 +23,11 @@ critic of your own (``critics.Critic``), ``register_algorithm(Entry(...))`` any 
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import inspect
-import sys
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Optional, Union
 
+from ..plugins import PluginError, import_plugin
 from .common import stderr_log
 
 __all__ = ["Entry", "OPTIONS", "names", "entry", "register_algorithm", "register_critic", "critic_class",
@@ -223,48 +221,24 @@ def train_algo(algo: str, env_id: str, cfg, seed: int, *, critic_kwargs: Optiona
 
 
 # ------------------------------------------------------------------------------------ plugins
-class PluginError(ValueError):
-    """A plugin that cannot be imported, registers no algorithm or clashes with a registered name."""
-
-
-_PLUGINS: dict[str, tuple] = {}
+_PLUGINS: dict[int, tuple] = {}     # id(module) -> the names it registered
 
 
 def load_plugin(spec: str) -> tuple:
-    """Import MODULE or FILE.py, which registers algorithms (``register_critic`` / ``register_algorithm``).
+    """Import MODULE or FILE.py (``plugins.import_plugin``), which registers algorithms
+    (``register_critic`` / ``register_algorithm``).
 
     Returns the names it registered; loading the same plugin again returns them without importing
     it twice. PluginError (one line) if it fails to import, registers nothing, or a registration
     fails (e.g. a name already taken).
     """
-    path = Path(spec)
-    key = str(path.resolve()) if spec.endswith(".py") else spec
-    if key in _PLUGINS:
-        return _PLUGINS[key]
     before = set(_TABLE)
-    try:
-        if spec.endswith(".py"):
-            if not path.is_file():
-                raise PluginError(f"plugin {spec} is not a file")
-            mod_name = f"rvf_plugin_{path.stem}"
-            mspec = importlib.util.spec_from_file_location(mod_name, path)
-            module = importlib.util.module_from_spec(mspec)
-            sys.modules[mod_name] = module
-            try:
-                mspec.loader.exec_module(module)
-            except BaseException:
-                sys.modules.pop(mod_name, None)
-                raise
-        else:
-            importlib.import_module(spec)
-    except PluginError:
-        raise
-    except Exception as e:
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        raise PluginError(f"plugin {spec} failed to import ({type(e).__name__}{': ' + msg if msg else ''})") from None
+    module, _ = import_plugin(spec)
+    if id(module) in _PLUGINS:
+        return _PLUGINS[id(module)]
     added = tuple(n for n in _TABLE if n not in before)
     if not added:
-        raise PluginError(f"plugin {spec} registers no algorithm (call algos.register_critic or "
+        raise PluginError(f"plugin {spec!r} registers no algorithm (call algos.register_critic or "
                           f"algos.register_algorithm in it)")
-    _PLUGINS[key] = added
+    _PLUGINS[id(module)] = added
     return added

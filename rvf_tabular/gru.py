@@ -33,7 +33,7 @@ from .rvf import sigmoid as _sig
 from .sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_rate
 
-__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
+__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
            "episodes_of"]
 
 PARAM_NAMES = ("W_z", "W_r", "W_n", "U_z", "U_r", "U_n", "b_z", "b_r", "b_n", "w", "c")
@@ -73,6 +73,22 @@ def _input_grad(gW, da, obs, rows):
         g[rows, obs[:, j]] += da[:, j]
 
 
+def _gru_cell(params: dict, o: np.ndarray, hp: np.ndarray):
+    """One GRU step on ``N`` sequences per row: inputs ``o`` (ids ``(B, N)`` or features ``(B, N, I)``)
+    and previous state ``hp (B, N, H)`` -> ``(z, r, n, h)`` (module docstring's equations)."""
+    z = _sig(_input_columns(params["W_z"], o) + np.einsum("bhk,bnk->bnh", params["U_z"], hp) + params["b_z"][:, None])
+    r = _sig(_input_columns(params["W_r"], o) + np.einsum("bhk,bnk->bnh", params["U_r"], hp) + params["b_r"][:, None])
+    n = np.tanh(_input_columns(params["W_n"], o) + np.einsum("bhk,bnk->bnh", params["U_n"], r * hp)
+                + params["b_n"][:, None])
+    h = (1.0 - z) * hp + z * n
+    return z, r, n, h
+
+
+def _gru_head(params: dict, h: np.ndarray) -> np.ndarray:
+    """The linear head ``v = w . h + c``: ``h (B, N, H)`` -> ``(B, N)``."""
+    return np.einsum("bh,bnh->bn", params["w"], h) + params["c"][:, None]
+
+
 def gru_forward(params: dict, obs: np.ndarray):
     """Forward pass over ``obs (B, N, T)`` observation ids, or ``(B, N, T, I)`` feature vectors (``N``
     sequences per row, each row with its own parameters). Returns ``(values (B, N, T), cache)``."""
@@ -82,19 +98,52 @@ def gru_forward(params: dict, obs: np.ndarray):
     cache = dict(obs=obs, h=[h], z=[], r=[], n=[])
     values = np.empty((B, N, T))
     for t in range(T):
-        o = obs[:, :, t]
         hp = h
-        z = _sig(_input_columns(params["W_z"], o) + np.einsum("bhk,bnk->bnh", params["U_z"], hp) + params["b_z"][:, None])
-        r = _sig(_input_columns(params["W_r"], o) + np.einsum("bhk,bnk->bnh", params["U_r"], hp) + params["b_r"][:, None])
-        n = np.tanh(_input_columns(params["W_n"], o) + np.einsum("bhk,bnk->bnh", params["U_n"], r * hp)
-                    + params["b_n"][:, None])
-        h = (1.0 - z) * hp + z * n
-        values[:, :, t] = np.einsum("bh,bnh->bn", params["w"], h) + params["c"][:, None]
+        z, r, n, h = _gru_cell(params, obs[:, :, t], hp)
+        values[:, :, t] = _gru_head(params, h)
         cache["h"].append(h)
         cache["z"].append(z)
         cache["r"].append(r)
         cache["n"].append(n)
     return values, cache
+
+
+def gru_predict(params: dict, obs: np.ndarray, lengths=None) -> np.ndarray:
+    """``gru_forward``'s values without its backward cache (evaluation only): ``(B, N, T)``.
+
+    ``lengths (N,)`` or ``(B, N)``: the steps of each sequence that are wanted; step ``t`` is computed
+    only for the sequences some row still runs (``max_b lengths > t``), and the values of the others
+    are 0 from their end on. The values that are computed are bit-identical to ``gru_forward``'s: a
+    sequence's recurrence reads only its own inputs and state, and every operation is the same
+    elementwise ufunc or the same ``einsum`` (NumPy's own sum-of-products loop, never BLAS) whose
+    reduction runs over the hidden or input axis only, whose length does not change; dropping
+    sequences changes only the length of the ``N`` axis, over which nothing is summed.
+    """
+    B, N, T = obs.shape[:3]
+    H = params["b_z"].shape[1]
+    values = np.zeros((B, N, T))
+    if lengths is None:
+        steps = np.full(N, T)
+    else:
+        lengths = np.asarray(lengths)
+        if lengths.shape not in ((N,), (B, N)) or lengths.dtype.kind not in "iu":
+            raise ValueError(f"lengths must be {N} or ({B}, {N}) integers, got shape {lengths.shape}")
+        steps = lengths if lengths.ndim == 1 else lengths.max(axis=0, initial=0)
+    act = np.flatnonzero(steps > 0)
+    h = np.zeros((B, act.size, H))
+    for t in range(T):
+        keep = steps[act] > t
+        if not keep.all():
+            act, h = act[keep], h[:, keep]
+        if act.size == 0:
+            break
+        o = obs[:, :, t] if act.size == N else obs[:, act, t]
+        h = _gru_cell(params, o, h)[3]
+        if act.size == N:
+            values[:, :, t] = _gru_head(params, h)
+        else:
+            values[:, act, t] = _gru_head(params, h)
+    return values
 
 
 def gru_backward(params: dict, cache: dict, g_values: np.ndarray) -> dict:
@@ -214,7 +263,7 @@ def gru(episodes: Episodes, phi=None, w0=0.0, *, alpha, lam, hidden=10, loss="me
 
     def record(k):
         if probe_obs is not None:
-            probe_vals[:, k] = np.where(paths.valid, gru_forward(params, probe_obs)[0], np.nan)
+            probe_vals[:, k] = np.where(paths.valid, gru_predict(params, probe_obs), np.nan)
 
     record(0)
     last = _pack(params)
@@ -307,7 +356,7 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
             raise ValueError(f"eval_streams must have {B} rows (one per row of streams), got {eval_streams.shape[0]}")
         obs_idx = np.asarray(observed, dtype=np.int64)
         v_obs = np.asarray(v_true, dtype=np.float64)[obs_idx]
-        Xe, _, _, Me, Se, _ = episodes_of(eval_streams)
+        Xe, _, _, Me, Se, Le = episodes_of(eval_streams)
         visit = (Se[..., None] == obs_idx) & Me[..., None]                 # (B, Ne, Te, n_obs)
         counts = visit.sum(axis=(1, 2))
         unvisited = (counts == 0).sum(axis=1)
@@ -315,7 +364,10 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
         state_pred = np.empty((B, E + 1, obs_idx.size))
 
         def record(k):
-            pred = gru_forward(params, Xe)[0]                                # (B, Ne, Te)
+            # Only the evaluation episodes still running: the values past an episode's end are 0
+            # instead of the GRU's (finite: the parameters are) values there, and each is multiplied
+            # by a visit indicator of 0, so the sums below are unchanged.
+            pred = gru_predict(params, Xe, Le)                               # (B, Ne, Te)
             mean = np.einsum("bnt,bnto->bo", pred, visit) / np.maximum(counts, 1)
             state_pred[:, k] = np.where(counts > 0, mean, np.nan)
             err_curve[:, k] = np.nanmean(np.where(counts > 0, (mean - v_obs) ** 2, np.nan), axis=1)

@@ -54,15 +54,6 @@ def gru_init(rngs, n_in: int, hidden: int) -> dict:
     return {name: np.stack([row[name] for row in rows]) for name in PARAM_NAMES}
 
 
-def _input_columns(W, obs):
-    """``W x_t`` -> ``(B, N, H)``: for one-hot inputs given as ids ``obs (B, N)`` the column ``obs`` of
-    each row's ``W``; for feature vectors ``obs (B, N, I)`` (floats) the product ``W x``."""
-    if obs.dtype.kind == "f":
-        return np.einsum("bhi,bni->bnh", W, obs)
-    B = W.shape[0]
-    return W.transpose(0, 2, 1)[np.arange(B)[:, None], obs]
-
-
 def _input_grad(gW, da, obs, rows):
     """Add the gradient of ``W x_t`` into ``gW (B, H, I)`` given ``da = dL/d(W x_t) (B, N, H)``."""
     if obs.dtype.kind == "f":
@@ -73,34 +64,60 @@ def _input_grad(gW, da, obs, rows):
         g[rows, obs[:, j]] += da[:, j]
 
 
-def _gru_cell(params: dict, o: np.ndarray, hp: np.ndarray):
-    """One GRU step on ``N`` sequences per row: inputs ``o`` (ids ``(B, N)`` or features ``(B, N, I)``)
-    and previous state ``hp (B, N, H)`` -> ``(z, r, n, h)`` (module docstring's equations)."""
-    z = _sig(_input_columns(params["W_z"], o) + np.einsum("bhk,bnk->bnh", params["U_z"], hp) + params["b_z"][:, None])
-    r = _sig(_input_columns(params["W_r"], o) + np.einsum("bhk,bnk->bnh", params["U_r"], hp) + params["b_r"][:, None])
-    n = np.tanh(_input_columns(params["W_n"], o) + np.einsum("bhk,bnk->bnh", params["U_n"], r * hp)
-                + params["b_n"][:, None])
+_BLOCK = 64  # steps whose input columns are computed at once (bounds the memory, not the values)
+
+
+def _stacked(params: dict) -> dict:
+    """The gates' parameters side by side: ``W (B, 3H, I)`` (z, r, n), ``U_zr (B, 2H, H)``, ``b_zr (B, 2H)``."""
+    return dict(W=np.concatenate([params["W_z"], params["W_r"], params["W_n"]], axis=1),
+                U_zr=np.concatenate([params["U_z"], params["U_r"]], axis=1),
+                b_zr=np.concatenate([params["b_z"], params["b_r"]], axis=1), U_n=params["U_n"], b_n=params["b_n"],
+                w=params["w"], c=params["c"], H=params["b_z"].shape[1])
+
+
+def _input_block(S: dict, obs: np.ndarray) -> np.ndarray:
+    """``W x_t`` of the three gates for a block of steps: ``obs (B, N, T)`` ids or ``(B, N, T, I)``
+    features -> ``(B, N, T, 3H)``. Each entry is the same sum over the input axis as a per-step, per-gate
+    ``einsum`` (it reduces over ``i`` only; ids select a column exactly)."""
+    if obs.dtype.kind == "f":
+        return np.einsum("bhi,bnti->bnth", S["W"], obs)
+    B = obs.shape[0]
+    return S["W"].transpose(0, 2, 1)[np.arange(B)[:, None, None], obs]
+
+
+def _gru_cell(S: dict, xin: np.ndarray, hp: np.ndarray):
+    """One GRU step on ``N`` sequences per row (module docstring's equations), from the step's input
+    columns ``xin (B, N, 3H)`` (``_input_block``), the previous state ``hp (B, N, H)`` and the stacked
+    parameters ``S`` (``_stacked``) -> ``(z, r, n, h)``. The z and r gates share one ``einsum`` and one
+    sigmoid: each entry is the same sum over the hidden axis and the same elementwise operations as
+    with one call per gate."""
+    H = S["H"]
+    zr = _sig(xin[..., :2 * H] + np.einsum("bhk,bnk->bnh", S["U_zr"], hp) + S["b_zr"][:, None])
+    z, r = zr[..., :H], zr[..., H:]
+    n = np.tanh(xin[..., 2 * H:] + np.einsum("bhk,bnk->bnh", S["U_n"], r * hp) + S["b_n"][:, None])
     h = (1.0 - z) * hp + z * n
     return z, r, n, h
 
 
-def _gru_head(params: dict, h: np.ndarray) -> np.ndarray:
+def _gru_head(S: dict, h: np.ndarray) -> np.ndarray:
     """The linear head ``v = w . h + c``: ``h (B, N, H)`` -> ``(B, N)``."""
-    return np.einsum("bh,bnh->bn", params["w"], h) + params["c"][:, None]
+    return np.einsum("bh,bnh->bn", S["w"], h) + S["c"][:, None]
 
 
 def gru_forward(params: dict, obs: np.ndarray):
     """Forward pass over ``obs (B, N, T)`` observation ids, or ``(B, N, T, I)`` feature vectors (``N``
     sequences per row, each row with its own parameters). Returns ``(values (B, N, T), cache)``."""
     B, N, T = obs.shape[:3]
-    H = params["b_z"].shape[1]
-    h = np.zeros((B, N, H))
+    S = _stacked(params)
+    h = np.zeros((B, N, S["H"]))
     cache = dict(obs=obs, h=[h], z=[], r=[], n=[])
     values = np.empty((B, N, T))
     for t in range(T):
+        if t % _BLOCK == 0:
+            xin = _input_block(S, obs[:, :, t:t + _BLOCK])
         hp = h
-        z, r, n, h = _gru_cell(params, obs[:, :, t], hp)
-        values[:, :, t] = _gru_head(params, h)
+        z, r, n, h = _gru_cell(S, xin[:, :, t % _BLOCK], hp)
+        values[:, :, t] = _gru_head(S, h)
         cache["h"].append(h)
         cache["z"].append(z)
         cache["r"].append(r)
@@ -120,7 +137,7 @@ def gru_predict(params: dict, obs: np.ndarray, lengths=None) -> np.ndarray:
     sequences changes only the length of the ``N`` axis, over which nothing is summed.
     """
     B, N, T = obs.shape[:3]
-    H = params["b_z"].shape[1]
+    S = _stacked(params)
     values = np.zeros((B, N, T))
     if lengths is None:
         steps = np.full(N, T)
@@ -130,19 +147,22 @@ def gru_predict(params: dict, obs: np.ndarray, lengths=None) -> np.ndarray:
             raise ValueError(f"lengths must be {N} or ({B}, {N}) integers, got shape {lengths.shape}")
         steps = lengths if lengths.ndim == 1 else lengths.max(axis=0, initial=0)
     act = np.flatnonzero(steps > 0)
-    h = np.zeros((B, act.size, H))
+    h = np.zeros((B, act.size, S["H"]))
     for t in range(T):
         keep = steps[act] > t
         if not keep.all():
             act, h = act[keep], h[:, keep]
+            if act.size:
+                xin = xin[:, keep]
         if act.size == 0:
             break
-        o = obs[:, :, t] if act.size == N else obs[:, act, t]
-        h = _gru_cell(params, o, h)[3]
+        if t % _BLOCK == 0:
+            xin = _input_block(S, obs[:, :, t:t + _BLOCK] if act.size == N else obs[:, act, t:t + _BLOCK])
+        h = _gru_cell(S, xin[:, :, t % _BLOCK], h)[3]
         if act.size == N:
-            values[:, :, t] = _gru_head(params, h)
+            values[:, :, t] = _gru_head(S, h)
         else:
-            values[:, act, t] = _gru_head(params, h)
+            values[:, act, t] = _gru_head(S, h)
     return values
 
 

@@ -128,42 +128,45 @@ def gru_forward(params: dict, obs: np.ndarray):
 def gru_predict(params: dict, obs: np.ndarray, lengths=None) -> np.ndarray:
     """``gru_forward``'s values without its backward cache (evaluation only): ``(B, N, T)``.
 
-    ``lengths (N,)`` or ``(B, N)``: the steps of each sequence that are wanted; step ``t`` is computed
-    only for the sequences some row still runs (``max_b lengths > t``), and the values of the others
-    are 0 from their end on. The values that are computed are bit-identical to ``gru_forward``'s: a
-    sequence's recurrence reads only its own inputs and state, and every operation is the same
-    elementwise ufunc or the same ``einsum`` (NumPy's own sum-of-products loop, never BLAS) whose
-    reduction runs over the hidden or input axis only, whose length does not change; dropping
-    sequences changes only the length of the ``N`` axis, over which nothing is summed.
+    ``lengths (N,)`` or ``(B, N)``: the steps of each sequence that are wanted; the values after a
+    sequence's end are 0. The sequences run as one flat batch of (row, sequence) pairs, each pair with
+    its row's parameters, and the batch is compacted to the pairs still running whenever a quarter of
+    them have ended. The values are bit-identical to ``gru_forward``'s: a pair's recurrence reads only
+    its own inputs, state and parameters, and every operation is the same elementwise ufunc or the
+    same ``einsum`` (NumPy's own sum-of-products loop, never BLAS) whose reduction runs over the
+    hidden or input axis only, whose length does not change; the batch axes over which nothing is
+    summed only change their shape.
     """
     B, N, T = obs.shape[:3]
-    S = _stacked(params)
     values = np.zeros((B, N, T))
     if lengths is None:
-        steps = np.full(N, T)
+        steps = np.full((B, N), T)
     else:
         lengths = np.asarray(lengths)
         if lengths.shape not in ((N,), (B, N)) or lengths.dtype.kind not in "iu":
             raise ValueError(f"lengths must be {N} or ({B}, {N}) integers, got shape {lengths.shape}")
-        steps = lengths if lengths.ndim == 1 else lengths.max(axis=0, initial=0)
-    act = np.flatnonzero(steps > 0)
-    h = np.zeros((B, act.size, S["H"]))
+        steps = np.broadcast_to(np.minimum(lengths, T), (B, N))
+    S = _stacked(params)
+    H = S["H"]
+    bi, ni = np.nonzero(steps > 0)
+    run = steps[bi, ni]
+    P = dict(W=S["W"][bi], U_zr=S["U_zr"][bi], b_zr=S["b_zr"][bi], U_n=S["U_n"][bi], b_n=S["b_n"][bi],
+             w=S["w"][bi], c=S["c"][bi], H=H)
+    h = np.zeros((bi.size, 1, H))
     for t in range(T):
-        keep = steps[act] > t
-        if not keep.all():
-            act, h = act[keep], h[:, keep]
-            if act.size:
-                xin = xin[:, keep]
-        if act.size == 0:
+        alive = run > t
+        if 4 * int(alive.sum()) <= 3 * alive.size:  # compact: keep the pairs still running
+            bi, ni, run, h = bi[alive], ni[alive], run[alive], h[alive]
+            P = {k: (v if k == "H" else v[alive]) for k, v in P.items()}
+            if t % _BLOCK:
+                xin = xin[alive]
+        if bi.size == 0:
             break
-        if t % _BLOCK == 0:
-            xin = _input_block(S, obs[:, :, t:t + _BLOCK] if act.size == N else obs[:, act, t:t + _BLOCK])
-        h = _gru_cell(S, xin[:, :, t % _BLOCK], h)[3]
-        if act.size == N:
-            values[:, :, t] = _gru_head(S, h)
-        else:
-            values[:, act, t] = _gru_head(S, h)
-    return values
+        if t % _BLOCK == 0:  # each pair is a row of one sequence: (P, 1, block) ids or (P, 1, block, I)
+            xin = _input_block(P, obs[bi, ni, t:t + _BLOCK][:, None])[:, 0]
+        h = _gru_cell(P, xin[:, None, t % _BLOCK], h)[3]
+        values[bi, ni, t] = _gru_head(P, h)[:, 0]
+    return np.where(np.arange(T) < steps[..., None], values, 0.0)
 
 
 def gru_backward(params: dict, cache: dict, g_values: np.ndarray) -> dict:

@@ -30,6 +30,7 @@ this machine); without it, jobs run one after the other in this process.
 """
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from pathlib import Path
@@ -64,6 +65,13 @@ def parse_task(text: str) -> tuple[str, int | None]:
     return name, int(length)
 
 
+@functools.lru_cache(maxsize=None)
+def _task(task_text: str):
+    """One task object per task text in a process, so that every job of a task shares its sampled
+    streams (``ptd_tasks.sample_feature_streams`` keeps the last few per task object)."""
+    return make_task(*parse_task(task_text))
+
+
 def run_job(task_text: str, method: str, seeds: int, seed: int, search_seeds: int, search_seed: int,
             episodes: int | None, plugins=()) -> dict:
     """One (task, method) job: the search on its seeds, then the evaluation; a plain dict (picklable).
@@ -72,7 +80,7 @@ def run_job(task_text: str, method: str, seeds: int, seed: int, search_seeds: in
     for p in plugins:
         load_plugin(p)
     t0 = time.perf_counter()
-    task = make_task(*parse_task(task_text))
+    task = _task(task_text)
     found = search(method, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
     row = dict(task=task_text, task_name=task.name, method=method, label=label(method))
     if found["best"] is None:

@@ -28,6 +28,8 @@ Tasks (the PTD paper's tasks follow the description of its public code, see docs
 """
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -163,6 +165,17 @@ def _noise_streams(seed: int, seeds: int) -> tuple[list, list]:
     return [make(c[0]) for c in children], [make(c[1]) for c in children]
 
 
+_RECENT_STREAMS: "OrderedDict" = OrderedDict()  # (id(task), seed, seeds, episodes) -> (weakref(task), streams)
+_RECENT_MAX = 4
+
+
+def _copy_streams(s: TransitionStream) -> TransitionStream:
+    """A copy of ``s`` that shares no array with it."""
+    c = lambda a: None if a is None else a.copy()  # noqa: E731
+    return TransitionStream(c(s.states), c(s.next_states), c(s.rewards), c(s.terminated), c(s.starts), c(s.valid),
+                            c(s.discounts), x=c(s.x), x_next=c(s.x_next), n_states=s.n_states, gamma=s.gamma)
+
+
 def sample_feature_streams(task: NoisyTask, *, seed: int, seeds: int, episodes: int | None = None) -> TransitionStream:
     """Sample ``episodes`` episodes (default: the task's) for each of ``seeds`` seeds spawned from ``seed``.
 
@@ -170,11 +183,29 @@ def sample_feature_streams(task: NoisyTask, *, seed: int, seeds: int, episodes: 
     generator of each seed draws, in the order of that seed's transitions, one ``(F,)`` standard
     normal vector per step (used if ``s_t`` is noisy) and one standard normal per step (scaled by
     ``reward_std[s_t]`` and added to the reward when the transition terminates).
+
+    The result is a function of ``(task, seed, seeds, episodes)`` alone (fresh generators from
+    ``seed``), so the last few are kept per task object and a repeated call returns a copy of the
+    kept streams (equal to a fresh draw, bit for bit; a caller may change its copy freely).
     """
     if not isinstance(task, NoisyTask):
         raise TypeError(f"task must be a NoisyTask, got {type(task).__name__}")
     episodes = task.episodes if episodes is None else episodes
     trans, noise = _noise_streams(seed, seeds)
+    key = (id(task), int(seed), int(seeds), episodes)
+    kept = _RECENT_STREAMS.get(key)
+    if kept is not None and kept[0]() is task:
+        _RECENT_STREAMS.move_to_end(key)
+        return _copy_streams(kept[1])
+    s = _draw_feature_streams(task, trans, noise, episodes)
+    _RECENT_STREAMS[key] = (weakref.ref(task), s)
+    while len(_RECENT_STREAMS) > _RECENT_MAX:
+        _RECENT_STREAMS.popitem(last=False)
+    return _copy_streams(s)
+
+
+def _draw_feature_streams(task: NoisyTask, trans, noise, episodes) -> TransitionStream:
+    """``sample_feature_streams``'s draw from the transition and noise generators of each seed."""
     s = sample_episodes(task.mdp, trans, episodes).as_streams()
     B, K = s.states.shape
     F, n = task.n_features, task.n_states

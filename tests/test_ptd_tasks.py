@@ -53,7 +53,7 @@ def test_same_seed_same_streams_and_error_measure():
     one process, and NumPy and BLAS use one kernel per shape and thread count."""
     task = ptd_elevator(5)
     a = sample_feature_streams(task, seed=7, seeds=2, episodes=5)
-    b = sample_feature_streams(task, seed=7, seeds=2, episodes=5)
+    b = sample_feature_streams(ptd_elevator(5), seed=7, seeds=2, episodes=5)  # a fresh draw, not a kept copy
     np.testing.assert_array_equal(a.x, b.x)
     np.testing.assert_array_equal(a.rewards, b.rewards)
     w_true = np.zeros(6)
@@ -81,3 +81,21 @@ def test_bad_task_arguments_are_one_line_errors():
         make_task("maze")
     with pytest.raises(ValueError, match="seeds must be a positive integer"):
         sample_feature_streams(ptd_y_chain(5), seed=0, seeds=0)
+
+
+def test_repeated_streams_are_copies_equal_to_a_fresh_draw():
+    """A repeated call on one task object returns a copy of the kept streams: equal, bit for bit, to a
+    draw on a new task object, and a caller's change to its copy never reaches a later call."""
+    fields = ("states", "next_states", "rewards", "terminated", "starts", "valid", "discounts", "x", "x_next")
+    task = random_walk_task(7)
+    first = sample_feature_streams(task, seed=3, seeds=3, episodes=6)
+    first.x[...] = np.nan
+    first.rewards[...] = 99.0
+    again = sample_feature_streams(task, seed=3, seeds=3, episodes=6)
+    fresh = sample_feature_streams(random_walk_task(7), seed=3, seeds=3, episodes=6)
+    for name in fields:
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name), err_msg=name)
+        assert not np.shares_memory(getattr(again, name), getattr(first, name)), name
+    assert np.isfinite(again.x).all()
+    other = sample_feature_streams(task, seed=4, seeds=3, episodes=6)  # another seed is another draw
+    assert not np.array_equal(other.rewards, again.rewards)

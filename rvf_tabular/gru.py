@@ -33,7 +33,7 @@ from .rvf import sigmoid as _sig
 from .sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_rate
 
-__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
+__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
            "episodes_of"]
 
 PARAM_NAMES = ("W_z", "W_r", "W_n", "U_z", "U_r", "U_n", "b_z", "b_r", "b_n", "w", "c")
@@ -54,15 +54,6 @@ def gru_init(rngs, n_in: int, hidden: int) -> dict:
     return {name: np.stack([row[name] for row in rows]) for name in PARAM_NAMES}
 
 
-def _input_columns(W, obs):
-    """``W x_t`` -> ``(B, N, H)``: for one-hot inputs given as ids ``obs (B, N)`` the column ``obs`` of
-    each row's ``W``; for feature vectors ``obs (B, N, I)`` (floats) the product ``W x``."""
-    if obs.dtype.kind == "f":
-        return np.einsum("bhi,bni->bnh", W, obs)
-    B = W.shape[0]
-    return W.transpose(0, 2, 1)[np.arange(B)[:, None], obs]
-
-
 def _input_grad(gW, da, obs, rows):
     """Add the gradient of ``W x_t`` into ``gW (B, H, I)`` given ``da = dL/d(W x_t) (B, N, H)``."""
     if obs.dtype.kind == "f":
@@ -73,28 +64,109 @@ def _input_grad(gW, da, obs, rows):
         g[rows, obs[:, j]] += da[:, j]
 
 
+_BLOCK = 64  # steps whose input columns are computed at once (bounds the memory, not the values)
+
+
+def _stacked(params: dict) -> dict:
+    """The gates' parameters side by side: ``W (B, 3H, I)`` (z, r, n), ``U_zr (B, 2H, H)``, ``b_zr (B, 2H)``."""
+    return dict(W=np.concatenate([params["W_z"], params["W_r"], params["W_n"]], axis=1),
+                U_zr=np.concatenate([params["U_z"], params["U_r"]], axis=1),
+                b_zr=np.concatenate([params["b_z"], params["b_r"]], axis=1), U_n=params["U_n"], b_n=params["b_n"],
+                w=params["w"], c=params["c"], H=params["b_z"].shape[1])
+
+
+def _input_block(S: dict, obs: np.ndarray) -> np.ndarray:
+    """``W x_t`` of the three gates for a block of steps: ``obs (B, N, T)`` ids or ``(B, N, T, I)``
+    features -> ``(B, N, T, 3H)``. Each entry is the same sum over the input axis as a per-step, per-gate
+    ``einsum`` (it reduces over ``i`` only; ids select a column exactly)."""
+    if obs.dtype.kind == "f":
+        return np.einsum("bhi,bnti->bnth", S["W"], obs)
+    B = obs.shape[0]
+    return S["W"].transpose(0, 2, 1)[np.arange(B)[:, None, None], obs]
+
+
+def _gru_cell(S: dict, xin: np.ndarray, hp: np.ndarray):
+    """One GRU step on ``N`` sequences per row (module docstring's equations), from the step's input
+    columns ``xin (B, N, 3H)`` (``_input_block``), the previous state ``hp (B, N, H)`` and the stacked
+    parameters ``S`` (``_stacked``) -> ``(z, r, n, h)``. The z and r gates share one ``einsum`` and one
+    sigmoid: each entry is the same sum over the hidden axis and the same elementwise operations as
+    with one call per gate."""
+    H = S["H"]
+    zr = _sig(xin[..., :2 * H] + np.einsum("bhk,bnk->bnh", S["U_zr"], hp) + S["b_zr"][:, None])
+    z, r = zr[..., :H], zr[..., H:]
+    n = np.tanh(xin[..., 2 * H:] + np.einsum("bhk,bnk->bnh", S["U_n"], r * hp) + S["b_n"][:, None])
+    h = (1.0 - z) * hp + z * n
+    return z, r, n, h
+
+
+def _gru_head(S: dict, h: np.ndarray) -> np.ndarray:
+    """The linear head ``v = w . h + c``: ``h (B, N, H)`` -> ``(B, N)``."""
+    return np.einsum("bh,bnh->bn", S["w"], h) + S["c"][:, None]
+
+
 def gru_forward(params: dict, obs: np.ndarray):
     """Forward pass over ``obs (B, N, T)`` observation ids, or ``(B, N, T, I)`` feature vectors (``N``
     sequences per row, each row with its own parameters). Returns ``(values (B, N, T), cache)``."""
     B, N, T = obs.shape[:3]
-    H = params["b_z"].shape[1]
-    h = np.zeros((B, N, H))
+    S = _stacked(params)
+    h = np.zeros((B, N, S["H"]))
     cache = dict(obs=obs, h=[h], z=[], r=[], n=[])
     values = np.empty((B, N, T))
     for t in range(T):
-        o = obs[:, :, t]
+        if t % _BLOCK == 0:
+            xin = _input_block(S, obs[:, :, t:t + _BLOCK])
         hp = h
-        z = _sig(_input_columns(params["W_z"], o) + np.einsum("bhk,bnk->bnh", params["U_z"], hp) + params["b_z"][:, None])
-        r = _sig(_input_columns(params["W_r"], o) + np.einsum("bhk,bnk->bnh", params["U_r"], hp) + params["b_r"][:, None])
-        n = np.tanh(_input_columns(params["W_n"], o) + np.einsum("bhk,bnk->bnh", params["U_n"], r * hp)
-                    + params["b_n"][:, None])
-        h = (1.0 - z) * hp + z * n
-        values[:, :, t] = np.einsum("bh,bnh->bn", params["w"], h) + params["c"][:, None]
+        z, r, n, h = _gru_cell(S, xin[:, :, t % _BLOCK], hp)
+        values[:, :, t] = _gru_head(S, h)
         cache["h"].append(h)
         cache["z"].append(z)
         cache["r"].append(r)
         cache["n"].append(n)
     return values, cache
+
+
+def gru_predict(params: dict, obs: np.ndarray, lengths=None) -> np.ndarray:
+    """``gru_forward``'s values without its backward cache (evaluation only): ``(B, N, T)``.
+
+    ``lengths (N,)`` or ``(B, N)``: the steps of each sequence that are wanted; the values after a
+    sequence's end are 0. The sequences run as one flat batch of (row, sequence) pairs, each pair with
+    its row's parameters, and the batch is compacted to the pairs still running whenever a quarter of
+    them have ended. The values are bit-identical to ``gru_forward``'s: a pair's recurrence reads only
+    its own inputs, state and parameters, and every operation is the same elementwise ufunc or the
+    same ``einsum`` (NumPy's own sum-of-products loop, never BLAS) whose reduction runs over the
+    hidden or input axis only, whose length does not change; the batch axes over which nothing is
+    summed only change their shape.
+    """
+    B, N, T = obs.shape[:3]
+    values = np.zeros((B, N, T))
+    if lengths is None:
+        steps = np.full((B, N), T)
+    else:
+        lengths = np.asarray(lengths)
+        if lengths.shape not in ((N,), (B, N)) or lengths.dtype.kind not in "iu":
+            raise ValueError(f"lengths must be {N} or ({B}, {N}) integers, got shape {lengths.shape}")
+        steps = np.broadcast_to(np.minimum(lengths, T), (B, N))
+    S = _stacked(params)
+    H = S["H"]
+    bi, ni = np.nonzero(steps > 0)
+    run = steps[bi, ni]
+    P = dict(W=S["W"][bi], U_zr=S["U_zr"][bi], b_zr=S["b_zr"][bi], U_n=S["U_n"][bi], b_n=S["b_n"][bi],
+             w=S["w"][bi], c=S["c"][bi], H=H)
+    h = np.zeros((bi.size, 1, H))
+    for t in range(T):
+        alive = run > t
+        if 4 * int(alive.sum()) <= 3 * alive.size:  # compact: keep the pairs still running
+            bi, ni, run, h = bi[alive], ni[alive], run[alive], h[alive]
+            P = {k: (v if k == "H" else v[alive]) for k, v in P.items()}
+            if t % _BLOCK:
+                xin = xin[alive]
+        if bi.size == 0:
+            break
+        if t % _BLOCK == 0:  # each pair is a row of one sequence: (P, 1, block) ids or (P, 1, block, I)
+            xin = _input_block(P, obs[bi, ni, t:t + _BLOCK][:, None])[:, 0]
+        h = _gru_cell(P, xin[:, None, t % _BLOCK], h)[3]
+        values[bi, ni, t] = _gru_head(P, h)[:, 0]
+    return np.where(np.arange(T) < steps[..., None], values, 0.0)
 
 
 def gru_backward(params: dict, cache: dict, g_values: np.ndarray) -> dict:
@@ -214,7 +286,7 @@ def gru(episodes: Episodes, phi=None, w0=0.0, *, alpha, lam, hidden=10, loss="me
 
     def record(k):
         if probe_obs is not None:
-            probe_vals[:, k] = np.where(paths.valid, gru_forward(params, probe_obs)[0], np.nan)
+            probe_vals[:, k] = np.where(paths.valid, gru_predict(params, probe_obs), np.nan)
 
     record(0)
     last = _pack(params)
@@ -307,7 +379,7 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
             raise ValueError(f"eval_streams must have {B} rows (one per row of streams), got {eval_streams.shape[0]}")
         obs_idx = np.asarray(observed, dtype=np.int64)
         v_obs = np.asarray(v_true, dtype=np.float64)[obs_idx]
-        Xe, _, _, Me, Se, _ = episodes_of(eval_streams)
+        Xe, _, _, Me, Se, Le = episodes_of(eval_streams)
         visit = (Se[..., None] == obs_idx) & Me[..., None]                 # (B, Ne, Te, n_obs)
         counts = visit.sum(axis=(1, 2))
         unvisited = (counts == 0).sum(axis=1)
@@ -315,7 +387,10 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
         state_pred = np.empty((B, E + 1, obs_idx.size))
 
         def record(k):
-            pred = gru_forward(params, Xe)[0]                                # (B, Ne, Te)
+            # Only the evaluation episodes still running: the values past an episode's end are 0
+            # instead of the GRU's (finite: the parameters are) values there, and each is multiplied
+            # by a visit indicator of 0, so the sums below are unchanged.
+            pred = gru_predict(params, Xe, Le)                               # (B, Ne, Te)
             mean = np.einsum("bnt,bnto->bo", pred, visit) / np.maximum(counts, 1)
             state_pred[:, k] = np.where(counts > 0, mean, np.nan)
             err_curve[:, k] = np.nanmean(np.where(counts > 0, (mean - v_obs) ** 2, np.nan), axis=1)

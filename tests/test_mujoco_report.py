@@ -182,7 +182,7 @@ def test_the_tables_in_the_docs_are_what_the_report_computes_from_the_committed_
         doc = f.read()
     missing = [line for line in md.splitlines() if line.strip() and line not in doc]
     assert not missing, missing[:3]
-    sets = rep["aggregate"]["sets"]
+    sets = [x for x in rep["aggregate"]["sets"] if x["observe"] == "all"]     # the masked table has its own
     assert [(x["observe"], x["noise"], len(x["tasks"])) for x in sets] == [("all", 0.0, 5), ("all", 0.1, 5)]
     assert all({"ppo", "rppo"} <= {m["method"] for m in x["methods"]} for x in sets)
     assert all(any((c["a"], c["b"]) == ("rppo", "ppo") for c in x["improvement"]) for x in sets)

@@ -188,35 +188,34 @@ def _pins(path) -> dict:
 
 
 def test_the_results_constraints_pin_every_package_the_committed_headers_record():
+    # every committed results header (the MuJoCo run summaries and the docs' results files) must be
+    # reproducible from one constraints file: some file under constraints/ pins exactly every
+    # package version it records
     import glob
-    import os
     import re
     from pathlib import Path
 
     from rvf_tabular import __version__
 
     root = Path(__file__).resolve().parent.parent
-    pins = _pins(root / "constraints" / "results.txt")
+    files = {p.name: _pins(p) for p in sorted((root / "constraints").glob("*.txt"))}
+    assert "results.txt" in files
+    for name, pins in files.items():
+        assert {"numpy", "scipy", "gymnasium", "mujoco", "matplotlib"} <= set(pins), name
     runs = sorted(glob.glob(str(root / "docs" / "mujoco" / "runs" / "*" / "results.json")))
-    others = sorted(set(glob.glob(str(root / "docs" / "*.json"))))
+    others = sorted(glob.glob(str(root / "docs" / "*.json")))
     assert len(runs) >= 100
-    project = {"name": re.search(r'^name = "([^"]+)"', (root / "pyproject.toml").read_text(), re.M).group(1),
-               "version": __version__}
-    mujoco_versions = {}
-    for path in runs:                                     # the MuJoCo summaries' versions are the pins
-        for pkg, version in json.load(open(path))["versions"].items():
-            if pkg == project["name"]:
-                assert version == project["version"], path     # the project itself, from the checkout
-                continue
-            assert pins.get(pkg.lower()) == version, (path, pkg, version)
-            mujoco_versions[pkg] = version
-    recorded_by_others = 0
-    for path in others:
+    project = re.search(r'^name = "([^"]+)"', (root / "pyproject.toml").read_text(), re.M).group(1)
+    used, checked = set(), 0
+    for path in runs + others:
         d = json.load(open(path))
-        versions = d.get("versions") if isinstance(d, dict) else None
-        for pkg, version in (versions or {}).items():
-            recorded_by_others += 1
-            assert pkg.lower() in pins, (os.path.basename(path), pkg)
-            if pkg not in mujoco_versions:
-                assert pins[pkg.lower()] == version, (os.path.basename(path), pkg, version)
-    assert recorded_by_others > 0 and {"numpy", "scipy", "gymnasium", "mujoco", "matplotlib"} <= set(pins)
+        versions = dict((d.get("versions") or {}) if isinstance(d, dict) else {})
+        if not versions:
+            continue
+        if project in versions:
+            assert versions.pop(project) == __version__, path     # the project itself, from the checkout
+        match = [n for n, pins in files.items() if all(pins.get(k.lower()) == v for k, v in versions.items())]
+        assert match, (path, versions)
+        used.update(match)
+        checked += 1
+    assert checked > len(runs) and used == set(files), (checked, used)   # no constraints file is unused

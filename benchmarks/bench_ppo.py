@@ -20,7 +20,6 @@ so a load change on a shared machine affects both sides alike.
 """
 from __future__ import annotations
 
-import os
 import sys
 import tempfile
 import time

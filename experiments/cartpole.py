@@ -414,7 +414,6 @@ def plot(results, path):
 
     x = np.asarray(results["transitions"])
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [3, 2]})
-    starts = [np.asarray(e["final_per_sample"], dtype=float) for e in results["methods"].values()]
     v0 = [e["rmsve_mean"][0] for e in results["methods"].values() if e["rmsve_mean"][0] is not None]
     top = 1.1 * max(v0) if v0 and np.isfinite(max(v0)) else 1.0
     notes = []

@@ -372,9 +372,8 @@ def main(argv=None) -> int:
     bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
     if bad:
         p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
-    import gymnasium
 
-    from rvf_tabular.deep.envs import EnvError, make_env
+    from rvf_tabular.deep.envs import make_env
 
     if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
         p.error(f"--scheduler must be a Dask scheduler address such as tcp://HOST:8786, got {args.scheduler!r}")

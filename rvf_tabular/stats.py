@@ -19,7 +19,6 @@ called.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

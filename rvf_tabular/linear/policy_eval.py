@@ -21,7 +21,7 @@ from scipy.special import expit
 
 from ..errors import divergence_bound
 from ..learners import get_learner, learner_names, run_stream
-from .metrics import mean_and_stderr, rmsve_vbeta
+from .metrics import rmsve_vbeta
 
 __all__ = ["PAPER_GRIDS", "grid", "GroundTruth", "Evaluation", "score_configs", "best_config",
            "paired_difference", "verdict", "Progress"]

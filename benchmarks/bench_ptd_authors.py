@@ -14,8 +14,8 @@ not count against the authors' code; their results and plots go to a temporary f
 import the old ``gym`` package only for its ``spaces``; if it is not installed, ``gymnasium`` stands
 in for it, and a plot style later matplotlib renamed (``seaborn-white``) is looked up by its new name. ``--seeds S`` takes the first S seeds of ``seed.txt``.
 
-Against it, the whole command ``python -m experiments.ptd_figure --methods ptd,td_lambda,etd_variable,etd_fixed
---seeds S`` (both tasks, lengths 5-25, results.json and the figure), as a fresh process. The two
+Against it, the whole command ``python -m experiments.ptd_figure --methods
+ptd,td_lambda_sd,etd:interest=variable,etd:interest=fixed --seeds S`` (both tasks, lengths 5-25, results.json and the figure), as a fresh process. The two
 alternate for ``--rounds`` rounds; the ratio of the authors' time to rvf's (the same work) is
 reported per round and as the median. Without --ptd-code only the rvf command is timed.
 
@@ -32,7 +32,10 @@ from rvf_tabular.cli import OneLineParser, int_in
 
 from .end_to_end import load_average, python_command, time_process
 
-METHODS = "ptd,td_lambda,etd_variable,etd_fixed"
+#: the authors' four scripts: ptd.py, etrace.py (TD(lambda) with lambda 0 on the fully observed states),
+#: etd.py (variable interest) and etd_fixed.py; ``td_lambda`` would name constant-lambda TD(lambda),
+#: which ptd_figure searches, so not the same work
+METHODS = "ptd,td_lambda_sd,etd:interest=variable,etd:interest=fixed"
 
 # Runs the authors' LinearFA scripts as their shell scripts do, all in this one interpreter.
 _DRIVER = """

@@ -5,7 +5,10 @@ learner's declared grid), the output-folder check and progress lines."""
 from __future__ import annotations
 
 import itertools
+import multiprocessing
+import os
 import sys
+from concurrent.futures import ProcessPoolExecutor
 import time
 from pathlib import Path
 
@@ -22,7 +25,8 @@ from rvf_tabular.rvf import sigmoid
 from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
 
 __all__ = ["run_method", "error_curves", "summarize", "grid", "search", "check_out_dir", "write_text_atomic",
-           "Progress", "learned_beta_summary", "parse_methods", "search_tasks", "load_plugins", "add_plugin_argument", "label"]
+           "Progress", "learned_beta_summary", "parse_methods", "search_tasks", "load_plugins", "add_plugin_argument", "label",
+           "available_cores", "worker_pool"]
 
 
 def parse_methods(parser, text: str, *, context: str = "tasks") -> list[str]:
@@ -181,6 +185,22 @@ def learned_beta_summary(task: NoisyTask, streams, out) -> dict:
     om = out.extras["omega"][ok, -1]
     res["sigmoid_omega"] = sigmoid(om).mean(axis=0)  # sigmoid(omega_d) per beta feature, mean over seeds
     return res
+
+
+def available_cores() -> int:
+    """The number of cores this process may run on (the default number of worker processes)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:   # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes for independent jobs: forked from this process where the
+    platform allows it (no second start-up and import), else spawned. A job computes the same
+    numbers in either, so the results do not depend on the pool."""
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method))
 
 
 def write_text_atomic(path: Path, text: str) -> Path:

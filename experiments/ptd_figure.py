@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import sys
 import time
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -47,14 +48,16 @@ from rvf_tabular.learners import parse_method
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.ptd_tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
 
-from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_curves, label, learned_beta_summary,
-                           load_plugins, parse_methods, run_method, search, search_tasks, summarize)
+from .peers_common import (Progress, add_plugin_argument, available_cores, worker_pool, check_out_dir, error_curves, label,
+                           learned_beta_summary, load_plugins, parse_methods, run_method, search, search_tasks,
+                           summarize)
 
 PAPER_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed")
 SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "ortd:lam=0.9:view=offline",
                     "rtd:lam=0.9:view=offline", "gru")
 ALL_METHODS = PAPER_METHODS + SEARCHED_METHODS
 TASK_NAMES = ("ychain", "elevator")
+PTD_EPISODES = {"ychain": 100, "elevator": 200}   # the episodes per seed, for the order of the jobs
 #: the PTD paper's learning rates for lengths 5, 10, 15, 20, 25
 PAPER_ALPHAS = {
     "ychain": {"ptd": (0.1,) * 5, "td_lambda_sd": (0.05, 0.03, 0.01, 0.01, 0.01),
@@ -71,29 +74,22 @@ def paper_alpha(task: str, method: str, length: int) -> float:
 
 
 def paper_runs(task_name: str, lengths, methods, args) -> dict:
-    """The methods run at the paper's rates, at every length, as one lock-step batch per learner
-    (``evaluate.run_task_batch``: the lengths' streams stacked, ETD's two interest settings together).
+    """The methods run at the paper's rates, at every length, as one lock-step batch
+    (``evaluate.run_task_batch``: the lengths' streams stacked, the linear-trace methods together).
     Returns ``{(length, method): (task, streams, out, err)}``; every number is that of a run per
     length and method (rows are independent)."""
     tasks = {n: make_task(task_name, n) for n in lengths}
     streams = {n: sample_feature_streams(tasks[n], seed=args.seed, seeds=args.seeds, episodes=args.episodes)
                for n in lengths}
-    by_learner: dict = {}
-    for m in methods:
-        if m in PAPER_ALPHAS[task_name]:
-            name, fixed = parse_method(m)
-            by_learner.setdefault(name, []).append((m, fixed))
+    keys = [(n, m) for m in methods if m in PAPER_ALPHAS[task_name] for n in lengths]
+    items = [(tasks[n], streams[n], dict(parse_method(m)[1], alpha=paper_alpha(task_name, m, n))) for n, m in keys]
     done = {}
-    for name, specs in by_learner.items():
-        keys = [(n, m) for m, _ in specs for n in lengths]
-        items = [(tasks[n], streams[n], dict(fixed, alpha=paper_alpha(task_name, m, n)))
-                 for m, fixed in specs for n in lengths]
-        for (n, m), (t, st, _), (out, err) in zip(keys, items, run_task_batch(items, name)):
-            done[(n, m)] = (t, st, out, err)
+    for (n, m), (t, st, _), (out, err) in zip(keys, items, run_task_batch(items, [m for _, m in keys])):
+        done[(n, m)] = (t, st, out, err)
     return done, tasks, streams
 
 
-def run_cell(task_name: str, length: int, methods, args, progress: Progress, paper=None, task=None,
+def run_cell(task_name: str, length: int, methods, args, progress: Progress | None, paper=None, task=None,
              streams=None, found_searches=None) -> tuple[list, dict, dict, dict]:
     """One task and length: every method on the same ``args.seeds`` seeds (common random numbers);
     ``paper``: the runs at the paper's rates already done (``paper_runs``); ``found_searches``: the
@@ -114,7 +110,8 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress, pap
             if found["best"] is None:
                 rows.append(dict(task=task_name, length=length, method=m, final_mean=None, final_se=None,
                                  seeds=0, note="every searched setting diverged"))
-                progress.step(f"{task.name} {m}: every setting diverged in the search")
+                if progress is not None:
+                    progress.step(f"{task.name} {m}: every setting diverged in the search")
                 continue
             hyper = dict(found["best"]["setting"])
         if (length, m) in paper:
@@ -130,7 +127,8 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress, pap
         if parse_method(m)[0] == "rtd":
             betas[m] = learned_beta_summary(task, streams, out)
         fm = "diverged" if s["final_mean"] is None else f"{s['final_mean']:.4f}"
-        progress.step(f"{task.name} {m}: final MSE {fm} ({s['seeds']} seeds)")
+        if progress is not None:
+            progress.step(f"{task.name} {m}: final MSE {fm} ({s['seeds']} seeds)")
     return rows, curves, searches, betas
 
 
@@ -183,6 +181,9 @@ def build_parser() -> OneLineParser:
                    help="episodes per seed (default: the paper's, 100 Y-chain / 200 elevator)")
     p.add_argument("--curve-length", type=positive_int, default=None,
                    help="length whose curves are plotted, one of --lengths (default 10 if run, else the first)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes, one (task, length) job each at a time (default: the cores available, "
+                        "at most one per job; 1: every length of a task in one batch in this process)")
     p.add_argument("--out", type=Path, default=Path("runs/ptd_figure"), help="output folder (default runs/ptd_figure)")
     return p
 
@@ -217,8 +218,38 @@ def parse_args(argv=None):
         args.search_seed = args.seed + 1000
     if args.search_seed == args.seed:
         parser.error("--search-seed must differ from --seed (the search runs on separate seeds)")
+    if args.workers is None:
+        args.workers = available_cores()
     args.out = check_out_dir(parser, args.out)
     return args
+
+
+def run_lengths(task_name: str, lengths, args, progress: Progress | None = None) -> dict:
+    """One task at ``lengths``: the paper-rate runs as one batch (``paper_runs``), each search as one
+    batch over the lengths (``search_tasks``), then ``run_cell`` per length. Returns ``{length:
+    (rows, curves, searches, betas)}``; the numbers do not depend on which lengths run together."""
+    from rvf_tabular.learners import load_plugin
+    for source in args.plugin:   # a worker process starts without the plugins
+        load_plugin(source)
+    paper, tasks, streams = paper_runs(task_name, lengths, args.methods, args)
+    found = {}
+    for m in args.methods:
+        if m not in PAPER_ALPHAS[task_name]:
+            for n, f in search_tasks(m, tasks, seed=args.search_seed, seeds=args.search_seeds,
+                                     episodes=args.episodes).items():
+                found.setdefault(n, {})[m] = f
+    return {n: run_cell(task_name, n, args.methods, args, progress, paper, tasks[n], streams[n], found.get(n))
+            for n in lengths}
+
+
+def jobs_for(args) -> list[tuple[str, list]]:
+    """The ``(task, lengths)`` jobs: in one process, one per task (every length in one lock-step
+    batch); with workers, one per task and length, the longest streams first (a batch's step costs
+    grow with its rows, so on several cores smaller batches side by side finish sooner)."""
+    if args.workers == 1:
+        return [(t, list(args.lengths)) for t in args.tasks]
+    return sorted(((t, [n]) for t in args.tasks for n in args.lengths),
+                  key=lambda job: -(job[1][0] * PTD_EPISODES[job[0]]))
 
 
 def main(argv=None) -> int:
@@ -230,18 +261,26 @@ def main(argv=None) -> int:
                    config=dict(tasks=args.tasks, lengths=args.lengths, methods=args.methods, seeds=args.seeds,
                                seed=args.seed, search_seeds=args.search_seeds, search_seed=args.search_seed,
                                episodes=args.episodes, paper_alphas=PAPER_ALPHAS, gamma=1.0, plugins=args.plugin,
+                               workers=args.workers,
                                error="mean over the fully observed states of (w . x(s) - v_pi(s))^2"))
+    jobs = jobs_for(args)
+    done = {}
+    if args.workers == 1:
+        for t, lengths in jobs:
+            done.update({(t, n): cell for n, cell in run_lengths(t, lengths, args, progress).items()})
+    else:
+        with worker_pool(min(args.workers, len(jobs))) as pool:
+            futures = {pool.submit(run_lengths, t, lengths, args): t for t, lengths in jobs}
+            plotting.pyplot()   # while the workers compute
+            for fut in as_completed(futures):
+                for n, cell in fut.result().items():
+                    done[(futures[fut], n)] = cell
+                    for r in cell[0]:
+                        fm = "diverged" if r["final_mean"] is None else f"{r['final_mean']:.4f}"
+                        progress.step(f"{futures[fut]}{n} {r['method']}: final MSE {fm} ({r['seeds']} seeds)")
     for t in args.tasks:
-        paper, tasks, streams = paper_runs(t, args.lengths, args.methods, args)
-        found = {}
-        for m in args.methods:
-            if m not in PAPER_ALPHAS[t]:
-                for n, f in search_tasks(m, tasks, seed=args.search_seed, seeds=args.search_seeds,
-                                         episodes=args.episodes).items():
-                    found.setdefault(n, {})[m] = f
         for n in args.lengths:
-            rows, curves, searches, betas = run_cell(t, n, args.methods, args, progress, paper, tasks[n], streams[n],
-                                                     found.get(n))
+            rows, curves, searches, betas = done[(t, n)]
             results["rows"] += rows
             results["curves"].setdefault(t, {})[str(n)] = curves
             results["searches"].setdefault(t, {})[str(n)] = searches

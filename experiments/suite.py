@@ -21,8 +21,10 @@ the PTD paper's state-dependent one is ``td_lambda_sd``.
 
 Tasks are ``name`` or ``name:length`` (``ychain``, ``elevator``, ``random_walk``; ``rvf_ychain`` and
 ``two_corridors`` have no length), lengths in [2, 1000].
-``--scheduler ADDRESS`` sends each (task, method) job to a Dask cluster (``local`` starts one on
-this machine); without it, jobs run one after the other in this process.
+Jobs, one per (task, method), run in ``--workers`` local processes (default: the cores this process
+may use, at most one per job; the longest kinds first: the GRU, then RTD's forward view), or with
+``--scheduler ADDRESS`` on a Dask cluster (``local`` starts one on this machine). Every job computes
+the same numbers wherever it runs, so the results do not depend on either.
 
     python -m experiments.suite --out runs/suite
     python -m experiments.suite --tasks ychain:5,elevator:5 --methods ptd,rtd --seeds 5 --out /tmp/s
@@ -33,17 +35,19 @@ from __future__ import annotations
 import functools
 import sys
 import time
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 
 from rvf_tabular import plotting
 from rvf_tabular.cli import OneLineParser, nonnegative_int, positive_int
+from rvf_tabular.learners import parse_method
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.ptd_tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
 
-from .peers_common import (Progress, add_plugin_argument, check_out_dir, error_curves, label, load_plugins,
-                           parse_methods, run_method, search, summarize, write_text_atomic)
+from .peers_common import (Progress, add_plugin_argument, available_cores, worker_pool, check_out_dir, error_curves, label,
+                           load_plugins, parse_methods, run_method, search, summarize, write_text_atomic)
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
 DEFAULT_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "td0",
@@ -151,6 +155,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--search-seed", type=nonnegative_int, default=None,
                    help="integer seed of the searches (default --seed + 1000)")
     p.add_argument("--episodes", type=positive_int, default=None, help="episodes per seed (default: each task's)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="local worker processes (default: the cores available, at most one per job; 1 runs "
+                        "every job in this process)")
     p.add_argument("--scheduler", default=None,
                    help="Dask scheduler address for the jobs, or 'local' for a cluster on this machine")
     p.add_argument("--out", type=Path, default=Path("runs/suite"), help="output folder (default runs/suite)")
@@ -184,8 +191,21 @@ def parse_args(argv=None):
             import dask.distributed  # noqa: F401
         except ImportError:
             parser.error("--scheduler needs dask.distributed, which is not installed (pip install 'dask[distributed]')")
+    if args.scheduler is not None and args.workers not in (None, 1):
+        parser.error("--workers and --scheduler exclude each other (the cluster has its own workers)")
+    if args.workers is None:
+        args.workers = available_cores()
     args.out = check_out_dir(parser, args.out)
     return args
+
+
+def longest_first(jobs):
+    """The jobs in the order a pool should start them: the GRU's (backpropagation through every
+    episode), then RTD's forward view (whole episodes), then the rest, each kind in its given order."""
+    def kind(job):
+        name, fixed = parse_method(job[1])
+        return 0 if name == "gru" else 1 if fixed.get("view") == "offline" else 2
+    return sorted(jobs, key=kind)
 
 
 def _client(address: str):
@@ -202,13 +222,23 @@ def main(argv=None) -> int:
     common = (args.seeds, args.seed, args.search_seeds, args.search_seed, args.episodes, tuple(args.plugin))
     progress = Progress("suite", len(jobs))
     done = []
-    if args.scheduler is None:
+    workers = min(args.workers, len(jobs))
+    if args.scheduler is None and workers == 1:
         for t, m in jobs:
             r = run_job(t, m, *common)
             done.append(r)
             _report(progress, r)
+    elif args.scheduler is None:
+        by_key = {}
+        with worker_pool(workers) as pool:
+            futures = [pool.submit(run_job, t, m, *common) for t, m in longest_first(jobs)]
+            for fut in as_completed(futures):
+                r = fut.result()
+                by_key[(r["row"]["task"], r["row"]["method"])] = r
+                _report(progress, r)
+        done = [by_key[j] for j in jobs]
     else:
-        from dask.distributed import as_completed
+        from dask.distributed import as_completed as dask_completed
 
         try:
             client = _client(args.scheduler)
@@ -217,7 +247,7 @@ def main(argv=None) -> int:
         try:
             futures = [client.submit(run_job, t, m, *common, pure=False) for t, m in jobs]
             by_key = {}
-            for fut in as_completed(futures):
+            for fut in dask_completed(futures):
                 r = fut.result()
                 by_key[(r["row"]["task"], r["row"]["method"])] = r
                 _report(progress, r)
@@ -229,7 +259,7 @@ def main(argv=None) -> int:
                    rows=rows, curves={}, searches={}, wall_time_s=progress.elapsed,
                    config=dict(tasks=args.tasks, methods=args.methods, seeds=args.seeds, seed=args.seed,
                                search_seeds=args.search_seeds, search_seed=args.search_seed,
-                               episodes=args.episodes, scheduler=args.scheduler, plugins=args.plugin,
+                               episodes=args.episodes, scheduler=args.scheduler, workers=workers, plugins=args.plugin,
                                criterion="search: smallest mean area under the curve, no diverged seed"))
     for r in done:
         results["curves"].setdefault(r["row"]["task"], {})[r["row"]["method"]] = r["curve"]

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
-from .learners import _needs_episodes, get_learner, parse_method, run_episodes, run_stream
+from .learners import _needs_episodes, get_learner, parse_method, run_episodes, run_stacked, run_stream
 from .peers import PER_STATE_UPPER, state_table
 from .td import LearnerOutput
 from .mdp import TabularMDP
@@ -256,31 +256,91 @@ def _task_kwargs(task, learner, fixed: dict, hyper: dict) -> dict:
     return kw
 
 
-def run_task_batch(items, method: str, *, on_divergence: str = "mark"):
-    """``run_task`` for several ``(task, streams, hyper)`` items in one lock-step batch: the same
-    method on tasks of different sizes (a chain at several lengths) with the same feature count and
-    number of episodes, its rows stacked (states renumbered so that every item's terminal state is the
-    largest one's, per-state parameters padded with zeros, streams padded at the end). Rows are
-    independent, so every item's numbers are those of ``run_task`` on it alone. Returns the list of
-    ``(LearnerOutput, error)``. Learners without a step driver (the GRU, RTD's forward view) run item
-    by item."""
-    name, fixed = parse_method(method)
-    learner = get_learner(name)
-    kws = [_task_kwargs(t, learner, fixed, h) for t, _, h in items]
+def run_task_batch(items, method, *, on_divergence: str = "mark"):
+    """``run_task`` for several ``(task, streams, hyper)`` items in one lock-step batch.
+
+    ``method``: one method spec for every item, or a list of one spec per item. Items of one method
+    on tasks of different sizes (a chain at several lengths) with the same feature count, number of
+    episodes and divergence bound are stacked (states renumbered so that every item's terminal state
+    is the largest one's, per-state parameters padded with zeros, streams padded at the end); items
+    of different linear-trace methods (PTD, ETD(lambda), TD(lambda) with a state-dependent lambda:
+    ``Learner.trace``) share that batch too (``learners.run_stacked``). Rows are independent, so every
+    item's numbers are those of ``run_task`` on it alone. Returns the list of ``(LearnerOutput,
+    error)``. Learners without a step driver (the GRU, RTD's forward view) run item by item.
+    """
+    items = list(items)
+    methods = [method] * len(items) if isinstance(method, str) else list(method)
+    if len(methods) != len(items):
+        raise ValueError(f"method must be one spec or one per item ({len(items)}), got {len(methods)}")
+    parsed = [parse_method(m) for m in methods]
+    learners = [get_learner(n) for n, _ in parsed]
+    kws = [_task_kwargs(t, lr, fixed, h) for (t, _, h), lr, (_, fixed) in zip(items, learners, parsed)]
     tasks = [t for t, _, _ in items]
     streams = [s for _, s, _ in items]
-    same = (len({t.n_features for t in tasks}) == 1 and len({s.n_episodes for s in streams}) == 1
-            and len({t.divergence_bound for t in tasks}) == 1 and learner.stream is not None
-            and not (learner.stream_fn is not None and any(_needs_episodes(k) for k in kws)))
-    scalar_keys = [k for k in kws[0] if k not in learner.per_state and k not in learner.stream_hyper]
-    same = same and all(_same_value(k0[k], k1[k]) for k0 in kws[:1] for k1 in kws[1:] for k in scalar_keys)
-    if len(items) == 1 or not same:
-        return [run_task(t, method, s, h, on_divergence=on_divergence) for t, s, h in items]
+    groups: dict = {}   # method spec -> item indices, in order of first appearance
+    for i, m in enumerate(methods):
+        groups.setdefault(m, []).append(i)
+    stackable = (len({t.n_features for t in tasks}) == 1 and len({s.n_episodes for s in streams}) == 1
+                 and len({t.divergence_bound for t in tasks}) == 1
+                 and all(_stackable(learners[idx[0]], [kws[i] for i in idx]) for idx in groups.values()))
+    if len(groups) > 1 and not (stackable and all(lr.trace is not None for lr in learners)):
+        res = [None] * len(items)
+        for m, idx in groups.items():
+            for i, r in zip(idx, run_task_batch([items[i] for i in idx], m, on_divergence=on_divergence)):
+                res[i] = r
+        return res
+    if len(items) == 1 or not stackable:
+        return [run_task(t, m, s, h, on_divergence=on_divergence) for (t, s, h), m in zip(items, methods)]
+    # one part per learner where its specs' per-batch settings agree (ETD's two interests), else per spec
+    by_name: dict = {}
+    for m, idx in groups.items():
+        by_name.setdefault(parsed[idx[0]][0], []).append(idx)
+    part_idx = []
+    for name, idxs in by_name.items():
+        union = [i for idx in idxs for i in idx]
+        part_idx += [union] if _stackable(learners[union[0]], [kws[i] for i in union]) else idxs
+    order = [i for idx in part_idx for i in idx]
     N = max(t.n_states for t in tasks)
     K = max(s.shape[1] for s in streams)
-    Bs = [s.shape[0] for s in streams]
-    merged = _stack_streams(streams, N, K)
-    kw = {k: kws[0][k] for k in scalar_keys}
+    unique = list({id(streams[i]): streams[i] for i in order}.values())   # items sharing streams share rows
+    first = np.cumsum([0] + [u.shape[0] for u in unique])
+    at = {id(u): int(f) for u, f in zip(unique, first)}
+    rows = np.concatenate([at[id(streams[i])] + np.arange(streams[i].shape[0]) for i in order])
+    merged = _stack_streams(unique, N, K)
+    parts = [(parsed[idx[0]][0], _merged_kw(learners[idx[0]], [kws[i] for i in idx], [tasks[i] for i in idx],
+                                            [streams[i].shape[0] for i in idx], N),
+              sum(streams[i].shape[0] for i in idx)) for idx in part_idx]
+    with divergence_bound(tasks[0].divergence_bound):
+        if len(parts) == 1:
+            out = run_stream(parts[0][0], merged, rows=rows, on_divergence=on_divergence, **parts[0][1])
+        else:
+            out = run_stacked(parts, merged, rows=rows, records=True, on_divergence=on_divergence)
+    res, lo = [None] * len(items), 0
+    for i in order:
+        t, s, lr = tasks[i], streams[i], learners[i]
+        sl = slice(lo, lo + s.shape[0])
+        lo += s.shape[0]
+        keep = out.extras if len(parts) == 1 else \
+            {k: v for k, v in out.extras.items() if k in getattr(lr.trace, "records", ())}
+        extras = {k: (v[sl, : s.shape[1]] if v.ndim == 2 else v[sl]) for k, v in keep.items()}
+        o = LearnerOutput(out.weights[sl], out.diverged_at[sl], extras)
+        res[i] = (o, t.error(o.weights))
+    return res
+
+
+def _stackable(learner, kws) -> bool:
+    """Whether items of ``learner`` with keyword arguments ``kws`` can share one batch: a step
+    driver, no option that needs whole episodes, and the same value of every per-batch setting."""
+    if learner.stream is None or (learner.stream_fn is not None and any(_needs_episodes(k) for k in kws)):
+        return False
+    scalar_keys = [k for k in kws[0] if k not in learner.per_state and k not in learner.stream_hyper]
+    return all(_same_value(kws[0][k], kk[k]) for kk in kws[1:] for k in scalar_keys)
+
+
+def _merged_kw(learner, kws, tasks, Bs, N) -> dict:
+    """One learner's keyword arguments for its items stacked: per-batch settings once, step sizes
+    concatenated per row, per-state tables padded to ``N`` states and concatenated."""
+    kw = {k: kws[0][k] for k in kws[0] if k not in learner.per_state and k not in learner.stream_hyper}
     for k in learner.stream_hyper:
         if k not in learner.per_state:
             kw[k] = np.concatenate([np.broadcast_to(np.asarray(kk[k], dtype=np.float64), (b,)) for kk, b in zip(kws, Bs)])
@@ -292,16 +352,7 @@ def run_task_batch(items, method: str, *, on_divergence: str = "mark"):
             tab = state_table(k, kk[k], b, t.n_states, upper=PER_STATE_UPPER.get(k, 1.0))[:, :t.n_states]
             parts.append(np.pad(tab, ((0, 0), (0, N - t.n_states))))
         kw[k] = np.concatenate(parts)
-    with divergence_bound(tasks[0].divergence_bound):
-        out = run_stream(name, merged, on_divergence=on_divergence, **kw)
-    res, lo = [], 0
-    for t, s, b in zip(tasks, streams, Bs):
-        sl = slice(lo, lo + b)
-        lo += b
-        extras = {k: (v[sl, : s.shape[1]] if v.ndim == 2 else v[sl]) for k, v in out.extras.items()}
-        o = LearnerOutput(out.weights[sl], out.diverged_at[sl], extras)
-        res.append((o, t.error(o.weights)))
-    return res
+    return kw
 
 
 def _same_value(a, b) -> bool:
@@ -312,19 +363,26 @@ def _same_value(a, b) -> bool:
 
 def _stack_streams(streams, N: int, K: int) -> TransitionStream:
     """Streams of tasks of different sizes as one batch: terminal / padding state ``N``, padded to ``K``."""
-    def pad(a, fill):
-        width = [(0, 0), (0, K - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
-        return np.pad(a, width, constant_values=fill)
+    B = sum(s.shape[0] for s in streams)
 
-    def renum(a, n):
-        return np.where(a >= n, N, a)
-    cat = lambda f: np.concatenate([f(s) for s in streams])  # noqa: E731
-    return TransitionStream(cat(lambda s: pad(renum(s.states, s.n_states), N)),
-                            cat(lambda s: pad(renum(s.next_states, s.n_states), N)),
-                            cat(lambda s: pad(s.rewards, 0.0)), cat(lambda s: pad(s.terminated, False)),
-                            cat(lambda s: pad(s.starts, False)), cat(lambda s: pad(s.valid, False)),
-                            cat(lambda s: pad(s.discounts, 0.0)), cat(lambda s: pad(s.x, 0.0)),
-                            cat(lambda s: pad(s.x_next, 0.0)), N, streams[0].gamma)
+    def cat(get, fill, dtype, renumber=False):
+        first = get(streams[0])
+        if first.ndim == 3:   # features: stored time first (a (B, K, F) view), as the drivers read them
+            out = np.empty((K, B) + first.shape[2:], dtype=dtype).transpose(1, 0, 2)
+        else:
+            out = np.empty((B, K), dtype=dtype)
+        lo = 0
+        for s in streams:
+            a = get(s)
+            out[lo: lo + a.shape[0], : a.shape[1]] = np.where(a >= s.n_states, N, a) if renumber else a
+            out[lo: lo + a.shape[0], a.shape[1]:] = fill
+            lo += a.shape[0]
+        return out
+    return TransitionStream(cat(lambda s: s.states, N, np.int64, True), cat(lambda s: s.next_states, N, np.int64, True),
+                            cat(lambda s: s.rewards, 0.0, np.float64), cat(lambda s: s.terminated, False, bool),
+                            cat(lambda s: s.starts, False, bool), cat(lambda s: s.valid, False, bool),
+                            cat(lambda s: s.discounts, 0.0, np.float64), cat(lambda s: s.x, 0.0, np.float64),
+                            cat(lambda s: s.x_next, 0.0, np.float64), N, streams[0].gamma)
 
 
 def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):

@@ -33,8 +33,8 @@ The learner protocol (what ``register_learner`` asks of your own method; give at
   (``per_state``) as ``(B, n_states + 1)`` tables; ``init(theta0 (B, F), omega0 (B, F)) -> carry`` and
   ``step(carry, x, r, discount, x_next, start, active) -> carry`` for one transition of every row
   (``(B, F)`` features, ``(B,)`` rewards / discounts / episode-start / active flags). A step that
-  declares the keywords ``s`` / ``s_next`` / ``end`` also gets the state indices of ``s_t`` and
-  ``s_{t+1}`` and the flag of a transition that ends an episode. ``carry`` has a ``theta``
+  declares the keywords ``s`` / ``s_next`` / ``end`` / ``t`` also gets the state indices of ``s_t``
+  and ``s_{t+1}``, the flag of a transition that ends an episode, and the transition's index. ``carry`` has a ``theta``
   attribute (and ``omega`` if the learner has emphasis weights); the driver reads them at checkpoints
   and may overwrite rows of them in place (frozen diverged rows); a ``record`` dict attribute of
   ``(B,)`` arrays is kept per step in ``extras``. ``run_stream`` is the one driver of every step learner.
@@ -81,7 +81,7 @@ from .sampling import Episodes, TransitionStream
 from .td import LearnerOutput, check_rate, dot
 
 __all__ = ["Learner", "LearnerOutput", "LEARNERS", "ALIASES", "register_learner", "get_learner", "learner_names",
-           "run_episodes", "run_stream", "PREDICTS", "DEFAULT_GRID", "search_grid", "parse_method", "method_key",
+           "run_episodes", "run_stream", "run_stacked", "PREDICTS", "DEFAULT_GRID", "search_grid", "parse_method", "method_key",
            "method_label", "load_plugin", "PluginError", "resolve_alias"]
 
 PREDICTS = ("values", "paths")
@@ -115,6 +115,8 @@ class Learner:
             parameter used unless one is given (PTD's ``beta``: the task's ``beta``).
         search: the grid experiments tune on (``{name: values}``), None for ``DEFAULT_GRID``.
         stream_fn: the streams driver, or None.
+        trace: for a linear-trace learner (``td.trace_td_step``), its trace rule
+            (``peers.ptd_trace``): rows of such learners can share one batch (``run_stacked``).
     """
 
     name: str
@@ -129,6 +131,7 @@ class Learner:
     task_params: dict = field(default_factory=dict)
     search: dict | None = None
     stream_fn: Callable | None = None
+    trace: Callable | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or any(c in self.name for c in " ,/:=") \
@@ -137,7 +140,7 @@ class Learner:
                              f"got {self.name!r}")
         if not isinstance(self.label, str) or not self.label.strip():
             raise ValueError(f"label must be a non-empty string, got {self.label!r}")
-        for key in ("fn", "stream", "stream_fn"):
+        for key in ("fn", "stream", "stream_fn", "trace"):
             v = getattr(self, key)
             if v is not None and not callable(v):
                 raise TypeError(f"{key} must be callable or None, got {type(v).__name__}")
@@ -451,14 +454,17 @@ def _step_hyper(learner: Learner, hyper: dict, B: int, n_states) -> dict:
 
 
 def _feature_source(stream: TransitionStream, features, rows):
-    """``(F, chunk(t0, t1) -> (X, Xn))``: the per-visit features of the stream, a feature table indexed
-    by state, or a callable ``(..., d) -> (..., F)`` of continuous states (with ``n_features``)."""
+    """``(F, chunk(t0, t1) -> (X, Xn))``: the features of steps ``t0 .. t1 - 1`` of every row, time
+    first (``(t1 - t0, B, F)``, contiguous, so each step's features are one block): the stream's
+    per-visit features, a feature table indexed by state, or a callable ``(..., d) -> (..., F)`` of
+    continuous states (with ``n_features``)."""
+    # time first: a view for features stored time first (the PTD tasks' streams), else one copy
+    tm = (lambda a: np.ascontiguousarray(a.transpose(1, 0, 2))) if rows is None else \
+        (lambda a: np.take(a.transpose(1, 0, 2), rows, axis=1))  # noqa: E731
     if stream.x is not None:
         if features is not None:
             raise ValueError("the stream carries per-visit features (stream.x); give features=None")
-        full = rows is None
-        return stream.x.shape[2], lambda t0, t1: ((stream.x[:, t0:t1], stream.x_next[:, t0:t1]) if full else
-                                                  (stream.x[rows, t0:t1], stream.x_next[rows, t0:t1]))
+        return stream.x.shape[2], lambda t0, t1: (tm(stream.x[:, t0:t1]), tm(stream.x_next[:, t0:t1]))
     if isinstance(features, np.ndarray):
         table = features
         if stream.n_states is None or table.ndim != 2 or table.shape[0] != stream.n_states + 1:
@@ -466,7 +472,7 @@ def _feature_source(stream: TransitionStream, features, rows):
                              f"got {table.shape}")
         S = stream.states if rows is None else stream.states[rows]
         S1 = stream.next_states if rows is None else stream.next_states[rows]
-        return table.shape[1], lambda t0, t1: (table[S[:, t0:t1]], table[S1[:, t0:t1]])
+        return table.shape[1], lambda t0, t1: (table[S[:, t0:t1].T], table[S1[:, t0:t1].T])
     if features is None or not callable(features):
         raise ValueError("features must be a feature table, a callable with n_features, or None for a stream "
                          "with per-visit features")
@@ -475,7 +481,7 @@ def _feature_source(stream: TransitionStream, features, rows):
     def chunk(t0, t1):
         X = features(stream.states[:, t0:t1])
         Xn = np.where(stream.terminated[:, t0:t1, None], 0.0, features(stream.next_states[:, t0:t1]))
-        return (X, Xn) if rows is None else (X[rows], Xn[rows])
+        return tm(X), tm(Xn)
     return F, chunk
 
 
@@ -558,6 +564,48 @@ def run_stream(method: str, stream: TransitionStream, features=None, *, gamma: f
     return _drive(learner, stream, features, gamma_f, checkpoints, w0, rows, on_divergence, check_every, hyper)
 
 
+def run_stacked(parts, stream: TransitionStream, *, gamma: float | None = None, rows=None, records: bool = False,
+                on_divergence: str = DEFAULT_POLICY, check_every: int = 16) -> LearnerOutput:
+    """Several linear-trace learners (``Learner.trace``: PTD, ETD(lambda), TD(lambda) with a
+    state-dependent lambda) in one lock-step batch, by the one step driver.
+
+    ``parts``: a list of ``(method, hyper, n_rows)`` covering the learner rows in order (``hyper``
+    as for ``run_stream``, per-row values for that part's rows); ``rows``: the stream row of each
+    learner row, as in ``run_stream`` (default one learner row per stream row). Each row computes exactly what
+    ``run_stream`` of its method computes on that row alone (the trace rules of
+    ``rvf_tabular.peers``, one ``td.trace_td_step`` for all rows); the divergence rule and
+    per-episode checkpoints are ``run_stream``'s. Returns the ``LearnerOutput`` of all rows; with
+    ``records``, a learner's per-step records (ETD's ``emphasis``), 0 on the rows of the others.
+    """
+    if not isinstance(stream, TransitionStream):
+        raise TypeError(f"stream must be a TransitionStream, got {type(stream).__name__}")
+    check_policy(on_divergence)
+    if not parts:
+        raise ValueError("parts must hold at least one (method, hyper, n_rows)")
+    learners = [get_learner(m) for m, _, _ in parts]
+    plain = [lr.name for lr in learners if lr.trace is None]
+    if plain:
+        traced = [n for n in LEARNERS if LEARNERS[n].trace is not None]
+        raise ValueError(f"run_stacked takes linear-trace learners ({','.join(traced)}), got {plain[0]!r}")
+    sizes = [n for _, _, n in parts]
+    if rows is not None:
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.ndim != 1 or rows.size == 0 or rows.min() < 0 or rows.max() >= stream.shape[0]:
+            raise ValueError(f"rows must be a non-empty 1-d array of stream rows in [0, {stream.shape[0]}), "
+                             f"got {rows!r:.60}")
+    n_rows = stream.shape[0] if rows is None else rows.size
+    if any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 for n in sizes) \
+            or sum(sizes) != n_rows:
+        raise ValueError(f"the parts' row counts must be positive and sum to the {n_rows} learner rows, "
+                         f"got {sizes}")
+    gamma_f = _td.check_scalar("gamma", stream.gamma if gamma is None else gamma, 0.0, 1.0)
+    built = [(lr.trace, _step_hyper(lr, dict(h), int(n), stream.n_states), int(n))
+             for lr, (_, h, n) in zip(learners, parts)]
+    group = Learner("+".join(dict.fromkeys(lr.name for lr in learners)), "stacked linear-trace learners",
+                    stream=_peers.stacked_trace(built, records=records))
+    return _drive(group, stream, None, gamma_f, None, 0.0, rows, on_divergence, check_every, {})
+
+
 def _needs_episodes(hyper: dict) -> bool:
     """RTD options that need whole episodes (``rtd.rtd_stream``): the forward view, the exact gradient,
     the threshold C, the reward-adjusted recursion."""
@@ -567,11 +615,10 @@ def _needs_episodes(hyper: dict) -> bool:
 
 def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergence, check_every, hyper):
     n_samples, T = stream.shape
-    sel = (lambda a: a) if rows is None else (lambda a: a[rows])  # noqa: E731
     B = n_samples if rows is None else rows.size
     F, chunk_of = _feature_source(stream, features, rows)
     init, step = learner.stream(_step_hyper(learner, hyper, B, stream.n_states), B, gamma)
-    wanted = set(inspect.signature(step).parameters) & {"s", "s_next", "end"}
+    wanted = set(inspect.signature(step).parameters) & {"s", "s_next", "end", "t"}
     by_episode = checkpoints is None
     E = stream.n_episodes
     ck = np.arange(E + 1) if by_episode else _checkpoints(checkpoints, T)
@@ -584,13 +631,14 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
     monitor = DivergenceMonitor(learner.name, B, on_divergence)
     records: dict = {}
     chunk = int(max(1, min(250, 2**22 // max(1, B * F))))
-    valid, starts, term = sel(stream.valid), sel(stream.starts), sel(stream.terminated)
-    R = sel(stream.rewards)
-    D = sel(stream.discounts) if stream.discounts is not None else gamma * ~term
-    last = valid & term
-    episode = np.where(valid, np.cumsum(starts, axis=1) - 1, -1) if by_episode else None
-    S, S1 = (sel(stream.states), sel(stream.next_states)) if wanted & {"s", "s_next"} else (None, None)
+    D = stream.discounts if stream.discounts is not None else gamma * ~stream.terminated
+    done = np.zeros(B, dtype=np.int64)   # the episodes each row has finished
     k_ck = 0
+
+    def time_first(a, t0, t1):
+        """Steps ``t0 .. t1 - 1`` of the learner rows of ``a`` (stream rows), time first and contiguous."""
+        v = np.swapaxes(a[:, t0:t1], 0, 1)
+        return np.ascontiguousarray(v) if rows is None else np.take(v, rows, axis=1)
 
     def snapshot(idx, where):
         W[where, idx] = carry.theta[where]
@@ -606,7 +654,8 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
     def freeze(b, j, when):
         """Row ``b`` diverged in checkpoint interval ``j`` (after ``when``): back to snapshot ``j - 1``."""
         if monitor.policy == "raise":
-            ep = int(when) if by_episode else int(np.cumsum(starts[b])[max(int(when) - 1, 0)] - 1)
+            row = int(b if rows is None else rows[b])
+            ep = int(when) if by_episode else int(np.cumsum(stream.starts[row])[max(int(when) - 1, 0)] - 1)
             raise DivergenceError(learner.name, int(b if rows is None else rows[b]), ep,
                                   f"values non-finite or above the bound {monitor.bound:g}; try a smaller learning rate")
         monitor.diverged_at[b] = j - 1 if by_episode else when
@@ -628,32 +677,41 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
         for t0 in range(0, T, chunk):
             t1 = min(T, t0 + chunk)
             X, Xn = chunk_of(t0, t1)
+            # this chunk's per-step arrays, time first: each step reads one contiguous block
+            Rc, Dc = time_first(stream.rewards, t0, t1), time_first(D, t0, t1)
+            start_c, valid_c = time_first(stream.starts, t0, t1), time_first(stream.valid, t0, t1)
+            last_c = valid_c & time_first(stream.terminated, t0, t1)
+            Sc = time_first(stream.states, t0, t1) if "s" in wanted else None
+            S1c = time_first(stream.next_states, t0, t1) if "s_next" in wanted else None
             for j in range(t1 - t0):
                 t = t0 + j
                 kw = {}
-                if "s" in wanted:
-                    kw["s"] = S[:, t]
-                if "s_next" in wanted:
-                    kw["s_next"] = S1[:, t]
+                if Sc is not None:
+                    kw["s"] = Sc[j]
+                if S1c is not None:
+                    kw["s_next"] = S1c[j]
                 if "end" in wanted:
-                    kw["end"] = last[:, t]
-                carry = step(carry, X[:, j], R[:, t], D[:, t], Xn[:, j], starts[:, t], valid[:, t] & alive, **kw)
+                    kw["end"] = last_c[j]
+                if "t" in wanted:
+                    kw["t"] = t
+                carry = step(carry, X[j], Rc[j], Dc[j], Xn[j], start_c[j], valid_c[j] & alive, **kw)
                 rec = getattr(carry, "record", None)
                 if rec:
                     for name, v in rec.items():
                         if name not in records:
-                            records[name] = np.zeros((B, T))
-                        records[name][:, t] = np.where(valid[:, t], v, 0.0)
+                            records[name] = np.zeros((T, B))
+                        records[name][t] = np.where(valid_c[j], v, 0.0)
                 if by_episode:
-                    ending = np.flatnonzero(last[:, t])
+                    ending = np.flatnonzero(last_c[j])
                     if ending.size:
-                        W[ending, episode[ending, t] + 1] = carry.theta[ending]
+                        W[ending, done[ending] + 1] = carry.theta[ending]
                         if has_omega:
-                            Om[ending, episode[ending, t] + 1] = carry.omega[ending]
+                            Om[ending, done[ending] + 1] = carry.omega[ending]
+                        done[ending] += 1
                     if (t + 1) % check_every == 0 or t + 1 == T:
                         bad = bad_now()
-                        for b in np.flatnonzero(bad):
-                            cur = int(episode[b, t]) if episode[b, t] >= 0 else E - 1
+                        for b in np.flatnonzero(bad):   # cur: the episode of step t (the last one past the end)
+                            cur = int(done[b] - last_c[j, b]) if valid_c[j, b] else E - 1
                             snaps = monitor.bad_rows(W[b, 1:cur + 1])
                             if has_omega:
                                 snaps |= ~np.isfinite(Om[b, 1:cur + 1]).all(axis=1)
@@ -669,7 +727,7 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
                         snapshot(k_ck, slice(None))
                         k_ck += 1
     extras = {"omega": Om} if has_omega else {}
-    extras.update(records)
+    extras.update({name: np.ascontiguousarray(v.T) for name, v in records.items()})
     return LearnerOutput(W, monitor.diverged_at, extras, checkpoints=None if by_episode else ck,
                          unit="episodes" if by_episode else "transitions")
 
@@ -816,17 +874,18 @@ def _register_builtins():
                              predicts="paths", stream_fn=_gru.gru_stream,
                              description="GRU value network trained by BPTT on lambda-returns",
                              search={"alpha": (0.03, 0.1, 0.3, 1.0), "lam": (0.9,)}))
-    register_learner(Learner("ptd", "PTD", defaults={"alpha": 0.1, "beta": 1.0}, stream=_peers.ptd_stream,
+    register_learner(Learner("ptd", "PTD", defaults={"alpha": 0.1, "beta": 1.0}, stream=_peers.trace_stream(_peers.ptd_trace), trace=_peers.ptd_trace,
                              stream_hyper=("alpha",), per_state=("beta",), task_params={"beta": "beta"},
                              description="Preferential TD: preference beta(s) weights the update and the target",
                              search={"alpha": (0.01, 0.03, 0.1, 0.3, 1.0)}))
     register_learner(Learner("etd", "ETD(lambda)", defaults={"alpha": 0.1, "lam": 0.9, "interest": 1.0},
-                             stream=_peers.etd_stream, stream_hyper=("alpha",), per_state=("lam", "interest"),
+                             stream=_peers.trace_stream(_peers.etd_trace), trace=_peers.etd_trace, stream_hyper=("alpha",), per_state=("lam", "interest"),
                              task_params={"lam": "lam_etd", "interest": "interest_variable"},
                              description="on-policy emphatic TD(lambda): interest, follow-on trace, emphasis",
                              search={"alpha": (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)}))
     register_learner(Learner("td_lambda_sd", "TD(lambda), state-dependent lambda", defaults={"alpha": 0.05, "lam": 0.9},
-                             stream=_peers.td_lambda_sd_stream, stream_hyper=("alpha",), per_state=("lam",),
+                             stream=_peers.trace_stream(_peers.td_lambda_sd_trace),
+                             trace=_peers.td_lambda_sd_trace, stream_hyper=("alpha",), per_state=("lam",),
                              task_params={"lam": "lam_td"}, description="TD(lambda) with lambda(s)",
                              search={"alpha": (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)}))
     register_learner(Learner("lstd_lambda", "LSTD(lambda)", defaults={"lam": 0.9}, stream=_peers.lstd_lambda_stream,

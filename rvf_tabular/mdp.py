@@ -143,12 +143,18 @@ class TabularMDP:
         return bool(np.max(np.abs(np.linalg.eigvals(self.P))) < 1.0 - 1e-12)
 
     def true_values(self) -> np.ndarray:
-        """Exact state values: the solution of ``(I - gamma P) V = rbar`` (the Bellman equation)."""
-        A = np.eye(self.n_states) - self.gamma * self.P
-        try:
-            return np.linalg.solve(A, self.expected_reward)
-        except np.linalg.LinAlgError as exc:  # pragma: no cover - excluded by validation
-            raise ValueError(f"I - gamma P is singular for gamma={self.gamma}") from exc
+        """Exact state values: the solution of ``(I - gamma P) V = rbar`` (the Bellman equation).
+
+        Solved once per MDP (its arrays are read-only); each call returns a fresh copy."""
+        kept = self.__dict__.get("_true_values")
+        if kept is None:
+            A = np.eye(self.n_states) - self.gamma * self.P
+            try:
+                kept = np.linalg.solve(A, self.expected_reward)
+            except np.linalg.LinAlgError as exc:  # pragma: no cover - excluded by validation
+                raise ValueError(f"I - gamma P is singular for gamma={self.gamma}") from exc
+            self.__dict__["_true_values"] = kept   # a frozen dataclass: cache beside the fields
+        return kept.copy()
 
     def observation_values(self, weights: np.ndarray | None = None) -> np.ndarray:
         """``(n_obs,)`` value of each observation: the ``weights``-weighted mean of the true values of

@@ -23,6 +23,10 @@ Recursions (``x_t`` the features at step t, ``delta_t = r_{t+1} + gamma_{t+1} w.
 * LSTD(lambda) (Boyan 2002): ``A = sum_t e_t (x_t - gamma_{t+1} x_{t+1})^T``, ``b = sum_t e_t r_{t+1}``,
   ``w = A^+ b`` after each episode.
 
+The first three are one update, ``td.trace_td_step`` (``e_t = decay_t e_{t-1} + m_t x_t``), with a
+*trace rule* each for the decay and the emphasis ``m_t``; so rows of different trace learners can
+run in one lock-step batch (``stacked_trace``), every row computing what its learner computes alone.
+
 PTD with gamma = 1 has the RVF paper's trace, Eq. (trace), exactly; the two differ in the TD error:
 PTD's ``delta`` is TD(0)'s, RTD's is measured from ``V^beta(s_t)`` (``rvf_tabular.rtd``).
 """
@@ -32,44 +36,51 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .td import _numbers, dot, td_lambda_step
+from .td import _numbers, trace_td_step
 
-__all__ = ["ptd_step", "etd_step", "lstd_accumulate", "state_table", "ptd_stream", "etd_stream",
-           "td_lambda_sd_stream", "lstd_lambda_stream", "PER_STATE_UPPER"]
+__all__ = ["ptd_coefficients", "ptd_step", "etd_emphasis", "etd_step", "lstd_accumulate", "state_table",
+           "TraceRule", "ptd_trace", "etd_trace", "td_lambda_sd_trace", "trace_stream", "stacked_trace", "lstd_lambda_stream",
+           "PER_STATE_UPPER"]
 
 #: the largest value each per-state parameter may take (None: no upper limit)
 PER_STATE_UPPER = {"beta": 1.0, "lam": 1.0, "interest": None}
 
 
-def _dot(w, x):
-    return dot(w, x)
-
-
 # ---- step functions ---------------------------------------------------------------------------------
+def ptd_coefficients(beta, gamma):
+    """PTD's trace coefficients: the decay ``gamma (1 - beta_t)`` and the emphasis ``beta_t``."""
+    return gamma * (1.0 - beta), beta
+
+
 def ptd_step(w, e, x, r, discount, x_next, alpha, beta, gamma, active):
     """Preferential TD, backward view (Anand & Precup 2021, the PTD algorithm box):
 
     ``e_t = beta_t x_t + gamma (1 - beta_t) e_{t-1}``;  ``delta_t = r + discount w.x' - w.x``;
     ``w <- w + alpha delta_t e_t`` on active rows. ``beta``, ``gamma``, ``alpha``: ``(B,)``.
-    Returns ``(w, e)``.
+    Returns ``(w, e)``. (``td.trace_td_step`` with ``ptd_coefficients``.)
     """
-    e = beta[:, None] * x + (gamma * (1.0 - beta))[:, None] * e
-    delta = r + discount * _dot(w, x_next) - _dot(w, x)
-    return np.where(active[:, None], w + (alpha * delta)[:, None] * e, w), e
+    decay, m = ptd_coefficients(beta, gamma)
+    return trace_td_step(w, e, x, r, discount, x_next, alpha, decay, m, active)
+
+
+def etd_emphasis(F, lam, interest, gamma):
+    """ETD(lambda)'s follow-on trace and emphasis (Sutton, Mahmood & White 2016, rho = 1):
+    ``F_t = gamma F_{t-1} + i(S_t)``, ``M_t = lambda_t i(S_t) + (1 - lambda_t) F_t``. Returns ``(F, M)``."""
+    F = gamma * F + interest
+    return F, lam * interest + (1.0 - lam) * F
 
 
 def etd_step(w, e, F, x, r, discount, x_next, alpha, lam, interest, gamma, active):
     """On-policy emphatic TD(lambda) (Sutton, Mahmood & White 2016, ETD(lambda) with rho = 1):
 
     ``F_t = gamma F_{t-1} + i(S_t)`` (follow-on trace), ``M_t = lambda_t i(S_t) + (1 - lambda_t) F_t``
-    (emphasis), ``e_t = gamma lambda_t e_{t-1} + M_t x_t``, ``w <- w + alpha delta_t e_t``.
-    ``F`` (B,) enters as ``F_{t-1}`` (0 at an episode start). Returns ``(w, e, F, M)``.
+    (emphasis, ``etd_emphasis``), ``e_t = gamma lambda_t e_{t-1} + M_t x_t``,
+    ``w <- w + alpha delta_t e_t`` (``td.trace_td_step``). ``F`` (B,) enters as ``F_{t-1}`` (0 at an
+    episode start). Returns ``(w, e, F, M)``.
     """
-    F = gamma * F + interest
-    M = lam * interest + (1.0 - lam) * F
-    e = (gamma * lam)[:, None] * e + M[:, None] * x
-    delta = r + discount * _dot(w, x_next) - _dot(w, x)
-    return np.where(active[:, None], w + (alpha * delta)[:, None] * e, w), e, F, M
+    F, M = etd_emphasis(F, lam, interest, gamma)
+    w, e = trace_td_step(w, e, x, r, discount, x_next, alpha, gamma * lam, M, active)
+    return w, e, F, M
 
 
 def lstd_accumulate(A, b, z, x, r, discount, x_next, decay, active):
@@ -101,12 +112,13 @@ def state_table(name: str, value, batch: int, n_states: int, upper: float | None
 # ---- stream-step factories (the protocol of ``rvf_tabular.learners``) --------------------------------
 @dataclass
 class Carry:
-    """What a peer's step carries: the weights ``theta``, its traces, and ``record`` (per-step values
-    the driver keeps in ``extras``, e.g. ETD's emphasis)."""
+    """What a peer's step carries: the weights ``theta``, its traces, ``aux`` (a trace rule's own
+    state, e.g. ETD's follow-on trace), and ``record`` (per-step values the driver keeps in
+    ``extras``, e.g. ETD's emphasis)."""
 
     theta: np.ndarray
     e: np.ndarray
-    F: np.ndarray | None = None
+    aux: object = None
     A: np.ndarray | None = None
     b: np.ndarray | None = None
     record: dict = field(default_factory=dict)
@@ -116,38 +128,123 @@ def _rows(B):
     return np.arange(B)
 
 
-def ptd_stream(hyper, B, gamma):
-    """PTD (``ptd_step``); ``hyper["beta"]`` a ``(B, n_states + 1)`` table."""
-    alpha, beta, g, r_ = hyper["alpha"], hyper["beta"], np.full(B, gamma), _rows(B)
+@dataclass(frozen=True)
+class TraceRule:
+    """How a linear-trace learner (``td.trace_td_step``) sets its trace's decay and emphasis
+    ``m_t`` at each step, for ``B`` rows: either by the state ``s_t`` alone, from ``decay`` and
+    ``emphasis`` tables ``(B, n_states + 1)`` (``emphasis`` None: ``m_t = 1``), or by a recursion,
+    ``coefficients(aux, s, start) -> (aux, decay (B,), emphasis (B,), record dict)`` from ``aux0``
+    (``start``: the rows where an episode begins). A rule function that records per-step values
+    names them in its ``records`` attribute (ETD's ``emphasis``)."""
 
+    decay: np.ndarray | None = None
+    emphasis: np.ndarray | None = None
+    coefficients: object = None
+    aux0: object = None
+
+
+# A trace rule of a learner: ``rule(hyper, B, gamma) -> TraceRule`` (``hyper`` as the step driver gets it).
+def ptd_trace(hyper, B, gamma) -> TraceRule:
+    """PTD's trace rule (``ptd_coefficients``) from the ``(B, n_states + 1)`` table ``hyper["beta"]``."""
+    decay, m = ptd_coefficients(hyper["beta"], gamma)
+    return TraceRule(decay=decay, emphasis=m)
+
+
+def etd_trace(hyper, B, gamma) -> TraceRule:
+    """ETD(lambda)'s trace rule (``etd_emphasis``; the follow-on trace restarts at 0 with each
+    episode): per-state ``lam`` and ``interest``; records the emphasis ``M_t``."""
+    lam, interest, g, r_ = hyper["lam"], hyper["interest"], np.full(B, gamma), _rows(B)
+
+    def coefficients(F, s, start):
+        lam_s = lam[r_, s]
+        F, M = etd_emphasis(np.where(start, 0.0, F), lam_s, interest[r_, s], g)
+        return F, g * lam_s, M, {"emphasis": M}
+    return TraceRule(coefficients=coefficients, aux0=np.zeros(B))
+
+
+etd_trace.records = ("emphasis",)
+
+
+def td_lambda_sd_trace(hyper, B, gamma) -> TraceRule:
+    """TD(lambda)'s trace rule with the decay ``gamma lambda(S_t)`` of each step and emphasis 1."""
+    return TraceRule(decay=gamma * hyper["lam"])
+
+
+def _trace_step(alpha, coefficients):
+    """The step of a linear-trace learner: ``coefficients(aux, s, start) -> (aux, decay, emphasis,
+    record)``; the trace restarts at each episode start, then ``td.trace_td_step``."""
     def step(c, x, r, d, xn, start, active, s):
-        e = np.where(start[:, None], 0.0, c.e)
-        c.theta, c.e = ptd_step(c.theta, e, x, r, d, xn, alpha, beta[r_, s], g, active)
+        c.aux, decay, m, rec = coefficients(c.aux, s, start)
+        c.e[start] = 0.0   # the carry owns its trace: reset in place where an episode begins
+        c.theta, c.e = trace_td_step(c.theta, c.e, x, r, d, xn, alpha, decay, m, active)
+        if rec:
+            c.record = rec
         return c
-    return (lambda th, om: Carry(th, np.zeros_like(th))), step
+    return step
 
 
-def etd_stream(hyper, B, gamma):
-    """ETD(lambda) (``etd_step``) with per-state ``lam`` and ``interest``; records the emphasis ``M_t``."""
-    alpha, lam, interest, g, r_ = hyper["alpha"], hyper["lam"], hyper["interest"], np.full(B, gamma), _rows(B)
-
-    def step(c, x, r, d, xn, start, active, s):
-        e, F = np.where(start[:, None], 0.0, c.e), np.where(start, 0.0, c.F)
-        c.theta, c.e, c.F, M = etd_step(c.theta, e, F, x, r, d, xn, alpha, lam[r_, s], interest[r_, s], g, active)
-        c.record = {"emphasis": M}
-        return c
-    return (lambda th, om: Carry(th, np.zeros_like(th), F=np.zeros(B))), step
+def _per_state(rule: TraceRule, B):
+    """A rule's ``coefficients``: its own, or read from its tables at ``s_t``."""
+    r_ = _rows(B)
+    if rule.coefficients is not None:
+        return rule.coefficients
+    if rule.emphasis is None:
+        return lambda aux, s, start: (aux, rule.decay[r_, s], None, None)
+    return lambda aux, s, start: (aux, rule.decay[r_, s], rule.emphasis[r_, s], None)
 
 
-def td_lambda_sd_stream(hyper, B, gamma):
-    """TD(lambda) with the decay ``gamma lambda(S_t)`` of each step (``td.td_lambda_step``), accumulating traces."""
-    alpha, decay, r_ = hyper["alpha"], gamma * hyper["lam"], _rows(B)
+def trace_stream(rule):
+    """The step-driver factory of the linear-trace learner with trace rule ``rule``."""
+    def factory(hyper, B, gamma):
+        tr = rule(hyper, B, gamma)
+        return (lambda th, om: Carry(th, np.zeros_like(th), aux=tr.aux0)), _trace_step(hyper["alpha"], _per_state(tr, B))
+    return factory
 
-    def step(c, x, r, d, xn, start, active, s):
-        z = np.where(start[:, None], 0.0, c.e)
-        c.theta, c.e = td_lambda_step(c.theta, z, x, r, d, xn, alpha, decay[r_, s], active)
-        return c
-    return (lambda th, om: Carry(th, np.zeros_like(th))), step
+
+def stacked_trace(parts, records: bool = False):
+    """Several linear-trace learners as one, their rows stacked: ``parts`` is a list of
+    ``(rule, hyper, rows)`` in row order (``hyper`` as ``trace_stream``'s factory gets it for those
+    rows). Returns a step-driver factory over all the rows; each row computes exactly what its own
+    learner computes alone: the tables of all parts read in one lookup, the recursive rules (ETD) per
+    part, one ``trace_td_step`` for all rows. ``records``: keep the rules' per-step records (0 on
+    the rows of rules without them)."""
+    def factory(_hyper, B, gamma):
+        sizes = [int(n) for _, _, n in parts]
+        if sum(sizes) != B:
+            raise ValueError(f"the parts hold {sum(sizes)} rows, the batch {B}")
+        bounds = np.cumsum([0] + sizes)
+        cut = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        rules = [rule(h, n, gamma) for rule, h, n in parts]
+        width = max((r.decay.shape[1] for r in rules if r.decay is not None), default=1)
+        decay, emphasis = np.zeros((B, width)), np.ones((B, width))
+        any_emphasis = False
+        for r, sl in zip(rules, cut):
+            if r.decay is not None:
+                decay[sl] = r.decay
+                if r.emphasis is not None:
+                    emphasis[sl], any_emphasis = r.emphasis, True
+            else:
+                any_emphasis = True
+        recursive = [(r, sl) for r, sl in zip(rules, cut) if r.coefficients is not None]
+        r_ = _rows(B)
+
+        def coefficients(aux, s, start):
+            dec = decay[r_, s]
+            emp = emphasis[r_, s] if any_emphasis else None
+            rec, new = {}, []
+            for (r, sl), a in zip(recursive, aux):
+                a, d_, m_, rr = r.coefficients(a, s[sl], start[sl])
+                dec[sl], emp[sl] = d_, m_
+                if records:
+                    for k, v in (rr or {}).items():
+                        rec.setdefault(k, np.zeros(B))[sl] = v
+                new.append(a)
+            return new, dec, emp, rec
+
+        alpha = np.concatenate([h["alpha"] for _, h, _ in parts])
+        aux0 = [r.aux0 for r, _ in recursive]
+        return (lambda th, om: Carry(th, np.zeros_like(th), aux=aux0)), _trace_step(alpha, coefficients)
+    return factory
 
 
 def lstd_lambda_stream(hyper, B, gamma):

@@ -171,7 +171,7 @@ _RECENT_MAX = 4
 
 def _copy_streams(s: TransitionStream) -> TransitionStream:
     """A copy of ``s`` that shares no array with it."""
-    c = lambda a: None if a is None else a.copy()  # noqa: E731
+    c = lambda a: None if a is None else a.copy(order="K")  # noqa: E731  (keeps the features time first)
     return TransitionStream(c(s.states), c(s.next_states), c(s.rewards), c(s.terminated), c(s.starts), c(s.valid),
                             c(s.discounts), x=c(s.x), x_next=c(s.x_next), n_states=s.n_states, gamma=s.gamma)
 
@@ -216,11 +216,15 @@ def _draw_feature_streams(task: NoisyTask, trans, noise, episodes) -> Transition
         z[b, : counts[b]] = rng.standard_normal((counts[b], F))
         zr[b, : counts[b]] = rng.standard_normal(counts[b])
     noisy_tab = np.append(task.noisy, False)
-    x = np.where(noisy_tab[s.states][..., None], task.noise_mean + task.noise_std * z, task.phi[s.states])
+    # the features are stored time first ((B, K, F) views of (K, B, F) arrays): the drivers read one
+    # step of every row at a time
+    zt = z.transpose(1, 0, 2)
+    x = np.where(noisy_tab[s.states.T][..., None], task.noise_mean + task.noise_std * zt,
+                 task.phi[s.states.T]).transpose(1, 0, 2)
     terminal = s.valid & (s.next_states == n)
     rewards = s.rewards + np.where(terminal, np.append(task.reward_std, 0.0)[s.states] * zr, 0.0)
     # x_next: within an episode the next step's features (same visit); 0 into the terminal state.
-    x_next = np.zeros_like(x)
+    x_next = np.zeros((K, B, F)).transpose(1, 0, 2)
     x_next[:, :-1] = x[:, 1:]
     x_next[~(s.valid & ~terminal)] = 0.0
     return TransitionStream(s.states, s.next_states, rewards, s.terminated, s.starts, s.valid, s.discounts,

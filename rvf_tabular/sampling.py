@@ -22,7 +22,7 @@ import numpy as np
 from .mdp import TabularMDP
 
 __all__ = ["UNIFORM_BLOCK", "Episodes", "TransitionStream", "Paths", "seed_streams", "evaluation_stream",
-           "sample_episodes", "inverse_cdf", "as_paths", "check_paths", "paths_from_episodes", "path_from_start"]
+           "sample_episodes", "inverse_cdf", "cdf_knots", "as_paths", "check_paths", "paths_from_episodes", "path_from_start"]
 
 UNIFORM_BLOCK = 64
 
@@ -42,6 +42,29 @@ def seed_streams(seed: int, n: int) -> list[np.random.Generator]:
 def inverse_cdf(cdf_rows: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Index of the first entry of each CDF row that exceeds ``u``: ``#{j : cdf[j] <= u}``."""
     return (cdf_rows <= u[..., None]).sum(axis=-1)
+
+
+def cdf_knots(cdf: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The CDF rows ``(n, m)`` by their knots: where a row rises (and its last entry), as
+    ``(values, index)`` padded with 2.0 / the last index. ``index[s, #{k : values[s, k] <= u}]``
+    equals ``inverse_cdf(cdf[s], u)`` for every ``u`` in [0, 1) (rows non-decreasing, last entry 1):
+    the first entry above ``u`` is a knot. For sparse rows (a chain) it reads a few entries per draw."""
+    prev = np.concatenate([np.zeros((cdf.shape[0], 1)), cdf[:, :-1]], axis=1)
+    rise = cdf != prev
+    rise[:, -1] = True
+    width = int(rise.sum(axis=1).max())
+    values = np.full((cdf.shape[0], width), 2.0)
+    index = np.full((cdf.shape[0], width), cdf.shape[1] - 1, dtype=np.int64)
+    for s_ in range(cdf.shape[0]):   # once per MDP
+        j = np.flatnonzero(rise[s_])
+        values[s_, : j.size], index[s_, : j.size] = cdf[s_, j], j
+    return values, index
+
+
+def _draw_next(knots, s, u):
+    """``inverse_cdf(cdf[s], u)`` through the knots of ``cdf`` (``cdf_knots``)."""
+    values, index = knots
+    return index[s, (values[s] <= u[:, None]).sum(axis=-1)]
 
 
 @dataclass(frozen=True)
@@ -209,26 +232,64 @@ def sample_episodes(mdp: TabularMDP, rngs: list[np.random.Generator], episodes: 
     start_cdf = np.cumsum(mdp.start)
     start_cdf[-1] = 1.0
     reward_table = np.concatenate([mdp.R, mdp.r_terminal[:, None]], axis=1)  # (n, n + 1)
-    per_episode = []
-    for e in range(episodes):
-        per_episode.append(_sample_one_episode(mdp, rngs, cdf, start_cdf, reward_table, n, B,
-                                               max_steps, e))
-    T = max(len(ep[1][0]) for ep in per_episode)
-    states = np.full((B, episodes, T + 1), n, dtype=np.int64)
-    rewards = np.zeros((B, episodes, T))
+    knots = cdf_knots(cdf)
+    one_block = _sample_in_one_block(rngs, knots, start_cdf, reward_table, n, episodes, max_steps)
+    if one_block is not None:
+        states, rewards, lengths = one_block
+        T = rewards.shape[2]
+    else:
+        per_episode = []
+        for e in range(episodes):
+            per_episode.append(_sample_one_episode(mdp, rngs, knots, start_cdf, reward_table, n, B,
+                                                   max_steps, e))
+        T = max(len(ep[1][0]) for ep in per_episode)
+        states = np.full((B, episodes, T + 1), n, dtype=np.int64)
+        rewards = np.zeros((B, episodes, T))
+        lengths = np.zeros((B, episodes), dtype=np.int64)
+        for e, (s_arr, r_arr, L) in enumerate(per_episode):
+            states[:, e, : s_arr.shape[1]] = s_arr
+            rewards[:, e, : r_arr.shape[1]] = r_arr
+            lengths[:, e] = L
     discounts = np.zeros((B, episodes, T))
-    lengths = np.zeros((B, episodes), dtype=np.int64)
-    for e, (s_arr, r_arr, L) in enumerate(per_episode):
-        states[:, e, : s_arr.shape[1]] = s_arr
-        rewards[:, e, : r_arr.shape[1]] = r_arr
-        lengths[:, e] = L
     mask = np.arange(T)[None, None, :] < lengths[..., None]
     discounts[mask] = np.where(states[:, :, 1:][mask] < n, mdp.gamma, 0.0)
     obs_table = np.append(mdp.obs, mdp.n_obs)
     return Episodes(states, obs_table[states], rewards, discounts, mask, lengths, n, mdp.n_obs)
 
 
-def _sample_one_episode(mdp, rngs, cdf, start_cdf, reward_table, n, B, max_steps, episode):
+def _sample_in_one_block(rngs, knots, start_cdf, reward_table, n, episodes, max_steps):
+    """Every episode of every seed at once, when each fits in its first block of uniforms (fewer
+    than ``UNIFORM_BLOCK`` transitions): the same numbers as the episode-by-episode protocol, since
+    ``rng.random(E * K)`` is ``E`` draws of ``rng.random(K)``. Returns ``(states, rewards, lengths)``,
+    or None with every generator put back as it was (then the episodes are sampled one by one)."""
+    kept = [rng.bit_generator.state for rng in rngs]
+    B = len(rngs)
+    U = np.stack([rng.random(episodes * UNIFORM_BLOCK) for rng in rngs]).reshape(B * episodes, UNIFORM_BLOCK)
+    state = inverse_cdf(start_cdf, U[:, 0])
+    states, rewards = [state], []
+    lengths = np.zeros(B * episodes, dtype=np.int64)
+    active = np.ones(B * episodes, dtype=bool)
+    pos = 1
+    while active.any() and pos < UNIFORM_BLOCK:
+        s = np.where(active, state, 0)
+        nxt = _draw_next(knots, s, U[:, pos])
+        rewards.append(np.where(active, reward_table[s, nxt], 0.0))
+        nxt = np.where(active, nxt, n)
+        lengths += active
+        active = active & (nxt < n)
+        state = nxt
+        states.append(state)
+        pos += 1
+    if active.any() or lengths.max() > max_steps:
+        for rng, st in zip(rngs, kept):
+            rng.bit_generator.state = st
+        return None
+    T = len(rewards)
+    return (np.stack(states, axis=1).reshape(B, episodes, T + 1), np.stack(rewards, axis=1).reshape(B, episodes, T),
+            lengths.reshape(B, episodes))
+
+
+def _sample_one_episode(mdp, rngs, knots, start_cdf, reward_table, n, B, max_steps, episode):
     """One episode per seed: returns states ``(B, L_max + 1)``, rewards ``(B, L_max)``, lengths."""
     blocks = np.stack([rng.random(UNIFORM_BLOCK) for rng in rngs])  # (B, K)
     state = inverse_cdf(start_cdf, blocks[:, 0])
@@ -244,7 +305,7 @@ def _sample_one_episode(mdp, rngs, cdf, start_cdf, reward_table, n, B, max_steps
                 fresh[b] = rngs[b].random(UNIFORM_BLOCK)
             blocks = np.concatenate([blocks, fresh], axis=1)
         s = np.where(active, state, 0)
-        nxt = inverse_cdf(cdf[s], blocks[:, pos])
+        nxt = _draw_next(knots, s, blocks[:, pos])
         reward = np.where(active, reward_table[s, nxt], 0.0)
         nxt = np.where(active, nxt, n)
         lengths += active

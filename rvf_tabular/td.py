@@ -19,7 +19,7 @@ from .errors import DivergenceError, DivergenceMonitor
 from .returns import lambda_returns
 from .sampling import Episodes
 
-__all__ = ["LearnerOutput", "dot", "check_features", "check_episode_inputs", "td0_step", "td_lambda_step", "true_online_td_lambda_step",
+__all__ = ["LearnerOutput", "dot", "check_features", "check_episode_inputs", "td0_step", "td_lambda_step", "trace_td_step", "true_online_td_lambda_step",
            "td0", "td_lambda", "true_online_td_lambda", "lambda_return", "lambda_return_targets",
            "check_rate", "check_scalar"]
 
@@ -157,9 +157,24 @@ def td_lambda_step(w, z, x, r, discount, x_next, alpha, decay, active, replacing
     ``x_i = 1``, else ``gamma lambda z_i``. Then ``w <- w + alpha * delta * z``. ``decay`` is
     ``gamma * lambda``. Returns ``(w, z)``.
     """
-    z = np.where(x != 0.0, x, decay[:, None] * z) if replacing else decay[:, None] * z + x
+    if not replacing:
+        return trace_td_step(w, z, x, r, discount, x_next, alpha, decay, None, active)
+    z = np.where(x != 0.0, x, decay[:, None] * z)
     delta = r + discount * _dot(w, x_next) - _dot(w, x)
     return np.where(active[:, None], w + (alpha * delta)[:, None] * z, w), z
+
+
+def trace_td_step(w, e, x, r, discount, x_next, alpha, decay, emphasis, active):
+    """Linear TD with an accumulating trace of per-step decay and emphasis: the one update that
+    TD(lambda) (Sutton & Barto, section 12.2), PTD and ETD(lambda) share (``rvf_tabular.peers``).
+
+    ``e_t = decay_t e_{t-1} + m_t x_t``; ``delta_t = r + discount w.x' - w.x``;
+    ``w <- w + alpha delta_t e_t`` on active rows. ``decay``, ``alpha``: ``(B,)``; ``emphasis``
+    ``m_t``: ``(B,)``, or None for ``m_t = 1`` (TD(lambda)). Returns ``(w, e)``.
+    """
+    e = decay[:, None] * e + (x if emphasis is None else emphasis[:, None] * x)
+    delta = r + discount * _dot(w, x_next) - _dot(w, x)
+    return np.where(active[:, None], w + (alpha * delta)[:, None] * e, w), e
 
 
 def true_online_td_lambda_step(w, z, v_old, x, r, discount, x_next, alpha, decay, active):

@@ -10,7 +10,7 @@ pytest.importorskip("mujoco")
 from rvf_tabular.deep import ppo as P
 from rvf_tabular.deep.envs import make_env
 from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint, save_checkpoint
-from rvf_tabular.deep.common import seed_streams
+from rvf_tabular.deep.common import training_streams
 from rvf_tabular.deep.ppo import PPOConfig, train
 
 TIMING_KEYS = {"wall_time", "sps", "rollout_s", "update_s"}
@@ -226,7 +226,7 @@ def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
     assert opt.groups[0].sl.stop == opt.groups[1].sl.start == agent.params.prefix_slice("beta/").start
     assert agent.n_heads == 2                       # V and beta both evaluated in the rollout
     obs_dim = make_env("InvertedPendulum-v4").observation_space.shape[0]
-    twin = P.make_agent(obs_dim, 1, cfg, seed_streams(0)["init"], _CriticWithBeta)   # train's init
+    twin = P.make_agent(obs_dim, 1, cfg, training_streams(0)["init"], _CriticWithBeta)   # train's init
     before = twin.critic.beta.W[0].copy()
     from rvf_tabular.deep.algos import names, register_critic
 

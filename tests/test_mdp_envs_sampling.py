@@ -122,3 +122,37 @@ def test_sampler_rejects_bad_arguments():
         seed_streams(-1, 2)
     with pytest.raises(ValueError, match="seeds"):
         seed_streams(0, 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.integers(1, 9), density=st.floats(0.1, 1.0))
+def test_the_knots_of_a_cdf_draw_what_the_full_cdf_draws(seed, n, density):
+    """``cdf_knots`` reads only where a row rises; for every u in [0, 1) -- random ones and the CDF's
+    own values, where ``<=`` decides -- it picks the entry ``inverse_cdf`` picks."""
+    from rvf_tabular.sampling import _draw_next, cdf_knots, inverse_cdf
+    rng = np.random.default_rng(seed)
+    full = rng.random((n, n + 1)) * (rng.random((n, n + 1)) < density)
+    full[:, -1] += 1e-3                                  # every row can end
+    cdf = np.cumsum(full / full.sum(axis=1, keepdims=True), axis=1)
+    cdf[:, -1] = 1.0
+    knots = cdf_knots(cdf)
+    s = rng.integers(0, n, 400)
+    u = np.concatenate([rng.random(200), np.clip(cdf[s[200:], rng.integers(0, n + 1, 200)], 0, np.nextafter(1, 0))])
+    np.testing.assert_array_equal(_draw_next(knots, s, u), inverse_cdf(cdf[s], u))
+
+
+@pytest.mark.parametrize("make", [y_chain, lambda: random_walk(5), lambda: random_walk(19)])
+def test_all_episodes_at_once_equal_the_episode_by_episode_protocol(make, monkeypatch):
+    """When every episode fits in its first block of uniforms the sampler draws all of them at once;
+    the episodes and the generators' final states are those of the episode-by-episode loop (the
+    19-state walk has longer episodes and takes the loop itself)."""
+    import rvf_tabular.sampling as sampling
+    mdp = make()
+    fast_rngs = seed_streams(3, 4)
+    fast = sample_episodes(mdp, fast_rngs, 30)
+    monkeypatch.setattr(sampling, "_sample_in_one_block", lambda *a, **k: None)
+    slow_rngs = seed_streams(3, 4)
+    slow = sample_episodes(mdp, slow_rngs, 30)
+    for name in ("states", "observations", "rewards", "discounts", "mask", "lengths"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    assert [r.random() for r in fast_rngs] == [r.random() for r in slow_rngs]

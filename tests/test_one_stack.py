@@ -257,3 +257,53 @@ def test_a_lock_step_batch_over_lengths_gives_each_length_s_numbers():
                 np.testing.assert_array_equal(out.weights, ref.weights)
                 np.testing.assert_array_equal(err, ref_err)
                 np.testing.assert_array_equal(out.diverged_at, ref.diverged_at)
+
+
+def _trace_specs(task):
+    p = task.params
+    return [("ptd", dict(alpha=np.array([0.1, 0.3, 0.1, 0.3]), beta=p["beta"])),
+            ("etd", dict(alpha=np.array([0.05, 3.0, 0.05, 3.0]), lam=p["lam_etd"], interest=p["interest_variable"])),
+            ("td_lambda_sd", dict(alpha=0.05, lam=p["lam_td"]))]
+
+
+def test_stacked_linear_trace_learners_give_every_row_its_own_run():
+    """PTD, ETD(lambda) and TD(lambda) with a state-dependent lambda in one batch, sharing stream rows:
+    each row's weights, divergence mark and ETD's emphasis are those of its learner run alone (ETD at
+    alpha 3 diverges beyond the task's bound, so the rule's freezing is exercised on stacked rows too)."""
+    from rvf_tabular.errors import divergence_bound
+    from rvf_tabular.learners import run_stacked, run_stream
+    from rvf_tabular.ptd_tasks import sample_feature_streams
+    task = make_task("elevator", 4)
+    st = sample_feature_streams(task, seed=5, seeds=4, episodes=12)
+    specs = _trace_specs(task)
+    with divergence_bound(task.divergence_bound):
+        alone = [run_stream(m, st, on_divergence="mark", **h) for m, h in specs]
+        both = run_stacked([(m, h, 4) for m, h in specs], st, rows=np.tile(np.arange(4), 3), records=True,
+                           on_divergence="mark")
+    for i, a in enumerate(alone):
+        np.testing.assert_array_equal(both.weights[4 * i: 4 * i + 4], a.weights)
+        np.testing.assert_array_equal(both.diverged_at[4 * i: 4 * i + 4], a.diverged_at)
+    assert (alone[1].diverged_at[[1, 3]] >= 0).all() and (alone[1].diverged_at[[0, 2]] < 0).all()
+    np.testing.assert_array_equal(both.extras["emphasis"][4:8], alone[1].extras["emphasis"])
+    assert not both.extras["emphasis"][:4].any() and not both.extras["emphasis"][8:].any()
+    with pytest.raises(ValueError, match="linear-trace learners"):
+        run_stacked([("ptd", specs[0][1], 4), ("td0", dict(alpha=0.1), 4)], st, rows=np.tile(np.arange(4), 2))
+    with pytest.raises(ValueError, match="sum to the 8 learner rows"):
+        run_stacked([("ptd", specs[0][1], 4), ("ptd", specs[0][1], 3)], st, rows=np.tile(np.arange(4), 2))
+
+
+def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run():
+    """``run_task_batch`` with one method per item (lengths stacked, linear-trace methods together,
+    ETD's two interests one part): every item's output and error curve are ``run_task``'s."""
+    from rvf_tabular.evaluate import run_task, run_task_batch
+    from rvf_tabular.ptd_tasks import sample_feature_streams
+    tasks = [make_task("ychain", n) for n in (3, 6)]
+    streams = [sample_feature_streams(t, seed=1, seeds=3, episodes=8) for t in tasks]
+    methods = ["ptd", "etd:interest=variable", "etd:interest=fixed", "td_lambda_sd"]
+    items = [(t, s, {"alpha": 0.2}) for m in methods for t, s in zip(tasks, streams)]
+    specs = [m for m in methods for _ in tasks]
+    for (t, s, h), m, (out, err) in zip(items, specs, run_task_batch(items, specs)):
+        ref, ref_err = run_task(t, m, s, h)
+        np.testing.assert_array_equal(out.weights, ref.weights)
+        np.testing.assert_array_equal(err, ref_err)
+        assert set(out.extras) == set(ref.extras)

@@ -50,6 +50,8 @@ def test_suite_writes_table_and_grid_and_matches_a_rerun(tmp_path):
     ("experiments.suite", ["--methods", "ptd,nope"]),
     ("experiments.suite", ["--tasks", "ychain:x"]),
     ("experiments.suite", ["--seed", "3", "--search-seed", "3"]),
+    ("experiments.suite", ["--workers", "0"]),
+    ("experiments.suite", ["--workers", "2", "--scheduler", "local"]),
 ])
 def test_bad_arguments_exit_2_with_one_line(module, args, tmp_path, capsys):
     mod = {"experiments.ptd_figure": ptd_figure, "experiments.suite": suite}[module]
@@ -80,8 +82,22 @@ def test_summary_leaves_diverged_seeds_out_and_counts_them():
 def test_suite_on_a_local_dask_cluster_matches_the_serial_run(tmp_path):
     pytest.importorskip("dask.distributed")
     args = ["--tasks", "ychain:5", "--methods", "ptd,td0", "--seeds", "2", "--search-seeds", "2", "--episodes", "4"]
-    assert suite.main(args + ["--out", str(tmp_path / "serial")]) == 0
+    assert suite.main(args + ["--workers", "1", "--out", str(tmp_path / "serial")]) == 0
     assert suite.main(args + ["--scheduler", "local", "--out", str(tmp_path / "dask")]) == 0
     a = json.loads((tmp_path / "serial" / "results.json").read_text())["rows"]
     b = json.loads((tmp_path / "dask" / "results.json").read_text())["rows"]
     assert [(r["method"], r["final_mean"]) for r in a] == [(r["method"], r["final_mean"]) for r in b]
+
+
+def test_suite_in_two_worker_processes_matches_the_run_in_one(tmp_path):
+    """Jobs are independent and seeded by their own arguments: a pool gives the same rows and curves."""
+    args = ["--tasks", "ychain:5,two_corridors", "--methods", "ptd,gru,rtd:lam=0.9:view=offline", "--seeds", "2",
+            "--search-seeds", "2", "--episodes", "4"]
+    assert suite.main(args + ["--workers", "1", "--out", str(tmp_path / "one")]) == 0
+    assert suite.main(args + ["--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    a = json.loads((tmp_path / "one" / "results.json").read_text())
+    b = json.loads((tmp_path / "two" / "results.json").read_text())
+    assert a["rows"] == b["rows"] and a["curves"] == b["curves"] and a["searches"] == b["searches"]
+    assert (a["config"]["workers"], b["config"]["workers"]) == (1, 2)
+    assert suite.longest_first([("t", "ptd"), ("t", "rtd:view=offline"), ("t", "gru")]) == \
+        [("t", "gru"), ("t", "rtd:view=offline"), ("t", "ptd")]

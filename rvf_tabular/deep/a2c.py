@@ -41,7 +41,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .common import run_signature, seed_streams, stderr_log
+from .common import run_signature, training_streams, stderr_log
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .losses import TRUNCATIONS, explained_variance, squared_error_loss
@@ -215,7 +215,7 @@ def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
 class A2C:
     """A2C, or R-A2C with ``recurrent`` (critic V^beta), as a ``loop.Algorithm``, named a2c / ra2c.
 
-    Random streams from ``common.seed_streams``: init, act, noise, env, eval. ``cfg.num_envs`` envs
+    Random streams from ``common.training_streams``: init, act, noise, env, eval. ``cfg.num_envs`` envs
     (one ``rollout.EnvRunner``); an update collects ``cfg.num_steps`` steps of each and takes one RMSprop
     step; a curve row averages ``cfg.log_every`` updates. R-A2C carries V^beta of each env's last step
     (checkpoint entry vb_prev). Evaluation runs on the first training env.
@@ -226,7 +226,7 @@ class A2C:
     def __init__(self, env_id: str, cfg: A2CConfig, seed: int, *, recurrent: bool = False):
         if not isinstance(cfg, A2CConfig):
             raise TypeError(f"cfg must be an A2CConfig, got {type(cfg).__name__}")
-        rs = seed_streams(seed)
+        rs = training_streams(seed)
         self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"], n_envs=cfg.num_envs)
         D, A = self.runner.obs_dim, self.runner.act_dim
         self.recurrent = bool(recurrent)

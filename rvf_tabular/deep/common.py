@@ -16,15 +16,16 @@ import numpy as np
 from ..cli import clock_text
 from .normalize import ObservationNormalizer
 
-__all__ = ["STREAMS", "seed_streams", "LATER_FIELDS", "signature_config", "run_signature", "recent_return",
+__all__ = ["STREAMS", "training_streams", "LATER_FIELDS", "signature_config", "run_signature", "recent_return",
            "return_text", "stderr_log", "evaluating_text", "progress_text", "training_result",
            "frozen_normalizer", "frozen_copy"]
 
 STREAMS = ("init", "act", "noise", "shuffle", "env", "eval")
 
 
-def seed_streams(seed: int) -> dict:
-    """One independent Generator per use, from SeedSequence(seed).spawn (see ``STREAMS``)."""
+def training_streams(seed: int) -> dict:
+    """A training run's random streams: one independent Generator per use (``STREAMS``), from
+    ``SeedSequence(seed).spawn``. (``sampling.seed_streams`` is another thing: one generator per seed.)"""
     return dict(zip(STREAMS, map(np.random.default_rng, np.random.SeedSequence(int(seed)).spawn(len(STREAMS)))))
 
 

@@ -27,7 +27,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .checkpoint import CheckpointError, join_arrays, load_checkpoint
-from .common import frozen_normalizer, run_signature, seed_streams, stderr_log
+from .common import frozen_normalizer, run_signature, training_streams, stderr_log
 from .algos import config_from_signature, critic_class
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
@@ -268,7 +268,7 @@ def ppo_update(agent: Agent, opt: Adam, ro: Rollout, adv: np.ndarray, ret: np.nd
 class PPO:
     """PPO with the critic of ``algo`` (``algos.critic_class``), as a ``loop.Algorithm``.
 
-    Random streams (``common.seed_streams``): init, actions, sensor noise, minibatch shuffle, env,
+    Random streams (``common.training_streams``): init, actions, sensor noise, minibatch shuffle, env,
     evaluation. One env (``rollout.EnvRunner``); one iteration collects ``cfg.num_steps`` steps,
     computes the critic's targets and runs ``ppo_update``; a curve row per iteration holds the
     update's means, the explained variance and the critic's ``iteration_stats``. ``algo`` is the
@@ -284,7 +284,7 @@ class PPO:
         if not isinstance(cfg, PPOConfig):
             raise TypeError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
         critic_cls = critic_cls or critic_class(algo)
-        rs = seed_streams(seed)
+        rs = training_streams(seed)
         self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"])
         obs_dim, act_dim = self.runner.obs_dim, self.runner.act_dim
         if fit_config is not None:

@@ -47,7 +47,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .common import frozen_copy, run_signature, seed_streams, stderr_log
+from .common import frozen_copy, run_signature, training_streams, stderr_log
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .losses import clipped_surrogate_loss, explained_variance, normalize_advantages
@@ -424,7 +424,7 @@ def evaluate_recurrent_policy(env, agent: RecurrentAgent, obs_norm, episodes: in
 class RecurrentPPO:
     """PPO with the GRU policy (variant ``cfg.variant``) as a ``loop.Algorithm``, named gru_ppo_VARIANT.
 
-    Random streams from ``common.seed_streams``: init, act, noise, shuffle, env, eval. One env
+    Random streams from ``common.training_streams``: init, act, noise, shuffle, env, eval. One env
     (``rollout.EnvRunner``, stepped with ``step``); the GRU state entering the next rollout is the carried state
     (checkpoint entry gru_h). Evaluation runs on the training env.
     """
@@ -434,7 +434,7 @@ class RecurrentPPO:
     def __init__(self, env_id: str, cfg: RecurrentPPOConfig, seed: int):
         if not isinstance(cfg, RecurrentPPOConfig):
             raise TypeError(f"cfg must be a RecurrentPPOConfig, got {type(cfg).__name__}")
-        rs = seed_streams(seed)
+        rs = training_streams(seed)
         self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"])
         self.agent = make_recurrent_agent(self.runner.obs_dim, self.runner.act_dim, cfg, rs["init"])
         self.opt = make_optimizer(self.agent, cfg)

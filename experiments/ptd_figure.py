@@ -149,6 +149,7 @@ def plot(results: dict, path: Path, curve_length: int) -> None:
                             marker=plotting.marker_for(m) or "o", ms=4, capsize=3)
         ax.set(title=f"{t}: MSE after the last episode", xlabel="chain length $n$",
                ylabel="MSE (fully observed states)", yscale="log")
+        plotting.plain_log_labels(ax)
         ax = axes[1, j]
         cur = results["curves"].get(t, {}).get(str(curve_length), {})
         for i, (m, c) in enumerate(cur.items()):
@@ -158,6 +159,7 @@ def plot(results: dict, path: Path, curve_length: int) -> None:
                           marker=plotting.marker_for(m))
         ax.set(title=f"{t}, $n$ = {curve_length}: mean $\\pm$ s.e. over seeds", xlabel="episode", ylabel="MSE",
                yscale="log")
+        plotting.plain_log_labels(ax)
     plotting.legend_outside(fig, axes, ncol=4)
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)

@@ -135,6 +135,7 @@ def plot(results: dict, path: Path) -> None:
                                  label=plotting.mathify(label(m)), color=plotting.color_for(m, j))
             line.set_linestyle("--" if j >= 10 else "-")
         ax.set(title=f"{t}: mean $\\pm$ s.e. over seeds", xlabel="episode", ylabel="MSE (observed states)", yscale="log")
+        plotting.plain_log_labels(ax)
     for k in range(len(tasks), rows_n * cols):
         axes[k // cols, k % cols].axis("off")
     plotting.legend_outside(fig, axes, ncol=4)

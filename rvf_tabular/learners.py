@@ -681,6 +681,7 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
             Rc, Dc = time_first(stream.rewards, t0, t1), time_first(D, t0, t1)
             start_c, valid_c = time_first(stream.starts, t0, t1), time_first(stream.valid, t0, t1)
             last_c = valid_c & time_first(stream.terminated, t0, t1)
+            ends_c = last_c.any(axis=1)
             Sc = time_first(stream.states, t0, t1) if "s" in wanted else None
             S1c = time_first(stream.next_states, t0, t1) if "s_next" in wanted else None
             for j in range(t1 - t0):
@@ -702,8 +703,8 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
                             records[name] = np.zeros((T, B))
                         records[name][t] = np.where(valid_c[j], v, 0.0)
                 if by_episode:
-                    ending = np.flatnonzero(last_c[j])
-                    if ending.size:
+                    ending = np.flatnonzero(last_c[j]) if ends_c[j] else ()
+                    if len(ending):
                         W[ending, done[ending] + 1] = carry.theta[ending]
                         if has_omega:
                             Om[ending, done[ending] + 1] = carry.omega[ending]

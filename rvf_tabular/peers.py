@@ -131,13 +131,13 @@ def _rows(B):
 @dataclass(frozen=True)
 class TraceRule:
     """How a linear-trace learner (``td.trace_td_step``) sets its trace's decay and emphasis
-    ``m_t`` at each step, for ``B`` rows: either by the state ``s_t`` alone, from ``decay`` and
-    ``emphasis`` tables ``(B, n_states + 1)`` (``emphasis`` None: ``m_t = 1``), or by a recursion,
-    ``coefficients(aux, s, start) -> (aux, decay (B,), emphasis (B,), record dict)`` from ``aux0``
-    (``start``: the rows where an episode begins). A rule function that records per-step values
-    names them in its ``records`` attribute (ETD's ``emphasis``)."""
+    ``m_t`` at each step, for ``B`` rows: the decay from a ``(B, n_states + 1)`` table read at
+    ``s_t``; the emphasis from such a table too (``emphasis``; None and no ``coefficients``:
+    ``m_t = 1``), or by a recursion, ``coefficients(aux, s, start) -> (aux, emphasis (B,), record
+    dict)`` from ``aux0`` (``start``: the rows where an episode begins). A rule function that records
+    per-step values names them in its ``records`` attribute (ETD's ``emphasis``)."""
 
-    decay: np.ndarray | None = None
+    decay: np.ndarray
     emphasis: np.ndarray | None = None
     coefficients: object = None
     aux0: object = None
@@ -151,15 +151,15 @@ def ptd_trace(hyper, B, gamma) -> TraceRule:
 
 
 def etd_trace(hyper, B, gamma) -> TraceRule:
-    """ETD(lambda)'s trace rule (``etd_emphasis``; the follow-on trace restarts at 0 with each
-    episode): per-state ``lam`` and ``interest``; records the emphasis ``M_t``."""
+    """ETD(lambda)'s trace rule: the decay ``gamma lambda(S_t)``, the emphasis by ``etd_emphasis``
+    (the follow-on trace restarts at 0 with each episode); per-state ``lam`` and ``interest``;
+    records the emphasis ``M_t``."""
     lam, interest, g, r_ = hyper["lam"], hyper["interest"], np.full(B, gamma), _rows(B)
 
     def coefficients(F, s, start):
-        lam_s = lam[r_, s]
-        F, M = etd_emphasis(np.where(start, 0.0, F), lam_s, interest[r_, s], g)
-        return F, g * lam_s, M, {"emphasis": M}
-    return TraceRule(coefficients=coefficients, aux0=np.zeros(B))
+        F, M = etd_emphasis(np.where(start, 0.0, F), lam[r_, s], interest[r_, s], g)
+        return F, M, {"emphasis": M}
+    return TraceRule(decay=g[:, None] * lam, coefficients=coefficients, aux0=np.zeros(B))
 
 
 etd_trace.records = ("emphasis",)
@@ -184,10 +184,13 @@ def _trace_step(alpha, coefficients):
 
 
 def _per_state(rule: TraceRule, B):
-    """A rule's ``coefficients``: its own, or read from its tables at ``s_t``."""
+    """A rule's coefficients ``(aux, s, start) -> (aux, decay, emphasis, record)``."""
     r_ = _rows(B)
     if rule.coefficients is not None:
-        return rule.coefficients
+        def both(aux, s, start):
+            aux, m, rec = rule.coefficients(aux, s, start)
+            return aux, rule.decay[r_, s], m, rec
+        return both
     if rule.emphasis is None:
         return lambda aux, s, start: (aux, rule.decay[r_, s], None, None)
     return lambda aux, s, start: (aux, rule.decay[r_, s], rule.emphasis[r_, s], None)
@@ -205,8 +208,8 @@ def stacked_trace(parts, records: bool = False):
     """Several linear-trace learners as one, their rows stacked: ``parts`` is a list of
     ``(rule, hyper, rows)`` in row order (``hyper`` as ``trace_stream``'s factory gets it for those
     rows). Returns a step-driver factory over all the rows; each row computes exactly what its own
-    learner computes alone: the tables of all parts read in one lookup, the recursive rules (ETD) per
-    part, one ``trace_td_step`` for all rows. ``records``: keep the rules' per-step records (0 on
+    learner computes alone: the tables of all parts read in one lookup, the recursive emphases (ETD)
+    per part, one ``trace_td_step`` for all rows. ``records``: keep the rules' per-step records (0 on
     the rows of rules without them)."""
     def factory(_hyper, B, gamma):
         sizes = [int(n) for _, _, n in parts]
@@ -215,31 +218,26 @@ def stacked_trace(parts, records: bool = False):
         bounds = np.cumsum([0] + sizes)
         cut = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         rules = [rule(h, n, gamma) for rule, h, n in parts]
-        width = max((r.decay.shape[1] for r in rules if r.decay is not None), default=1)
+        width = max(r.decay.shape[1] for r in rules)
         decay, emphasis = np.zeros((B, width)), np.ones((B, width))
-        any_emphasis = False
         for r, sl in zip(rules, cut):
-            if r.decay is not None:
-                decay[sl] = r.decay
-                if r.emphasis is not None:
-                    emphasis[sl], any_emphasis = r.emphasis, True
-            else:
-                any_emphasis = True
+            decay[sl, : r.decay.shape[1]] = r.decay
+            if r.emphasis is not None:
+                emphasis[sl, : r.emphasis.shape[1]] = r.emphasis
+        any_emphasis = any(r.emphasis is not None or r.coefficients is not None for r in rules)
         recursive = [(r, sl) for r, sl in zip(rules, cut) if r.coefficients is not None]
         r_ = _rows(B)
 
         def coefficients(aux, s, start):
-            dec = decay[r_, s]
             emp = emphasis[r_, s] if any_emphasis else None
             rec, new = {}, []
             for (r, sl), a in zip(recursive, aux):
-                a, d_, m_, rr = r.coefficients(a, s[sl], start[sl])
-                dec[sl], emp[sl] = d_, m_
+                a, emp[sl], rr = r.coefficients(a, s[sl], start[sl])
                 if records:
-                    for k, v in (rr or {}).items():
+                    for k, v in rr.items():
                         rec.setdefault(k, np.zeros(B))[sl] = v
                 new.append(a)
-            return new, dec, emp, rec
+            return new, decay[r_, s], emp, rec
 
         alpha = np.concatenate([h["alpha"] for _, h, _ in parts])
         aux0 = [r.aux0 for r, _ in recursive]

@@ -70,6 +70,16 @@ def pyplot():
     return plt
 
 
+def plain_log_labels(ax, axis: str = "y") -> None:
+    """Label a log axis with plain numbers (``0.1``, ``1``) and leave its minor ticks unlabelled: the
+    default ``10^k`` labels are typeset one by one and make up most of a small figure's drawing time."""
+    import matplotlib.ticker as ticker
+
+    a = ax.yaxis if axis == "y" else ax.xaxis
+    a.set_major_formatter(ticker.FormatStrFormatter("%g"))
+    a.set_minor_formatter(ticker.NullFormatter())
+
+
 def band(ax, x, mean, se=None, *, method: str = "", label=None, color=None, marker=None, n_markers: int = 8):
     """Plot mean(x) with a +-1 s.e. band; markers every len(x)/n_markers points (for print in grey)."""
     x, mean = np.asarray(x, float), np.asarray(mean, float)

@@ -174,7 +174,8 @@ def trace_td_step(w, e, x, r, discount, x_next, alpha, decay, emphasis, active):
     """
     e = decay[:, None] * e + (x if emphasis is None else emphasis[:, None] * x)
     delta = r + discount * _dot(w, x_next) - _dot(w, x)
-    return np.where(active[:, None], w + (alpha * delta)[:, None] * e, w), e
+    w_new = w + (alpha * delta)[:, None] * e
+    return (w_new if active.all() else np.where(active[:, None], w_new, w)), e
 
 
 def true_online_td_lambda_step(w, z, v_old, x, r, discount, x_next, alpha, decay, active):

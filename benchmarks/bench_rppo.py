@@ -17,7 +17,6 @@ of 0.8 leaves for them.
 """
 from __future__ import annotations
 
-import os
 import sys
 import tempfile
 import time

@@ -28,14 +28,14 @@ in ``rvf_tabular.linear.cartpole``; the features in ``rvf_tabular.linear.feature
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, finite_float, name_list, nonnegative_float, positive_int, unit_float
+from rvf_tabular.cli import (OneLineParser, finite_float, name_list, nonnegative_float, out_dir_problem, positive_int,
+                             unit_float)
 from rvf_tabular.errors import DIVERGENCE_FACTOR, DivergenceError, value_bound
 from rvf_tabular.linear.cartpole import (GAMMA, LinearPolicy, mc_horizon, monte_carlo_values,
                                          sample_on_policy_states, sample_streams)
@@ -57,7 +57,7 @@ VERDICT_NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lamb
 EQUIVALENCE_MARGIN = 0.05
 DEFAULT_METHODS = ("td0", "td_lambda", "true_online_td_lambda", "rtd")
 #: the methods of this run, name -> label (``--methods``; ``select_methods`` fills it in place)
-METHODS = {m: get_learner(m).label for m in DEFAULT_METHODS}
+SELECTED_METHODS = {m: get_learner(m).label for m in DEFAULT_METHODS}
 MAX_MC_TAIL = 0.1   # the smallest true value is 1: a neglected tail above 0.1 would bias it by > 10%
 EVAL_EVERY, VBETA_EVERY = 100, 500   # default evaluation intervals (transitions)
 # --no-search's step sizes and lambda (the paper's rates for the network features)
@@ -170,11 +170,13 @@ def validate_common(a):
         raise ValueError(f"--mc-tail must be in (0, {MAX_MC_TAIL}] (the bias a cut rollout may add to a true "
                          f"value of at least 1), got {a.mc_tail:g}")
     select_methods(a)
-    check_out_dir(a.out)
+    problem = out_dir_problem(a.out)
+    if problem:
+        raise ValueError(problem)
 
 
 def select_methods(a):
-    """Load ``--plugin`` modules, then set ``METHODS`` from ``--methods`` (ValueError naming the flag)."""
+    """Load ``--plugin`` modules, then set ``SELECTED_METHODS`` from ``--methods`` (ValueError naming the flag)."""
     for source in a.plugin:
         try:
             load_plugin(source)
@@ -185,20 +187,8 @@ def select_methods(a):
         names = name_list(usable, what="learners with a step driver over continuous states")(a.methods)
     except argparse.ArgumentTypeError as exc:
         raise ValueError(f"argument --methods: {exc}") from None
-    METHODS.clear()
-    METHODS.update({m: get_learner(m).label for m in names})
-
-
-def check_out_dir(out):
-    """Raise ValueError naming ``--out`` when it cannot hold the results (a file, or not writable)."""
-    path = Path(out)
-    probe = path
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if probe.exists() and not probe.is_dir():
-        raise ValueError(f"--out must be a folder, got {str(out)!r} ({str(probe)!r} is a file)")
-    if probe.exists() and not os.access(probe, os.W_OK | os.X_OK):
-        raise ValueError(f"--out must be writable, got {str(out)!r} ({str(probe)!r} is not writable)")
+    SELECTED_METHODS.clear()
+    SELECTED_METHODS.update({m: get_learner(m).label for m in names})
 
 
 def features_probe(a):
@@ -274,7 +264,7 @@ def method_hyper(a):
              "td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
              "true_online_td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
              "rtd": {"alpha": a.alpha_rvf, "alpha_beta": a.alpha_beta}}
-    return {m: flags.get(m, {k: get_learner(m).defaults[k] for k in get_learner(m).stream_hyper}) for m in METHODS}
+    return {m: flags.get(m, {k: get_learner(m).defaults[k] for k in get_learner(m).stream_hyper}) for m in SELECTED_METHODS}
 
 
 def search(stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
@@ -282,7 +272,7 @@ def search(stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
     mean RMSVE of V after the last transition among grid points with no diverged sample."""
     T = stream.shape[1]
     table, best = {}, {}
-    for method in METHODS:
+    for method in SELECTED_METHODS:
         configs = grid(method)
         ev = score_configs(method, stream, features, configs, truth, gamma=gamma, checkpoints=[T], bound=bound,
                       bootstrap=bootstrap, step_scale=scale)
@@ -290,10 +280,10 @@ def search(stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
         table[method] = [{**c, "final_rmsve_mean": None if m is None else round(m, 4),
                           "diverged_samples": int((~ok).sum())} for c, m, ok in zip(configs, means, ev.ok)]
         if i is None:
-            raise DivergenceError(METHODS[method], int(np.flatnonzero(~ev.ok.all(axis=0))[0]), -1,
+            raise DivergenceError(SELECTED_METHODS[method], int(np.flatnonzero(~ev.ok.all(axis=0))[0]), -1,
                                   "every grid point diverged on some search sample; try --step-rule norm")
         best[method] = configs[i]
-        logger(f"search {METHODS[method]}: {len(configs)} grid points x {stream.shape[0]} samples in "
+        logger(f"search {SELECTED_METHODS[method]}: {len(configs)} grid points x {stream.shape[0]} samples in "
                f"{ev.seconds:.1f} s; best {configs[i]} (final RMSVE {means[i]:.3f}); "
                f"{sum(m is None for m in means)} grid points with a diverged sample")
     return table, best
@@ -304,11 +294,11 @@ def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=l
     ck = np.unique(np.r_[np.arange(0, T + 1, a.eval_every), T])
     vb_ck = ck[(ck % a.vbeta_every == 0) | (ck == T)]
     out = {}
-    for method in METHODS:
+    for method in SELECTED_METHODS:
         ev = score_configs(method, stream, features, [hyper[method]], truth, gamma=gamma, checkpoints=ck, bound=bound,
                       vbeta_checkpoints=vb_ck, bootstrap=a.rtd_bootstrap, step_scale=scale)
         ok = ev.ok[0]
-        entry = {"label": LABELS.get(method, METHODS[method]), "hyper": hyper[method],
+        entry = {"label": LABELS.get(method, SELECTED_METHODS[method]), "hyper": hyper[method],
                  "effective_step_sizes": {k: hyper[method][k] * scale for k in ("alpha", "alpha_beta")
                                           if k in hyper[method]},
                  "diverged_samples": np.flatnonzero(~ok).tolist(),
@@ -325,7 +315,7 @@ def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=l
                 "quantiles_5_50_95": np.quantile(beta, [0.05, 0.5, 0.95]).tolist() if beta.size else None}
         out[method] = entry
         fin, se = entry["rmsve_mean"][-1], entry["rmsve_stderr"][-1]
-        logger(f"{METHODS[method]}: {ev.seconds:.1f} s, RMSVE after {T} transitions {_fmt(fin, se)}, "
+        logger(f"{SELECTED_METHODS[method]}: {ev.seconds:.1f} s, RMSVE after {T} transitions {_fmt(fin, se)}, "
                f"diverged {int((~ok).sum())}/{len(ok)}")
     return ck, out
 
@@ -370,12 +360,12 @@ def summary(out, T):
 
 def compare(out):
     """Paired differences after the last transition (same samples for every method), with verdicts."""
-    fin = {m: np.asarray(out[m]["final_per_sample"], dtype=float) for m in METHODS}
+    fin = {m: np.asarray(out[m]["final_per_sample"], dtype=float) for m in SELECTED_METHODS}
     ok = np.ones_like(next(iter(fin.values())), dtype=bool)
-    for m in METHODS:
+    for m in SELECTED_METHODS:
         ok[out[m]["diverged_samples"]] = False
     res = {"samples_used": int(ok.sum())}
-    if not set(DEFAULT_METHODS) <= set(METHODS):
+    if not set(DEFAULT_METHODS) <= set(SELECTED_METHODS):
         res["note"] = f"the paired comparisons need all of {','.join(DEFAULT_METHODS)}"
         return res
     pairs = [("rtd", "td_lambda"), ("td_lambda", "td0"), ("rtd", "td0"), ("true_online_td_lambda", "td0"),
@@ -448,7 +438,7 @@ def plot(results, path):
     cols, names, finals, divs = [], [], [], []
     for m, e in results["methods"].items():
         cols.append(plotting.color_for(m))
-        names.append(SHORT.get(m, METHODS.get(m, m)))
+        names.append(SHORT.get(m, SELECTED_METHODS.get(m, m)))
         finals.append(np.asarray([np.nan if v is None else v for v in e["final_per_sample"]], dtype=float))
         divs.append(np.asarray(e["diverged_samples"], dtype=int))
         if m == "rtd":

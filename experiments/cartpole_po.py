@@ -37,7 +37,7 @@ from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, best_confi
 from rvf_tabular import plotting
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
-from .cartpole import (METHODS, add_common_arguments, fit_network_features, ground_truth, mlp_training_data,
+from .cartpole import (SELECTED_METHODS, add_common_arguments, fit_network_features, ground_truth, mlp_training_data,
                        step_scale, validate_common)
 
 DEFAULT_NOISES = (0.05, 0.1, 0.3)
@@ -80,8 +80,8 @@ def parse_args(argv=None):
             raise ValueError(f"--noises lists {dup:g} more than once: each sigma is one observation case")
     except ValueError as exc:
         p.error(str(exc))
-    ROWS[:] = [m for m in METHODS] + (["rtd_vbeta"] if "rtd" in METHODS else [])
-    NAMES.update({m: label for m, label in METHODS.items() if m not in NAMES})
+    ROWS[:] = [m for m in SELECTED_METHODS] + (["rtd_vbeta"] if "rtd" in SELECTED_METHODS else [])
+    NAMES.update({m: label for m, label in SELECTED_METHODS.items() if m not in NAMES})
     return a
 
 
@@ -108,7 +108,7 @@ def run_case(a, obs, ss, base, gamma, bound):
     kw = dict(gamma=gamma, checkpoints=[T], bound=bound, bootstrap=a.rtd_bootstrap, step_scale=scale)
     finals, best, search_table, diverged, beta = {}, {}, {}, {}, {}
     grids = {**PAPER_GRIDS, "alpha_beta": tuple(a.beta_rates)}
-    for method in METHODS:
+    for method in SELECTED_METHODS:
         configs = grid(method, grids)
         ev = score_configs(method, s_obs, features, configs, truth, **kw)
         scores = ["rmsve"] + (["rmsve_vbeta"] if method == "rtd" else [])

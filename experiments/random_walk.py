@@ -31,7 +31,7 @@ from rvf_tabular.sampling import sample_episodes, seed_streams
 
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 
-METHODS = ("lambda_return", "td_lambda", "true_online_td_lambda")
+DEFAULT_METHODS = ("lambda_return", "td_lambda", "true_online_td_lambda")
 FIGURES = {"lambda_return": "S&B Fig. 12.3", "td_lambda": "S&B Fig. 12.6", "true_online_td_lambda": "S&B Fig. 12.8"}
 DEFAULT_LAMBDAS = (0.0, 0.4, 0.8, 0.9, 0.95, 0.975, 0.99, 1.0)
 
@@ -123,8 +123,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="values of lambda in [0, 1], each once (default 0 0.4 0.8 0.9 0.95 0.975 0.99 1)")
     p.add_argument("--alphas", type=int_in(2, 1001), default=21,
                    help="number of alphas on a grid over [0, 1] (default 21)")
-    p.add_argument("--methods", nargs="+", default=list(METHODS),
-                   help=f"registered learners taking alpha and lam, each once (default {' '.join(METHODS)})")
+    p.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
+                   help=f"registered learners taking alpha and lam, each once (default {' '.join(DEFAULT_METHODS)})")
     add_plugin_argument(p)
     p.add_argument("--out", type=Path, default=Path("runs/random_walk"),
                    help="output folder, checked before the run (default runs/random_walk)")

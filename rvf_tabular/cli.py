@@ -11,7 +11,7 @@ from pathlib import Path
 
 __all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
-           "parse_names", "check_names", "check_distinct", "check_out_dir"]
+           "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -156,20 +156,31 @@ def check_distinct(parser, flag: str, values) -> list:
     return values
 
 
-def check_out_dir(parser, out, flag: str = "--out") -> Path:
-    """Fail fast, before any computation (one line, exit 2 through ``parser.error``), unless ``out`` is,
-    or can be created as, a folder this process can write into; returns it as a ``Path``."""
+def out_dir_problem(out, flag: str = "--out") -> str | None:
+    """Why ``out`` cannot hold a run's results, as one line naming ``flag``, or None when it is, or
+    could be created as, a folder this process can write into (it is created, and a file written
+    and removed in it, to find out)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        parser.error(f"{flag} {out} exists and is not a folder")
+        return f"{flag} {out} exists and is not a folder"
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=out, prefix=".write-test.")
         os.close(fd)
         os.unlink(tmp)
     except OSError as exc:
-        parser.error(f"{flag} {out} is not a writable folder: {exc.strerror or exc}")
-    return out
+        return f"{flag} {out} is not a writable folder: {exc.strerror or exc}"
+    return None
+
+
+def check_out_dir(parser, out, flag: str = "--out") -> Path:
+    """Fail fast, before any computation (one line, exit 2 through ``parser.error``), unless ``out`` is,
+    or can be created as, a folder this process can write into (``out_dir_problem``); returns it as a
+    ``Path``."""
+    problem = out_dir_problem(out, flag)
+    if problem:
+        parser.error(problem)
+    return Path(out)
 
 
 def add_plugin_argument(parser) -> None:

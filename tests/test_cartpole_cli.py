@@ -60,7 +60,7 @@ def test_an_output_folder_that_is_a_file_exits_2_before_any_work(tmp_path, capsy
         cartpole.main(["--out", str(f / "run")])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--out must be a folder" in err[0] and "[cartpole]" not in err[0]
+    assert len(err) == 1 and "--out" in err[0] and "is not a writable folder" in err[0] and "[cartpole]" not in err[0]
 
 
 def test_help_exits_0(capsys):

@@ -1,6 +1,5 @@
 """A2C and R-A2C: n-step returns and RMSprop by hand, the loss gradient against finite differences,
 beta = 1 gives A2C's update exactly, the vector env, and bit-identical training."""
-import math
 
 import numpy as np
 import pytest

@@ -1,6 +1,5 @@
 """PPO end to end: it learns InvertedPendulum, resume is bit-identical, checkpoints are atomic."""
 import dataclasses
-import os
 
 import numpy as np
 import pytest

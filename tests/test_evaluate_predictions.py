@@ -4,11 +4,11 @@ import json
 import numpy as np
 import pytest
 
-from rvf_tabular import TabularMDP, evaluate
+from rvf_tabular import evaluate
 from rvf_tabular.envs import two_corridors
 from rvf_tabular.envs import y_chain
 from rvf_tabular.learners import LEARNERS, Learner, get_learner, register_learner, run_episodes
-from rvf_tabular.sampling import Paths, as_paths, check_paths, path_from_start
+from rvf_tabular.sampling import as_paths, check_paths, path_from_start
 from rvf_tabular.td import LearnerOutput, td0
 
 

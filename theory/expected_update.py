@@ -35,9 +35,11 @@ import numpy as np
 from rvf_tabular.mdp import TabularMDP
 
 __all__ = ["visits", "trace_decay_and_weight", "a_matrix", "expected_update", "expected_update_task", "min_real_eig",
-           "fixed_point", "METHODS"]
+           "fixed_point", "TRACE_METHODS"]
 
-METHODS = ("td_lambda", "etd", "ptd")
+#: the methods whose expected update this module gives; ``td_lambda`` takes a scalar or per-state
+#: ``lam`` here, so it also covers the registry's ``td_lambda_sd`` (accepted under that name too)
+TRACE_METHODS = ("td_lambda", "td_lambda_sd", "etd", "ptd")
 
 
 def visits(mdp: TabularMDP) -> np.ndarray:
@@ -63,7 +65,7 @@ def trace_decay_and_weight(method: str, P: np.ndarray, gamma: float, d: np.ndarr
     """``(c, kappa)``: each state's trace decay and expected trace weight per episode (module docstring),
     for transitions ``P`` (n, n), discount ``gamma`` and visits ``d``."""
     n, g = P.shape[0], float(gamma)
-    if method == "td_lambda":
+    if method in ("td_lambda", "td_lambda_sd"):
         lam = _per_state("lam", lam, n)
         return g * lam, d
     if method == "ptd":
@@ -74,7 +76,7 @@ def trace_decay_and_weight(method: str, P: np.ndarray, gamma: float, d: np.ndarr
         i = _per_state("interest", interest, n, upper=None)
         f = np.linalg.solve(np.eye(n) - g * P.T, i * d)     # expected follow-on summed over visits
         return g * lam, lam * i * d + (1.0 - lam) * f
-    raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+    raise ValueError(f"method must be one of {list(TRACE_METHODS)}, got {method!r}")
 
 
 def expected_update(method: str, mdp: TabularMDP, features, *, feature_cov=None, lam=None, beta=None,

@@ -340,8 +340,8 @@ def _text(rep: dict) -> str:
         f"smallest C, Theorem 1's condition, worst R_max/R_min = 1/D c_min_worst_case = "
         f"{_fmt_c(rep['c_min_worst_case'])}  (closed form 1 - D(D - gamma)/(2 + D - gamma); brentq root "
         f"{_fmt_c(rep['c_min_worst_case_numeric'])}; {_fmt_c(rep['c_min_equal_rewards'])} if R_max = R_min)",
-        f"  the printed inequality is not Theorem 1's worst case: its last line multiplies by D where "
-        f"R_max <= R_min/D requires dividing by D",
+        "  the printed inequality is not Theorem 1's worst case: its last line multiplies by D where "
+        "R_max <= R_min/D requires dividing by D",
         f"  literal reading of the printed LaTeX (unclosed parentheses closed at the end): C >= "
         f"{_fmt_c(rep['c_min_printed_literal'])}",
         f"smallest C for the claimed modulus itself, ||M||_inf <= gamma + (1 - D) for every chain with "

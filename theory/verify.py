@@ -361,7 +361,7 @@ def _replay_text(rep: dict) -> str:
         f"max Re eig {rep['max_real_eigenvalue']:.6f}",
         f"maps X into X: {ok[rep['maps_X']]} (margin {rep['map_margin']:+.4g}); fixed-point iteration "
         f"converges: {rep['fixed_point_iteration']}; never-updated states: {rep['never_updated']}",
-    ] + ([f"RTD(0) started at V*: distance to V* after steps "
+    ] + (["RTD(0) started at V*: distance to V* after steps "
           + ", ".join(f"{s}: {d:.3g}" for s, d in zip(rep["rtd0_from_fixed_point"]["steps"],
                                                       rep["rtd0_from_fixed_point"]["distance"])
                       if s in _log_marks(rep["rtd0_from_fixed_point"]["steps"]))]

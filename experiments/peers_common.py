@@ -26,19 +26,20 @@ from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
 
 __all__ = ["run_method", "error_curves", "summarize", "grid", "search", "check_out_dir", "write_text_atomic",
            "Progress", "learned_beta_summary", "parse_methods", "search_tasks", "load_plugins", "add_plugin_argument", "label",
-           "available_cores", "worker_pool"]
+           "available_cores", "worker_pool", "note_aliases"]
 
 
 def parse_methods(parser, text: str, *, context: str = "tasks") -> list[str]:
     """``--methods``: comma-separated specs ``name[:key=value...]`` of learners that run on streams of
     per-visit features (call it after ``load_plugins``, so a plugin's names are allowed). Returns the
-    canonical specs (``learners.method_key``) in the given order.
+    canonical specs (``learners.method_key``) in the given order; ``note_aliases`` then says what
+    earlier names now mean.
 
     An empty name (``td0,,rtd``), an unknown name, a name without a step or streams driver, a bad
     setting, or a method given twice is ``parser.error`` (one line, exit 2) before anything runs.
     Twice means the same canonical spec: an earlier name and its current spec (``etd_fixed`` and
     ``etd:interest=fixed``), or the same settings in another order or spelling (``rtd:lam=0.9:view=offline``
-    and ``rtd:view=offline:lam=0.90``). Earlier names say once, after the check, what they now mean.
+    and ``rtd:view=offline:lam=0.90``).
     """
     allowed = learner_names("task")
     items = [t.strip() for t in str(text).split(",")]
@@ -62,10 +63,14 @@ def parse_methods(parser, text: str, *, context: str = "tasks") -> list[str]:
         # the same settings in another order are the same method: map both to the first one's spec
         content = method_key(name, dict(sorted(fixed.items())))
         canonical[t] = by_content.setdefault(content, key)
-    methods = parse_names(parser, "--methods", text, list(allowed) + list(canonical.values()), canonical, "methods")
-    for t in items:
-        resolve_alias(t, context=context)
-    return methods
+    return parse_names(parser, "--methods", text, list(allowed) + list(canonical.values()), canonical, "methods")
+
+
+def note_aliases(text: str, *, context: str = "tasks") -> None:
+    """Say once, on stderr, what each earlier name in ``--methods`` now means (``learners.resolve_alias``);
+    call it when every argument has been checked, so that a bad argument is the only line."""
+    for t in str(text).split(","):
+        resolve_alias(t.strip(), context=context)
 
 
 def label(spec: str) -> str:

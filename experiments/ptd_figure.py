@@ -48,9 +48,9 @@ from rvf_tabular.learners import parse_method
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.ptd_tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
 
-from .peers_common import (Progress, add_plugin_argument, available_cores, worker_pool, check_out_dir, error_curves, label,
-                           learned_beta_summary, load_plugins, parse_methods, run_method, search, search_tasks,
-                           summarize)
+from .peers_common import (Progress, add_plugin_argument, available_cores, check_out_dir, error_curves, label,
+                           learned_beta_summary, load_plugins, note_aliases, parse_methods, run_method, search,
+                           search_tasks, summarize, worker_pool)
 
 PAPER_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed")
 SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "ortd:lam=0.9:view=offline",
@@ -207,7 +207,7 @@ def parse_args(argv=None):
     args.argv = list(sys.argv[1:] if argv is None else argv)
     args.tasks = _csv(parser, "--tasks", args.tasks, TASK_NAMES)
     load_plugins(parser, args.plugin)
-    args.methods = parse_methods(parser, args.methods)
+    methods_text, args.methods = args.methods, parse_methods(parser, args.methods)
     args.lengths = _csv(parser, "--lengths", args.lengths, kind=int)
     if min(args.lengths) < 2 or max(args.lengths) > MAX_LENGTH:
         parser.error(f"--lengths must be integers in [2, {MAX_LENGTH}], got {','.join(map(str, args.lengths))}")
@@ -223,6 +223,7 @@ def parse_args(argv=None):
     if args.workers is None:
         args.workers = available_cores()
     args.out = check_out_dir(parser, args.out)
+    note_aliases(methods_text)
     return args
 
 

@@ -46,8 +46,9 @@ from rvf_tabular.learners import parse_method
 from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.ptd_tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
 
-from .peers_common import (Progress, add_plugin_argument, available_cores, worker_pool, check_out_dir, error_curves, label,
-                           load_plugins, parse_methods, run_method, search, summarize, write_text_atomic)
+from .peers_common import (Progress, add_plugin_argument, available_cores, check_out_dir, error_curves, label,
+                           load_plugins, note_aliases, parse_methods, run_method, search, summarize, worker_pool,
+                           write_text_atomic)
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
 DEFAULT_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "td0",
@@ -178,7 +179,7 @@ def parse_args(argv=None):
     if not args.tasks:
         parser.error("--tasks must name at least one task")
     load_plugins(parser, args.plugin)
-    args.methods = parse_methods(parser, args.methods)
+    methods_text, args.methods = args.methods, parse_methods(parser, args.methods)
     if args.search_seed is None:
         args.search_seed = args.seed + 1000
     if args.search_seed == args.seed:
@@ -197,6 +198,7 @@ def parse_args(argv=None):
     if args.workers is None:
         args.workers = available_cores()
     args.out = check_out_dir(parser, args.out)
+    note_aliases(methods_text)
     return args
 
 

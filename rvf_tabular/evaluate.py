@@ -256,7 +256,7 @@ def _task_kwargs(task, learner, fixed: dict, hyper: dict) -> dict:
     return kw
 
 
-def run_task_batch(items, method, *, on_divergence: str = "mark"):
+def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool = False):
     """``run_task`` for several ``(task, streams, hyper)`` items in one lock-step batch.
 
     ``method``: one method spec for every item, or a list of one spec per item. Items of one method
@@ -266,7 +266,9 @@ def run_task_batch(items, method, *, on_divergence: str = "mark"):
     of different linear-trace methods (PTD, ETD(lambda), TD(lambda) with a state-dependent lambda:
     ``Learner.trace``) share that batch too (``learners.run_stacked``). Rows are independent, so every
     item's numbers are those of ``run_task`` on it alone. Returns the list of ``(LearnerOutput,
-    error)``. Learners without a step driver (the GRU, RTD's forward view) run item by item.
+    error)``; ``records``: keep the step learners' per-step records in ``extras`` (ETD's emphasis;
+    off by default, as keeping them costs a tenth of a stacked run). Learners without a step driver
+    (the GRU, RTD's forward view) run item by item.
     """
     items = list(items)
     methods = [method] * len(items) if isinstance(method, str) else list(method)
@@ -286,11 +288,13 @@ def run_task_batch(items, method, *, on_divergence: str = "mark"):
     if len(groups) > 1 and not (stackable and all(lr.trace is not None for lr in learners)):
         res = [None] * len(items)
         for m, idx in groups.items():
-            for i, r in zip(idx, run_task_batch([items[i] for i in idx], m, on_divergence=on_divergence)):
+            for i, r in zip(idx, run_task_batch([items[i] for i in idx], m, on_divergence=on_divergence,
+                                                records=records)):
                 res[i] = r
         return res
     if len(items) == 1 or not stackable:
-        return [run_task(t, m, s, h, on_divergence=on_divergence) for (t, s, h), m in zip(items, methods)]
+        res = [run_task(t, m, s, h, on_divergence=on_divergence) for (t, s, h), m in zip(items, methods)]
+        return res if records else [_without_records(r, lr) for r, lr in zip(res, learners)]
     # one part per learner where its specs' per-batch settings agree (ETD's two interests), else per spec
     by_name: dict = {}
     for m, idx in groups.items():
@@ -314,7 +318,7 @@ def run_task_batch(items, method, *, on_divergence: str = "mark"):
         if len(parts) == 1:
             out = run_stream(parts[0][0], merged, rows=rows, on_divergence=on_divergence, **parts[0][1])
         else:
-            out = run_stacked(parts, merged, rows=rows, records=True, on_divergence=on_divergence)
+            out = run_stacked(parts, merged, rows=rows, records=records, on_divergence=on_divergence)
     res, lo = [None] * len(items), 0
     for i in order:
         t, s, lr = tasks[i], streams[i], learners[i]
@@ -325,7 +329,17 @@ def run_task_batch(items, method, *, on_divergence: str = "mark"):
         extras = {k: (v[sl, : s.shape[1]] if v.ndim == 2 else v[sl]) for k, v in keep.items()}
         o = LearnerOutput(out.weights[sl], out.diverged_at[sl], extras)
         res[i] = (o, t.error(o.weights))
-    return res
+    return res if records else [_without_records(r, lr) for r, lr in zip(res, learners)]
+
+
+def _without_records(result, learner):
+    """``(LearnerOutput, error)`` without the per-step records of a linear-trace learner's rule."""
+    out, err = result
+    drop = getattr(learner.trace, "records", ()) if learner.trace is not None else ()
+    if not any(k in out.extras for k in drop):
+        return result
+    return LearnerOutput(out.weights, out.diverged_at, {k: v for k, v in out.extras.items() if k not in drop},
+                         out.checkpoints, out.unit), err
 
 
 def _stackable(learner, kws) -> bool:

@@ -175,7 +175,8 @@ def _trace_step(alpha, coefficients):
     record)``; the trace restarts at each episode start, then ``td.trace_td_step``."""
     def step(c, x, r, d, xn, start, active, s):
         c.aux, decay, m, rec = coefficients(c.aux, s, start)
-        c.e[start] = 0.0   # the carry owns its trace: reset in place where an episode begins
+        if start.any():
+            c.e[start] = 0.0   # the carry owns its trace: reset in place where an episode begins
         c.theta, c.e = trace_td_step(c.theta, c.e, x, r, d, xn, alpha, decay, m, active)
         if rec:
             c.record = rec

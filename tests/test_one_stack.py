@@ -302,8 +302,14 @@ def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run
     methods = ["ptd", "etd:interest=variable", "etd:interest=fixed", "td_lambda_sd"]
     items = [(t, s, {"alpha": 0.2}) for m in methods for t, s in zip(tasks, streams)]
     specs = [m for m in methods for _ in tasks]
-    for (t, s, h), m, (out, err) in zip(items, specs, run_task_batch(items, specs)):
+    for (t, s, h), m, (out, err) in zip(items, specs, run_task_batch(items, specs, records=True)):
         ref, ref_err = run_task(t, m, s, h)
         np.testing.assert_array_equal(out.weights, ref.weights)
         np.testing.assert_array_equal(err, ref_err)
         assert set(out.extras) == set(ref.extras)
+        for k in ref.extras:
+            np.testing.assert_array_equal(out.extras[k], ref.extras[k])
+    quiet = run_task_batch(items, specs)   # without records: the same weights, no emphasis
+    assert all("emphasis" not in out.extras for out, _ in quiet)
+    ref = run_task(items[2][0], "etd:interest=variable", items[2][1], {"alpha": 0.2})[0]
+    np.testing.assert_array_equal(quiet[2][0].weights, ref.weights)

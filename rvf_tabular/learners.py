@@ -656,7 +656,7 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
         if monitor.policy == "raise":
             row = int(b if rows is None else rows[b])
             ep = int(when) if by_episode else int(np.cumsum(stream.starts[row])[max(int(when) - 1, 0)] - 1)
-            raise DivergenceError(learner.name, int(b if rows is None else rows[b]), ep,
+            raise DivergenceError(learner.name, int(b), ep,   # the learner row, as the index path names it
                                   f"values non-finite or above the bound {monitor.bound:g}; try a smaller learning rate")
         monitor.diverged_at[b] = j - 1 if by_episode else when
         carry.theta[b] = W[b, j - 1] if j > 0 else theta0[b]

@@ -200,37 +200,15 @@ def _episode_arrays(episodes: Episodes, e):
             episodes.mask[:, e, :L], L)
 
 
-def _run_online(name, episodes: Episodes, phi, w, W, step, decay, on_divergence, check_every=32):
-    """Drive an online learner over each seed's episodes laid end to end (``TransitionStream``).
+def _by_steps(name, episodes: Episodes, phi, w0, rows, on_divergence, gamma=None, **hyper) -> LearnerOutput:
+    """A learner on feature vectors that are not one-hot: the one step driver
+    (``learners.run_stream``) over each seed's episodes laid end to end, checkpoints per episode, the
+    one divergence rule; ``rows`` selects the episode row of each learner row."""
+    from .learners import run_stream   # here: the registry imports this module
 
-    ``step(w, trace_state, x, r, discount, x_next, decay_k, first_k, active) -> (w, trace_state)``;
-    ``decay_k`` is ``gamma * lambda`` inside an episode and 0 on its first step (so traces restart),
-    ``first_k`` marks rows whose episode starts at this step. After each episode a seed's weights go
-    into ``W[:, e + 1]``. Finiteness is checked every ``check_every`` steps and at the end; a row
-    found non-finite is attributed to the first episode whose recorded weights are non-finite.
-    """
     streams = episodes.as_streams()
-    B, K = streams.states.shape
-    monitor = DivergenceMonitor(name, B, on_divergence)
-    decay_k = decay[:, None] * ~streams.first  # (B, K)
-    end_rows = [np.flatnonzero(streams.last[:, k]) for k in range(K)]
-    end_eps = [streams.episode[rows, k] + 1 for k, rows in enumerate(end_rows)]
-    state = None
-    active = streams.valid.copy()
-    with np.errstate(over="ignore", invalid="ignore"):
-        x = phi[streams.states[:, 0]]
-        for k in range(K):
-            x_next = phi[streams.next_states[:, k]]
-            w, state = step(w, state, x, streams.rewards[:, k], streams.discounts[:, k], x_next,
-                            decay_k[:, k], streams.first[:, k], active[:, k])
-            W[end_rows[k], end_eps[k]] = w[end_rows[k]]
-            if k + 1 < K:
-                # Within an episode s_{t+1} is the next s_t; only rows starting anew need a gather.
-                x = np.where(streams.first[:, k + 1, None], phi[streams.states[:, k + 1]], x_next)
-            if (k + 1) % check_every == 0 or k + 1 == K:
-                frozen = _check_divergence(monitor, w, W, lambda rows: streams.episode[rows, k])
-                active[frozen, k + 1:] = False
-    return LearnerOutput(W, monitor.diverged_at)
+    return run_stream(name, streams, np.asarray(phi, dtype=np.float64), gamma=gamma if gamma is not None else 1.0,
+                      w0=w0, rows=rows, on_divergence=on_divergence, **hyper)
 
 
 def _check_divergence(monitor, w, W, episode_now):
@@ -304,7 +282,8 @@ def trace_groups(run, decay):
 
 def _run_online_index(name, episodes: Episodes, rows, cols, w, W, alpha, decay, trace, on_divergence,
                       check_every=32, cache_floats=45_000):
-    """``_run_online`` for one-hot features, by state index: ``V(s) = w[col(s)]``.
+    """TD(0) / TD(lambda) for one-hot features, by state index: ``V(s) = w[col(s)]`` (the kernel beside
+    the one step driver, ``learners.run_stream``, which runs every other feature table).
 
     Same updates and the same floats as the feature-vector steps (``td0_step``, ``td_lambda_step``):
     ``delta = r + discount w[s'] - w[s]``; TD(0): ``w[s] += alpha delta``; TD(lambda):
@@ -425,13 +404,7 @@ def td0(episodes: Episodes, phi, w0=0.0, *, alpha, on_divergence="raise", rows=N
     phi, w, W, alpha, _, rows, cols = _index_setup(episodes, phi, w0, alpha, None, rows)
     if cols is not None:
         return _run_online_index("td0", episodes, rows, cols, w, W, alpha, None, None, on_divergence)
-    if rows is not None:
-        episodes = episodes.select(rows)
-
-    def step(w, _, x, r, d, x_next, decay_k, first_k, active):
-        return td0_step(w, x, r, d, x_next, alpha, active), None
-
-    return _run_online("td0", episodes, phi, w, W, step, np.zeros(w.shape[0]), on_divergence)
+    return _by_steps("td0", episodes, phi, w0, rows, on_divergence, alpha=alpha)
 
 
 def td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma, trace="accumulating",
@@ -449,29 +422,17 @@ def td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma, trace="accu
     phi, w, W, alpha, lam, rows, cols = _index_setup(episodes, phi, w0, alpha, lam, rows)
     if cols is not None:
         return _run_online_index("td_lambda", episodes, rows, cols, w, W, alpha, gamma * lam, trace, on_divergence)
-    if rows is not None:
-        episodes = episodes.select(rows)
-    replacing = trace == "replacing"
-
-    def step(w, z, x, r, d, x_next, decay_k, first_k, active):
-        z = np.zeros_like(w) if z is None else z
-        return td_lambda_step(w, z, x, r, d, x_next, alpha, decay_k, active, replacing=replacing)
-
-    return _run_online("td_lambda", episodes, phi, w, W, step, gamma * lam, on_divergence)
+    return _by_steps("td_lambda", episodes, phi, w0, rows, on_divergence, gamma=gamma, alpha=alpha, lam=lam,
+                     trace=trace)
 
 
 def true_online_td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma,
                           on_divergence="raise") -> LearnerOutput:
-    """True online TD(lambda); ``z = 0`` and ``v_old = 0`` at every episode start."""
+    """True online TD(lambda); ``z = 0`` and ``v_old = 0`` at every episode start (the one step
+    driver, ``learners.run_stream``, over each seed's episodes laid end to end)."""
     phi, w, alpha, lam, W = _setup(episodes, phi, w0, alpha, lam)
-
-    def step(w, state, x, r, d, x_next, decay_k, first_k, active):
-        z, v_old = (np.zeros_like(w), np.zeros(w.shape[0])) if state is None else state
-        v_old = np.where(first_k, 0.0, v_old)
-        w, z, v_old = true_online_td_lambda_step(w, z, v_old, x, r, d, x_next, alpha, decay_k, active)
-        return w, (z, v_old)
-
-    return _run_online("true_online_td_lambda", episodes, phi, w, W, step, gamma * lam, on_divergence)
+    return _by_steps("true_online_td_lambda", episodes, phi, w0, None, on_divergence, gamma=gamma, alpha=alpha,
+                     lam=lam)
 
 
 def lambda_return_targets(w, X, R, D, lam):

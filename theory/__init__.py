@@ -14,10 +14,12 @@ Modules (each maps to a piece of the paper's "Asymptotic convergence" section an
 * ``theory.expected_update`` / ``theory.verify_peers``  the expected linear updates of TD(lambda), ETD
   and PTD and the search for unstable ones (``python -m theory.verify_peers``).
 
-The operator, the checks, ``select_c`` and ``markov`` need only NumPy and SciPy. ``simulate`` uses the
-RVF core (``rvf_tabular.rvf``), ``verify`` / ``verify_peers`` the shared plumbing of ``rvf_tabular``
-(command line, output, figures) and ``verify_peers`` / ``expected_update`` the tasks and learners of
-``rvf_tabular`` for their online runs; ``rvf_tabular`` never imports ``theory``.
+``operator`` and ``markov`` import only NumPy and SciPy (``markov`` borrows one helper of ``select_c``
+inside a function). The rest uses ``rvf_tabular``: the command
+lines (``_cli``, so ``select_c``, ``verify`` and ``verify_peers``) its plumbing (arguments, run
+headers, atomic JSON, figures); ``simulate``, and through it ``checks``, the RVF core
+(``rvf_tabular.rvf``); ``expected_update`` its ``TabularMDP``; ``verify_peers`` also the learner
+registry and the divergence rule for its online runs. ``rvf_tabular`` never imports ``theory``.
 """
 from .operator import RTDOperator, rtd_operator
 

@@ -34,7 +34,9 @@ The learner protocol (what ``register_learner`` asks of your own method; give at
   ``step(carry, x, r, discount, x_next, start, active) -> carry`` for one transition of every row
   (``(B, F)`` features, ``(B,)`` rewards / discounts / episode-start / active flags). A step that
   declares the keywords ``s`` / ``s_next`` / ``end`` / ``t`` also gets the state indices of ``s_t``
-  and ``s_{t+1}``, the flag of a transition that ends an episode, and the transition's index. ``carry`` has a ``theta``
+  and ``s_{t+1}``, the flag of a transition that ends an episode, and the transition's index; a
+  factory that declares ``states`` / ``starts`` / ``valid`` gets the rows' ``(B, T)`` arrays of them,
+  to compute once what depends on them only (ETD's emphasis). ``carry`` has a ``theta``
   attribute (and ``omega`` if the learner has emphasis weights); the driver reads them at checkpoints
   and may overwrite rows of them in place (frozen diverged rows); a ``record`` dict attribute of
   ``(B,)`` arrays is kept per step in ``extras``. ``run_stream`` is the one driver of every step learner.
@@ -617,7 +619,11 @@ def _drive(learner, stream, features, gamma, checkpoints, w0, rows, on_divergenc
     n_samples, T = stream.shape
     B = n_samples if rows is None else rows.size
     F, chunk_of = _feature_source(stream, features, rows)
-    init, step = learner.stream(_step_hyper(learner, hyper, B, stream.n_states), B, gamma)
+    # a factory may ask for the rows' states, episode starts and valid flags, to compute ahead what
+    # depends on them only
+    want = set(inspect.signature(learner.stream).parameters) & {"states", "starts", "valid"}
+    ahead = {k: getattr(stream, k) if rows is None else getattr(stream, k)[rows] for k in want}
+    init, step = learner.stream(_step_hyper(learner, hyper, B, stream.n_states), B, gamma, **ahead)
     wanted = set(inspect.signature(step).parameters) & {"s", "s_next", "end", "t"}
     by_episode = checkpoints is None
     E = stream.n_episodes

@@ -132,15 +132,15 @@ def _rows(B):
 class TraceRule:
     """How a linear-trace learner (``td.trace_td_step``) sets its trace's decay and emphasis
     ``m_t`` at each step, for ``B`` rows: the decay from a ``(B, n_states + 1)`` table read at
-    ``s_t``; the emphasis from such a table too (``emphasis``; None and no ``coefficients``:
-    ``m_t = 1``), or by a recursion, ``coefficients(aux, s, start) -> (aux, emphasis (B,), record
-    dict)`` from ``aux0`` (``start``: the rows where an episode begins). A rule function that records
-    per-step values names them in its ``records`` attribute (ETD's ``emphasis``)."""
+    ``s_t``; the emphasis from such a table too (``emphasis``; neither it nor ``ahead``: ``m_t = 1``),
+    or computed for every step before the loop, ``ahead(states, restart) -> (T, B)`` (time first)
+    from the rows' ``(B, T)`` states and the steps where a recursion restarts (episode starts and
+    padding). A rule function that records per-step values names them in its ``records`` attribute
+    (ETD's ``emphasis``)."""
 
     decay: np.ndarray
     emphasis: np.ndarray | None = None
-    coefficients: object = None
-    aux0: object = None
+    ahead: object = None
 
 
 # A trace rule of a learner: ``rule(hyper, B, gamma) -> TraceRule`` (``hyper`` as the step driver gets it).
@@ -151,18 +151,37 @@ def ptd_trace(hyper, B, gamma) -> TraceRule:
 
 
 def etd_trace(hyper, B, gamma) -> TraceRule:
-    """ETD(lambda)'s trace rule: the decay ``gamma lambda(S_t)``, the emphasis by ``etd_emphasis``
-    (the follow-on trace restarts at 0 with each episode); per-state ``lam`` and ``interest``;
-    records the emphasis ``M_t``."""
-    lam, interest, g, r_ = hyper["lam"], hyper["interest"], np.full(B, gamma), _rows(B)
+    """ETD(lambda)'s trace rule: the decay ``gamma lambda(S_t)``; the emphasis by ``etd_emphasis``
+    for every step ahead (``etd_emphasis_ahead``: the follow-on trace restarts at 0 with each
+    episode); per-state ``lam`` and ``interest``; records the emphasis ``M_t``."""
+    lam, interest, g = hyper["lam"], hyper["interest"], np.full(B, gamma)
 
-    def coefficients(F, s, start):
-        F, M = etd_emphasis(np.where(start, 0.0, F), lam[r_, s], interest[r_, s], g)
-        return F, M, {"emphasis": M}
-    return TraceRule(decay=g[:, None] * lam, coefficients=coefficients, aux0=np.zeros(B))
+    def ahead(states, restart):
+        return etd_emphasis_ahead(_read(lam, states), _read(interest, states), restart, g)
+    return TraceRule(decay=g[:, None] * lam, ahead=ahead)
 
 
 etd_trace.records = ("emphasis",)
+
+
+def etd_emphasis_ahead(lam_s, int_s, restart, gamma):
+    """``etd_emphasis`` at every step at once: ``lam_s``, ``int_s``, ``restart`` ``(T, B)`` (time
+    first), ``gamma`` ``(B,)``; the follow-on trace starts at 0 where ``restart``. The recursion runs
+    over the position within an episode, each of its steps over every episode of every row, so it
+    takes as many vector steps as the longest episode has, with the floats of the step-by-step
+    ``F_t = gamma F_{t-1} + i_t``. Returns the emphasis ``M`` ``(T, B)``."""
+    T, B = lam_s.shape
+    t = np.arange(T)[:, None]
+    pos = (t - np.maximum.accumulate(np.where(restart, t, 0), axis=0)).reshape(-1)
+    order = np.argsort(pos, kind="stable")
+    bounds = np.searchsorted(pos[order], np.arange(int(pos.max()) + 2))
+    F = np.empty(T * B)
+    i_flat, g_flat = int_s.reshape(-1), np.broadcast_to(gamma, (T, B)).reshape(-1)
+    for p in range(int(pos.max()) + 1):
+        idx = order[bounds[p]: bounds[p + 1]]
+        F[idx] = g_flat[idx] * (0.0 if p == 0 else F[idx - B]) + i_flat[idx]   # the step before: B back
+    F = F.reshape(T, B)
+    return lam_s * int_s + (1.0 - lam_s) * F
 
 
 def td_lambda_sd_trace(hyper, B, gamma) -> TraceRule:
@@ -170,38 +189,41 @@ def td_lambda_sd_trace(hyper, B, gamma) -> TraceRule:
     return TraceRule(decay=gamma * hyper["lam"])
 
 
-def _trace_step(alpha, coefficients):
-    """The step of a linear-trace learner: ``coefficients(aux, s, start) -> (aux, decay, emphasis,
-    record)``; the trace restarts at each episode start, then ``td.trace_td_step``."""
-    def step(c, x, r, d, xn, start, active, s):
-        c.aux, decay, m, rec = coefficients(c.aux, s, start)
+def _read(table, states):
+    """``table[b, states[b, t]]`` as a ``(T, B)`` array (time first)."""
+    return table[np.arange(table.shape[0])[None, :], states.T]
+
+
+def _trace_step(alpha, coefficients, records):
+    """The step of a linear-trace learner: ``coefficients(s, t) -> (decay, emphasis)``, ``records``
+    ``{name: (T, B)}`` read at each step; the trace restarts at each episode start, then
+    ``td.trace_td_step``."""
+    def step(c, x, r, d, xn, start, active, s, t):
+        decay, m = coefficients(s, t)
         if start.any():
             c.e[start] = 0.0   # the carry owns its trace: reset in place where an episode begins
         c.theta, c.e = trace_td_step(c.theta, c.e, x, r, d, xn, alpha, decay, m, active)
-        if rec:
-            c.record = rec
+        if records:
+            c.record = {k: v[t] for k, v in records.items()}
         return c
     return step
 
 
-def _per_state(rule: TraceRule, B):
-    """A rule's coefficients ``(aux, s, start) -> (aux, decay, emphasis, record)``."""
-    r_ = _rows(B)
-    if rule.coefficients is not None:
-        def both(aux, s, start):
-            aux, m, rec = rule.coefficients(aux, s, start)
-            return aux, rule.decay[r_, s], m, rec
-        return both
-    if rule.emphasis is None:
-        return lambda aux, s, start: (aux, rule.decay[r_, s], None, None)
-    return lambda aux, s, start: (aux, rule.decay[r_, s], rule.emphasis[r_, s], None)
-
-
 def trace_stream(rule):
-    """The step-driver factory of the linear-trace learner with trace rule ``rule``."""
-    def factory(hyper, B, gamma):
+    """The step-driver factory of the linear-trace learner with trace rule ``rule``: what depends only
+    on the states and episode starts (ETD's emphasis) is computed once, before the loop."""
+    def factory(hyper, B, gamma, states, starts, valid):
         tr = rule(hyper, B, gamma)
-        return (lambda th, om: Carry(th, np.zeros_like(th), aux=tr.aux0)), _trace_step(hyper["alpha"], _per_state(tr, B))
+        r_ = _rows(B)
+        ahead = None if tr.ahead is None else tr.ahead(states, (starts | ~valid).T)
+        if ahead is not None:
+            coefficients = lambda s, t: (tr.decay[r_, s], ahead[t])  # noqa: E731
+        elif tr.emphasis is None:
+            coefficients = lambda s, t: (tr.decay[r_, s], None)  # noqa: E731
+        else:
+            coefficients = lambda s, t: (tr.decay[r_, s], tr.emphasis[r_, s])  # noqa: E731
+        records = {k: ahead for k in getattr(rule, "records", ())} if ahead is not None else {}
+        return (lambda th, om: Carry(th, np.zeros_like(th))), _trace_step(hyper["alpha"], coefficients, records)
     return factory
 
 
@@ -209,10 +231,10 @@ def stacked_trace(parts, records: bool = False):
     """Several linear-trace learners as one, their rows stacked: ``parts`` is a list of
     ``(rule, hyper, rows)`` in row order (``hyper`` as ``trace_stream``'s factory gets it for those
     rows). Returns a step-driver factory over all the rows; each row computes exactly what its own
-    learner computes alone: the tables of all parts read in one lookup, the recursive emphases (ETD)
-    per part, one ``trace_td_step`` for all rows. ``records``: keep the rules' per-step records (0 on
-    the rows of rules without them)."""
-    def factory(_hyper, B, gamma):
+    learner computes alone: the tables of all parts read in one lookup, the emphases computed ahead
+    (ETD) put in per part, one ``trace_td_step`` for all rows. ``records``: keep the rules' per-step
+    records (0 on the rows of rules without them)."""
+    def factory(_hyper, B, gamma, states, starts, valid):
         sizes = [int(n) for _, _, n in parts]
         if sum(sizes) != B:
             raise ValueError(f"the parts hold {sum(sizes)} rows, the batch {B}")
@@ -225,24 +247,25 @@ def stacked_trace(parts, records: bool = False):
             decay[sl, : r.decay.shape[1]] = r.decay
             if r.emphasis is not None:
                 emphasis[sl, : r.emphasis.shape[1]] = r.emphasis
-        any_emphasis = any(r.emphasis is not None or r.coefficients is not None for r in rules)
-        recursive = [(r, sl) for r, sl in zip(rules, cut) if r.coefficients is not None]
+        restart = (starts | ~valid).T
+        ahead = [(sl, r.ahead(states[sl], restart[:, sl])) for r, sl in zip(rules, cut) if r.ahead is not None]
+        any_emphasis = bool(ahead) or any(r.emphasis is not None for r in rules)
+        kept = {}
+        if records:
+            T = states.shape[1]
+            for (rule, _, _), r, sl in zip(parts, rules, cut):
+                for k in getattr(rule, "records", ()) if r.ahead is not None else ():
+                    kept.setdefault(k, np.zeros((T, B)))[:, sl] = next(a for s_, a in ahead if s_ == sl)
         r_ = _rows(B)
 
-        def coefficients(aux, s, start):
+        def coefficients(s, t):
             emp = emphasis[r_, s] if any_emphasis else None
-            rec, new = {}, []
-            for (r, sl), a in zip(recursive, aux):
-                a, emp[sl], rr = r.coefficients(a, s[sl], start[sl])
-                if records:
-                    for k, v in rr.items():
-                        rec.setdefault(k, np.zeros(B))[sl] = v
-                new.append(a)
-            return new, decay[r_, s], emp, rec
+            for sl, a in ahead:
+                emp[sl] = a[t]
+            return decay[r_, s], emp
 
         alpha = np.concatenate([h["alpha"] for _, h, _ in parts])
-        aux0 = [r.aux0 for r, _ in recursive]
-        return (lambda th, om: Carry(th, np.zeros_like(th), aux=aux0)), _trace_step(alpha, coefficients)
+        return (lambda th, om: Carry(th, np.zeros_like(th))), _trace_step(alpha, coefficients, kept)
     return factory
 
 

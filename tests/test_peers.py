@@ -7,6 +7,8 @@ stream type; the names are the registry's: ``true_online`` is ``true_online_td_l
 """
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rvf_tabular import td
 from rvf_tabular.errors import divergence_bound
@@ -249,3 +251,24 @@ def test_rtd_with_observation_type_features_learns_one_omega_per_kind():
     om = out.extras["omega"]
     assert np.all((out.extras["beta"][noisy] > 0) & (out.extras["beta"][noisy] < 1))
     assert np.all(np.isfinite(om))
+
+
+@pytest.mark.bitwise
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), B=st.integers(1, 6), T=st.integers(1, 40), gamma=st.sampled_from([1.0, 0.9, 0.37]))
+def test_etd_emphasis_ahead_is_the_step_by_step_recursion_bit_for_bit(seed, B, T, gamma):
+    """Episodes of any lengths laid end to end, then padding: computing ETD's emphasis by position
+    within the episode gives the floats of ``etd_emphasis`` applied step by step. Bit-identical on any
+    machine: both sides are the same elementwise IEEE operations on the same operands (no sum over
+    an axis, so no kernel decides an order)."""
+    from rvf_tabular.peers import etd_emphasis, etd_emphasis_ahead
+    rng = np.random.default_rng(seed)
+    lam, interest = rng.random((T, B)), rng.random((T, B)) * 2
+    restart = rng.random((T, B)) < 0.2
+    restart[0] = True
+    g = np.full(B, gamma)
+    F, want = np.zeros(B), np.empty((T, B))
+    for t in range(T):
+        F, want[t] = etd_emphasis(np.where(restart[t], 0.0, F), lam[t], interest[t], g)
+    got = etd_emphasis_ahead(lam, interest, restart, g)
+    assert got.tobytes() == want.tobytes()

@@ -266,8 +266,8 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
     of different linear-trace methods (PTD, ETD(lambda), TD(lambda) with a state-dependent lambda:
     ``Learner.trace``) share that batch too (``learners.run_stacked``). Rows are independent, so every
     item's numbers are those of ``run_task`` on it alone. Returns the list of ``(LearnerOutput,
-    error)``; ``records``: keep the step learners' per-step records in ``extras`` (ETD's emphasis;
-    off by default, as keeping them costs a tenth of a stacked run). Learners without a step driver
+    error)``; ``records``: keep the linear-trace learners' per-step records in ``extras`` (ETD's
+    emphasis; off by default, as keeping them costs a tenth of a stacked run; other extras are kept). Learners without a step driver
     (the GRU, RTD's forward view) run item by item.
     """
     items = list(items)

@@ -566,14 +566,16 @@ def run_stream(method: str, stream: TransitionStream, features=None, *, gamma: f
     return _drive(learner, stream, features, gamma_f, checkpoints, w0, rows, on_divergence, check_every, hyper)
 
 
-def run_stacked(parts, stream: TransitionStream, *, gamma: float | None = None, rows=None, records: bool = False,
-                on_divergence: str = DEFAULT_POLICY, check_every: int = 16) -> LearnerOutput:
+def run_stacked(parts, stream: TransitionStream, features=None, *, gamma: float | None = None, rows=None,
+                records: bool = False, on_divergence: str = DEFAULT_POLICY, check_every: int = 16) -> LearnerOutput:
     """Several linear-trace learners (``Learner.trace``: PTD, ETD(lambda), TD(lambda) with a
     state-dependent lambda) in one lock-step batch, by the one step driver.
 
     ``parts``: a list of ``(method, hyper, n_rows)`` covering the learner rows in order (``hyper``
     as for ``run_stream``, per-row values for that part's rows); ``rows``: the stream row of each
-    learner row, as in ``run_stream`` (default one learner row per stream row). Each row computes exactly what
+    learner row, as in ``run_stream`` (default one learner row per stream row); ``features``: None
+    for the stream's per-visit features, or a ``(n_states + 1, F)`` table (``run_stream``'s). Each row
+    computes exactly what
     ``run_stream`` of its method computes on that row alone (the trace rules of
     ``rvf_tabular.peers``, one ``td.trace_td_step`` for all rows); the divergence rule and
     per-episode checkpoints are ``run_stream``'s. Returns the ``LearnerOutput`` of all rows; with
@@ -605,7 +607,7 @@ def run_stacked(parts, stream: TransitionStream, *, gamma: float | None = None, 
              for lr, (_, h, n) in zip(learners, parts)]
     group = Learner("+".join(dict.fromkeys(lr.name for lr in learners)), "stacked linear-trace learners",
                     stream=_peers.stacked_trace(built, records=records))
-    return _drive(group, stream, None, gamma_f, None, 0.0, rows, on_divergence, check_every, {})
+    return _drive(group, stream, features, gamma_f, None, 0.0, rows, on_divergence, check_every, {})
 
 
 def _needs_episodes(hyper: dict) -> bool:

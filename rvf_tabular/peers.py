@@ -112,13 +112,12 @@ def state_table(name: str, value, batch: int, n_states: int, upper: float | None
 # ---- stream-step factories (the protocol of ``rvf_tabular.learners``) --------------------------------
 @dataclass
 class Carry:
-    """What a peer's step carries: the weights ``theta``, its traces, ``aux`` (a trace rule's own
-    state, e.g. ETD's follow-on trace), and ``record`` (per-step values the driver keeps in
-    ``extras``, e.g. ETD's emphasis)."""
+    """What a peer's step carries: the weights ``theta``, its trace ``e`` (LSTD: ``z``), LSTD's
+    statistics ``A`` and ``b``, and ``record`` (per-step values the driver keeps in ``extras``, e.g.
+    ETD's emphasis)."""
 
     theta: np.ndarray
     e: np.ndarray
-    aux: object = None
     A: np.ndarray | None = None
     b: np.ndarray | None = None
     record: dict = field(default_factory=dict)

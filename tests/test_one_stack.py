@@ -313,3 +313,19 @@ def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run
     assert all("emphasis" not in out.extras for out, _ in quiet)
     ref = run_task(items[2][0], "etd:interest=variable", items[2][1], {"alpha": 0.2})[0]
     np.testing.assert_array_equal(quiet[2][0].weights, ref.weights)
+
+
+def test_stacked_trace_learners_on_a_tabular_stream_with_a_feature_table():
+    """``run_stacked`` with a feature table indexed by state (a ``TabularMDP``'s episodes laid end
+    to end): each part's rows are ``run_stream``'s."""
+    from rvf_tabular.learners import run_stacked, run_stream
+    from rvf_tabular.sampling import sample_episodes, seed_streams
+    mdp = random_walk(7)
+    st = sample_episodes(mdp, seed_streams(1, 3), 10).as_streams()
+    phi, lam, beta = mdp.one_hot_features(), np.full(mdp.n_states, 0.8), np.full(mdp.n_states, 0.5)
+    a = run_stream("td_lambda_sd", st, phi, gamma=1.0, alpha=0.1, lam=lam)
+    b = run_stream("ptd", st, phi, gamma=1.0, alpha=0.1, beta=beta)
+    c = run_stacked([("td_lambda_sd", dict(alpha=0.1, lam=lam), 3), ("ptd", dict(alpha=0.1, beta=beta), 3)], st, phi,
+                    gamma=1.0, rows=np.tile(np.arange(3), 2))
+    np.testing.assert_array_equal(c.weights[:3], a.weights)
+    np.testing.assert_array_equal(c.weights[3:], b.weights)

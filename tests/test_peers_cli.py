@@ -101,3 +101,18 @@ def test_suite_in_two_worker_processes_matches_the_run_in_one(tmp_path):
     assert (a["config"]["workers"], b["config"]["workers"]) == (1, 2)
     assert suite.longest_first([("t", "ptd"), ("t", "rtd:view=offline"), ("t", "gru")]) == \
         [("t", "gru"), ("t", "rtd:view=offline"), ("t", "ptd")]
+
+
+def test_ptd_figure_in_worker_processes_matches_the_run_in_one(tmp_path):
+    """One (task, length) job per worker or every length in one batch: the same rows, curves,
+    searches and learned betas."""
+    args = ["--tasks", "ychain,elevator", "--lengths", "3,5", "--methods", "ptd,etd:interest=fixed,ortd",
+            "--seeds", "2", "--search-seeds", "2", "--episodes", "5"]
+    assert ptd_figure.main(args + ["--workers", "1", "--out", str(tmp_path / "one")]) == 0
+    assert ptd_figure.main(args + ["--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    a = json.loads((tmp_path / "one" / "results.json").read_text())
+    b = json.loads((tmp_path / "two" / "results.json").read_text())
+    for key in ("rows", "curves", "searches", "learned_beta"):
+        assert a[key] == b[key], key
+    jobs = ptd_figure.jobs_for(ptd_figure.parse_args(args + ["--workers", "2", "--out", str(tmp_path / "x")]))
+    assert jobs[0] == ("elevator", [5]) and sorted(jobs) == sorted((t, [n]) for t in ("ychain", "elevator") for n in (3, 5))

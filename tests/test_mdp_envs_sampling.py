@@ -156,3 +156,10 @@ def test_all_episodes_at_once_equal_the_episode_by_episode_protocol(make, monkey
     for name in ("states", "observations", "rewards", "discounts", "mask", "lengths"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
     assert [r.random() for r in fast_rngs] == [r.random() for r in slow_rngs]
+
+
+def test_an_episode_longer_than_max_steps_raises_on_either_path():
+    """Short episodes (sampled all at once) and the 19-state walk's (one by one) alike."""
+    for mdp in (y_chain(), random_walk(19)):
+        with pytest.raises(RuntimeError, match="exceeded max_steps=2"):
+            sample_episodes(mdp, seed_streams(0, 2), 3, max_steps=2)

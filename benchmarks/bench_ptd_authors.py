@@ -114,7 +114,7 @@ def main(argv=None) -> int:
                                              label="the authors' LinearFA scripts"))
             t_rvf.append(time_process(python_command("-m", "experiments.ptd_figure", "--methods", METHODS,
                                                      "--seeds", str(a.seeds), "--out", str(Path(tmp) / f"r{r}"))))
-    print(f"PTD paper's comparison end to end (Y-chain and elevator, lengths 5-25, PTD, TD(lambda), ETD variable, "
+    print(f"PTD paper's comparison end to end (Y-chain and elevator, lengths 5-25, PTD, TD(lambda) with a state-dependent lambda, ETD variable, "
           f"ETD fixed, {a.seeds} seeds; figures included), {a.rounds} alternating rounds, "
           f"load average {load0} -> {load_average()}")
     print(f"  rvf  python -m experiments.ptd_figure --methods {METHODS} --seeds {a.seeds}: "

@@ -209,20 +209,11 @@ def _trace_step(alpha, coefficients, records):
 
 
 def trace_stream(rule):
-    """The step-driver factory of the linear-trace learner with trace rule ``rule``: what depends only
-    on the states and episode starts (ETD's emphasis) is computed once, before the loop."""
+    """The step-driver factory of the linear-trace learner with trace rule ``rule``: ``stacked_trace``
+    with one part (what depends only on the states and episode starts, ETD's emphasis, is computed
+    once, before the loop; the rule's records are kept)."""
     def factory(hyper, B, gamma, states, starts, valid):
-        tr = rule(hyper, B, gamma)
-        r_ = _rows(B)
-        ahead = None if tr.ahead is None else tr.ahead(states, (starts | ~valid).T)
-        if ahead is not None:
-            coefficients = lambda s, t: (tr.decay[r_, s], ahead[t])  # noqa: E731
-        elif tr.emphasis is None:
-            coefficients = lambda s, t: (tr.decay[r_, s], None)  # noqa: E731
-        else:
-            coefficients = lambda s, t: (tr.decay[r_, s], tr.emphasis[r_, s])  # noqa: E731
-        records = {k: ahead for k in getattr(rule, "records", ())} if ahead is not None else {}
-        return (lambda th, om: Carry(th, np.zeros_like(th))), _trace_step(hyper["alpha"], coefficients, records)
+        return stacked_trace([(rule, hyper, B)], records=True)(hyper, B, gamma, states, starts, valid)
     return factory
 
 
@@ -247,14 +238,14 @@ def stacked_trace(parts, records: bool = False):
             if r.emphasis is not None:
                 emphasis[sl, : r.emphasis.shape[1]] = r.emphasis
         restart = (starts | ~valid).T
-        ahead = [(sl, r.ahead(states[sl], restart[:, sl])) for r, sl in zip(rules, cut) if r.ahead is not None]
+        ahead, kept = [], {}
+        for (rule, _, _), r, sl in zip(parts, rules, cut):
+            if r.ahead is not None:
+                a = r.ahead(states[sl], restart[:, sl])
+                ahead.append((sl, a))
+                for k in getattr(rule, "records", ()) if records else ():
+                    kept.setdefault(k, np.zeros((states.shape[1], B)))[:, sl] = a
         any_emphasis = bool(ahead) or any(r.emphasis is not None for r in rules)
-        kept = {}
-        if records:
-            T = states.shape[1]
-            for (rule, _, _), r, sl in zip(parts, rules, cut):
-                for k in getattr(rule, "records", ()) if r.ahead is not None else ():
-                    kept.setdefault(k, np.zeros((T, B)))[:, sl] = next(a for s_, a in ahead if s_ == sl)
         r_ = _rows(B)
 
         def coefficients(s, t):

@@ -430,7 +430,7 @@ def true_online_td_lambda(episodes: Episodes, phi, w0=0.0, *, alpha, lam, gamma,
                           on_divergence="raise") -> LearnerOutput:
     """True online TD(lambda); ``z = 0`` and ``v_old = 0`` at every episode start (the one step
     driver, ``learners.run_stream``, over each seed's episodes laid end to end)."""
-    phi, w, alpha, lam, W = _setup(episodes, phi, w0, alpha, lam)
+    phi, _, alpha, lam, _ = _setup(episodes, phi, w0, alpha, lam)
     return _by_steps("true_online_td_lambda", episodes, phi, w0, None, on_divergence, gamma=gamma, alpha=alpha,
                      lam=lam)
 

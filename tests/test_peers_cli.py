@@ -51,6 +51,7 @@ def test_suite_writes_table_and_grid_and_matches_a_rerun(tmp_path):
     ("experiments.suite", ["--tasks", "ychain:x"]),
     ("experiments.suite", ["--seed", "3", "--search-seed", "3"]),
     ("experiments.suite", ["--workers", "0"]),
+    ("experiments.ptd_figure", ["--workers", "0"]),
     ("experiments.suite", ["--workers", "2", "--scheduler", "local"]),
 ])
 def test_bad_arguments_exit_2_with_one_line(module, args, tmp_path, capsys):

@@ -44,7 +44,9 @@ so, on stderr and in the table). Per observation setting and noise level, over t
 at that setting and noise (a method is aggregated only if it has runs on every one of them; the
 others are listed): the interquartile mean (IQM) of all runs' normalised scores per method, the probability of improvement P(X > Y) of each comparison, and performance profiles, each
 with a 95% stratified bootstrap percentile interval (10000 resamples of the runs within each task,
-seed 0; the normalisers are held fixed).
+seed 0; the normalisers are held fixed). A comparison that this leaves out, because one of its methods
+was run on fewer tasks (e.g. the GRU-policy PPO on three), is made over the tasks both methods were
+run on, if there are at least two: the IQM of each and P(X > Y), in a table of its own.
 
 ``--measure-random ENV...`` measures those random-policy scores instead: ``--episodes`` episodes per
 task (default 100) of actions drawn uniformly in the action space's bounds, from one seed (default
@@ -377,6 +379,8 @@ def aggregate(groups: dict, random_scores: dict, n_resamples: int = N_RESAMPLES,
             if a in scores and b in scores:
                 pi = stats.probability_of_improvement_ci(scores[a], scores[b], n_resamples=n_resamples, seed=seed)
                 entry["improvement"].append({"a": a, "b": b, **pi})
+        entry["shared_tasks"] = shared_task_comparisons(groups, norms, tasks, observe, noise, set(scores),
+                                                        n_resamples, seed)
         if scores:
             every = np.concatenate([x for m in scores for x in scores[m]])
             taus = np.linspace(min(0.0, every.min()), max(1.0, every.max()), 101)
@@ -387,6 +391,29 @@ def aggregate(groups: dict, random_scores: dict, n_resamples: int = N_RESAMPLES,
                                         "lower": lo.tolist(), "upper": hi.tolist()}
     return {"normalisers": norms, "not_normalised": missing, "sets": sets, "n_resamples": n_resamples,
             "seed": seed, "level": 0.95}
+
+
+def shared_task_comparisons(groups: dict, norms: dict, tasks: list, observe: str, noise: float,
+                            aggregated: set, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> list:
+    """The comparisons of ``COMPARISONS`` that the aggregate of one (observe, noise) set leaves out because
+    a method of the pair was not run on all its ``tasks``, made over the tasks both methods were run on
+    (at least two; one task is the per-task Welch test). Each: {"a", "b", "tasks" (names), "iqm_a",
+    "iqm_b" (``stats.iqm_ci`` over those tasks), "p", "ci" (``stats.probability_of_improvement_ci``)};
+    the normalisers are the set's. The main aggregate's comparisons (both methods in ``aggregated``)
+    are not repeated."""
+    out = []
+    for a, b in COMPARISONS:
+        if a in aggregated and b in aggregated:
+            continue
+        shared = [env for env in tasks if (env, observe, noise, a) in groups and (env, observe, noise, b) in groups]
+        if len(shared) < 2:
+            continue
+        xs = {m: [np.array([normalised(r[1], norms[env]) for r in groups[(env, observe, noise, m)]]) for env in shared]
+              for m in (a, b)}
+        pi = stats.probability_of_improvement_ci(xs[a], xs[b], n_resamples=n_resamples, seed=seed)
+        out.append({"a": a, "b": b, "iqm_a": stats.iqm_ci(xs[a], n_resamples=n_resamples, seed=seed),
+                    "iqm_b": stats.iqm_ci(xs[b], n_resamples=n_resamples, seed=seed), **pi, "tasks": shared})
+    return out
 
 
 # ------------------------------------------------------------------------------------- output
@@ -494,6 +521,16 @@ def _aggregate_lines(agg: dict, observe: str) -> list[str]:
             for c in x["improvement"]:
                 lines.append(f"| {x['noise']:g} | {c['a']} > {c['b']} (n={n[c['a']]}, {n[c['b']]}) | {c['tasks']} | "
                              f"{_ci(c, 'p')} |")
+    if any(x.get("shared_tasks") for x in sets):
+        lines += ["", t(f"Comparisons left out of the aggregate (a method run on fewer tasks), made over the tasks both "
+                        f"methods were run on: IQM of each and P(a > b) [{level} stratified bootstrap CI]"), "",
+                  "| noise | comparison | tasks | IQM of a [95% CI] | IQM of b [95% CI] | P(a > b) [95% CI] |",
+                  "|---|---|---|---|---|---|"]
+        for x in sets:
+            for c in x.get("shared_tasks", []):
+                lines.append(f"| {x['noise']:g} | {c['a']} > {c['b']} (n={c['iqm_a']['n']}, {c['iqm_b']['n']}) | "
+                             f"{', '.join(env.split('-')[0] for env in c['tasks'])} | {_ci(c['iqm_a'], 'iqm')} | "
+                             f"{_ci(c['iqm_b'], 'iqm')} | {_ci(c, 'p')} |")
     notes = []
     for x in sets:
         if x["left_out_methods"]:

@@ -418,3 +418,34 @@ def test_the_recorded_random_scores_cover_the_five_tasks():
                                     "Walker2d-v4"]
     assert doc["episodes"] == 100 and doc["seed"] == 0 and "--measure-random" in doc["command"]
     assert all(v["n"] == 100 for v in doc["tasks"].values())
+
+
+def test_a_comparison_with_a_method_run_on_fewer_tasks_is_made_over_the_tasks_both_have(tmp_path):
+    # ppo and rppo on three tasks; the GRU policy on two of them (left out of the aggregate, compared over
+    # those two), ppo_large on one (no comparison: one task is the Welch test's job)
+    tasks = ("HalfCheetah-v4", "Hopper-v4", "Walker2d-v4")
+    random = {"HalfCheetah-v4": 0.0, "Hopper-v4": 10.0, "Walker2d-v4": 20.0}
+    scores = {"ppo": {t: [100.0, 120.0, 140.0] for t in tasks},
+              "rppo": {"HalfCheetah-v4": [90.0, 150.0, 130.0], "Hopper-v4": [115.0, 125.0, 95.0],
+                       "Walker2d-v4": [160.0, 100.0, 141.0]},
+              "gru_ppo_window": {"HalfCheetah-v4": [110.0, 80.0], "Walker2d-v4": [150.0, 130.0]},
+              "ppo_large": {"Hopper-v4": [105.0, 135.0]}}
+    for m, per_task in scores.items():
+        for t, xs in per_task.items():
+            for s, x in enumerate(xs):
+                fake_run(tmp_path, t, m, 0.0, s, x)
+    rep = R.report(R.pool(R.find_runs([tmp_path])), random, n_resamples=500)
+    (agg,) = rep["aggregate"]["sets"]
+    assert [m["method"] for m in agg["methods"]] == ["ppo", "rppo"]
+    assert [(c["a"], c["b"]) for c in agg["improvement"]] == [("rppo", "ppo")]
+    (c,) = agg["shared_tasks"]                                   # rppo > ppo is not repeated; ppo_large has one task
+    assert (c["a"], c["b"], c["tasks"]) == ("rppo", "gru_ppo_window", ["HalfCheetah-v4", "Walker2d-v4"])
+    top = {t: np.mean(scores["ppo"][t]) for t in tasks}          # PPO's noise-0 mean normalises every task
+    norm = lambda t, xs: [(x - random[t]) / (top[t] - random[t]) for x in xs]
+    shared = ("HalfCheetah-v4", "Walker2d-v4")
+    by_hand = np.mean([st.mannwhitneyu(scores["rppo"][t], scores["gru_ppo_window"][t]).statistic / 6 for t in shared])
+    assert c["p"] == pytest.approx(by_hand, rel=1e-12)
+    gru_norm = sorted(x for t in shared for x in norm(t, scores["gru_ppo_window"][t]))   # 4 runs: IQM = middle two
+    assert c["iqm_b"]["iqm"] == pytest.approx(np.mean(gru_norm[1:3]), rel=1e-12) and c["iqm_b"]["n"] == 4
+    assert c["iqm_a"]["n"] == 6 and c["ci"][0] <= c["p"] <= c["ci"][1]
+    assert "| 0 | rppo > gru_ppo_window (n=6, 4) | HalfCheetah, Walker2d |" in R.markdown(rep)

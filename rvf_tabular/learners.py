@@ -278,7 +278,8 @@ def _value(text: str):
 
 def parse_method(text: str) -> tuple[str, dict]:
     """``"name"`` or ``"name:key=value:key=value"`` -> ``(name, {key: value})``; the name must be
-    registered and every key one of its hyper-parameters (``ValueError`` naming what is allowed)."""
+    registered and every key one of its hyper-parameters, given once (``ValueError`` naming what is
+    allowed)."""
     if not isinstance(text, str) or not text:
         raise ValueError(f"method must be a non-empty string, got {text!r}")
     name, *parts = text.split(":")
@@ -290,6 +291,8 @@ def parse_method(text: str) -> tuple[str, dict]:
             raise ValueError(f"method {text!r}: each setting must be key=value, got {part!r}")
         if key not in learner.defaults:
             raise ValueError(f"method {text!r}: {name} has no hyper-parameter {key!r}; it has {sorted(learner.defaults)}")
+        if key in fixed:
+            raise ValueError(f"method {text!r}: {key!r} is given twice; give each hyper-parameter once")
         fixed[key] = _value(val)
     return name, fixed
 

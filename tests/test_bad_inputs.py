@@ -233,6 +233,7 @@ def test_method_lists_keep_settings_earlier_names_and_plugin_names(module, tmp_p
     ("suite", ["--tasks", "rvf_ychain:5"], "task rvf_ychain has no length"),
     ("suite", ["--methods", "etd:interest"], "each setting must be key=value"),
     ("suite", ["--methods", "etd:nope=1"], "etd has no hyper-parameter 'nope'"),
+    ("suite", ["--methods", "etd:alpha=0.1:alpha=0.2"], "'alpha' is given twice"),
     ("suite", ["--methods", "lambda_return"], "has no step or streams driver"),
 ])
 def test_experiment_sizes_and_specs_are_one_line_errors(module, args, message, tmp_path, capsys):

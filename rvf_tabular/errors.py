@@ -144,20 +144,26 @@ class DivergenceMonitor:
         """``(batch,)`` True for rows that have not diverged."""
         return self.diverged_at < 0
 
-    def bad_rows(self, state: np.ndarray) -> np.ndarray:
-        """``(rows,)`` True where a row of ``state`` (leading axis = rows) is non-finite or above the bound."""
+    def bad_rows(self, state: np.ndarray, finite_only: int = 0) -> np.ndarray:
+        """``(rows,)`` True where a row of ``state`` (leading axis = rows) is non-finite or above the
+        bound; its last ``finite_only`` entries need only be finite (parameters that are not values,
+        such as RTD's omega: a large omega saturates beta, it does not blow up a value)."""
         state = np.asarray(state)
-        return _bad(state.reshape(state.shape[0], math.prod(state.shape[1:])), self.bound)
+        flat = state.reshape(state.shape[0], math.prod(state.shape[1:]))
+        if finite_only == 0:
+            return _bad(flat, self.bound)
+        k = flat.shape[1] - finite_only
+        return _bad(flat[:, :k], self.bound) | ~np.isfinite(flat[:, k:]).all(axis=1)
 
     def _error(self, seed, episode):
         detail = "" if math.isinf(self.bound) else \
             f"values non-finite or above the bound {self.bound:g}; try a smaller learning rate"
         return DivergenceError(self.method, seed, episode, detail)
 
-    def check(self, episode: int, state: np.ndarray, last_finite: np.ndarray) -> None:
-        """Check every row of ``state`` (leading axis = batch) after ``episode``; with policy "mark",
-        diverged rows are overwritten in place with ``last_finite``."""
-        bad = self.bad_rows(state)
+    def check(self, episode: int, state: np.ndarray, last_finite: np.ndarray, finite_only: int = 0) -> None:
+        """Check every row of ``state`` (leading axis = batch) after ``episode`` (``finite_only`` as in
+        ``bad_rows``); with policy "mark", diverged rows are overwritten in place with ``last_finite``."""
+        bad = self.bad_rows(state, finite_only)
         if not bad.any():
             return
         if self.policy == "raise":

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .envs import random_walk, y_chain
+from .errors import DIVERGENCE_FACTOR
 from .mdp import TabularMDP
 from .sampling import TransitionStream, sample_episodes
 
@@ -64,9 +65,11 @@ class NoisyTask:
             A learner takes them by name (``parameter``): PTD's ``beta`` is ``params["beta"]``,
             ETD's ``interest="fixed"`` is ``params["interest_fixed"]``.
         episodes: the paper's number of episodes for this task.
-        divergence_bound: the bound of the divergence rule (``rvf_tabular.errors``) on these tasks:
-            weights beyond it are a blow-up (true values lie within [-1, 3]; for one-hot features the
-            weights are the values, and a fit on N(0.5, 1) features needs weights of order one).
+        divergence_bound: the bound of the divergence rule (``rvf_tabular.errors``) on the weights:
+            beyond it a run is a blow-up, reported as diverged and left out of every mean. Default
+            (None): ``DIVERGENCE_FACTOR`` (10) times the largest ``|v_pi|`` of the task (20 on the
+            Y-chain, 30 on the elevator); the observed states are one-hot, so their weights are their
+            values, and the noisy states share those weights.
     """
 
     name: str
@@ -79,7 +82,7 @@ class NoisyTask:
     noise_std: float = 1.0
     params: dict = field(default_factory=dict)
     episodes: int = 100
-    divergence_bound: float = 1e3
+    divergence_bound: float | None = None
 
     def __post_init__(self):
         n = self.mdp.n_states
@@ -100,6 +103,8 @@ class NoisyTask:
         for key, value in dict(phi=phi, noisy=noisy, reward_std=reward_std, observed=observed).items():
             value.setflags(write=False)
             object.__setattr__(self, key, value)
+        if self.divergence_bound is None:
+            object.__setattr__(self, "divergence_bound", DIVERGENCE_FACTOR * float(np.abs(self.true_values()).max()))
 
     @property
     def n_features(self) -> int:

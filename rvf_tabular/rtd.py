@@ -331,9 +331,10 @@ def rtd(episodes: Episodes, phi, w0=0.0, config: RTDConfig | None = None, *, gam
             R, D, M = episodes.rewards[:, e], episodes.discounts[:, e], episodes.mask[:, e]
             th, om = _episode(theta, omega, X, XB, Ob, R, D, M & monitor.alive[:, None],
                               int(episodes.lengths[:, e].max()), cfg, em)
-            # One check over (theta, omega): a diverged row gets both back from before the episode.
+            # One check over (theta, omega), the bound on theta, omega finite (as the step driver):
+            # a diverged row gets both back from before the episode.
             both = np.concatenate([th, om], axis=1)
-            monitor.check(e, both, np.concatenate([W[:, e], Om[:, e]], axis=1))
+            monitor.check(e, both, np.concatenate([W[:, e], Om[:, e]], axis=1), finite_only=om.shape[1])
             theta, omega = both[:, : th.shape[1]], both[:, th.shape[1]:]
             W[:, e + 1], Om[:, e + 1] = theta, omega
             vb_post = rvf_values(np.einsum("bkf,bf->bk", X, theta), em.of(omega, XB, Ob),
@@ -508,7 +509,7 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
             th, om_ = _episode(theta, omega, X, XB, Ob, R[:, e, :L], D[:, e, :L], M[:, e, :L] & monitor.alive[:, None],
                                L, cfg, em)
             both = np.concatenate([th, om_], axis=1)
-            monitor.check(e, both, np.concatenate([W[:, e], Om[:, e]], axis=1))
+            monitor.check(e, both, np.concatenate([W[:, e], Om[:, e]], axis=1), finite_only=om_.shape[1])
             theta, omega = both[:, :F], both[:, F:]
             W[:, e + 1], Om[:, e + 1] = theta, omega
     K = stream.shape[1]

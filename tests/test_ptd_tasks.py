@@ -99,3 +99,19 @@ def test_repeated_streams_are_copies_equal_to_a_fresh_draw():
     assert np.isfinite(again.x).all()
     other = sample_feature_streams(task, seed=4, seeds=3, episodes=6)  # another seed is another draw
     assert not np.array_equal(other.rewards, again.rewards)
+
+
+def test_the_divergence_bound_is_ten_times_the_largest_true_value_and_a_run_beyond_it_is_marked():
+    from dataclasses import replace
+
+    from rvf_tabular.evaluate import run_task
+
+    assert [make_task(*t).divergence_bound for t in (("ychain", 10), ("elevator", 25), ("random_walk", 19))] \
+        == [10 * 2.0, 10 * 3.0, pytest.approx(10 * 0.9)]
+    task = ptd_y_chain(5)
+    assert replace(task, divergence_bound=1e3).divergence_bound == 1e3          # a given bound is kept
+    streams = sample_feature_streams(task, seed=0, seeds=3, episodes=4)
+    out, _ = run_task(task, "td0", streams, dict(alpha=0.0, w0=np.array([19.0, 2.0, -1.0])))
+    assert (out.diverged_at == -1).all()                                      # within 10 x max |v_pi| = 20
+    out, _ = run_task(task, "td0", streams, dict(alpha=0.0, w0=np.array([21.0, 2.0, -1.0])))
+    assert (out.diverged_at >= 0).all()                                       # beyond it: reported, not averaged

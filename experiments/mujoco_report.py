@@ -42,7 +42,10 @@ the mean raw return of episodes of uniform random actions recorded in FILE (``--
 default docs/mujoco/random_scores.json of this repository; a task without one is left out, and said
 so, on stderr and in the table). Per observation setting and noise level, over the tasks with runs
 at that setting and noise (a method is aggregated only if it has runs on every one of them; the
-others are listed): the interquartile mean (IQM) of all runs' normalised scores per method, the probability of improvement P(X > Y) of each comparison, and performance profiles, each
+others are listed): the interquartile mean (IQM) of all runs' normalised scores per method, every task
+weighing the same (``stats.balanced_iqm``: where tasks have other numbers of runs, e.g. seeds added to
+one task, a pooled IQM would weigh them by it), the probability of improvement P(X > Y) of each
+comparison, and performance profiles (both means over tasks), each
 with a 95% stratified bootstrap percentile interval (10000 resamples of the runs within each task,
 seed 0; the normalisers are held fixed). A comparison that this leaves out, because one of its methods
 was run on fewer tasks (e.g. the GRU-policy PPO on three), is made over the tasks both methods were
@@ -350,7 +353,7 @@ def aggregate(groups: dict, random_scores: dict, n_resamples: int = N_RESAMPLES,
     A set's tasks are those with a run at that observation setting and noise that can be normalised
     (``normalisers``); a method enters the set's aggregate only with runs on every one of them (the
     others are listed with the number of tasks they have). Per method: IQM of all its runs' normalised
-    scores with the stratified bootstrap 95% interval (``stats.iqm_ci``); per comparison of
+    scores, every task weighing the same, with the stratified bootstrap 95% interval (``stats.iqm_ci``); per comparison of
     ``COMPARISONS`` whose two methods entered: P(a > b) with its interval
     (``stats.probability_of_improvement_ci``); per method the performance profile over 101 thresholds
     spanning the set's normalised scores, with a pointwise band (``PROFILE_RESAMPLES`` resamples).
@@ -506,7 +509,7 @@ def _aggregate_lines(agg: dict, observe: str) -> list[str]:
     t = _titler(observe)
     level = f"{agg['level']:.0%}"
     lines = ["", t(f"Aggregate over tasks (Agarwal et al. 2021): interquartile mean (IQM) of the normalised scores "
-                   f"of all runs [{level} stratified bootstrap CI: {agg['n_resamples']} resamples of the runs within "
+                   f"of all runs, every task weighing the same [{level} stratified bootstrap CI: {agg['n_resamples']} resamples of the runs within "
                    f"each task, seed {agg['seed']}]"), "",
              "| noise | method | tasks | runs | IQM [95% CI] |", "|---|---|---|---|---|"]
     for x in sets:

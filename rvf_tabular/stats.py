@@ -19,11 +19,12 @@ called.
 """
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
 __all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test", "t_critical",
-           "mean_and_se", "iqm", "stratified_bootstrap_indices", "percentile_interval", "iqm_ci",
+           "mean_and_se", "iqm", "balanced_iqm", "stratified_bootstrap_indices", "percentile_interval", "iqm_ci",
            "probability_of_improvement", "probability_of_improvement_ci", "performance_profile",
            "performance_profile_band"]
 
@@ -156,6 +157,32 @@ def iqm(x) -> float:
     return float(_iqm_last_axis(a))
 
 
+def _balanced_iqm_last_axis(tasks: list[np.ndarray]) -> np.ndarray:
+    """``balanced_iqm`` along the last axes of per-task (..., n_t) arrays (the same leading axes)."""
+    sizes = [x.shape[-1] for x in tasks]
+    values = np.concatenate(tasks, axis=-1)
+    if len(set(sizes)) == 1:                                   # equal counts: the plain pooled IQM
+        return _iqm_last_axis(values)
+    lcm = math.lcm(*sizes)
+    m, k = lcm * len(sizes), (lcm * len(sizes)) // 4
+    counts = np.concatenate([np.full(n, lcm // n, dtype=np.int64) for n in sizes])
+    order = np.argsort(values, axis=-1, kind="stable")
+    v, c = np.take_along_axis(values, order, axis=-1), counts[order]
+    upper = np.cumsum(c, axis=-1)                              # copies of value i fill [upper - c, upper)
+    kept = np.clip(np.minimum(upper, m - k) - np.maximum(upper - c, k), 0, None)
+    return (v * kept).sum(axis=-1) / (m - 2 * k)
+
+
+def balanced_iqm(samples) -> float:
+    """IQM over tasks with every task weighing the same: each task's runs are repeated up to the least
+    common multiple L of the run counts (a run of task t counts L/n_t times) and ``iqm`` is taken of
+    the T*L values. With the same number of runs on every task (Agarwal et al.'s setting, a runs x
+    tasks score matrix) it is ``iqm`` of the pooled runs; without it, a pooled IQM would weigh a task
+    by its number of runs, and two methods with other run counts per task would be scored on other
+    mixtures of tasks. ``samples``: a list of per-task 1-d score arrays."""
+    return float(_balanced_iqm_last_axis(_tasks(samples, "samples")))
+
+
 def stratified_bootstrap_indices(sizes, n_resamples: int, seed: int) -> list[np.ndarray]:
     """The resamples of a stratified bootstrap: for task t with n_t runs, an (n_resamples, n_t) array of
     run indices drawn uniformly with replacement from 0..n_t-1, independently per task (each resample
@@ -199,12 +226,13 @@ def _check_indices(indices, tasks, name: str) -> list[np.ndarray]:
 
 
 def iqm_ci(samples, level: float = 0.95, n_resamples: int = 10000, seed: int = 0, indices=None) -> dict:
-    """IQM of all runs of all tasks pooled, with its stratified bootstrap percentile interval.
+    """IQM of all runs of all tasks, each task weighing the same (``balanced_iqm``: the pooled IQM when
+    every task has as many runs), with its stratified bootstrap percentile interval.
 
-    ``samples`` is a list of per-task 1-d score arrays (task t has n_t runs). The point estimate is
-    ``iqm`` of the N = sum_t n_t pooled scores. Each bootstrap resample b redraws, within every task,
-    n_t of its runs with replacement (``stratified_bootstrap_indices(sizes, n_resamples, seed)``, or the
-    given ``indices``: one (B, n_t) index array per task), pools them and takes their IQM; the interval
+    ``samples`` is a list of per-task 1-d score arrays (task t has n_t runs, N = sum_t n_t). Each
+    bootstrap resample b redraws, within every task, n_t of its runs with replacement
+    (``stratified_bootstrap_indices(sizes, n_resamples, seed)``, or the given ``indices``: one (B, n_t)
+    index array per task) and takes their ``balanced_iqm``; the interval
     is ``percentile_interval`` of those B values. Returns {"iqm", "ci": [lo, hi], "n" (N), "tasks",
     "n_resamples", "level"}.
     """
@@ -212,9 +240,8 @@ def iqm_ci(samples, level: float = 0.95, n_resamples: int = 10000, seed: int = 0
     if indices is None:
         indices = stratified_bootstrap_indices([x.size for x in tasks], n_resamples, seed)
     indices = _check_indices(indices, tasks, "indices")
-    boot = np.concatenate([x[ix] for x, ix in zip(tasks, indices)], axis=1)
-    dist = _iqm_last_axis(boot)
-    return {"iqm": iqm(np.concatenate(tasks)), "ci": list(percentile_interval(dist, level)),
+    dist = _balanced_iqm_last_axis([x[ix] for x, ix in zip(tasks, indices)])
+    return {"iqm": float(_balanced_iqm_last_axis(tasks)), "ci": list(percentile_interval(dist, level)),
             "n": int(sum(x.size for x in tasks)), "tasks": len(tasks), "n_resamples": int(dist.size),
             "level": level}
 

@@ -46,6 +46,32 @@ def test_iqm_interval_from_a_fixed_tiny_resample_set_by_hand():
     assert r["ci"] == pytest.approx([5.75, 11.4375])
 
 
+def test_balanced_iqm_weighs_every_task_the_same_by_hand():
+    # a = 0, 1 (2 runs) and b = 10 (1 run): L = 2, b counts twice: 0 1 10 10 -> middle two (1 + 10)/2
+    assert stats.balanced_iqm([[0.0, 1.0], [10.0]]) == 5.5
+    assert stats.iqm([0.0, 1.0, 10.0]) == pytest.approx(11 / 3)               # pooled: b weighs a third
+    # a = 0 1 2 3, b = 10 20: L = 4, b's runs count twice: 0 1 2 3 10 10 20 20 -> (2 + 3 + 10 + 10)/4
+    assert stats.balanced_iqm([[0.0, 1.0, 2.0, 3.0], [10.0, 20.0]]) == 6.25
+    # one run count on every task: the pooled IQM, to the bit
+    x = [np.random.default_rng(5).normal(size=5) for _ in range(4)]
+    assert stats.balanced_iqm(x) == stats.iqm(np.concatenate(x))
+    # any counts: the IQM of the runs repeated up to the least common multiple, written out
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        xs = [rng.normal(size=n) for n in rng.integers(1, 8, size=rng.integers(2, 5))]
+        lcm = np.lcm.reduce([x.size for x in xs])
+        assert stats.balanced_iqm(xs) == pytest.approx(stats.iqm(np.concatenate([np.repeat(x, lcm // x.size) for x in xs])), rel=1e-12)
+
+
+def test_iqm_interval_with_unequal_run_counts_by_hand():
+    a, b = [0.0, 1.0], [10.0]
+    ia, ib = np.array([[0, 1], [0, 0], [1, 1]]), np.array([[0], [0], [0]])
+    # resamples, b counted twice: 0 1 10 10 -> 5.5;  0 0 10 10 -> (0 + 10)/2 = 5;  1 1 10 10 -> 5.5
+    # sorted 5, 5.5, 5.5; level 0.5 -> positions 0.5 and 1.5: 5.25 and 5.5
+    r = stats.iqm_ci([a, b], level=0.5, indices=[ia, ib])
+    assert r["iqm"] == 5.5 and r["n"] == 3 and r["ci"] == pytest.approx([5.25, 5.5])
+
+
 def test_iqm_interval_is_the_exact_bootstrap_distribution_when_every_resample_is_enumerated():
     a, b = [0.0, 1.0, 5.0], [2.0, 3.0, 9.0]
     every = np.array(list(itertools.product(range(3), repeat=3)))              # the 27 resamples of a task

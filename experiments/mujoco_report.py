@@ -353,8 +353,8 @@ def aggregate(groups: dict, random_scores: dict, n_resamples: int = N_RESAMPLES,
     A set's tasks are those with a run at that observation setting and noise that can be normalised
     (``normalisers``); a method enters the set's aggregate only with runs on every one of them (the
     others are listed with the number of tasks they have). Per method: IQM of all its runs' normalised
-    scores, every task weighing the same, with the stratified bootstrap 95% interval (``stats.iqm_ci``); per comparison of
-    ``COMPARISONS`` whose two methods entered: P(a > b) with its interval
+    scores, every task weighing the same, with the stratified bootstrap 95% interval (``stats.iqm_ci``);
+    per comparison of ``COMPARISONS`` whose two methods entered: P(a > b) with its interval
     (``stats.probability_of_improvement_ci``); per method the performance profile over 101 thresholds
     spanning the set's normalised scores, with a pointwise band (``PROFILE_RESAMPLES`` resamples).
     """
@@ -509,8 +509,8 @@ def _aggregate_lines(agg: dict, observe: str) -> list[str]:
     t = _titler(observe)
     level = f"{agg['level']:.0%}"
     lines = ["", t(f"Aggregate over tasks (Agarwal et al. 2021): interquartile mean (IQM) of the normalised scores "
-                   f"of all runs, every task weighing the same [{level} stratified bootstrap CI: {agg['n_resamples']} resamples of the runs within "
-                   f"each task, seed {agg['seed']}]"), "",
+                   f"of all runs, every task weighing the same [{level} stratified bootstrap CI: "
+                   f"{agg['n_resamples']} resamples of the runs within each task, seed {agg['seed']}]"), "",
              "| noise | method | tasks | runs | IQM [95% CI] |", "|---|---|---|---|---|"]
     for x in sets:
         for m in x["methods"]:

@@ -161,10 +161,11 @@ def _balanced_iqm_last_axis(tasks: list[np.ndarray]) -> np.ndarray:
     """``balanced_iqm`` along the last axes of per-task (..., n_t) arrays (the same leading axes)."""
     sizes = [x.shape[-1] for x in tasks]
     values = np.concatenate(tasks, axis=-1)
-    if len(set(sizes)) == 1:                                   # equal counts: the plain pooled IQM
+    if len(set(sizes)) == 1:              # equal counts: the pooled IQM's own operations, so the same bits
         return _iqm_last_axis(values)
     lcm = math.lcm(*sizes)
-    m, k = lcm * len(sizes), (lcm * len(sizes)) // 4
+    m = lcm * len(sizes)                                       # the T*L repeated values
+    k = m // 4
     counts = np.concatenate([np.full(n, lcm // n, dtype=np.int64) for n in sizes])
     order = np.argsort(values, axis=-1, kind="stable")
     v, c = np.take_along_axis(values, order, axis=-1), counts[order]
@@ -241,7 +242,7 @@ def iqm_ci(samples, level: float = 0.95, n_resamples: int = 10000, seed: int = 0
         indices = stratified_bootstrap_indices([x.size for x in tasks], n_resamples, seed)
     indices = _check_indices(indices, tasks, "indices")
     dist = _balanced_iqm_last_axis([x[ix] for x, ix in zip(tasks, indices)])
-    return {"iqm": float(_balanced_iqm_last_axis(tasks)), "ci": list(percentile_interval(dist, level)),
+    return {"iqm": balanced_iqm(tasks), "ci": list(percentile_interval(dist, level)),
             "n": int(sum(x.size for x in tasks)), "tasks": len(tasks), "n_resamples": int(dist.size),
             "level": level}
 

@@ -60,7 +60,8 @@ def test_balanced_iqm_weighs_every_task_the_same_by_hand():
     for _ in range(100):
         xs = [rng.normal(size=n) for n in rng.integers(1, 8, size=rng.integers(2, 5))]
         lcm = np.lcm.reduce([x.size for x in xs])
-        assert stats.balanced_iqm(xs) == pytest.approx(stats.iqm(np.concatenate([np.repeat(x, lcm // x.size) for x in xs])), rel=1e-12)
+        repeated = np.concatenate([np.repeat(x, lcm // x.size) for x in xs])
+        assert stats.balanced_iqm(xs) == pytest.approx(stats.iqm(repeated), rel=1e-12)
 
 
 def test_iqm_interval_with_unequal_run_counts_by_hand():

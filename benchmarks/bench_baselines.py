@@ -21,7 +21,7 @@ from __future__ import annotations
 import sys
 import time
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.toolkit.cli import OneLineParser
 
 from rvf_tabular.deep import algos as table
 

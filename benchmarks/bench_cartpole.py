@@ -27,7 +27,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, positive_int
+from rvf_tabular.toolkit.cli import OneLineParser, positive_int
 from rvf_tabular.linear.cartpole import (GAMMA, NO_TIME_LIMIT, LinearPolicy, mc_horizon, monte_carlo_values,
                                          sample_on_policy_states)
 

@@ -14,14 +14,14 @@ import time
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.toolkit.cli import OneLineParser
 from rvf_tabular.learners import run_stream
 
 
 def ptd(streams, **hyper):
     """PTD through the one step driver (marking diverged rows)."""
     return run_stream("ptd", streams, on_divergence="mark", **hyper)
-from rvf_tabular.ptd_tasks import ptd_elevator, sample_feature_streams
+from rvf_tabular.processes.tasks import ptd_elevator, sample_feature_streams
 
 
 def loop_ptd(streams, alpha, beta):

@@ -25,7 +25,7 @@ import tempfile
 import time
 
 import numpy as np
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.toolkit.cli import OneLineParser
 
 
 def bare_env_sps(env_id: str, steps: int, seed: int = 0) -> float:

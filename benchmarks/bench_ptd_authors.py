@@ -28,7 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rvf_tabular.cli import OneLineParser, int_in
+from rvf_tabular.toolkit.cli import OneLineParser, int_in
 
 from .end_to_end import load_average, python_command, time_process
 

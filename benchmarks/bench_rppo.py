@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.toolkit.cli import OneLineParser
 
 
 def train_once(env_id: str, algo: str, iterations: int, backprop_steps: int, seed: int):

@@ -4,7 +4,7 @@ The sweep: online TD(lambda) with accumulating traces on the 19-state random wal
 alphas (0, 0.1, ..., 1) x 100 runs x 10 episodes, every (lambda, alpha) on the same 100 runs'
 episodes (common random numbers).
 
-* vectorised: the whole sweep, 8800 learner rows, as one call of ``rvf_tabular.td.td_lambda`` with
+* vectorised: the whole sweep, 8800 learner rows, as one call of ``rvf_tabular.learners.td.td_lambda`` with
   per-row ``alpha`` and ``lam`` and ``rows=`` pointing every row at its run's episodes; one-hot
   features take the index-based path (the same floats as the feature-vector step): rows that share
   a run and a lambda share one trace (``td.trace_groups``; the trace does not depend on alpha), and a
@@ -27,10 +27,10 @@ import time
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, positive_int
-from rvf_tabular.envs import random_walk
-from rvf_tabular.sampling import sample_episodes, seed_streams
-from rvf_tabular.td import td_lambda
+from rvf_tabular.toolkit.cli import OneLineParser, positive_int
+from rvf_tabular.processes.envs import random_walk
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+from rvf_tabular.learners.td import td_lambda
 
 LAMBDAS = (0.0, 0.4, 0.8, 0.9, 0.95, 0.975, 0.99, 1.0)
 ALPHAS = np.linspace(0.0, 1.0, 11)

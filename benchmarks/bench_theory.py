@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser
+from rvf_tabular.toolkit.cli import OneLineParser
 from theory.markov import random_ergodic_chains
 from theory.operator import rtd_operator
 

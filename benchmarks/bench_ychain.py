@@ -20,9 +20,9 @@ import time
 import numpy as np
 
 from experiments import ychain
-from rvf_tabular.envs import y_chain
-from rvf_tabular.sampling import sample_episodes, seed_streams
-from rvf_tabular.cli import OneLineParser, positive_int
+from rvf_tabular.processes.envs import y_chain
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+from rvf_tabular.toolkit.cli import OneLineParser, positive_int
 
 
 def time_cli(repeats: int) -> list[float]:

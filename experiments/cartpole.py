@@ -34,19 +34,19 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import (OneLineParser, finite_float, name_list, nonnegative_float, out_dir_problem, positive_int,
-                             unit_float)
-from rvf_tabular.errors import DIVERGENCE_FACTOR, DivergenceError, value_bound
-from rvf_tabular.linear.cartpole import (GAMMA, LinearPolicy, mc_horizon, monte_carlo_values,
-                                         sample_on_policy_states, sample_streams)
-from rvf_tabular.linear.features import (FEATURE_KINDS, FourierBasis, Observation, TileCoding,
-                                         REFERENCE_SQUARED_NORM, mean_squared_norm, train_mlp_features)
+from rvf_tabular.toolkit.cli import (OneLineParser, finite_float, name_list, nonnegative_float, out_dir_problem,
+                                     positive_int, unit_float)
+from rvf_tabular.core.errors import DIVERGENCE_FACTOR, DivergenceError, value_bound
+from rvf_tabular.linear.cartpole import (GAMMA, LinearPolicy, mc_horizon, monte_carlo_values, sample_on_policy_states,
+                                         sample_streams)
+from rvf_tabular.linear.features import (FEATURE_KINDS, FourierBasis, Observation, TileCoding, REFERENCE_SQUARED_NORM,
+                                         mean_squared_norm, train_mlp_features)
 from rvf_tabular.learners import LEARNERS, PluginError, get_learner, load_plugin
 from rvf_tabular.linear.metrics import mean_and_stderr
-from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, Progress, best_config, grid,
-                                            paired_difference, score_configs, verdict)
-from rvf_tabular import plotting
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, Progress, best_config, grid, paired_difference,
+                                            score_configs, verdict)
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 LABELS = {"td0": "TD(0)", "td_lambda": "online TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
           "rtd": "RVF: RTD(0), plain V", "rtd_vbeta": "RVF: RTD(0), V^beta along trajectories"}

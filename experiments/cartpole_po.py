@@ -27,15 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, finite_float, nonnegative_float
-from rvf_tabular.errors import DIVERGENCE_FACTOR, value_bound
+from rvf_tabular.toolkit.cli import OneLineParser, finite_float, nonnegative_float
+from rvf_tabular.core.errors import DIVERGENCE_FACTOR, value_bound
 from rvf_tabular.linear.cartpole import LinearPolicy, sample_streams
 from rvf_tabular.linear.features import FourierBasis, Observation, observe_stream
 from rvf_tabular.linear.metrics import mean_and_stderr
 from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, best_config, grid, score_configs,
                                             paired_difference, verdict)
-from rvf_tabular import plotting
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 from .cartpole import (SELECTED_METHODS, add_common_arguments, fit_network_features, ground_truth, mlp_training_data,
                        step_scale, validate_common)

@@ -39,14 +39,14 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, load_plugins
+from rvf_tabular.toolkit.cli import OneLineParser, load_plugins
 from rvf_tabular.deep import algos
 from rvf_tabular.deep.losses import TRUNCATIONS
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.optim import SCHEDULES
 from rvf_tabular.deep.ppo import ADV_NORMS, MAX_TOTAL_STEPS
 from rvf_tabular.deep.rppo import CLIPS, MAX_BACKPROP_STEPS
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 ROLLOUT = 2048
 MAX_STEPS = MAX_TOTAL_STEPS
@@ -87,7 +87,7 @@ def summarize(res: dict, steps_trained: int) -> dict:
 
 def plot(out: str, res: dict, title: str) -> str:
     """learning_curve.png: episodic return, KL / clip fraction, value loss / explained variance, entropy."""
-    from rvf_tabular import plotting
+    from rvf_tabular.toolkit import plotting
 
     plt = plotting.pyplot()
     eps, curve = res["episodes"], res["curve"]
@@ -308,7 +308,7 @@ def main(argv=None) -> int:
     from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
     from rvf_tabular.deep.envs import EnvError
     from rvf_tabular.deep.resume import RunLocked, set_aside_if_damaged
-    from rvf_tabular.errors import DivergenceError
+    from rvf_tabular.core.errors import DivergenceError
 
     p = build_parser()
     args = p.parse_args(argv)

@@ -29,8 +29,8 @@ import sys
 
 import numpy as np
 
-from rvf_tabular.cli import OneLineParser, check_out_dir
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 from .mujoco import MAX_NOISE
 
@@ -90,7 +90,7 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     from rvf_tabular.deep.envs import is_mujoco_env, make_env
     from rvf_tabular.deep.ppo import restore_agent
     from rvf_tabular.deep.rollout import PolicyEpisode
-    from rvf_tabular.rvf import rvf_online, sigmoid
+    from rvf_tabular.core.rvf import rvf_online, sigmoid
 
     ckpt = os.path.join(run_dir, "checkpoint.npz")
     if not os.path.isfile(ckpt):

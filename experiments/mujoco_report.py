@@ -68,9 +68,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import stats
-from rvf_tabular.cli import OneLineParser, check_out_dir, int_in, nonnegative_int
-from rvf_tabular.output import run_header, save_figure_atomic, write_bytes_atomic, write_json_atomic
+from rvf_tabular.core import stats
+from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir, int_in, nonnegative_int
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_bytes_atomic, write_json_atomic
 
 COMPARISONS = (("rppo", "ppo"), ("rppo", "rppo-separate"), ("rppo-separate", "ppo"), ("rppo", "ppo_large"),
                ("rppo", "gru_ppo_window"), ("rppo", "gru_ppo_episode"), ("ra2c", "a2c"))
@@ -591,7 +591,7 @@ def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str 
     against steps (a column's x-axis spans its longest run). Runs of one observation setting, or of
     all (``observe`` None; a method of a setting other than "all" is labelled with it). None if no
     group is kept."""
-    from rvf_tabular import plotting
+    from rvf_tabular.toolkit import plotting
 
     groups = {(k[0], k[2], k[3], k[1]): rs for k, rs in groups.items()
               if keep(k[3]) and (observe is None or k[1] == observe)}
@@ -632,7 +632,7 @@ def plot_table(groups: dict, path: Path, keep=lambda method: True, observe: str 
 def plot_beta(groups: dict, path: Path, observe: str | None = None) -> Path | None:
     """Mean and standard deviation of beta over the rollout during training, per task and noise (runs of
     one observation setting, or of all as in ``plot_table``)."""
-    from rvf_tabular import plotting
+    from rvf_tabular.toolkit import plotting
 
     series = {(k[0], k[2], k[3], k[1]): rs for k, rs in groups.items()
               if (observe is None or k[1] == observe) and any(final_beta(r[3]) for r in rs)}
@@ -667,7 +667,7 @@ def plot_profiles(agg: dict, path: Path) -> Path | None:
     """Performance profiles of the aggregate: one panel per (observe, noise) set, per method the fraction
     of runs whose normalised score is above tau, with its 95% stratified bootstrap band. None if no set
     has an aggregated method."""
-    from rvf_tabular import plotting
+    from rvf_tabular.toolkit import plotting
 
     sets = [x for x in agg["sets"] if x["methods"]]
     if not sets:

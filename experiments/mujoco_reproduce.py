@@ -45,7 +45,7 @@ import sys
 import tempfile
 import time
 
-from rvf_tabular.cli import OneLineParser, nonnegative_float
+from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_float
 
 TIME_COLUMNS = ("wall_time", "sps", "rollout_s", "update_s")     # measured, not computed
 MAX_ITERATIONS = 1000
@@ -110,10 +110,10 @@ def current_environment() -> dict:
     """This process's environment in the shape a run records it: {"versions", "machine", "git_commit"}.
 
     ``versions`` as ``experiments.mujoco.versions()`` records them, ``machine`` and ``git_commit`` as
-    ``rvf_tabular.output.run_header`` does.
+    ``rvf_tabular.toolkit.output.run_header`` does.
     """
     from experiments.mujoco import versions
-    from rvf_tabular.output import run_header
+    from rvf_tabular.toolkit.output import run_header
 
     header = run_header("experiments.mujoco_reproduce", [])
     return {"versions": versions(), "machine": header["machine"], "git_commit": header["git_commit"]}
@@ -288,7 +288,7 @@ def reproduce(run: dict, iterations: int, log=None, tolerance: float = 0.0) -> t
     not the recorded one "differs".
     """
     from rvf_tabular.deep.algos import train_algo
-    from rvf_tabular.output import to_jsonable
+    from rvf_tabular.toolkit.output import to_jsonable
 
     run_dir, d = run["run_dir"], run["summary"]
     sig, recorded = d["signature"], d["curve"]
@@ -332,7 +332,7 @@ def main(argv=None) -> int:
         p.error(str(e))
     from rvf_tabular.deep.blas import set_blas_threads
     from rvf_tabular.deep.common import stderr_log
-    from rvf_tabular.errors import DivergenceError
+    from rvf_tabular.core.errors import DivergenceError
 
     set_blas_threads(1)               # as experiments.mujoco trains
     here = current_environment()

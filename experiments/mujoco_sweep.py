@@ -34,11 +34,11 @@ import time
 from pathlib import Path
 
 
-from rvf_tabular.cli import OneLineParser, clock_text, load_plugins
+from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
 from rvf_tabular.deep.envs import EnvError, check_env_id
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 
-from rvf_tabular.output import run_header, write_bytes_atomic, write_json_atomic
+from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
 from .mujoco import MAX_NOISE
 

@@ -14,15 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import stats
-from rvf_tabular.cli import (add_plugin_argument, check_out_dir, load_plugins,  # noqa: F401  (for the peers CLIs)
-                             parse_names)
+from rvf_tabular.core import stats
+from rvf_tabular.toolkit.cli import add_plugin_argument, check_out_dir, load_plugins, parse_names
 from rvf_tabular.evaluate import run_task, run_task_batch
 from rvf_tabular.learners import (ALIASES, LEARNERS, get_learner, learner_names, method_key, method_label,
-                                  parse_method, resolve_alias, search_grid)
-from rvf_tabular.output import write_bytes_atomic
-from rvf_tabular.rvf import sigmoid
-from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
+                                           parse_method, resolve_alias, search_grid)
+from rvf_tabular.toolkit.output import write_bytes_atomic
+from rvf_tabular.core.rvf import sigmoid
+from rvf_tabular.processes.tasks import NoisyTask, sample_feature_streams
 
 __all__ = ["run_method", "error_curves", "summarize", "grid", "search", "check_out_dir", "write_text_atomic",
            "Progress", "learned_beta_summary", "parse_methods", "search_tasks", "load_plugins", "add_plugin_argument", "label",
@@ -95,7 +94,7 @@ def error_curves(task: NoisyTask, out) -> np.ndarray:
 def summarize(err: np.ndarray, diverged_at: np.ndarray) -> dict:
     """Mean and standard error over the seeds that did not diverge, of the final error and of the area
     under the curve (mean error over episodes 1..E), with a 95% Student-t interval; diverged seeds are
-    counted, never averaged. Statistics from ``rvf_tabular.stats`` (Student-t interval)."""
+    counted, never averaged. Statistics from ``rvf_tabular.core.stats`` (Student-t interval)."""
     ok = diverged_at < 0
     n = int(ok.sum())
     res = dict(seeds=n, diverged=int((~ok).sum()))
@@ -209,7 +208,7 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (``rvf_tabular.output.write_bytes_atomic``)."""
+    """Write ``text`` to ``path`` atomically (``rvf_tabular.toolkit.output.write_bytes_atomic``)."""
     return write_bytes_atomic(path, text.encode())
 
 

@@ -1,7 +1,7 @@
 """The Preferential TD paper's linear comparison, redone, with RTD and O-RTD added.
 
 Tasks: the Y-chain (100 episodes) and the elevator (200 episodes) of lengths 5, 10, 15, 20, 25
-(``rvf_tabular.ptd_tasks``); gamma = 1, a fair coin, weights start at 0; the error after each episode is
+(``rvf_tabular.processes.tasks``); gamma = 1, a fair coin, weights start at 0; the error after each episode is
 the mean squared error of ``w . x(s)`` over the fully observed states. Methods at the PTD paper's
 settings (per-state parameters in ``NoisyTask.params``, learning rates in ``PAPER_ALPHAS``):
 
@@ -41,12 +41,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import plotting
-from rvf_tabular.cli import OneLineParser, nonnegative_int, positive_int
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_int, positive_int
 from rvf_tabular.evaluate import run_task_batch
 from rvf_tabular.learners import parse_method
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
-from rvf_tabular.ptd_tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.processes.tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
 
 from .peers_common import (Progress, add_plugin_argument, available_cores, check_out_dir, error_curves, label,
                            learned_beta_summary, load_plugins, note_aliases, parse_methods, run_method, search,

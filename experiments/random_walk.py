@@ -7,7 +7,7 @@ lambda-return algorithm), ``td_lambda`` (online TD(lambda), accumulating traces)
 ``true_online_td_lambda``; any registered learner that takes ``alpha`` and ``lam`` can be added. All
 runs of one (method, lambda) pair, every alpha and every seed, go through the learner as one batch on
 the same sampled episodes. A run whose values become non-finite or leave +-10 (ten times the largest
-return, ``rvf_tabular.errors.value_bound``) is reported as diverged and left out of the averages; a
+return, ``rvf_tabular.core.errors.value_bound``) is reported as diverged and left out of the averages; a
 point with any diverged run is not drawn.
 
     python -m experiments.random_walk                 # -> runs/random_walk/{results.json, random_walk.png}
@@ -21,15 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import plotting, stats
-from rvf_tabular.cli import (OneLineParser, add_plugin_argument, check_distinct, check_names, check_out_dir, int_in,
-                             load_plugins, nonnegative_int, positive_int, unit_float)
-from rvf_tabular.envs import random_walk
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.core import stats
+from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_distinct, check_names, check_out_dir,
+                                     int_in, load_plugins, nonnegative_int, positive_int, unit_float)
+from rvf_tabular.processes.envs import random_walk
 from rvf_tabular.learners import LEARNERS, LearnerOutput, get_learner, run_episodes
-from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
-from rvf_tabular.sampling import sample_episodes, seed_streams
+from rvf_tabular.core.errors import beyond_bound, divergence_bound, value_bound
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 DEFAULT_METHODS = ("lambda_return", "td_lambda", "true_online_td_lambda")
 FIGURES = {"lambda_return": "S&B Fig. 12.3", "td_lambda": "S&B Fig. 12.6", "true_online_td_lambda": "S&B Fig. 12.8"}
@@ -52,7 +53,7 @@ def sweep(method: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_s
         with np.errstate(over="ignore", invalid="ignore"):
             err = np.sqrt(((values - v_true) ** 2).mean(axis=-1)).mean(axis=-1).reshape(len(alphas), runs)
         ok = (beyond_bound(res.weights, res.diverged_at, bound) < 0).reshape(len(alphas), runs)
-        # Diverged runs are counted, not averaged (rvf_tabular.stats over the others, per alpha). A run
+        # Diverged runs are counted, not averaged (rvf_tabular.core.stats over the others, per alpha). A run
         # whose values stay finite but whose error overflows (|V| ~ 1e150 and more) is counted in
         # nonfinite_runs, and its point gets no mean (null), so it is never drawn or ranked.
         fin = ok & np.isfinite(err)

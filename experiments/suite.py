@@ -40,11 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import plotting
-from rvf_tabular.cli import OneLineParser, nonnegative_int, positive_int
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_int, positive_int
 from rvf_tabular.learners import parse_method
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
-from rvf_tabular.ptd_tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.processes.tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
 
 from .peers_common import (Progress, add_plugin_argument, available_cores, check_out_dir, error_curves, label,
                            load_plugins, note_aliases, parse_methods, run_method, search, summarize, worker_pool,

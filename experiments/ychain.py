@@ -16,7 +16,7 @@ Five methods of the learner registry (``rvf_tabular.learners``) learn on the sam
 The error on the aliased states, after each episode with that episode's parameters, is the mean over
 T1 and B1 (the paper's S4, S5) of ``|estimate - V_true|``: V^beta along the path from the start to the
 state for RTD and O-RTD, the GRU's prediction at that step of the path, and V of the shared
-observation for TD. Writes ``results.json`` (the run header of ``rvf_tabular.output.run_header``; per
+observation for TD. Writes ``results.json`` (the run header of ``rvf_tabular.toolkit.output.run_header``; per
 method the per-episode mean and standard error over seeds and every seed's curve, the final beta per
 observation, divergences; the config) and ``ychain.png`` into ``--out`` (default ``runs/ychain``).
 
@@ -32,16 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular import plotting, stats
-from rvf_tabular.cli import (OneLineParser, add_plugin_argument, check_out_dir, finite_float, load_plugins,
-                             nonnegative_float, nonnegative_int, parse_names, positive_int, unit_float)
-from rvf_tabular.errors import beyond_bound, divergence_bound, value_bound
-from rvf_tabular.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.core import stats
+from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, finite_float, load_plugins,
+                                     nonnegative_float, nonnegative_int, parse_names, positive_int, unit_float)
+from rvf_tabular.core.errors import beyond_bound, divergence_bound, value_bound
+from rvf_tabular.processes.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
 from rvf_tabular.evaluate import initial_weights
 from rvf_tabular.learners import LEARNERS, get_learner, run_episodes
-from rvf_tabular.sampling import as_paths, check_paths, path_from_start, sample_episodes, seed_streams
+from rvf_tabular.processes.sampling import as_paths, check_paths, path_from_start, sample_episodes, seed_streams
 
-from rvf_tabular.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 ALL_METHODS = ("td0", "td_lambda", "gru", "rtd", "ortd")
 ALIASES = {"rtd0": "rtd", "ortd0": "ortd"}  # earlier names of the recurrent methods
@@ -108,7 +109,7 @@ def run_learner(key, hp, mdp, batch, phi, init_rows=None, seed=0):
 
 
 def seed_stats(x, ok):
-    """Mean and standard error (``rvf_tabular.stats``) over the rows ``ok`` of ``x (rows, ...)``, and the
+    """Mean and standard error (``rvf_tabular.core.stats``) over the rows ``ok`` of ``x (rows, ...)``, and the
     number of rows used; None where no row (mean) or fewer than two rows (s.e.) are left."""
     mean, se = stats.mean_and_se(x[ok])
     return mean, se, int(ok.sum())

@@ -20,14 +20,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
-from .learners import _needs_episodes, get_learner, parse_method, run_episodes, run_stacked, run_stream
-from .peers import PER_STATE_UPPER, state_table
-from .td import LearnerOutput
-from .mdp import TabularMDP
-from .sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
-                       paths_from_episodes, sample_episodes, seed_streams)
-from .td import check_features
+from .core.errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
+from .learners.registry import _needs_episodes, get_learner, parse_method, run_episodes, run_stacked, run_stream
+from .learners.peers import PER_STATE_UPPER, state_table
+from .learners.td import LearnerOutput
+from .processes.mdp import TabularMDP
+from .processes.sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
+                                 paths_from_episodes, sample_episodes, seed_streams)
+from .learners.td import check_features
 
 __all__ = ["evaluate", "EvaluationResult", "initial_weights", "evaluation_paths", "predictions_from_paths",
            "run_task", "run_task_batch", "mdp_bound", "GRU_EVAL_SEED", "GRU_EVAL_EPISODES"]
@@ -180,7 +180,7 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
         **hyper: the method's hyper-parameters (``get_learner(method).defaults`` lists them with
             their defaults), e.g. ``alpha=0.1, lam=0.9, trace="replacing"``.
     """
-    from .ptd_tasks import NoisyTask
+    from .processes.tasks import NoisyTask
 
     if not isinstance(method, str):
         raise TypeError(f"method must be a string (a learner name), got {type(method).__name__}")
@@ -223,8 +223,8 @@ def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_di
     (``Learner.task_params``; a string value names one, ``NoisyTask.parameter``) and the task's
     divergence bound. Returns ``(LearnerOutput, error (B, E + 1))``: the task's error before and after
     each episode (the GRU's: of its mean prediction along evaluation episodes, ``gru.gru_stream``)."""
-    from .sampling import TransitionStream as _TS
-    from .ptd_tasks import sample_feature_streams
+    from .processes.sampling import TransitionStream as _TS
+    from .processes.tasks import sample_feature_streams
 
     if not isinstance(streams, _TS):
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
@@ -400,7 +400,7 @@ def _stack_streams(streams, N: int, K: int) -> TransitionStream:
 
 
 def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):
-    from .ptd_tasks import sample_feature_streams
+    from .processes.tasks import sample_feature_streams
 
     if features is not None or probe is not None:
         raise ValueError("features and probe do not apply to a task (its streams carry their features)")

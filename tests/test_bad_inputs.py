@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from rvf_tabular import evaluate
-from rvf_tabular.envs import y_chain
-from rvf_tabular.rtd import RTDConfig, rtd
-from rvf_tabular.sampling import sample_episodes, seed_streams
-from rvf_tabular.td import td_lambda
+from rvf_tabular.processes.envs import y_chain
+from rvf_tabular.learners.rtd import RTDConfig, rtd
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+from rvf_tabular.learners.td import td_lambda
 
 
 def _batch():
@@ -68,7 +68,7 @@ def test_rtd_config_validates_once_and_is_reusable():
 
 
 def test_learners_given_an_mdp_check_their_probe_paths():
-    from rvf_tabular.gru import gru
+    from rvf_tabular.learners.gru import gru
     mdp, ep = _batch()
     with pytest.raises(ValueError, match=r"probe\[0\] takes an impossible step 1 -> 6"):
         rtd(ep, mdp.one_hot_features(), alpha=0.5, lam=0.9, gamma=1.0, probe=[[0, 1, 6]], mdp=mdp)
@@ -94,7 +94,7 @@ _P = np.array([[0.0, 0.5], [0.0, 0.0]])
      r"must keep the true values finite"),
 ])
 def test_a_tabular_mdp_needs_real_inputs_and_finite_true_values(kwargs, error, message):
-    from rvf_tabular.mdp import TabularMDP
+    from rvf_tabular.processes.mdp import TabularMDP
 
     with pytest.raises(error, match=message) as info:
         TabularMDP(**{"gamma": 0.9, **kwargs})
@@ -102,7 +102,7 @@ def test_a_tabular_mdp_needs_real_inputs_and_finite_true_values(kwargs, error, m
 
 
 def test_a_tabular_mdp_takes_numpy_scalars_and_large_finite_values():
-    from rvf_tabular.mdp import TabularMDP
+    from rvf_tabular.processes.mdp import TabularMDP
 
     assert TabularMDP(P=_P, gamma=np.array(0.9)).gamma == 0.9
     assert TabularMDP(P=_P, gamma=np.float32(0.5)).gamma == 0.5
@@ -121,7 +121,7 @@ def test_a_tabular_mdp_takes_numpy_scalars_and_large_finite_values():
     (dict(r_t=[1.0, 1.0], discount_t=0.9, v_t=[0.0, 0.0], lambda_=np.inf), ValueError, r"lambda_ must be in \[0, 1\]"),
 ])
 def test_lambda_returns_refuse_complex_and_non_finite_inputs(kwargs, error, message):
-    from rvf_tabular.returns import lambda_returns
+    from rvf_tabular.core.returns import lambda_returns
 
     with pytest.raises(error, match=message) as info:
         lambda_returns(**kwargs)
@@ -129,7 +129,7 @@ def test_lambda_returns_refuse_complex_and_non_finite_inputs(kwargs, error, mess
 
 
 def test_lambda_returns_let_a_diverged_rows_values_through_without_stopping_the_others():
-    from rvf_tabular.returns import lambda_returns
+    from rvf_tabular.core.returns import lambda_returns
 
     with np.errstate(invalid="ignore"):
         G = lambda_returns([[1.0, 1.0], [1.0, 1.0]], 0.5, [[0.0, np.inf], [0.0, 2.0]], 0.5)
@@ -158,7 +158,7 @@ def test_benchmark_arguments_that_cannot_be_honoured_exit_2_in_one_line(module, 
 def test_name_list_maps_aliases_and_refuses_empty_unknown_and_repeated_names():
     import argparse
 
-    from rvf_tabular.cli import name_list
+    from rvf_tabular.toolkit.cli import name_list
 
     parse = name_list(("td0", "rtd"), {"rtd0": "rtd"}, "methods")
     assert parse(" td0 , rtd0") == ["td0", "rtd"]
@@ -185,7 +185,7 @@ def test_method_lists_with_an_empty_unknown_or_repeated_name_exit_2_before_runni
                                                                                     tmp_path, capsys):
     import importlib
 
-    from rvf_tabular import learners
+    from rvf_tabular.learners import registry as learners
     learners._SAID.clear()
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exc:
@@ -247,7 +247,7 @@ def test_experiment_sizes_and_specs_are_one_line_errors(module, args, message, t
 
 
 def test_task_lengths_are_bounded():
-    from rvf_tabular.ptd_tasks import make_task, ptd_y_chain
+    from rvf_tabular.processes.tasks import make_task, ptd_y_chain
     with pytest.raises(ValueError, match="n .the chain length. must be an integer >= 2 and <= 1000"):
         ptd_y_chain(10**9)
     with pytest.raises(ValueError, match="task rvf_ychain has no length"):
@@ -269,7 +269,7 @@ def test_evaluate_numbers_given_as_strings_or_none_are_one_line(hyper, message):
 
 
 def test_ptd_beta_given_as_a_string_is_one_line():
-    from rvf_tabular.envs import random_walk
+    from rvf_tabular.processes.envs import random_walk
     with pytest.raises(ValueError, match="beta must be a number or an array of numbers, got 'high'"):
         evaluate(random_walk(5), "ptd", episodes=2, beta="high")
 

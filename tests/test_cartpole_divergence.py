@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from rvf_tabular.errors import (DivergenceError, DivergenceMonitor, beyond_bound, current_bound,
-                                divergence_bound, value_bound)
+from rvf_tabular.core.errors import (DivergenceError, DivergenceMonitor, beyond_bound, current_bound,
+                                     divergence_bound, value_bound)
 
 
 def test_value_bound_is_ten_times_the_largest_value_the_rewards_allow():

@@ -3,9 +3,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from rvf_tabular.linear.cartpole import (GAMMA, NO_TIME_LIMIT, START_HALF_WIDTH, LinearPolicy,
-                                         VectorCartPole, discounted_return_single_env, mc_horizon,
-                                         monte_carlo_values, sample_on_policy_states, sample_streams)
+from rvf_tabular.linear.cartpole import (GAMMA, NO_TIME_LIMIT, START_HALF_WIDTH, LinearPolicy, VectorCartPole,
+                                         discounted_return_single_env, mc_horizon, monte_carlo_values,
+                                         sample_on_policy_states, sample_streams)
 
 X_LIMIT, THETA_LIMIT = 2.4, 12 * 2 * np.pi / 360
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from rvf_tabular.deep import ppo as P
-from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_loss_and_grad, make_rmsprop, nstep_returns,
-                                  train_a2c, train_ra2c)
+from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_loss_and_grad, make_rmsprop, nstep_returns, train_a2c,
+                                  train_ra2c)
 from rvf_tabular.deep.optim import RMSprop
 from rvf_tabular.deep.optim import ParamGroup
 from rvf_tabular.deep.rppo import RecurrentCritic, rvf_online

@@ -241,7 +241,7 @@ def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
 
 def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_episode(monkeypatch):
     import gymnasium as gym
-    from rvf_tabular.errors import DivergenceError
+    from rvf_tabular.core.errors import DivergenceError
 
     from rvf_tabular.deep import rollout
 

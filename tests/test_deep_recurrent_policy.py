@@ -1,16 +1,16 @@
 """The GRU policy of the recurrent-PPO baselines: BPTT against finite differences (float64), the
-stored hidden states reproduce the rollout, the batch cell equals rvf_tabular.gru's, and training runs."""
+stored hidden states reproduce the rollout, the batch cell equals rvf_tabular.learners.gru's, and training runs."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from rvf_tabular import gru as tabular_gru
+from rvf_tabular.learners import gru as tabular_gru
 from rvf_tabular.deep import ppo as P
 from rvf_tabular.deep.distributions import gaussian_log_prob
 from rvf_tabular.deep.recurrent_policy import (RecurrentPPOConfig, episode_batch, gru_sequence_backward,
                                                gru_sequence_forward, make_recurrent_agent,
-                                               recurrent_ppo_loss_and_grad, trajectory_bounds,
-                                               train_recurrent_ppo, window_batch)
+                                               recurrent_ppo_loss_and_grad, trajectory_bounds, train_recurrent_ppo,
+                                               window_batch)
 
 from gradcheck import rel_err, num_grad
 OBS, ACT = 3, 2

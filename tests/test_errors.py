@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 
-from rvf_tabular.errors import DivergenceMonitor, beyond_bound, divergence_bound
+from rvf_tabular.core.errors import DivergenceMonitor, beyond_bound, divergence_bound
 
 
 def test_inf_and_nan_are_bad_rows_even_without_a_bound():
@@ -43,9 +43,9 @@ def test_entries_that_need_only_be_finite_are_not_held_to_the_bound():
 
 
 def test_the_rtd_episode_driver_holds_theta_to_the_bound_and_omega_only_to_finiteness():
-    from rvf_tabular.envs import y_chain
-    from rvf_tabular.rtd import rtd
-    from rvf_tabular.sampling import sample_episodes, seed_streams
+    from rvf_tabular.processes.envs import y_chain
+    from rvf_tabular.learners.rtd import rtd
+    from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
     mdp = y_chain()
     eps = sample_episodes(mdp, seed_streams(0, 3), 4)

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from rvf_tabular import evaluate
-from rvf_tabular.envs import two_corridors
-from rvf_tabular.envs import y_chain
+from rvf_tabular.processes.envs import two_corridors
+from rvf_tabular.processes.envs import y_chain
 from rvf_tabular.learners import LEARNERS, Learner, get_learner, register_learner, run_episodes
-from rvf_tabular.sampling import as_paths, check_paths, path_from_start
-from rvf_tabular.td import LearnerOutput, td0
+from rvf_tabular.processes.sampling import as_paths, check_paths, path_from_start
+from rvf_tabular.learners.td import LearnerOutput, td0
 
 
 def test_two_corridors_td_lambda_is_off_by_1_5_and_rtd_predicts_the_aliased_states():

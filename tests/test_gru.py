@@ -5,9 +5,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rvf_tabular import evaluate
-from rvf_tabular.envs import y_chain
-from rvf_tabular.gru import PARAM_NAMES, gru, gru_init, gru_loss_and_grad
-from rvf_tabular.sampling import sample_episodes, seed_streams
+from rvf_tabular.processes.envs import y_chain
+from rvf_tabular.learners.gru import PARAM_NAMES, gru, gru_init, gru_loss_and_grad
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
 
 @settings(max_examples=8)

@@ -5,8 +5,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rvf_tabular.linear import mlp
-from rvf_tabular.linear.features import (MAX_FEATURES, STATE_BOUNDS, FourierBasis, TileCoding,
-                                         make_features, normalise_state, train_mlp_features)
+from rvf_tabular.linear.features import (MAX_FEATURES, STATE_BOUNDS, FourierBasis, TileCoding, make_features,
+                                         normalise_state, train_mlp_features)
 
 B = np.asarray(STATE_BOUNDS)
 

@@ -9,17 +9,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.special import expit
 
-from rvf_tabular.envs import random_episodic_chain
-from rvf_tabular.errors import DivergenceError, divergence_bound
-from rvf_tabular.mdp import TabularMDP
-from rvf_tabular.sampling import sample_episodes, seed_streams
-from rvf_tabular.td import td0, td_lambda, true_online_td_lambda
+from rvf_tabular.processes.envs import random_episodic_chain
+from rvf_tabular.core.errors import DivergenceError, divergence_bound
+from rvf_tabular.processes.mdp import TabularMDP
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+from rvf_tabular.learners.td import td0, td_lambda, true_online_td_lambda
 from rvf_tabular.linear.features import OneHotFeatures
 from rvf_tabular.learners import run_stream as run_stream_learner
 from rvf_tabular.linear.metrics import mean_and_stderr, rmsve, rmsve_vbeta
 from rvf_tabular.linear.rtd_linear import rtd0_linear_step
-from rvf_tabular.rvf import rvf_window_recursion as rvf_recursion
-from rvf_tabular.sampling import TransitionStream
+from rvf_tabular.core.rvf import rvf_window_recursion as rvf_recursion
+from rvf_tabular.processes.sampling import TransitionStream
 
 
 def stream_from_episodes(ep):
@@ -66,7 +66,7 @@ def test_stream_learners_reduce_to_the_tabular_drivers_under_one_hot_features(se
 @settings(max_examples=8)
 @given(seed=st.integers(0, 2**31 - 1), bootstrap=st.sampled_from(["v", "vbeta"]))
 def test_linear_rtd0_matches_the_tabular_rtd_of_rvf_tabular_rtd(seed, bootstrap):
-    rtd_mod = pytest.importorskip("rvf_tabular.rtd")
+    rtd_mod = pytest.importorskip("rvf_tabular.learners.rtd")
     mdp, ep, stream = tabular_problem(seed)
     phi = mdp.one_hot_features()
     ref = rtd_mod.rtd(ep, phi, alpha=0.2, alpha_beta=0.7, lam=0.0, gamma=mdp.gamma, bootstrap=bootstrap)

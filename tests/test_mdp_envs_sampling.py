@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rvf_tabular import TabularMDP
-from rvf_tabular.envs import TabularMDPEnv, random_episodic_chain, random_ergodic_chain, random_walk, y_chain
-from rvf_tabular.sampling import sample_episodes, seed_streams
+from rvf_tabular.processes.envs import TabularMDPEnv, random_episodic_chain, random_ergodic_chain, random_walk, y_chain
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
 
 @settings(max_examples=30)
@@ -129,7 +129,7 @@ def test_sampler_rejects_bad_arguments():
 def test_the_knots_of_a_cdf_draw_what_the_full_cdf_draws(seed, n, density):
     """``cdf_knots`` reads only where a row rises; for every u in [0, 1) -- random ones and the CDF's
     own values, where ``<=`` decides -- it picks the entry ``inverse_cdf`` picks."""
-    from rvf_tabular.sampling import _draw_next, cdf_knots, inverse_cdf
+    from rvf_tabular.processes.sampling import _draw_next, cdf_knots, inverse_cdf
     rng = np.random.default_rng(seed)
     full = rng.random((n, n + 1)) * (rng.random((n, n + 1)) < density)
     full[:, -1] += 1e-3                                  # every row can end
@@ -146,7 +146,7 @@ def test_all_episodes_at_once_equal_the_episode_by_episode_protocol(make, monkey
     """When every episode fits in its first block of uniforms the sampler draws all of them at once;
     the episodes and the generators' final states are those of the episode-by-episode loop (the
     19-state walk has longer episodes and takes the loop itself)."""
-    import rvf_tabular.sampling as sampling
+    import rvf_tabular.processes.sampling as sampling
     mdp = make()
     fast_rngs = seed_streams(3, 4)
     fast = sample_episodes(mdp, fast_rngs, 30)

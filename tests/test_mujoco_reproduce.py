@@ -86,7 +86,7 @@ def test_largest_relative_difference_per_column():
 
 
 def _machine(**change):
-    from rvf_tabular.output import machine_info
+    from rvf_tabular.toolkit.output import machine_info
 
     m = machine_info()
     for path, value in change.items():

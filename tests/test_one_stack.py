@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from rvf_tabular import LEARNERS, evaluate
-from rvf_tabular.envs import random_walk
+from rvf_tabular.processes.envs import random_walk
 from rvf_tabular.learners import Learner, learner_names, register_learner
-from rvf_tabular.ptd_tasks import make_task
-from rvf_tabular.td import LearnerOutput
+from rvf_tabular.processes.tasks import make_task
+from rvf_tabular.learners.td import LearnerOutput
 
 ROOT = Path(__file__).resolve().parents[1]
 MC = str(ROOT / "examples" / "every_visit_mc.py")
@@ -21,7 +21,7 @@ LAMBDA_PLUGIN = '''
 import numpy as np
 from dataclasses import dataclass
 from rvf_tabular.learners import Learner, register_learner
-from rvf_tabular.td import td_lambda_step
+from rvf_tabular.learners.td import td_lambda_step
 
 @dataclass
 class C:
@@ -57,7 +57,7 @@ def test_grep_finds_one_learner_table_and_one_stream_type():
     for path in list((ROOT / "rvf_tabular").rglob("*.py")) + list((ROOT / "experiments").glob("*.py")):
         text = path.read_text()
         assert "class FeatureStreams" not in text and "peers.LEARNERS" not in text, path
-        if path.name != "learners.py":
+        if path != ROOT / "rvf_tabular" / "learners" / "registry.py":
             assert "LEARNERS = {" not in text and "LEARNERS: dict" not in text, path
     assert not (ROOT / "rvf_tabular" / "linear" / "learners.py").exists()
 
@@ -92,7 +92,7 @@ def test_the_mc_example_is_a_plugin_of_the_suite_from_a_fresh_shell(tmp_path):
 def test_every_visit_mc_is_the_offline_monte_carlo_update(clean_registry):
     import importlib.util
     from rvf_tabular.learners import run_stream
-    from rvf_tabular.sampling import sample_episodes, seed_streams
+    from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     spec = importlib.util.spec_from_file_location("rvf_plugin_mc_test", MC)
     mod = importlib.util.module_from_spec(spec)
     sys.modules["rvf_plugin_mc_test"] = mod
@@ -171,7 +171,7 @@ def test_a_missing_plugin_file_or_module_is_a_one_line_error(tmp_path, capsys):
 
 def test_earlier_names_say_once_what_they_now_mean(tmp_path, capsys):
     from experiments import suite
-    from rvf_tabular import learners
+    from rvf_tabular.learners import registry as learners
     learners._SAID.discard("etd_fixed")
     for run in ("a", "b"):                       # twice in one process: the note comes the first time only
         assert suite.main(["--tasks", "ychain:5", "--methods", "etd_fixed", "--seeds", "2",
@@ -212,10 +212,10 @@ def test_nan_weights_are_flagged_and_a_wrong_shape_is_one_line(clean_registry):
 
 
 def test_rtd_lambda_forward_view_on_streams_is_the_episode_driver_s():
-    from rvf_tabular.envs import y_chain
+    from rvf_tabular.processes.envs import y_chain
     from rvf_tabular.learners import run_stream
-    from rvf_tabular.rtd import ortd, rtd
-    from rvf_tabular.sampling import sample_episodes, seed_streams
+    from rvf_tabular.learners.rtd import ortd, rtd
+    from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     mdp = y_chain(0.9)
     ep, phi = sample_episodes(mdp, seed_streams(3, 3), 10), mdp.one_hot_features()
     for boot in ("v", "vbeta"):
@@ -244,7 +244,7 @@ def test_ptd_figure_has_rtd_lambda_rows_with_given_and_learned_beta(tmp_path):
 
 def test_a_lock_step_batch_over_lengths_gives_each_length_s_numbers():
     from rvf_tabular.evaluate import run_task, run_task_batch
-    from rvf_tabular.ptd_tasks import sample_feature_streams
+    from rvf_tabular.processes.tasks import sample_feature_streams
     for name in ("ychain", "elevator"):
         tasks = [make_task(name, n) for n in (5, 10, 15)]
         streams = [sample_feature_streams(t, seed=0, seeds=3, episodes=12) for t in tasks]
@@ -270,9 +270,9 @@ def test_stacked_linear_trace_learners_give_every_row_its_own_run():
     """PTD, ETD(lambda) and TD(lambda) with a state-dependent lambda in one batch, sharing stream rows:
     each row's weights, divergence mark and ETD's emphasis are those of its learner run alone (ETD at
     alpha 3 diverges beyond the task's bound, so the rule's freezing is exercised on stacked rows too)."""
-    from rvf_tabular.errors import divergence_bound
+    from rvf_tabular.core.errors import divergence_bound
     from rvf_tabular.learners import run_stacked, run_stream
-    from rvf_tabular.ptd_tasks import sample_feature_streams
+    from rvf_tabular.processes.tasks import sample_feature_streams
     task = make_task("elevator", 4)
     st = sample_feature_streams(task, seed=5, seeds=4, episodes=12)
     specs = _trace_specs(task)
@@ -296,7 +296,7 @@ def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run
     """``run_task_batch`` with one method per item (lengths stacked, linear-trace methods together,
     ETD's two interests one part): every item's output and error curve are ``run_task``'s."""
     from rvf_tabular.evaluate import run_task, run_task_batch
-    from rvf_tabular.ptd_tasks import sample_feature_streams
+    from rvf_tabular.processes.tasks import sample_feature_streams
     tasks = [make_task("ychain", n) for n in (3, 6)]
     streams = [sample_feature_streams(t, seed=1, seeds=3, episodes=8) for t in tasks]
     methods = ["ptd", "etd:interest=variable", "etd:interest=fixed", "td_lambda_sd"]
@@ -319,7 +319,7 @@ def test_stacked_trace_learners_on_a_tabular_stream_with_a_feature_table():
     """``run_stacked`` with a feature table indexed by state (a ``TabularMDP``'s episodes laid end
     to end): each part's rows are ``run_stream``'s."""
     from rvf_tabular.learners import run_stacked, run_stream
-    from rvf_tabular.sampling import sample_episodes, seed_streams
+    from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     mdp = random_walk(7)
     st = sample_episodes(mdp, seed_streams(1, 3), 10).as_streams()
     phi, lam, beta = mdp.one_hot_features(), np.full(mdp.n_states, 0.8), np.full(mdp.n_states, 0.5)

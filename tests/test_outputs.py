@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from rvf_tabular.output import run_header
+from rvf_tabular.toolkit.output import run_header
 
 HEADER = list(run_header("x", [], 0))
 
@@ -51,7 +51,7 @@ def test_a_bad_out_is_one_line_naming_out_before_any_computation(module, kind, t
 
 
 def test_the_header_records_the_machine_cpu_simd_and_blas():
-    from rvf_tabular.output import machine_info
+    from rvf_tabular.toolkit.output import machine_info
 
     m = run_header("x", [], 0)["machine"]
     assert HEADER[-1] == "machine" and json.loads(json.dumps(m)) == m
@@ -67,7 +67,7 @@ def test_the_header_records_the_machine_cpu_simd_and_blas():
 
 
 def test_machine_info_never_fails_an_unknown_is_none(monkeypatch):
-    from rvf_tabular import output
+    from rvf_tabular.toolkit import output
 
     def broken(*a, **k):
         raise RuntimeError("not here")

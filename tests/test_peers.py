@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular import td
-from rvf_tabular.errors import divergence_bound
+from rvf_tabular.learners import td
+from rvf_tabular.core.errors import divergence_bound
 from rvf_tabular.evaluate import run_task
 from rvf_tabular.learners import learner_names, run_stream
-from rvf_tabular.ptd_tasks import _noise_streams, ptd_y_chain, random_walk_task, sample_feature_streams
-from rvf_tabular.sampling import TransitionStream, sample_episodes
+from rvf_tabular.processes.tasks import _noise_streams, ptd_y_chain, random_walk_task, sample_feature_streams
+from rvf_tabular.processes.sampling import TransitionStream, sample_episodes
 
 
 def run(name, s, on_divergence="mark", **kw):
@@ -219,7 +219,7 @@ def test_every_registered_learner_returns_weights_for_every_episode():
 
 
 def test_rtd_step_with_beta_on_the_value_features_is_the_linear_rtd0_step():
-    from rvf_tabular.learners import _rtd_stream
+    from rvf_tabular.learners.registry import _rtd_stream
     from rvf_tabular.linear.rtd_linear import rtd0_linear_step
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=4, seeds=3, episodes=8)
@@ -261,7 +261,7 @@ def test_etd_emphasis_ahead_is_the_step_by_step_recursion_bit_for_bit(seed, B, T
     within the episode gives the floats of ``etd_emphasis`` applied step by step. Bit-identical on any
     machine: both sides are the same elementwise IEEE operations on the same operands (no sum over
     an axis, so no kernel decides an order)."""
-    from rvf_tabular.peers import etd_emphasis, etd_emphasis_ahead
+    from rvf_tabular.learners.peers import etd_emphasis, etd_emphasis_ahead
     rng = np.random.default_rng(seed)
     lam, interest = rng.random((T, B)), rng.random((T, B)) * 2
     restart = rng.random((T, B)) < 0.2

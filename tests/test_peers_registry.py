@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rvf_tabular import LEARNERS, evaluate
-from rvf_tabular.envs import random_walk
+from rvf_tabular.processes.envs import random_walk
 
 
 def test_the_peers_are_registered_learners():
@@ -34,10 +34,10 @@ def test_a_per_state_parameter_of_the_wrong_shape_is_one_line_naming_it():
 
 
 def test_the_gru_on_one_hot_feature_streams_learns_exactly_as_the_tabular_gru():
-    from rvf_tabular.gru import PARAM_NAMES, gru
+    from rvf_tabular.learners.gru import PARAM_NAMES, gru
     from rvf_tabular.learners import run_stream
-    from rvf_tabular.envs import y_chain
-    from rvf_tabular.sampling import sample_episodes, seed_streams
+    from rvf_tabular.processes.envs import y_chain
+    from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
     mdp = y_chain(0.9)
     ep = sample_episodes(mdp, seed_streams(3, 4), 8)
@@ -50,8 +50,8 @@ def test_the_gru_on_one_hot_feature_streams_learns_exactly_as_the_tabular_gru():
 
 
 def test_the_gru_s_error_on_observed_states_is_measured_along_evaluation_episodes():
-    from rvf_tabular.gru import gru_stream as gru_value
-    from rvf_tabular.ptd_tasks import make_task, sample_feature_streams
+    from rvf_tabular.learners.gru import gru_stream as gru_value
+    from rvf_tabular.processes.tasks import make_task, sample_feature_streams
 
     task = make_task("ychain", 5)
     s = sample_feature_streams(task, seed=0, seeds=2, episodes=5)

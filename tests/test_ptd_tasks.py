@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from rvf_tabular.ptd_tasks import (make_task, ptd_elevator, ptd_y_chain, random_walk_task, rvf_y_chain_task,
-                                   sample_feature_streams)
+from rvf_tabular.processes.tasks import (make_task, ptd_elevator, ptd_y_chain, random_walk_task, rvf_y_chain_task,
+                                         sample_feature_streams)
 
 
 @pytest.mark.parametrize("n", [5, 10])

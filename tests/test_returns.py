@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular.returns import discounted_returns, gae, lambda_returns, n_step_returns
+from rvf_tabular.core.returns import discounted_returns, gae, lambda_returns, n_step_returns
 
 
 def test_lambda_returns_hand_computed_vector():

@@ -4,13 +4,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular import evaluate, td
-from rvf_tabular.envs import Y_CHAIN_ORTD_BETA, random_episodic_chain, random_walk, y_chain
-from rvf_tabular.errors import DivergenceError
-from rvf_tabular.mdp import TabularMDP
-from rvf_tabular.returns import lambda_returns
-from rvf_tabular.rtd import ortd, rtd, rvf_values, sigmoid
-from rvf_tabular.sampling import sample_episodes, seed_streams
+from rvf_tabular import evaluate
+from rvf_tabular.learners import td
+from rvf_tabular.processes.envs import Y_CHAIN_ORTD_BETA, random_episodic_chain, random_walk, y_chain
+from rvf_tabular.core.errors import DivergenceError
+from rvf_tabular.processes.mdp import TabularMDP
+from rvf_tabular.core.returns import lambda_returns
+from rvf_tabular.learners.rtd import ortd, rtd, rvf_values, sigmoid
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
 YC_PROBE = np.array([[0, 1, 2, 3, 4], [0, 1, 2, 6, 7]])
 

@@ -1,12 +1,12 @@
-"""The RVF recursion and its gradients as pure functions (rvf_tabular.rtd)."""
+"""The RVF recursion and its gradients as pure functions (rvf_tabular.learners.rtd)."""
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular.returns import lambda_returns
-from rvf_tabular.rtd import (omega_local_gradient, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step,
-                             rvf_values, rvf_weights, sigmoid)
+from rvf_tabular.core.returns import lambda_returns
+from rvf_tabular.learners.rtd import (omega_local_gradient, omega_trace_step, rtd_td_error, rvf_backward,
+                                      rvf_trace_step, rvf_values, rvf_weights, sigmoid)
 
 seeds = st.integers(0, 2**31 - 1)
 

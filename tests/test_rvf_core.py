@@ -1,10 +1,10 @@
-"""The RVF core (rvf_tabular.rvf): the functions R-PPO will call give the same floats as its own today."""
+"""The RVF core (rvf_tabular.core.rvf): the functions R-PPO will call give the same floats as its own today."""
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular import rvf
+from rvf_tabular.core import rvf
 
 rppo = pytest.importorskip("rvf_tabular.deep.rppo")
 

@@ -1,4 +1,4 @@
-"""rvf_tabular.stats: the standard error and the t quantile are scipy.stats' floats, computed without importing
+"""rvf_tabular.core.stats: the standard error and the t quantile are scipy.stats' floats, computed without importing
 scipy.stats (only the paired and Welch tests need it)."""
 import subprocess
 import sys
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import stats as scipy_stats
 
-from rvf_tabular import stats
+from rvf_tabular.core import stats
 
 samples = st.lists(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False), min_size=2, max_size=300)
 
@@ -62,7 +62,7 @@ def test_the_paired_and_welch_tests_use_scipy_stats():
 
 
 def test_summaries_and_intervals_do_not_import_scipy_stats():
-    code = ("import sys; from rvf_tabular import stats; x = [1.0, 2.0, 4.0]; s = stats.summary(x); "
+    code = ("import sys; from rvf_tabular.core import stats; x = [1.0, 2.0, 4.0]; s = stats.summary(x); "
             "stats.confidence_interval(x); stats.mean_and_se([x, x]); stats.t_critical(5); "
             "print('scipy.stats' in sys.modules, s['se'] is not None)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()

@@ -1,4 +1,4 @@
-"""rvf_tabular.stats aggregates (Agarwal et al. 2021): IQM, stratified bootstrap intervals, probability of
+"""rvf_tabular.core.stats aggregates (Agarwal et al. 2021): IQM, stratified bootstrap intervals, probability of
 improvement, performance profiles, each checked against cases worked out by hand; Welch's dof against scipy."""
 import itertools
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats as st
 
-from rvf_tabular import stats
+from rvf_tabular.core import stats
 
 
 def test_iqm_of_known_arrays_cuts_a_quarter_off_each_end():

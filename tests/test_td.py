@@ -5,12 +5,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rvf_tabular import evaluate
-from rvf_tabular.envs import random_episodic_chain, random_walk, y_chain
-from rvf_tabular.errors import DivergenceError
-from rvf_tabular.returns import lambda_returns
-from rvf_tabular.sampling import sample_episodes, seed_streams
-from rvf_tabular.td import (lambda_return, lambda_return_targets, td0, td_lambda, td_lambda_step,
-                            true_online_td_lambda)
+from rvf_tabular.processes.envs import random_episodic_chain, random_walk, y_chain
+from rvf_tabular.core.errors import DivergenceError
+from rvf_tabular.core.returns import lambda_returns
+from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+from rvf_tabular.learners.td import (lambda_return, lambda_return_targets, td0, td_lambda, td_lambda_step,
+                                     true_online_td_lambda)
 
 
 def _random_problem(seed, n=5, F=4, episodes=3):
@@ -189,7 +189,7 @@ def test_one_hot_index_path_gives_the_same_floats_as_the_feature_vector_path(met
     """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
     in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
     never calls BLAS. The index path reads w[s]: the one nonzero term."""
-    from rvf_tabular import td as td_mod
+    from rvf_tabular.learners import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(5, 4), 6)
     phi = mdp.one_hot_features()
@@ -210,7 +210,7 @@ def test_one_hot_index_path_gives_the_same_floats_as_the_feature_vector_path(met
 
 
 def test_trace_groups_lay_rows_sharing_an_episode_and_a_lambda_on_one_trace():
-    from rvf_tabular.td import trace_groups
+    from rvf_tabular.learners.td import trace_groups
     run = np.array([3, 0, 3, 0, 3, 1])
     decay = np.array([0.5, 0.5, 0.5, 0.9, 0.9, 0.5])
     runs, slot, L, A = trace_groups(run, decay)
@@ -232,7 +232,7 @@ def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method,
     (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
     never calls BLAS.
     """
-    from rvf_tabular import td as td_mod
+    from rvf_tabular.learners import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(11, 5), 5)
     phi = mdp.one_hot_features()
@@ -251,7 +251,7 @@ def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method,
 
 
 def test_index_path_names_the_learner_row_that_diverged(monkeypatch):
-    from rvf_tabular import td as td_mod
+    from rvf_tabular.learners import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(2, 3), 20)
     rows = np.array([2, 0, 1, 2, 0])
@@ -275,7 +275,7 @@ def test_index_path_equals_the_feature_path_on_any_row_layout(seed, n_rows, trac
     (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
     never calls BLAS.
     """
-    from rvf_tabular import td as td_mod
+    from rvf_tabular.learners import td as td_mod
     rng = np.random.default_rng(seed)
     mdp = random_walk(5)
     ep = sample_episodes(mdp, seed_streams(seed, 3), 3)

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from rvf_tabular.envs import random_episodic_chain
-from rvf_tabular.ptd_tasks import ptd_y_chain, sample_feature_streams
+from rvf_tabular.processes.envs import random_episodic_chain
+from rvf_tabular.processes.tasks import ptd_y_chain, sample_feature_streams
 from theory.expected_update import expected_update, expected_update_task, fixed_point, min_real_eig, visits
 from theory.verify_peers import COUNTEREXAMPLE_TOL, decode, main as verify_main, run, score
 
@@ -97,7 +97,7 @@ def test_search_finds_a_state_dependent_lambda_counterexample_that_is_one():
     inst = res["worst_instance"]
     A = np.array(inst["A"])
     assert min_real_eig(A) < 0  # the saved A has an eigenvalue with negative real part
-    from rvf_tabular.mdp import TabularMDP
+    from rvf_tabular.processes.mdp import TabularMDP
     mdp = TabularMDP(P=np.array(inst["P"]), gamma=0.99, start=np.array(inst["start"]))
     A2, _ = expected_update("td_lambda", mdp, np.array(inst["phi"]), lam=np.array(inst["lam"]))
     np.testing.assert_allclose(A2, A, atol=1e-9)  # and is the expected update of the saved chain

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from experiments import ychain
-from rvf_tabular.envs import Y_CHAIN_ORTD_BETA
+from rvf_tabular.processes.envs import Y_CHAIN_ORTD_BETA
 
 
 def _run(tmp_path, *argv):

@@ -18,7 +18,7 @@ Modules (each maps to a piece of the paper's "Asymptotic convergence" section an
 inside a function). The rest uses ``rvf_tabular``: the command
 lines (``_cli``, so ``select_c``, ``verify`` and ``verify_peers``) its plumbing (arguments, run
 headers, atomic JSON, figures); ``simulate``, and through it ``checks``, the RVF core
-(``rvf_tabular.rvf``); ``expected_update`` its ``TabularMDP``; ``verify_peers`` also the learner
+(``rvf_tabular.core.rvf``); ``expected_update`` its ``TabularMDP``; ``verify_peers`` also the learner
 registry and the divergence rule for its online runs. ``rvf_tabular`` never imports ``theory``.
 """
 from .operator import RTDOperator, rtd_operator

@@ -1,8 +1,8 @@
 """Helpers shared by the theory CLIs, re-exported from the toolkit's shared modules: the one-line-error
-parser, argparse types and the output-folder check (``rvf_tabular.cli``), and atomic JSON output and
-the results header (``rvf_tabular.output``)."""
-from rvf_tabular.cli import OneLineParser, check_out_dir, finite_float, int_in, nonnegative_int, positive_int
-from rvf_tabular.output import run_header, to_jsonable, write_json_atomic
+parser, argparse types and the output-folder check (``rvf_tabular.toolkit.cli``), and atomic JSON output and
+the results header (``rvf_tabular.toolkit.output``)."""
+from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir, finite_float, int_in, nonnegative_int, positive_int
+from rvf_tabular.toolkit.output import run_header, to_jsonable, write_json_atomic
 
 __all__ = ["OneLineParser", "check_out_dir", "finite_float", "int_in", "nonnegative_int", "positive_int",
            "run_header", "to_jsonable", "write_json_atomic", "dumps"]

@@ -3,7 +3,7 @@ r"""The expected update ``w <- w + alpha (b - A w)`` of linear TD(lambda), ETD(l
 For a fixed-policy chain (``TabularMDP``: ``P`` among non-terminal states, start distribution
 ``mu``, discount ``gamma``), features with per-state mean ``m(s)`` (rows of ``Mf``) and covariance
 ``Sigma(s)`` (0 for fixed features; ``sigma^2 I`` for a state that shows fresh Gaussian noise on each
-visit, as in ``rvf_tabular.ptd_tasks``) and per-state parameters, the expected sum of one episode's
+visit, as in ``rvf_tabular.processes.tasks``) and per-state parameters, the expected sum of one episode's
 updates (or, for a continuing chain, of one step under the stationary distribution) is
 ``b - A w`` with
 
@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rvf_tabular.mdp import TabularMDP
+from rvf_tabular.processes.mdp import TabularMDP
 
 __all__ = ["visits", "trace_decay_and_weight", "a_matrix", "expected_update", "expected_update_task", "min_real_eig",
            "fixed_point", "TRACE_METHODS"]

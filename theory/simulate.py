@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from rvf_tabular.rvf import rvf_trace_step_index
+from rvf_tabular.core.rvf import rvf_trace_step_index
 
 from .markov import stationary_distribution
 

@@ -14,7 +14,7 @@ back to c_min_worst_case and then to C = 1 and says so in ``C_source``. At C = 0
 [0.05, 1] (beta must be > 0) unless ``--beta-low`` says otherwise.
 
 Outputs (default folder ``runs/theory_verify``): ``results.json`` (the run header of
-``rvf_tabular.output.run_header``, then the numbers; quantities that are undefined, such as the
+``rvf_tabular.toolkit.output.run_header``, then the numbers; quantities that are undefined, such as the
 modulus of an operator with never-updated states, are null), ``moduli.png`` and the counterexamples.
 """
 from __future__ import annotations
@@ -89,9 +89,9 @@ def _summary(P, r, beta, gamma, D, C, claims, i, what) -> dict:
 
 def _plot(path: str, moduli: np.ndarray, claimed: float, adv: float, title: str) -> None:
     """Histogram of ||M||_inf over the random instances, with the claimed modulus, the adversarial
-    maximum and 1 marked (``rvf_tabular.plotting`` style, legend outside the data)."""
-    from rvf_tabular import plotting
-    from rvf_tabular.output import save_figure_atomic
+    maximum and 1 marked (``rvf_tabular.toolkit.plotting`` style, legend outside the data)."""
+    from rvf_tabular.toolkit import plotting
+    from rvf_tabular.toolkit.output import save_figure_atomic
 
     plt = plotting.pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.6))

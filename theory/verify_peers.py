@@ -16,7 +16,7 @@ an instance with score ``< -1e-9`` is a counterexample (``A`` singular: score 0,
     etd_zero    ETD(lambda)  as etd, i(s) = 0 on some   positive semi-definite only
     ptd         PTD          beta(s) in [0, 1]          convergence with linear features (Anand & Precup 2021)
 
-Then each case's worst instance is run online (``simulate``: the learner of ``rvf_tabular.peers`` on
+Then each case's worst instance is run online (``simulate``: the learner of ``rvf_tabular.learners.peers`` on
 sampled episodes, zero rewards, ``w0 = 1``, alpha = 1e-4): a counterexample should make it diverge.
 Writes ``verify_peers.json`` (per case: fraction of random counterexamples, the worst random and
 adversarial scores, and the worst instance found) into ``--out``.
@@ -142,10 +142,10 @@ def simulate(case: str, inst: dict, *, alpha: float = 1e-4, episodes: int = 2000
     rewards (so ``w* = 0``), from ``w0 = 1``: how many seeds diverge (weights above ``max_weight``) and
     how many end with ``|w|`` above ten times its start (diverged ones included). A negative eigenvalue
     of ``A`` predicts growth for any small step."""
-    from rvf_tabular.errors import divergence_bound
+    from rvf_tabular.core.errors import divergence_bound
     from rvf_tabular.learners import run_stream
-    from rvf_tabular.mdp import TabularMDP
-    from rvf_tabular.ptd_tasks import NoisyTask, sample_feature_streams
+    from rvf_tabular.processes.mdp import TabularMDP
+    from rvf_tabular.processes.tasks import NoisyTask, sample_feature_streams
 
     P, phi = np.asarray(inst["P"]), np.asarray(inst["phi"])
     n, F = phi.shape

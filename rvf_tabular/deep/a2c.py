@@ -26,7 +26,7 @@ recursion over the window of the last ``backprop_steps`` (5) steps of the rollou
 stored (detached) V^beta before the window (the previous rollout's last V^beta at the rollout start):
 Eq. (grad_rvf), truncated. Both critics are used through the ``critics.Critic`` protocol
 (``stream_loss_and_grad``, with the loss ``losses.squared_error_loss`` passed in); R-PPO's critic
-computes the window (``rppo.RecurrentCritic.window_loss``, Eq. (value) from ``rvf_tabular.rvf``).
+computes the window (``rppo.RecurrentCritic.window_loss``, Eq. (value) from ``rvf_tabular.core.rvf``).
 With beta = 1 the R-A2C update is A2C's exactly (tested).
 
 Pieces: ``nstep_returns`` (the targets), ``optim.RMSprop`` (the optimiser, ``make_rmsprop``),

@@ -27,7 +27,7 @@ import inspect
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Union
 
-from ..plugins import PluginError, import_plugin
+from ..learners.plugins import PluginError, import_plugin
 from .common import stderr_log
 
 __all__ = ["Entry", "OPTIONS", "names", "entry", "register_algorithm", "register_critic", "critic_class",

@@ -14,7 +14,7 @@ import zipfile
 
 import numpy as np
 
-from ..output import _atomic_target, remove_stale_temporaries
+from ..toolkit.output import _atomic_target, remove_stale_temporaries
 
 __all__ = ["CheckpointMismatch", "CheckpointError", "CHECKPOINT_VERSION", "save_checkpoint",
            "load_checkpoint", "describe_mismatch", "split_arrays", "join_arrays"]

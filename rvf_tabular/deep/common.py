@@ -13,7 +13,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..cli import clock_text
+from ..toolkit.cli import clock_text
 from .normalize import ObservationNormalizer
 
 __all__ = ["STREAMS", "training_streams", "LATER_FIELDS", "signature_config", "run_signature", "recent_return",

@@ -15,7 +15,7 @@ from typing import Callable, Optional, Protocol
 
 import numpy as np
 
-from ..errors import DivergenceError
+from ..core.errors import DivergenceError
 from .blas import single_blas_thread
 from .common import evaluating_text, progress_text, recent_return, return_text, stderr_log, training_result
 from .resume import TrainingRun

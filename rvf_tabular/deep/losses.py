@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from ..returns import TRUNCATIONS, gae
+from ..core.returns import TRUNCATIONS, gae
 
 __all__ = ["TRUNCATIONS", "gae_advantages", "normalize_advantages", "clipped_surrogate_loss",
            "clipped_value_loss", "squared_error_loss", "explained_variance"]

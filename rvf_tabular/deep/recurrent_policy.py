@@ -11,7 +11,7 @@ Network (``GRUGaussianActor``): the normalised (noisy) observation x_t feeds a G
 
 with h'_{t-1} = 0 at an episode start and h_{t-1} otherwise (the hidden state is reset when an episode
 begins); the policy is pi(a | h_t) = N(h_t W_mu + b_mu, diag(sigma^2)) with a state-independent
-log sigma. These are the equations of ``rvf_tabular.gru`` (Cho et al. 2014), in row-vector form and
+log sigma. These are the equations of ``rvf_tabular.learners.gru`` (Cho et al. 2014), in row-vector form and
 vectorised over a batch of sequences; that module's cell is not reused because it reads one-hot
 observation ids with one parameter set per seed, while here inputs are real vectors and the batch is
 over sequences of one network. Init: W = [W_z W_r W_n] and U = [U_z U_r U_n] orthogonal (gain 1),

@@ -20,9 +20,9 @@ from typing import Optional
 
 import numpy as np
 
-from ..output import write_bytes_atomic
-from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch, describe_mismatch,
-                         join_arrays, load_checkpoint, save_checkpoint, split_arrays)
+from ..toolkit.output import write_bytes_atomic
+from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch, describe_mismatch, join_arrays,
+                         load_checkpoint, save_checkpoint, split_arrays)
 
 __all__ = ["TrainingRun", "save_training_state", "restore_training_state", "write_progress", "set_aside",
            "set_aside_if_damaged", "RunLock", "RunLocked", "CheckpointError", "CheckpointMismatch"]

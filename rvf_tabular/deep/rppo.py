@@ -33,13 +33,13 @@ import math
 
 import numpy as np
 
-from ..rvf import (rvf_online, rvf_window_backward, rvf_window_coefficients, rvf_window_forward, sigmoid,
-                   window_indices)
+from ..core.rvf import (rvf_online, rvf_window_backward, rvf_window_coefficients, rvf_window_forward, sigmoid,
+                        window_indices)
 from .losses import clipped_value_loss, gae_advantages
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 from .optim import SCHEDULES, ParamGroup
 
-# the recursion and its gradients are the RVF core's (rvf_tabular.rvf), re-exported here
+# the recursion and its gradients are the RVF core's (rvf_tabular.core.rvf), re-exported here
 __all__ = ["RecurrentCritic", "BETA_INIT_GAIN", "CLIPS", "check_rppo_args", "sigmoid", "rvf_online",
            "rvf_window_forward", "rvf_window_backward", "rvf_window_coefficients", "window_indices"]
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from ..sampling import TransitionStream
+from ..processes.sampling import TransitionStream
 
 __all__ = ["GAMMA", "POLICY_GAINS", "POLICY_EPSILON", "START_HALF_WIDTH", "NO_TIME_LIMIT",
            "LinearPolicy", "VectorCartPole", "make_vector_cartpole", "sample_streams",

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import mlp as mlp_lib
-from ..sampling import TransitionStream
+from ..processes.sampling import TransitionStream
 
 __all__ = ["STATE_BOUNDS", "MAX_FEATURES", "FEATURE_KINDS", "normalise_state", "FourierBasis",
            "TileCoding", "MLPFeatures", "OneHotFeatures", "train_mlp_features", "make_features",

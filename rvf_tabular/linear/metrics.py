@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import expit
 
-from ..rvf import rvf_window_recursion
+from ..core.rvf import rvf_window_recursion
 
 __all__ = ["rmsve", "rmsve_vbeta", "mean_and_stderr"]
 
@@ -51,8 +51,8 @@ def rmsve_vbeta(theta: np.ndarray, omega: np.ndarray, features, history: np.ndar
 
 
 def mean_and_stderr(values: np.ndarray, axis: int = 0):
-    """Mean and standard error along ``axis`` (``rvf_tabular.stats.mean_and_se``; NaN s.e. below two values)."""
-    from ..stats import mean_and_se
+    """Mean and standard error along ``axis`` (``rvf_tabular.core.stats.mean_and_se``; NaN s.e. below two values)."""
+    from ..core.stats import mean_and_se
 
     mean, se = mean_and_se(values, axis=axis)
     mean = np.asarray(mean, dtype=np.float64)

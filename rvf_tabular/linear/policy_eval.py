@@ -6,7 +6,7 @@ observed) and ``experiments.cartpole_po`` (partially observed).
 * ``GroundTruth``: Monte Carlo values of on-policy states and what the learner observes of them.
 * ``score_configs(method, stream, features, configs, truth, ...)``: every config on every sample in one
   batch; RMSVE of V at checkpoints (and of V^beta for RTD); a sample whose prediction on a
-  ground-truth state leaves ``[-bound, bound]`` (``rvf_tabular.errors.value_bound``) is diverged.
+  ground-truth state leaves ``[-bound, bound]`` (``rvf_tabular.core.errors.value_bound``) is diverged.
 * ``best_config``: the config with the lowest mean final RMSVE among those with no diverged sample.
 * ``paired_difference`` and ``verdict``: ``"RVF vs TD(0): -0.016 +- 0.003, better"``.
 """
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
-from ..errors import divergence_bound
-from ..learners import get_learner, learner_names, run_stream
+from ..core.errors import divergence_bound
+from ..learners.registry import get_learner, learner_names, run_stream
 from .metrics import rmsve_vbeta
 
 __all__ = ["PAPER_GRIDS", "grid", "GroundTruth", "Evaluation", "score_configs", "best_config",
@@ -163,7 +163,7 @@ def best_config(ev: Evaluation, score: str = "rmsve"):
 def paired_difference(x: np.ndarray, y: np.ndarray, ok: np.ndarray) -> dict:
     """Mean and standard error over samples of ``x - y`` (paired: same samples, same ground truth),
     on the samples ``ok`` where neither diverged."""
-    from ..stats import paired_difference as paired
+    from ..core.stats import paired_difference as paired
 
     x, y = np.asarray(x, dtype=np.float64)[ok], np.asarray(y, dtype=np.float64)[ok]
     if x.size < 2:

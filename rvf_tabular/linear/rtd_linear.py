@@ -1,17 +1,17 @@
 """RTD(0) with a linear value and a linear-sigmoid emphasis, as one step over a batch of feature vectors.
 
 ``V(s) = theta . x(s)`` and ``beta(s) = sigmoid(omega . x(s))`` on the same features. The step is
-``rvf_tabular.rtd.rtd_step`` (Algorithm 1 with Eq. (trace) and the omega trace) at ``lam = 0``, in
+``rvf_tabular.learners.rtd.rtd_step`` (Algorithm 1 with Eq. (trace) and the omega trace) at ``lam = 0``, in
 the online view; this module only adapts its arguments to the stream learners' layout. The RVF
-equations themselves live in ``rvf_tabular.rvf``.
+equations themselves live in ``rvf_tabular.core.rvf``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..rtd import RTDConfig, RTDState, RTDStepInput, rtd_step
-from ..rvf import BOOTSTRAPS, sigmoid
-from ..td import dot
+from ..learners.rtd import RTDConfig, RTDState, RTDStepInput, rtd_step
+from ..core.rvf import BOOTSTRAPS, sigmoid
+from ..learners.td import dot
 
 __all__ = ["BOOTSTRAPS", "rtd0_linear_step"]
 

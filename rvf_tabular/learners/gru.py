@@ -27,10 +27,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import DivergenceMonitor
-from .returns import lambda_returns
-from .rvf import sigmoid as _sig
-from .sampling import Episodes, as_paths, check_paths
+from ..core.errors import DivergenceMonitor
+from ..core.returns import lambda_returns
+from ..core.rvf import sigmoid as _sig
+from ..processes.sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_rate
 
 __all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
@@ -360,10 +360,10 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
     is the mean over ``observed`` of the squared error of the GRU's mean prediction over the visits of
     each state in the evaluation episodes (states no evaluation episode visits are left out and
     counted in ``extras["unvisited"]``), before training and after each episode. Divergence: the one
-    rule (``rvf_tabular.errors``) over every parameter, with the bound in effect. ``ignored``: the
+    rule (``rvf_tabular.core.errors``) over every parameter, with the bound in effect. ``ignored``: the
     stream driver's ``w0`` / ``loss`` (a GRU has no weight vector; the loss is the mean over steps).
     """
-    from .sampling import TransitionStream
+    from ..processes.sampling import TransitionStream
 
     if not isinstance(streams, TransitionStream):
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")

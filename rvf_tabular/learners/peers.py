@@ -4,7 +4,7 @@ state-dependent lambda, LSTD(lambda).
 Each learner is a small step function over arrays with a leading batch axis (seeds x hyper-parameter
 rows, in lock-step, per-row step size) and a stream-step factory that the one stream driver
 (``rvf_tabular.learners.run_stream``) runs over a ``sampling.TransitionStream``; the driver owns the
-checkpoints and the divergence rule (``rvf_tabular.errors``). They are registered in
+checkpoints and the divergence rule (``rvf_tabular.core.errors``). They are registered in
 ``rvf_tabular.learners`` as ``ptd``, ``etd``, ``td_lambda_sd`` and ``lstd_lambda``. A per-state
 parameter (``beta``, ``lam``, ``interest``) is a scalar, an ``(n_states,)`` array or a
 ``(B, n_states)`` array (one row per batch row); it is read at the state ``s_t`` of each step, so
@@ -28,7 +28,7 @@ The first three are one update, ``td.trace_td_step`` (``e_t = decay_t e_{t-1} + 
 run in one lock-step batch (``stacked_trace``), every row computing what its learner computes alone.
 
 PTD with gamma = 1 has the RVF paper's trace, Eq. (trace), exactly; the two differ in the TD error:
-PTD's ``delta`` is TD(0)'s, RTD's is measured from ``V^beta(s_t)`` (``rvf_tabular.rtd``).
+PTD's ``delta`` is TD(0)'s, RTD's is measured from ``V^beta(s_t)`` (``rvf_tabular.learners.rtd``).
 """
 from __future__ import annotations
 

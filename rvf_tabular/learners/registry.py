@@ -53,7 +53,7 @@ The learner protocol (what ``register_learner`` asks of your own method; give at
 * **search**: the grid an experiment tunes the learner on (``{name: values}``); default a grid over
   its step size ``alpha`` (``search_grid``).
 
-Divergence: every driver applies the one rule of ``rvf_tabular.errors`` (non-finite, or beyond the
+Divergence: every driver applies the one rule of ``rvf_tabular.core.errors`` (non-finite, or beyond the
 bound in effect) with the one default policy ``errors.DEFAULT_POLICY``.
 
 Example::
@@ -77,9 +77,9 @@ from . import peers as _peers
 from . import rtd as _rtd
 from . import td as _td
 from .plugins import PluginError, import_plugin
-from .errors import DEFAULT_POLICY, DivergenceError, DivergenceMonitor, check_policy
-from .rvf import BOOTSTRAPS, sigmoid
-from .sampling import Episodes, TransitionStream
+from ..core.errors import DEFAULT_POLICY, DivergenceError, DivergenceMonitor, check_policy
+from ..core.rvf import BOOTSTRAPS, sigmoid
+from ..processes.sampling import Episodes, TransitionStream
 from .td import LearnerOutput, check_rate, dot
 
 __all__ = ["Learner", "LearnerOutput", "LEARNERS", "ALIASES", "register_learner", "get_learner", "learner_names",
@@ -509,7 +509,7 @@ def run_stream(method: str, stream: TransitionStream, features=None, *, gamma: f
             hyper-parameter, its initial value.
         rows: optional ``(R,)`` stream row of each learner row (default one learner row per stream row),
             so a grid of hyper-parameters runs on shared streams without copying them.
-        on_divergence: the policy of the one divergence rule (``rvf_tabular.errors``): ``"raise"`` a
+        on_divergence: the policy of the one divergence rule (``rvf_tabular.core.errors``): ``"raise"`` a
             ``DivergenceError`` naming method, row and episode; ``"mark"`` the row (``diverged_at``:
             its episode, or the transition count) and freeze it at its last good checkpoint. The rule
             is checked every ``check_every`` transitions and at the end (per-episode checkpoints), or
@@ -580,7 +580,7 @@ def run_stacked(parts, stream: TransitionStream, features=None, *, gamma: float 
     for the stream's per-visit features, or a ``(n_states + 1, F)`` table (``run_stream``'s). Each row
     computes exactly what
     ``run_stream`` of its method computes on that row alone (the trace rules of
-    ``rvf_tabular.peers``, one ``td.trace_td_step`` for all rows); the divergence rule and
+    ``rvf_tabular.learners.peers``, one ``td.trace_td_step`` for all rows); the divergence rule and
     per-episode checkpoints are ``run_stream``'s. Returns the ``LearnerOutput`` of all rows; with
     ``records``, a learner's per-step records (ETD's ``emphasis``), 0 on the rows of the others.
     """

@@ -6,7 +6,7 @@ the probability of terminating from ``s``. ``R[s, s']`` is the reward on the mov
 ``r_terminal[s]`` the reward on terminating from ``s``. The observation map ``obs[s]`` gives the
 observation id an agent sees in ``s``; several states may share one (aliasing).
 
-Index ``n`` stands for "terminal" wherever a state index is stored (see ``rvf_tabular.sampling``).
+Index ``n`` stands for "terminal" wherever a state index is stored (see ``rvf_tabular.processes.sampling``).
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .returns import real_array
+from ..core.returns import real_array
 
 __all__ = ["TabularMDP"]
 

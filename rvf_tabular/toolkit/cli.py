@@ -9,6 +9,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..learners.plugins import PluginError
+from ..learners.registry import load_plugin
+
 __all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
            "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem"]
@@ -195,10 +198,7 @@ def load_plugins(parser, plugins, load=None) -> list:
     """Load each ``--plugin`` with ``load`` (default ``learners.load_plugin``; the deep experiments pass
     ``deep.algos.load_plugin``); a failure is the parser's one-line error (exit 2). Returns the names
     the plugins registered."""
-    from .plugins import PluginError
-
-    if load is None:
-        from .learners import load_plugin as load
+    load = load_plugin if load is None else load
     names = []
     for p in plugins or []:
         try:

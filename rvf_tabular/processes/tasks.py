@@ -9,7 +9,7 @@ Terminal rewards may carry Gaussian noise as well (the elevator's goals).
 ``sample_feature_streams(task, seed=, seeds=, episodes=)`` draws the episodes of many seeds at once
 and lays each seed's transitions end to end (a ``sampling.TransitionStream`` carrying the feature
 vector seen at each visit, ``x`` and ``x_next``): the transitions follow
-``rvf_tabular.sampling``'s protocol from one stream per seed, and the observation and reward noise
+``rvf_tabular.processes.sampling``'s protocol from one stream per seed, and the observation and reward noise
 come from a second stream per seed, drawn in visit order; the feature vector of ``s_{t+1}`` is the
 one the learner sees at step ``t + 1`` (the same visit). Seed ``i`` is the same whatever ``seeds`` is.
 
@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .envs import random_walk, y_chain
-from .errors import DIVERGENCE_FACTOR
+from ..core.errors import DIVERGENCE_FACTOR
 from .mdp import TabularMDP
 from .sampling import TransitionStream, sample_episodes
 
@@ -65,7 +65,7 @@ class NoisyTask:
             A learner takes them by name (``parameter``): PTD's ``beta`` is ``params["beta"]``,
             ETD's ``interest="fixed"`` is ``params["interest_fixed"]``.
         episodes: the paper's number of episodes for this task.
-        divergence_bound: the bound of the divergence rule (``rvf_tabular.errors``) on the weights:
+        divergence_bound: the bound of the divergence rule (``rvf_tabular.core.errors``) on the weights:
             beyond it a run is a blow-up, reported as diverged and left out of every mean. Default
             (None): ``DIVERGENCE_FACTOR`` (10) times the largest ``|v_pi|`` of the task (20 on the
             Y-chain, 30 on the elevator); the observed states are one-hot, so their weights are their

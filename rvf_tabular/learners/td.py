@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DivergenceError, DivergenceMonitor
-from .returns import lambda_returns
-from .sampling import Episodes
+from ..core.errors import DivergenceError, DivergenceMonitor
+from ..core.returns import lambda_returns
+from ..processes.sampling import Episodes
 
 __all__ = ["LearnerOutput", "dot", "check_features", "check_episode_inputs", "td0_step", "td_lambda_step", "trace_td_step", "true_online_td_lambda_step",
            "td0", "td_lambda", "true_online_td_lambda", "lambda_return", "lambda_return_targets",
@@ -166,7 +166,7 @@ def td_lambda_step(w, z, x, r, discount, x_next, alpha, decay, active, replacing
 
 def trace_td_step(w, e, x, r, discount, x_next, alpha, decay, emphasis, active):
     """Linear TD with an accumulating trace of per-step decay and emphasis: the one update that
-    TD(lambda) (Sutton & Barto, section 12.2), PTD and ETD(lambda) share (``rvf_tabular.peers``).
+    TD(lambda) (Sutton & Barto, section 12.2), PTD and ETD(lambda) share (``rvf_tabular.learners.peers``).
 
     ``e_t = decay_t e_{t-1} + m_t x_t``; ``delta_t = r + discount w.x' - w.x``;
     ``w <- w + alpha delta_t e_t`` on active rows. ``decay``, ``alpha``: ``(B,)``; ``emphasis``
@@ -204,7 +204,7 @@ def _by_steps(name, episodes: Episodes, phi, w0, rows, on_divergence, gamma=None
     """A learner on feature vectors that are not one-hot: the one step driver
     (``learners.run_stream``) over each seed's episodes laid end to end, checkpoints per episode, the
     one divergence rule; ``rows`` selects the episode row of each learner row."""
-    from .learners import run_stream   # here: the registry imports this module
+    from .registry import run_stream   # here: the registry imports this module
 
     streams = episodes.as_streams()
     return run_stream(name, streams, np.asarray(phi, dtype=np.float64), gamma=gamma if gamma is not None else 1.0,

@@ -4,7 +4,7 @@
 * ``y_chain()``: the aliased Y-chain of the paper's "Partially observable multi-chain domain".
 * ``random_episodic_chain`` / ``random_ergodic_chain``: random processes for tests.
 * ``TabularMDPEnv``: any ``TabularMDP`` as a ``gymnasium.Env`` with ``Discrete`` observations, sampling
-  with the same random-number protocol as ``rvf_tabular.sampling`` (same trajectory from the same
+  with the same random-number protocol as ``rvf_tabular.processes.sampling`` (same trajectory from the same
   ``Generator``). Registered ids: ``rvf/YChain-v0``, ``rvf/RandomWalk5-v0``, ``rvf/RandomWalk19-v0``.
 """
 from __future__ import annotations
@@ -114,7 +114,7 @@ class TabularMDPEnv(gym.Env):
 
     The single action (``Discrete(1)``) only advances time. Observations are the observation ids, with
     the extra id ``n_obs`` returned on termination; ``info["state"]`` is the hidden state. Random
-    numbers follow ``rvf_tabular.sampling``'s block protocol, so an env driven by a ``Generator``
+    numbers follow ``rvf_tabular.processes.sampling``'s block protocol, so an env driven by a ``Generator``
     produces exactly the trajectory that ``sample_episodes`` draws from the same ``Generator``.
     """
 

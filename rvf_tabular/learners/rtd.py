@@ -4,7 +4,7 @@ The recurrent value of step ``t`` of a trajectory is Eq. (value),
 ``V^beta(s_t) = beta(s_t) V(s_t) + (1 - beta(s_t)) V^beta(s_{t-1})``, ``V^beta(s_0) = V(s_0)``, with a
 linear value ``V(s) = theta . x(s)`` (tabular: one-hot of the observation) and an emphasis
 ``beta(s) = sigmoid(omega . x_beta(s))`` (tabular: one omega per observation), or a fixed ``beta`` per
-observation (O-RTD). The equations live in ``rvf_tabular.rvf`` (re-exported here); this module holds
+observation (O-RTD). The equations live in ``rvf_tabular.core.rvf`` (re-exported here); this module holds
 
 * ``RTDConfig``      every option of RTD, validated once (one place for defaults);
 * ``RTDState``       what a step carries: theta, omega, the traces and the last ``V^beta``;
@@ -28,11 +28,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import DivergenceMonitor
-from .returns import lambda_returns
-from .rvf import (BOOTSTRAPS, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step, rvf_value_step, rvf_values,
-                  rvf_weights, sigmoid, omega_local_gradient)
-from .sampling import Episodes, as_paths, check_paths
+from ..core.errors import DivergenceMonitor
+from ..core.returns import lambda_returns
+from ..core.rvf import (BOOTSTRAPS, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step, rvf_value_step,
+                        rvf_values, rvf_weights, sigmoid, omega_local_gradient)
+from ..processes.sampling import Episodes, as_paths, check_paths
 from .td import LearnerOutput, check_episode_inputs, check_rate, dot
 
 __all__ = ["RTDConfig", "RTDState", "RTDStepInput", "rtd_step", "rtd_exact_update", "rtd", "ortd", "rtd_stream",

@@ -320,7 +320,7 @@ def run_header(experiment: str, argv=None, seed=None) -> dict:
 
     args = sys.argv[1:] if argv is None else list(argv)
     mod = f"python -m {experiment}" if "." in experiment else experiment
-    from . import __version__
+    from .._version import __version__
 
     return {"experiment": experiment, "command": " ".join([mod, *map(shlex.quote, map(str, args))]),
             "seed": seed, "rvf_version": __version__,

@@ -1,0 +1,2 @@
+"""The package version, in a module of its own so that any part of the library can read it."""
+__version__ = "0.1.0"

@@ -15,12 +15,12 @@ import time
 import numpy as np
 
 from rvf_tabular.toolkit.cli import OneLineParser
-from rvf_tabular.learners import run_stream
+from rvf_tabular.learners import run
 
 
 def ptd(streams, **hyper):
     """PTD through the one step driver (marking diverged rows)."""
-    return run_stream("ptd", streams, on_divergence="mark", **hyper)
+    return run("ptd", streams, on_divergence="mark", **hyper)
 from rvf_tabular.processes.tasks import ptd_elevator, sample_feature_streams
 
 
@@ -33,7 +33,7 @@ def loop_ptd(streams, alpha, beta):
         for k in range(K):
             if not streams.valid[b, k]:
                 break
-            if streams.first[b, k]:
+            if streams.starts[b, k]:
                 e[:] = 0.0
             x, bt = streams.x[b, k], beta[streams.states[b, k]]
             e = bt * x + streams.gamma * (1.0 - bt) * e

@@ -14,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from experiments.peers_common import available_cores
+from rvf_tabular.toolkit.pool import available_cores
 from rvf_tabular.toolkit.cli import OneLineParser, int_in
 
 from .end_to_end import load_average, python_command, time_process

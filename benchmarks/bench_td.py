@@ -30,7 +30,7 @@ import numpy as np
 from rvf_tabular.toolkit.cli import OneLineParser, positive_int
 from rvf_tabular.processes.envs import random_walk
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
-from rvf_tabular.learners.td import td_lambda
+from rvf_tabular.learners import run
 
 LAMBDAS = (0.0, 0.4, 0.8, 0.9, 0.95, 0.975, 0.99, 1.0)
 ALPHAS = np.linspace(0.0, 1.0, 11)
@@ -73,7 +73,7 @@ def parse_args(argv=None):
 def time_vectorised(ep, phi, alpha_rows, lam_rows, rows, gamma):
     """One call of the whole sweep; returns (seconds, LearnerOutput)."""
     t0 = time.perf_counter()
-    out = td_lambda(ep, phi, alpha=alpha_rows, lam=lam_rows, gamma=gamma, rows=rows, on_divergence="mark")
+    out = run("td_lambda", ep, phi, alpha=alpha_rows, lam=lam_rows, gamma=gamma, rows=rows, on_divergence="mark")
     return time.perf_counter() - t0, out
 
 

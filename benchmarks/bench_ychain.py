@@ -19,10 +19,13 @@ import time
 
 import numpy as np
 
-from experiments import ychain
-from rvf_tabular.processes.envs import y_chain
-from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+from rvf_tabular.core.errors import divergence_bound, value_bound
+from rvf_tabular.learners import method, run
+from rvf_tabular.processes.envs import Y_CHAIN_ALIASED, y_chain
+from rvf_tabular.processes.sampling import as_paths, path_from_start, sample_episodes, seed_streams
 from rvf_tabular.toolkit.cli import OneLineParser, positive_int
+
+METHODS = ("td0", "td_lambda", "gru", "rtd", "ortd")   # the paper's five, at their Y-chain settings
 
 
 def time_cli(repeats: int) -> list[float]:
@@ -36,23 +39,36 @@ def time_cli(repeats: int) -> list[float]:
     return times
 
 
+def _run(key, mdp, phi, batch, paths, rows=None):
+    """One method on ``batch`` at its Y-chain settings (its ``ychain`` protocol in the registry)."""
+    hp = {k: (np.asarray(v) if isinstance(v, list) else v) for k, v in method(key).protocol("ychain").given.items()}
+    with divergence_bound(value_bound(1.0, mdp.gamma)):
+        return run(key, batch, phi, mdp=mdp, probe=paths, rows=rows, on_divergence="mark", **hp)
+
+
+def _estimates(key, out, phi):
+    """The estimates on the aliased states: V^beta / the GRU's along the paths, or V of the observation."""
+    if method(key).learner.predicts == "paths":
+        return out.extras["probe_predictions"][:, :, :, -1]
+    return (out.weights @ phi.T)[:, :, list(Y_CHAIN_ALIASED)]
+
+
 def time_batched_vs_one_by_one(seeds=20, episodes=500):
     mdp = y_chain()
     phi = mdp.one_hot_features()
     batch = sample_episodes(mdp, seed_streams(0, seeds), episodes)
-    hps = ychain.hyper_parameters(ychain.parse_args([]))
+    paths = as_paths([path_from_start(mdp, s) for s in Y_CHAIN_ALIASED], mdp.n_states)
     rows = []
-    for key in ychain.ALL_METHODS:
+    for key in METHODS:
         t0 = time.perf_counter()
-        full = ychain.run_learner(key, hps[key], mdp, batch, phi)
+        full = _run(key, mdp, phi, batch, paths)
         t_batch = time.perf_counter() - t0
         t0 = time.perf_counter()
-        singles = [ychain.run_learner(key, hps[key], mdp, batch.select(i), phi, init_rows=np.array([i]))
-                   for i in range(seeds)]
+        singles = [_run(key, mdp, phi, batch, paths, rows=np.array([i])) for i in range(seeds)]
         t_single = time.perf_counter() - t0
-        err_full = ychain.aliased_errors(key, full, mdp, phi)
-        err_single = np.concatenate([ychain.aliased_errors(key, o, mdp, phi) for o in singles])
-        np.testing.assert_allclose(err_full, err_single, rtol=1e-10, atol=1e-12)
+        est_full = _estimates(key, full, phi)
+        est_single = np.concatenate([_estimates(key, o, phi) for o in singles])
+        np.testing.assert_allclose(est_full, est_single, rtol=1e-10, atol=1e-12)
         rows.append((key, t_batch, t_single))
     return rows
 

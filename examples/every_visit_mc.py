@@ -5,7 +5,7 @@ Offline every-visit MC updates once per episode, with the weights held fixed dur
 ``sum_t G_t x_t = sum_k r_{k+1} z_k`` with the trace ``z_k = gamma z_{k-1} + x_k``, and
 ``sum_t (w . x_t) x_t`` accumulates as the episode runs, so each step adds to two sums and the
 transition that ends an episode applies the update. The one step driver
-(``rvf_tabular.learners.run_stream``) runs it on every seed at once, tabular or with the noisy
+(``rvf_tabular.learners.run``) runs it on every seed at once, tabular or with the noisy
 observations of the PTD tasks, and owns the checkpoints and the divergence rule.
 
     python -m experiments.suite --plugin examples/every_visit_mc.py --methods mc,ptd,rtd --tasks ychain:5 --seeds 3

@@ -29,73 +29,57 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.toolkit.cli import (OneLineParser, finite_float, name_list, nonnegative_float, out_dir_problem,
-                                     positive_int, unit_float)
 from rvf_tabular.core.errors import DIVERGENCE_FACTOR, DivergenceError, value_bound
-from rvf_tabular.linear.cartpole import (GAMMA, LinearPolicy, mc_horizon, monte_carlo_values, sample_on_policy_states,
-                                         sample_streams)
-from rvf_tabular.linear.features import (FEATURE_KINDS, FourierBasis, Observation, TileCoding, REFERENCE_SQUARED_NORM,
-                                         mean_squared_norm, train_mlp_features)
-from rvf_tabular.learners import LEARNERS, PluginError, get_learner, load_plugin
+from rvf_tabular.learners import method
+from rvf_tabular.linear.cartpole import LinearPolicy, sample_streams
+from rvf_tabular.linear.features import FEATURE_KINDS, FourierBasis, Observation, TileCoding
 from rvf_tabular.linear.metrics import mean_and_stderr
-from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, Progress, best_config, grid, paired_difference,
-                                            score_configs, verdict)
+from rvf_tabular.linear.policy_eval import (PROTOCOL, GroundTruth, best_config, paired_comparison, score_configs,
+                                            verdict)
+from rvf_tabular.linear.protocol import fit_network_features, ground_truth, mlp_training_data, step_scale
 from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.cartpole import DEFAULT_METHODS, add_common_arguments, validate_common
+from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_float, positive_int, unit_float
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.progress import Progress
+from rvf_tabular.toolkit.search import grid_points
 
-LABELS = {"td0": "TD(0)", "td_lambda": "online TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
-          "rtd": "RVF: RTD(0), plain V", "rtd_vbeta": "RVF: RTD(0), V^beta along trajectories"}
-SHORT = {"td0": "TD(0)", "td_lambda": "online\nTD(lambda)", "true_online_td_lambda": "true online\nTD(lambda)",
-         "rtd": "RVF:\nplain V", "rtd_vbeta": "RVF:\nV^beta"}
-VERDICT_NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
-                 "rtd": "RVF"}
 EQUIVALENCE_MARGIN = 0.05
-DEFAULT_METHODS = ("td0", "td_lambda", "true_online_td_lambda", "rtd")
-#: the methods of this run, name -> label (``--methods``; ``select_methods`` fills it in place)
-SELECTED_METHODS = {m: get_learner(m).label for m in DEFAULT_METHODS}
-MAX_MC_TAIL = 0.1   # the smallest true value is 1: a neglected tail above 0.1 would bias it by > 10%
 EVAL_EVERY, VBETA_EVERY = 100, 500   # default evaluation intervals (transitions)
-# --no-search's step sizes and lambda (the paper's rates for the network features)
+# --no-search's step sizes and lambda (the paper's rates for the network features), and the settings
+# of the paper's four methods each flag gives
 FIXED_HYPER = {"alpha_td": 0.005, "alpha_lambda": 0.0005, "lam": 0.9, "alpha_rvf": 0.005, "alpha_beta": 0.005}
+FLAG_SETTINGS = {"alpha_td": (("td0", "alpha"),),
+                 "alpha_lambda": (("td_lambda", "alpha"), ("true_online_td_lambda", "alpha")),
+                 "lam": (("td_lambda", "lam"), ("true_online_td_lambda", "lam")),
+                 "alpha_rvf": (("rtd", "alpha"),), "alpha_beta": (("rtd", "alpha_beta"),)}
+ALONG = "V^beta along trajectories"   # a path learner's second row: its prediction along the paths
+
+
+def label(m: str) -> str:
+    """The label of a row: its method's (a row ``NAME_vbeta`` is a path learner's prediction along the
+    trajectories)."""
+    return f"{method(m[:-6]).label}, {ALONG}" if m.endswith("_vbeta") else method(m).label
+
+
+def color(m: str) -> str:
+    """The colour of a row: its method's."""
+    return method(m[:-6] if m.endswith("_vbeta") else m).style.color
+
+
+def short(m: str) -> str:
+    """A row's label wrapped for a tick label."""
+    return "\n".join(textwrap.wrap(label(m).replace(f", {ALONG}", ", V^beta"), 16))
 
 
 def log(msg: str) -> None:
     print(f"[cartpole] {msg}", file=sys.stderr, flush=True)
-
-
-def add_common_arguments(p, default_out):
-    """The arguments shared by ``experiments.cartpole`` and ``experiments.cartpole_po``."""
-    p.add_argument("--out", default=default_out, help="output folder (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="the one integer seed of the run (default: 0)")
-    p.add_argument("--samples", type=positive_int, default=40, help="independent samples (streams), >= 2 (40)")
-    p.add_argument("--transitions", type=positive_int, default=5000, help="transitions per sample (5000)")
-    p.add_argument("--gamma", type=finite_float, default=GAMMA, help=f"discount in [0, 1) ({GAMMA})")
-    p.add_argument("--hidden", type=positive_int, default=32, help="network features: units per hidden layer (32)")
-    p.add_argument("--mlp-states", type=positive_int, default=4000, help="network features: training states (4000)")
-    p.add_argument("--mlp-rollouts", type=positive_int, default=20,
-                   help="network features: MC rollouts per training state (20)")
-    p.add_argument("--mlp-steps", type=positive_int, default=3000, help="network features: Adam steps (3000)")
-    p.add_argument("--gt-states", type=positive_int, default=2000, help="ground-truth states (2000)")
-    p.add_argument("--rollouts", type=positive_int, default=1000, help="MC rollouts per ground-truth state (1000)")
-    p.add_argument("--mc-tail", type=finite_float, default=1e-4,
-                   help=f"largest neglected discounted tail of a rollout, in (0, {MAX_MC_TAIL}] (1e-4)")
-    p.add_argument("--window", type=positive_int, default=32,
-                   help="trajectory window for V^beta along trajectories (32)")
-    p.add_argument("--rtd-bootstrap", choices=("v", "vbeta"), default="v",
-                   help="RTD(0) target: r + gamma V(s') (v, default) or r + gamma V^beta(s') (vbeta)")
-    p.add_argument("--search-samples", type=positive_int, default=None,
-                   help="separate samples for the grid search, >= 1 (default: --samples)")
-    p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
-                   help="comma-separated registered learners with a step driver over continuous states "
-                        f"(default {','.join(DEFAULT_METHODS)}); the paired comparisons cover the built-in four")
-    p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
-                   help="import a Python module or .py file that registers learners "
-                        "(rvf_tabular.learners.register_learner); their names then work in --methods (repeatable)")
 
 
 def parse_args(argv=None):
@@ -158,39 +142,6 @@ def check_schedule_and_hyper(a):
             setattr(a, name, default)
 
 
-def validate_common(a):
-    """Range checks of the shared arguments, and the output folder, before any expensive work."""
-    if a.samples < 2:
-        raise ValueError(f"--samples must be at least 2 (standard errors over samples), got {a.samples}")
-    if a.seed < 0:
-        raise ValueError(f"--seed must be a non-negative integer, got {a.seed}")
-    if not 0.0 <= a.gamma < 1.0:
-        raise ValueError(f"--gamma must be in [0, 1), got {a.gamma}")
-    if not 0.0 < a.mc_tail <= MAX_MC_TAIL:
-        raise ValueError(f"--mc-tail must be in (0, {MAX_MC_TAIL}] (the bias a cut rollout may add to a true "
-                         f"value of at least 1), got {a.mc_tail:g}")
-    select_methods(a)
-    problem = out_dir_problem(a.out)
-    if problem:
-        raise ValueError(problem)
-
-
-def select_methods(a):
-    """Load ``--plugin`` modules, then set ``SELECTED_METHODS`` from ``--methods`` (ValueError naming the flag)."""
-    for source in a.plugin:
-        try:
-            load_plugin(source)
-        except PluginError as exc:
-            raise ValueError(f"--plugin: {exc}") from None
-    usable = [k for k, v in LEARNERS.items() if v.stream is not None and not v.per_state]
-    try:
-        names = name_list(usable, what="learners with a step driver over continuous states")(a.methods)
-    except argparse.ArgumentTypeError as exc:
-        raise ValueError(f"argument --methods: {exc}") from None
-    SELECTED_METHODS.clear()
-    SELECTED_METHODS.update({m: get_learner(m).label for m in names})
-
-
 def features_probe(a):
     """Raise ValueError now, naming the flag, for a basis that cannot be built (before any expensive work;
     checked whatever --features says, so a bad value is never silently ignored)."""
@@ -203,39 +154,6 @@ def features_probe(a):
 
 
 # ---- pieces ---------------------------------------------------------------------------------------
-def ground_truth(policy, gamma, n_states, rollouts, window, tail, ss_states, ss_mc, logger=log):
-    """On-policy states (with their trajectory windows) and their Monte Carlo values, with progress."""
-    t = time.perf_counter()
-    ops = sample_on_policy_states(policy, np.random.default_rng(ss_states), n_states, window=window)
-    logger(f"ground truth: {n_states} on-policy states x {rollouts} rollouts, horizon {mc_horizon(gamma, tail)} ...")
-    mc = monte_carlo_values(policy, ops.states, rollouts, gamma, np.random.default_rng(ss_mc), tail_tol=tail,
-                            progress=Progress("ground truth rollouts", logger))
-    logger(f"ground truth done in {time.perf_counter() - t:.1f} s: values {mc.values.min():.2f}..{mc.values.max():.2f}, "
-           f"RMS standard error {np.sqrt(np.mean(mc.stderr ** 2)):.4f}")
-    return ops, mc, time.perf_counter() - t
-
-
-def mlp_training_data(policy, gamma, n_states, rollouts, ss):
-    """On-policy states and their Monte Carlo returns for fitting the network features (its own seeds)."""
-    ss_states, ss_mc = ss.spawn(2)
-    ops = sample_on_policy_states(policy, np.random.default_rng(ss_states), n_states, window=1)
-    mc = monte_carlo_values(policy, ops.states, rollouts, gamma, np.random.default_rng(ss_mc))
-    return ops.states, mc.values
-
-
-def fit_network_features(states, targets, observation, hidden, ss, steps=3000, logger=log):
-    """The pretrained network on what the learner observes: fit to Monte Carlo returns of the true
-    states from ``observation(states)``, then frozen."""
-    t = time.perf_counter()
-    ss_obs, ss_fit = ss.spawn(2)
-    obs = observation(states, np.random.default_rng(ss_obs))
-    feats = train_mlp_features(obs, targets, np.random.default_rng(ss_fit), hidden=hidden, steps=steps)
-    logger(f"network features ({observation.name}): trained on {states.shape[0]} states in "
-           f"{time.perf_counter() - t:.1f} s, loss {feats.training['initial_loss']:.3f} -> "
-           f"{feats.training['final_loss']:.3f}")
-    return feats
-
-
 def build_features(a, policy, gamma, ss):
     if a.features == "fourier":
         return FourierBasis(a.order)
@@ -243,50 +161,45 @@ def build_features(a, policy, gamma, ss):
         return TileCoding(a.tilings, a.tiles)
     ss_data, ss_fit = ss.spawn(2)
     states, targets = mlp_training_data(policy, gamma, a.mlp_states, a.mlp_rollouts, ss_data)
-    return fit_network_features(states, targets, Observation(), a.hidden, ss_fit, a.mlp_steps)
-
-
-def step_scale(rule, features, states):
-    """``(scale, note, E||x||^2)``: rates are multiplied by ``scale`` = 1 (raw) or
-    ``min(1, REFERENCE_SQUARED_NORM / E||x||^2)`` (norm), the mean taken over ``states``: a basis
-    with a larger squared norm than the network features gets proportionally smaller rates, one
-    with a smaller norm keeps the paper's rates (scaling them up made RTD diverge on tiles)."""
-    msn = mean_squared_norm(features, states)
-    if rule == "raw":
-        return 1.0, f"rates used as given (E||x||^2 = {msn:.4g} on the search samples)", msn
-    return min(1.0, REFERENCE_SQUARED_NORM / msn), (
-        f"rates x min(1, {REFERENCE_SQUARED_NORM:g} / E||x||^2), E||x||^2 = {msn:.4g} on the search samples"), msn
+    return fit_network_features(states, targets, Observation(), a.hidden, ss_fit, a.mlp_steps, logger=log)
 
 
 def method_hyper(a):
-    """--no-search settings: the flags for the built-in four, a user learner's defaults of its step sizes."""
-    flags = {"td0": {"alpha": a.alpha_td},
-             "td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
-             "true_online_td_lambda": {"alpha": a.alpha_lambda, "lam": a.lam},
-             "rtd": {"alpha": a.alpha_rvf, "alpha_beta": a.alpha_beta}}
-    return {m: flags.get(m, {k: get_learner(m).defaults[k] for k in get_learner(m).stream_hyper}) for m in SELECTED_METHODS}
+    """--no-search settings: the flags for the paper's four methods (``FLAG_SETTINGS``), a user
+    learner's defaults of its rates."""
+    out = {}
+    for m in a.methods:
+        skip = set(method(m).fixed) | set(method(m).protocol(PROTOCOL).fixed)
+        out[m] = {k: method(m).learner.defaults[k] for k in method(m).learner.stream_hyper if k not in skip}
+    for flag, targets in FLAG_SETTINGS.items():
+        for m, key in targets:
+            if m in out:
+                out[m][key] = getattr(a, flag)
+    return out
 
 
-def search(stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
-    """Every grid point of every method on ``stream`` (one batch per method); the best is the lowest
-    mean RMSVE of V after the last transition among grid points with no diverged sample."""
+def search(a, stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
+    """Every grid point of every method on ``stream`` (one batch per method; the grid of its
+    ``cartpole`` protocol, or its own); the best is the lowest mean RMSVE of V after the last
+    transition among grid points with no diverged sample."""
     T = stream.shape[1]
-    table, best = {}, {}
-    for method in SELECTED_METHODS:
-        configs = grid(method)
-        ev = score_configs(method, stream, features, configs, truth, gamma=gamma, checkpoints=[T], bound=bound,
-                      bootstrap=bootstrap, step_scale=scale)
+    table, best, grids = {}, {}, {}
+    for m in a.methods:
+        grids[m] = method(m).grid(PROTOCOL)
+        configs = grid_points(grids[m])
+        ev = score_configs(m, stream, features, configs, truth, gamma=gamma, checkpoints=[T], bound=bound,
+                           bootstrap=bootstrap, step_scale=scale)
         i, means = best_config(ev)
-        table[method] = [{**c, "final_rmsve_mean": None if m is None else round(m, 4),
-                          "diverged_samples": int((~ok).sum())} for c, m, ok in zip(configs, means, ev.ok)]
+        table[m] = [{**c, "final_rmsve_mean": None if v is None else round(v, 4),
+                     "diverged_samples": int((~ok).sum())} for c, v, ok in zip(configs, means, ev.ok)]
         if i is None:
-            raise DivergenceError(SELECTED_METHODS[method], int(np.flatnonzero(~ev.ok.all(axis=0))[0]), -1,
+            raise DivergenceError(label(m), int(np.flatnonzero(~ev.ok.all(axis=0))[0]), -1,
                                   "every grid point diverged on some search sample; try --step-rule norm")
-        best[method] = configs[i]
-        logger(f"search {SELECTED_METHODS[method]}: {len(configs)} grid points x {stream.shape[0]} samples in "
+        best[m] = configs[i]
+        logger(f"search {label(m)}: {len(configs)} grid points x {stream.shape[0]} samples in "
                f"{ev.seconds:.1f} s; best {configs[i]} (final RMSVE {means[i]:.3f}); "
-               f"{sum(m is None for m in means)} grid points with a diverged sample")
-    return table, best
+               f"{sum(v is None for v in means)} grid points with a diverged sample")
+    return table, best, grids
 
 
 def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=log):
@@ -294,28 +207,29 @@ def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=l
     ck = np.unique(np.r_[np.arange(0, T + 1, a.eval_every), T])
     vb_ck = ck[(ck % a.vbeta_every == 0) | (ck == T)]
     out = {}
-    for method in SELECTED_METHODS:
-        ev = score_configs(method, stream, features, [hyper[method]], truth, gamma=gamma, checkpoints=ck, bound=bound,
-                      vbeta_checkpoints=vb_ck, bootstrap=a.rtd_bootstrap, step_scale=scale)
+    for m in a.methods:
+        ev = score_configs(m, stream, features, [hyper[m]], truth, gamma=gamma, checkpoints=ck, bound=bound,
+                           vbeta_checkpoints=vb_ck, bootstrap=a.rtd_bootstrap, step_scale=scale)
         ok = ev.ok[0]
-        entry = {"label": LABELS.get(method, SELECTED_METHODS[method]), "hyper": hyper[method],
-                 "effective_step_sizes": {k: hyper[method][k] * scale for k in ("alpha", "alpha_beta")
-                                          if k in hyper[method]},
+        entry = {"label": label(m), "hyper": hyper[m],
+                 "effective_step_sizes": {k: hyper[m][k] * scale for k in ("alpha", "alpha_beta") if k in hyper[m]},
                  "diverged_samples": np.flatnonzero(~ok).tolist(),
                  "diverged_at_transition": ev.diverged_at[0, ~ok].tolist()}
         entry.update(_curve(ev.rmsve[0], ok, "rmsve"))
-        if method == "rtd":
+        if "bootstrap" in method(m).learner.defaults:
             entry["bootstrap"] = a.rtd_bootstrap
-            beta = ev.beta_final[0, ok]
+        if ev.rmsve_vbeta is not None:
             entry["vbeta"] = {"transitions": vb_ck.tolist(), **_curve(ev.rmsve_vbeta[0], ok, "rmsve"),
                               "window": a.window,
                               "truncated_weight_mean": float(ev.truncated_weight[0, ok].mean()) if ok.any() else None}
+        if ev.beta_final is not None:
+            beta = ev.beta_final[0, ok]
             entry["beta_on_ground_truth_states"] = {
                 "mean": float(beta.mean()) if beta.size else None,
                 "quantiles_5_50_95": np.quantile(beta, [0.05, 0.5, 0.95]).tolist() if beta.size else None}
-        out[method] = entry
+        out[m] = entry
         fin, se = entry["rmsve_mean"][-1], entry["rmsve_stderr"][-1]
-        logger(f"{SELECTED_METHODS[method]}: {ev.seconds:.1f} s, RMSVE after {T} transitions {_fmt(fin, se)}, "
+        logger(f"{label(m)}: {ev.seconds:.1f} s, RMSVE after {T} transitions {_fmt(fin, se)}, "
                f"diverged {int((~ok).sum())}/{len(ok)}")
     return ck, out
 
@@ -351,7 +265,7 @@ def summary(out, T):
             ok = np.ones(len(per), dtype=bool)
             ok[e["diverged_samples"]] = False
             res[m if k == "V" else f"{m}_vbeta"] = {
-                "label": e["label"] if k == "V" else LABELS["rtd_vbeta"], "transitions": T,
+                "label": e["label"] if k == "V" else label(f"{m}_vbeta"), "transitions": T,
                 "rmsve_mean": _r(mean), "rmsve_stderr": _r(se),
                 "rmsve_median": _r(np.median(np.asarray(per)[ok])) if ok.any() else None,
                 "diverged_samples": int((~ok).sum())}
@@ -360,21 +274,21 @@ def summary(out, T):
 
 def compare(out):
     """Paired differences after the last transition (same samples for every method), with verdicts."""
-    fin = {m: np.asarray(out[m]["final_per_sample"], dtype=float) for m in SELECTED_METHODS}
+    fin = {m: np.asarray(out[m]["final_per_sample"], dtype=float) for m in out}
     ok = np.ones_like(next(iter(fin.values())), dtype=bool)
-    for m in SELECTED_METHODS:
+    for m in out:
         ok[out[m]["diverged_samples"]] = False
     res = {"samples_used": int(ok.sum())}
-    if not set(DEFAULT_METHODS) <= set(SELECTED_METHODS):
+    if not set(DEFAULT_METHODS) <= set(out):
         res["note"] = f"the paired comparisons need all of {','.join(DEFAULT_METHODS)}"
         return res
     pairs = [("rtd", "td_lambda"), ("td_lambda", "td0"), ("rtd", "td0"), ("true_online_td_lambda", "td0"),
              ("rtd", "true_online_td_lambda")]
     verdicts = []
     for x, y in pairs:
-        d = paired_difference(fin[x], fin[y], ok)
+        d = paired_comparison(fin[x], fin[y], ok)
         res[f"{x}_minus_{y}"] = {"mean": _r(d["mean"], 6), "stderr": _r(d["stderr"], 6)}
-        verdicts.append(verdict(VERDICT_NAMES[x], VERDICT_NAMES[y], d))
+        verdicts.append(verdict(label(x), label(y), d))
     res["verdicts"] = verdicts
 
     def better(x, y):
@@ -415,16 +329,16 @@ def plot(results, path):
             notes.append(f"{e['label']}: not drawn, {nd} of {len(e['final_per_sample'])} samples diverged")
             continue
         lab = e["label"] + (f" ({nd} diverged samples left out)" if nd else "")
-        ax.plot(x, mean, color=plotting.color_for(m), label=lab)
-        ax.fill_between(x, mean - se, mean + se, color=plotting.color_for(m), alpha=0.2)
+        ax.plot(x, mean, color=color(m), label=lab)
+        ax.fill_between(x, mean - se, mean + se, color=color(m), alpha=0.2)
         if np.any(mean > top):
             notes.append(f"{e['label']}: mean leaves the axis after {x[np.argmax(mean > top)]} transitions")
-        if m == "rtd":
+        if "vbeta" in e:
             vb = e["vbeta"]
             vm = np.asarray([np.nan if v is None else v for v in vb["rmsve_mean"]], dtype=float)
             vs = np.asarray([np.nan if v is None else v for v in vb["rmsve_stderr"]], dtype=float)
-            ax.errorbar(vb["transitions"], vm, yerr=vs, color=plotting.color_for(m), ls="--", marker="o", ms=3,
-                        label=LABELS["rtd_vbeta"])
+            ax.errorbar(vb["transitions"], vm, yerr=vs, color=color(m), ls="--", marker="o", ms=3,
+                        label=label(f"{m}_vbeta"))
     ax.set_ylim(0, top)
     ax.set_xlabel("transitions")
     ax.set_ylabel(f"RMSVE on {results['ground_truth']['n_states']} on-policy states")
@@ -437,13 +351,13 @@ def plot(results, path):
                                   f"{c['samples']} samples, mean +- s.e."), fontsize=9)
     cols, names, finals, divs = [], [], [], []
     for m, e in results["methods"].items():
-        cols.append(plotting.color_for(m))
-        names.append(SHORT.get(m, SELECTED_METHODS.get(m, m)))
+        cols.append(color(m))
+        names.append(short(m))
         finals.append(np.asarray([np.nan if v is None else v for v in e["final_per_sample"]], dtype=float))
         divs.append(np.asarray(e["diverged_samples"], dtype=int))
-        if m == "rtd":
-            cols.append("salmon")
-            names.append(SHORT["rtd_vbeta"])
+        if "vbeta" in e:
+            cols.append(color(m))
+            names.append(short(f"{m}_vbeta"))
             finals.append(np.asarray([np.nan if v is None else v for v in e["vbeta"]["final_per_sample"]],
                                      dtype=float))
             divs.append(divs[-1])
@@ -489,7 +403,8 @@ def run(a, argv=None):
     bound = value_bound(1.0, gamma)
     ss = np.random.SeedSequence(a.seed)
     ss_states, ss_mc, ss_feat, ss_samples, ss_search = ss.spawn(5)
-    ops, mc, t_gt = ground_truth(policy, gamma, a.gt_states, a.rollouts, a.window, a.mc_tail, ss_states, ss_mc)
+    ops, mc, t_gt = ground_truth(policy, gamma, a.gt_states, a.rollouts, a.window, a.mc_tail, ss_states, ss_mc, log,
+                                 Progress("ground truth rollouts", log=log))
     truth = GroundTruth(mc.values, ops.states, ops.history, ops.history_valid, ops.ages)
     features = build_features(a, policy, gamma, ss_feat)
     t = time.perf_counter()
@@ -505,7 +420,7 @@ def run(a, argv=None):
     hyper = method_hyper(a)
     search_table = None
     if a.search:
-        search_table, hyper = search(s_stream, features, truth, gamma, bound, scale, a.rtd_bootstrap)
+        search_table, hyper, grids = search(a, s_stream, features, truth, gamma, bound, scale, a.rtd_bootstrap)
     ck, out = run_methods(a, stream, features, hyper, truth, gamma, bound, scale)
     se = mc.stderr
     v = mc.values
@@ -538,7 +453,7 @@ def run(a, argv=None):
     results["summary"] = summary(out, a.transitions)
     results["comparison"] = compare(out)
     if search_table is not None:
-        results["search"] = {"grids": {k: list(g) for k, g in PAPER_GRIDS.items()},
+        results["search"] = {"grids": {m: {k: list(v) for k, v in g.items()} for m, g in grids.items()},
                              "criterion": "lowest mean final RMSVE of V among grid points with no diverged sample, "
                                           "on separate samples",
                              "table": search_table, "best": hyper}

@@ -27,26 +27,42 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.toolkit.cli import OneLineParser, finite_float, nonnegative_float
 from rvf_tabular.core.errors import DIVERGENCE_FACTOR, value_bound
+from rvf_tabular.learners import method
+from rvf_tabular.learners.builtin import CARTPOLE_GRID
 from rvf_tabular.linear.cartpole import LinearPolicy, sample_streams
 from rvf_tabular.linear.features import FourierBasis, Observation, observe_stream
 from rvf_tabular.linear.metrics import mean_and_stderr
-from rvf_tabular.linear.policy_eval import (PAPER_GRIDS, GroundTruth, best_config, grid, score_configs,
-                                            paired_difference, verdict)
+from rvf_tabular.linear.policy_eval import (PROTOCOL, GroundTruth, best_config, paired_comparison, score_configs,
+                                            verdict)
+from rvf_tabular.linear.protocol import fit_network_features, ground_truth, mlp_training_data, step_scale
 from rvf_tabular.toolkit import plotting
-from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
-
-from .cartpole import (SELECTED_METHODS, add_common_arguments, fit_network_features, ground_truth, mlp_training_data,
-                       step_scale, validate_common)
+from rvf_tabular.toolkit.cartpole import add_common_arguments, validate_common
+from rvf_tabular.toolkit.cli import OneLineParser, finite_float, nonnegative_float
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic, write_text_atomic
+from rvf_tabular.toolkit.progress import Progress
+from rvf_tabular.toolkit.search import grid_points
 
 DEFAULT_NOISES = (0.05, 0.1, 0.3)
 MAX_NOISE = 1.0   # sigma on the state scaled to [0, 1]: beyond its whole width the observation is mostly noise
-ROWS = ["td0", "td_lambda", "true_online_td_lambda", "rtd", "rtd_vbeta"]  # set from --methods
-NAMES = {"td0": "TD(0)", "td_lambda": "TD(lambda)", "true_online_td_lambda": "true online TD(lambda)",
-         "rtd": "RVF (V)", "rtd_vbeta": "RVF (V^beta)"}
+#: the paper's comparisons: RVF's V^beta and its plain V against each TD method
 PAIRS = (("rtd_vbeta", "td0"), ("rtd_vbeta", "td_lambda"), ("rtd_vbeta", "true_online_td_lambda"),
          ("rtd", "td0"), ("rtd_vbeta", "rtd"))
+
+
+def rows_of(methods) -> list[str]:
+    """The table's rows: each method, and after a path learner its prediction along the paths."""
+    return [r for m in methods for r in ([m, f"{m}_vbeta"] if method(m).learner.path_values is not None else [m])]
+
+
+def name(row: str) -> str:
+    """A row's label: the method's; ``NAME_vbeta``: its V^beta along the observed paths."""
+    return f"{method(row[:-6]).label} (V^beta)" if row.endswith("_vbeta") else method(row).label
+
+
+def color(row: str) -> str:
+    """A row's colour: its method's."""
+    return method(row[:-6] if row.endswith("_vbeta") else row).style.color
 
 
 def log(msg: str) -> None:
@@ -60,7 +76,7 @@ def parse_args(argv=None):
                    help=f"sensor noise sigmas on the normalised state, each in (0, {MAX_NOISE:g}] and given once "
                         f"(0.05 0.1 0.3); the state is scaled to [0, 1], so beyond sigma {MAX_NOISE:g} the clipped "
                         "observation is mostly noise")
-    p.add_argument("--beta-rates", type=nonnegative_float, nargs="+", default=list(PAPER_GRIDS["alpha_beta"]),
+    p.add_argument("--beta-rates", type=nonnegative_float, nargs="+", default=list(CARTPOLE_GRID["alpha_beta"]),
                    help="RVF's beta step sizes to search (the paper's grid); 0 alone holds beta at 0.5, a control")
     p.add_argument("--features", choices=("mlp", "fourier"), default="mlp",
                    help="mlp: the pretrained network, fitted per observation case (default); fourier: order-3 basis "
@@ -80,8 +96,6 @@ def parse_args(argv=None):
             raise ValueError(f"--noises lists {dup:g} more than once: each sigma is one observation case")
     except ValueError as exc:
         p.error(str(exc))
-    ROWS[:] = [m for m in SELECTED_METHODS] + (["rtd_vbeta"] if "rtd" in SELECTED_METHODS else [])
-    NAMES.update({m: label for m, label in SELECTED_METHODS.items() if m not in NAMES})
     return a
 
 
@@ -107,14 +121,16 @@ def run_case(a, obs, ss, base, gamma, bound):
     T = stream.shape[1]
     kw = dict(gamma=gamma, checkpoints=[T], bound=bound, bootstrap=a.rtd_bootstrap, step_scale=scale)
     finals, best, search_table, diverged, beta = {}, {}, {}, {}, {}
-    grids = {**PAPER_GRIDS, "alpha_beta": tuple(a.beta_rates)}
-    for method in SELECTED_METHODS:
-        configs = grid(method, grids)
-        ev = score_configs(method, s_obs, features, configs, truth, **kw)
-        scores = ["rmsve"] + (["rmsve_vbeta"] if method == "rtd" else [])
+    for m in a.methods:
+        grid = method(m).grid(PROTOCOL)
+        if "alpha_beta" in grid:
+            grid["alpha_beta"] = tuple(a.beta_rates)
+        configs = grid_points(grid)
+        ev = score_configs(m, s_obs, features, configs, truth, **kw)
+        scores = ["rmsve"] + (["rmsve_vbeta"] if ev.rmsve_vbeta is not None else [])
         chosen = []
         for score in scores:
-            key = method if score == "rmsve" else "rtd_vbeta"
+            key = m if score == "rmsve" else f"{m}_vbeta"
             i, means = best_config(ev, score)
             search_table[key] = [None if m is None else round(m, 4) for m in means]
             if i is None:
@@ -123,10 +139,10 @@ def run_case(a, obs, ss, base, gamma, bound):
             best[key] = configs[i]
             chosen.append((key, score, configs[i]))
         for key, score, cfg in chosen:
-            ev_e = score_configs(method, e_obs, features, [cfg], truth, **kw)
+            ev_e = score_configs(m, e_obs, features, [cfg], truth, **kw)
             finals[key] = getattr(ev_e, score)[0, :, -1]
             diverged[key] = ~ev_e.ok[0]
-            if method == "rtd":
+            if ev_e.beta_final is not None:
                 b = ev_e.beta_final[0, ev_e.ok[0]]
                 beta[key] = {"mean": float(b.mean()) if b.size else None,
                              "quantiles_5_50_95": np.quantile(b, [.05, .5, .95]).tolist() if b.size else None,
@@ -135,23 +151,23 @@ def run_case(a, obs, ss, base, gamma, bound):
     return features, finals, diverged, best, search_table, beta, scale_note
 
 
-def case_summary(finals, diverged):
+def case_summary(finals, diverged, rows):
     """Mean +- s.e. of each row's final RMSVE over its non-diverged samples, and the paired differences."""
-    rows = {}
-    for k in ROWS:
+    out = {}
+    for k in rows:
         if k not in finals:
-            rows[k] = {"mean": None, "stderr": None, "diverged": None, "note": "every grid point diverged"}
+            out[k] = {"mean": None, "stderr": None, "diverged": None, "note": "every grid point diverged"}
             continue
         ok = ~diverged[k]
         m, s = mean_and_stderr(finals[k][ok]) if ok.sum() >= 2 else (np.nan, np.nan)
-        rows[k] = {"mean": _r(m), "stderr": _r(s), "diverged": int((~ok).sum())}
+        out[k] = {"mean": _r(m), "stderr": _r(s), "diverged": int((~ok).sum())}
     diffs = {}
     for x, y in PAIRS:
         if x in finals and y in finals:
-            d = paired_difference(finals[x], finals[y], ~diverged[x] & ~diverged[y])
+            d = paired_comparison(finals[x], finals[y], ~diverged[x] & ~diverged[y])
             diffs[f"{x}_minus_{y}"] = {"mean": _r(d["mean"], 6), "stderr": _r(d["stderr"], 6),
-                                       "samples": d["samples"], "verdict": verdict(NAMES[x], NAMES[y], d)}
-    return rows, diffs
+                                       "samples": d["samples"], "verdict": verdict(name(x), name(y), d)}
+    return out, diffs
 
 
 def _r(x, digits=4):
@@ -161,8 +177,9 @@ def _r(x, digits=4):
 def table_markdown(results) -> str:
     """One row per observation case: each method's final RMSVE (mean +- s.e.; diverged samples) and
     RVF's paired differences (mean +- s.e., negative = RVF better)."""
-    head = ["observation"] + [NAMES[k] for k in ROWS] + ["V^beta - TD(0)", "V^beta - TD(lambda)",
-                                                           "V^beta - true online", "V - TD(0)", "mean beta"]
+    rows = rows_of(results["config"]["methods"])
+    head = ["observation"] + [name(k) for k in rows] + ["V^beta - TD(0)", "V^beta - TD(lambda)",
+                                                          "V^beta - true online", "V - TD(0)", "mean beta"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def ms(e):
@@ -171,7 +188,7 @@ def table_markdown(results) -> str:
         return f"{e['mean']:.3f} +- {e['stderr']:.3f}" + (f" ({e['diverged']} div.)" if e.get("diverged") else "")
 
     for c in results["cases"]:
-        cells = [c["observation"]["name"]] + [ms(c["rmsve"][k]) for k in ROWS]
+        cells = [c["observation"]["name"]] + [ms(c["rmsve"][k]) for k in rows]
         for x, y in PAIRS[:4]:
             d = c["paired_differences"].get(f"{x}_minus_{y}")
             cells.append("n/a" if d is None or d["mean"] is None else f"{d['mean']:+.3f} +- {d['stderr']:.3f}")
@@ -192,13 +209,13 @@ def plot(results, path):
     x = np.arange(len(cases))
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 4.8))
     line = np.asarray([not c["observation"]["hide_velocities"] for c in cases])  # noise levels joined by lines
-    for j, k in enumerate(ROWS):
+    for j, k in enumerate(rows_of(results["config"]["methods"])):
         m = np.asarray([np.nan if c["rmsve"][k]["mean"] is None else c["rmsve"][k]["mean"] for c in cases])
         s = np.asarray([np.nan if c["rmsve"][k]["stderr"] is None else c["rmsve"][k]["stderr"] for c in cases])
         off = (j - 2) * 0.06
-        ax.errorbar(x[line] + off, m[line], yerr=s[line], color=plotting.color_for(k), marker="o", ms=4, capsize=2,
-                    label=NAMES[k], ls="--" if k == "rtd_vbeta" else "-")
-        ax.errorbar(x[~line] + off, m[~line], yerr=s[~line], color=plotting.color_for(k), marker="s", ms=4, capsize=2, ls="")
+        ax.errorbar(x[line] + off, m[line], yerr=s[line], color=color(k), marker="o", ms=4, capsize=2,
+                    label=plotting.mathify(name(k)), ls="--" if k.endswith("_vbeta") else "-")
+        ax.errorbar(x[~line] + off, m[~line], yerr=s[~line], color=color(k), marker="s", ms=4, capsize=2, ls="")
     ax.set_xticks(x)
     ax.set_xticklabels(names, fontsize=8)
     ax.set_ylabel(f"final RMSVE vs the true state's value ({results['config']['gt_states']} states)")
@@ -211,10 +228,10 @@ def plot(results, path):
         m = np.asarray([np.nan if e is None or e["mean"] is None else e["mean"] for e in d])
         s = np.asarray([np.nan if e is None or e["stderr"] is None else e["stderr"] for e in d])
         off = (j - 1.5) * 0.08
-        ax2.errorbar(x[line] + off, m[line], yerr=2 * s[line], marker="o", ms=4, capsize=2, color=plotting.color_for(yk),
-                     ls="--" if xk == "rtd_vbeta" else ":", label=f"{NAMES[xk]} - {NAMES[yk]}",
+        ax2.errorbar(x[line] + off, m[line], yerr=2 * s[line], marker="o", ms=4, capsize=2, color=color(yk),
+                     ls="--" if xk.endswith("_vbeta") else ":", label=plotting.mathify(f"{name(xk)} - {name(yk)}"),
                      mfc="white" if xk == "rtd" else None)
-        ax2.errorbar(x[~line] + off, m[~line], yerr=2 * s[~line], marker="s", ms=4, capsize=2, color=plotting.color_for(yk),
+        ax2.errorbar(x[~line] + off, m[~line], yerr=2 * s[~line], marker="s", ms=4, capsize=2, color=color(yk),
                      ls="", mfc="white" if xk == "rtd" else None)
     ax2.axhline(0.0, color="black", lw=0.8)
     ax2.set_xticks(x)
@@ -235,7 +252,7 @@ def run(a, argv=None) -> dict:
     ss = np.random.SeedSequence(a.seed)
     ss_states, ss_mc, ss_train, ss_samples, ss_search, ss_cases = ss.spawn(6)
     ops, mc, t_gt = ground_truth(policy, gamma, a.gt_states, a.rollouts, a.window, a.mc_tail, ss_states, ss_mc,
-                                 logger=log)
+                                 log, Progress("ground truth rollouts", log=log))
     train = mlp_training_data(policy, gamma, a.mlp_states, a.mlp_rollouts, ss_train) if a.features == "mlp" else None
     stream = sample_streams(policy, [np.random.default_rng(s) for s in ss_samples.spawn(a.samples)], a.transitions)
     n_search = a.search_samples or a.samples
@@ -247,7 +264,7 @@ def run(a, argv=None) -> dict:
     for j, (obs, ss_c) in enumerate(zip(obs_list, ss_cases.spawn(len(obs_list)))):
         tc = time.perf_counter()
         features, finals, diverged, best, table, beta, note = run_case(a, obs, ss_c, base, gamma, bound)
-        rows, diffs = case_summary(finals, diverged)
+        rows, diffs = case_summary(finals, diverged, rows_of(a.methods))
         cases.append({"observation": obs.config(), "features": features.config(), "step_sizes": note,
                       "best": best, "rmsve": rows, "paired_differences": diffs, "beta": beta,
                       "search_final_rmsve_mean": table,
@@ -257,7 +274,7 @@ def run(a, argv=None) -> dict:
         el = time.perf_counter() - t_cases
         log(f"case {j + 1}/{len(obs_list)} ({obs.name}) in {time.perf_counter() - tc:.1f} s; elapsed {el:.0f} s, "
             f"ETA {el / (j + 1) * (len(obs_list) - j - 1):.0f} s; "
-            + "; ".join(f"{NAMES[k]} {rows[k]['mean']}" for k in ROWS))
+            + "; ".join(f"{name(k)} {rows[k]['mean']}" for k in rows))
         for d in diffs.values():
             log("  " + d["verdict"])
     return {
@@ -266,7 +283,9 @@ def run(a, argv=None) -> dict:
         "config": {"seed": a.seed, "samples": a.samples, "search_samples": n_search, "transitions": a.transitions,
                    "gamma": gamma, "features": a.features, "gt_states": a.gt_states, "rollouts": a.rollouts,
                    "window": a.window, "rtd_bootstrap": a.rtd_bootstrap, "policy": policy.config(),
-                   "grids": {**{k: list(g) for k, g in PAPER_GRIDS.items()}, "alpha_beta": list(a.beta_rates)},
+                   "methods": list(a.methods),
+                   "grids": {m: {k: list(a.beta_rates if k == "alpha_beta" else v) for k, v in method(m).grid(PROTOCOL).items()}
+                             for m in a.methods},
                    "selection": ("per case and method, the grid point with the lowest mean final RMSVE on the search "
                                  "samples among those with no diverged sample; RVF (V) by the RMSVE of V, RVF "
                                  "(V^beta) by the RMSVE of V^beta"),
@@ -291,9 +310,7 @@ def main(argv=None) -> int:
     jpath = write_json_atomic(out / "results.json", results)
     tpath = out / "table.md"
     text = table_markdown(results)
-    tmp = out / ".table.md.tmp"
-    tmp.write_text(text)
-    tmp.replace(tpath)
+    write_text_atomic(tpath, text)
     ppath = out / "cartpole_po.png"
     plot(results, ppath)
     sys.stderr.write(text)

@@ -3,7 +3,8 @@
 Tasks: the Y-chain (100 episodes) and the elevator (200 episodes) of lengths 5, 10, 15, 20, 25
 (``rvf_tabular.processes.tasks``); gamma = 1, a fair coin, weights start at 0; the error after each episode is
 the mean squared error of ``w . x(s)`` over the fully observed states. Methods at the PTD paper's
-settings (per-state parameters in ``NoisyTask.params``, learning rates in ``PAPER_ALPHAS``):
+settings (per-state parameters in ``NoisyTask.params``, learning rates in each method's ``ptd_figure``
+protocol of the learner registry):
 
     ptd                    PTD, beta = 1 on fully observed states, 0 elsewhere
     td_lambda_sd           TD(lambda) with a state-dependent lambda: 0 on fully observed states,
@@ -41,36 +42,33 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.toolkit import plotting
-from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_int, positive_int
-from rvf_tabular.evaluate import run_task_batch
-from rvf_tabular.learners import parse_method
-from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.evaluate import run_task, run_task_batch
+from rvf_tabular.learners import load_plugin, method
 from rvf_tabular.processes.tasks import MAX_LENGTH, PTD_LENGTHS, make_task, sample_feature_streams
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, load_plugins, nonnegative_int,
+                                     note_aliases, parse_methods, positive_int)
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.pool import available_cores, worker_pool
+from rvf_tabular.toolkit.progress import Progress
+from rvf_tabular.toolkit.search import search, search_tasks
+from rvf_tabular.toolkit.summary import error_curves, learned_beta_summary, summarize
 
-from .peers_common import (Progress, add_plugin_argument, available_cores, check_out_dir, error_curves, label,
-                           learned_beta_summary, load_plugins, note_aliases, parse_methods, run_method, search,
-                           search_tasks, summarize, worker_pool)
-
-PAPER_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed")
-SEARCHED_METHODS = ("ortd", "rtd", "rtd:beta_features=observation_type", "ortd:lam=0.9:view=offline",
-                    "rtd:lam=0.9:view=offline", "gru")
-ALL_METHODS = PAPER_METHODS + SEARCHED_METHODS
+ALL_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "ortd", "rtd",
+               "rtd:beta_features=observation_type", "ortd:lam=0.9:view=offline", "rtd:lam=0.9:view=offline", "gru")
 TASK_NAMES = ("ychain", "elevator")
 PTD_EPISODES = {"ychain": 100, "elevator": 200}   # the episodes per seed, for the order of the jobs
-#: the PTD paper's learning rates for lengths 5, 10, 15, 20, 25
-PAPER_ALPHAS = {
-    "ychain": {"ptd": (0.1,) * 5, "td_lambda_sd": (0.05, 0.03, 0.01, 0.01, 0.01),
-               "etd:interest=variable": (0.3,) * 5, "etd:interest=fixed": (3.0, 2.0, 1.8, 1.8, 1.2)},
-    "elevator": {"ptd": (0.1, 0.1, 0.1, 0.08, 0.08), "td_lambda_sd": (0.05, 0.01, 0.01, 0.004, 0.004),
-                 "etd:interest=variable": (0.1, 0.1, 0.1, 0.08, 0.08), "etd:interest=fixed": (0.8,) * 5},
-}
+PROTOCOL = "ptd_figure"
 
 
-def paper_alpha(task: str, method: str, length: int) -> float:
-    """The PTD paper's learning rate; for a length it did not run, that of the nearest length."""
+def paper_alpha(task: str, spec: str, length: int) -> float | None:
+    """The PTD paper's learning rate of a method on ``task`` (its ``ptd_figure`` protocol gives one per
+    length 5, 10, 15, 20, 25; for another length, that of the nearest), or None: the method is searched."""
+    given = method(spec).protocol(PROTOCOL).given
+    if not given or task not in given.get("alpha", {}):
+        return None
     i = int(np.argmin([abs(length - n) for n in PTD_LENGTHS]))
-    return PAPER_ALPHAS[task][method][i]
+    return given["alpha"][task][i]
 
 
 def paper_runs(task_name: str, lengths, methods, args) -> dict:
@@ -81,8 +79,8 @@ def paper_runs(task_name: str, lengths, methods, args) -> dict:
     tasks = {n: make_task(task_name, n) for n in lengths}
     streams = {n: sample_feature_streams(tasks[n], seed=args.seed, seeds=args.seeds, episodes=args.episodes)
                for n in lengths}
-    keys = [(n, m) for m in methods if m in PAPER_ALPHAS[task_name] for n in lengths]
-    items = [(tasks[n], streams[n], dict(parse_method(m)[1], alpha=paper_alpha(task_name, m, n))) for n, m in keys]
+    keys = [(n, m) for m in methods if paper_alpha(task_name, m, lengths[0]) is not None for n in lengths]
+    items = [(tasks[n], streams[n], dict(method(m).fixed, alpha=paper_alpha(task_name, m, n))) for n, m in keys]
     done = {}
     for (n, m), (t, st, _), (out, err) in zip(keys, items, run_task_batch(items, [m for _, m in keys])):
         done[(n, m)] = (t, st, out, err)
@@ -101,7 +99,7 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress | No
     paper = {} if paper is None else paper
     rows, curves, searches, betas = [], {}, {}, {}
     for m in methods:
-        if m in PAPER_ALPHAS[task_name]:
+        if paper_alpha(task_name, m, length) is not None:
             hyper = dict(alpha=paper_alpha(task_name, m, length))
         else:
             found = found_searches[m] if m in found_searches else \
@@ -117,14 +115,14 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress | No
         if (length, m) in paper:
             out, err = paper[(length, m)][2:]
         else:
-            out = run_method(m, task, streams, hyper)
+            out = run_task(task, m, streams, hyper, on_divergence="mark")[0]
             err = error_curves(task, out)
         s = summarize(err, out.diverged_at)
         rows.append(dict(task=task_name, length=length, method=m, final_mean=s["final_mean"], final_se=s["final_se"],
                          seeds=s["seeds"], diverged=s["diverged"], final_median=s["final_median"], auc_mean=s["auc_mean"], auc_se=s["auc_se"],
                          hyper=hyper))
         curves[m] = dict(mean=s["curve_mean"], se=s["curve_se"])
-        if parse_method(m)[0] == "rtd":
+        if "beta" in out.extras and "omega" in out.extras:    # a learned emphasis: what it became
             betas[m] = learned_beta_summary(task, streams, out)
         fm = "diverged" if s["final_mean"] is None else f"{s['final_mean']:.4f}"
         if progress is not None:
@@ -139,30 +137,40 @@ def plot(results: dict, path: Path, curve_length: int) -> None:
     fig, axes = plt.subplots(2, len(tasks), figsize=(5.5 * len(tasks), 7), squeeze=False)
     for j, t in enumerate(tasks):
         ax = axes[0, j]
-        for i, m in enumerate(results["config"]["methods"]):
+        for m in _in_order(results["config"]["methods"]):
             pts = [r for r in results["rows"] if r["task"] == t and r["method"] == m and r["final_mean"] is not None]
             if pts:
                 x = [r["length"] for r in pts]
                 y = np.array([r["final_mean"] for r in pts])
                 se = np.array([r["final_se"] or 0.0 for r in pts])
-                ax.errorbar(x, y, yerr=se, label=plotting.mathify(label(m)), color=plotting.color_for(m, i),
-                            marker=plotting.marker_for(m) or "o", ms=4, capsize=3)
+                meth = method(m)
+                ax.errorbar(x, y, yerr=se, label=plotting.mathify(meth.label), ms=4, capsize=3, **meth.style.kwargs())
         ax.set(title=f"{t}: MSE after the last episode", xlabel="chain length $n$",
                ylabel="MSE (fully observed states)", yscale="log")
         plotting.plain_log_labels(ax)
         ax = axes[1, j]
         cur = results["curves"].get(t, {}).get(str(curve_length), {})
-        for i, (m, c) in enumerate(cur.items()):
-            mean = np.array(c["mean"], dtype=float)
+        for m in _in_order(cur):
+            mean, c, meth = np.array(cur[m]["mean"], dtype=float), cur[m], method(m)
             plotting.band(ax, np.arange(mean.size), mean, None if c["se"] is None else np.array(c["se"], dtype=float),
-                          label=plotting.mathify(label(m)), color=plotting.color_for(m, i),
-                          marker=plotting.marker_for(m))
+                          label=plotting.mathify(meth.label), style=meth.style)
         ax.set(title=f"{t}, $n$ = {curve_length}: mean $\\pm$ s.e. over seeds", xlabel="episode", ylabel="MSE",
                yscale="log")
         plotting.plain_log_labels(ax)
     plotting.legend_outside(fig, axes, ncol=4)
     save_figure_atomic(fig, path, dpi=110)
     plt.close(fig)
+
+
+def _in_order(specs) -> list:
+    """Method specs in their order in tables (``Method.order``)."""
+    return sorted(specs, key=lambda m: method(m).order)
+
+
+def paper_alphas(specs, tasks=TASK_NAMES) -> dict:
+    """``{task: {spec: rates per length}}`` of the methods that run at the PTD paper's rates."""
+    return {t: {m: method(m).protocol(PROTOCOL).given["alpha"][t] for m in specs
+                if paper_alpha(t, m, PTD_LENGTHS[0]) is not None} for t in tasks}
 
 
 def build_parser() -> OneLineParser:
@@ -231,13 +239,12 @@ def run_lengths(task_name: str, lengths, args, progress: Progress | None = None)
     """One task at ``lengths``: the paper-rate runs as one batch (``paper_runs``), each search as one
     batch over the lengths (``search_tasks``), then ``run_cell`` per length. Returns ``{length:
     (rows, curves, searches, betas)}``; the numbers do not depend on which lengths run together."""
-    from rvf_tabular.learners import load_plugin
     for source in args.plugin:   # a worker process starts without the plugins
         load_plugin(source)
     paper, tasks, streams = paper_runs(task_name, lengths, args.methods, args)
     found = {}
     for m in args.methods:
-        if m not in PAPER_ALPHAS[task_name]:
+        if paper_alpha(task_name, m, lengths[0]) is None:
             for n, f in search_tasks(m, tasks, seed=args.search_seed, seeds=args.search_seeds,
                                      episodes=args.episodes).items():
                 found.setdefault(n, {})[m] = f
@@ -263,7 +270,7 @@ def main(argv=None) -> int:
                    rows=[], curves={}, searches={}, learned_beta={},
                    config=dict(tasks=args.tasks, lengths=args.lengths, methods=args.methods, seeds=args.seeds,
                                seed=args.seed, search_seeds=args.search_seeds, search_seed=args.search_seed,
-                               episodes=args.episodes, paper_alphas=PAPER_ALPHAS, gamma=1.0, plugins=args.plugin,
+                               episodes=args.episodes, paper_alphas=paper_alphas(args.methods), gamma=1.0, plugins=args.plugin,
                                workers=args.workers,
                                error="mean over the fully observed states of (w . x(s) - v_pi(s))^2"))
     jobs = jobs_for(args)
@@ -302,7 +309,7 @@ def table(results: dict) -> str:
     lines = [f"{'task':<9} {'n':>3} {'method':<28} {'final MSE':>22} seeds"]
     for r in results["rows"]:
         val = "all diverged" if r["final_mean"] is None else f"{r['final_mean']:.4f} +- {r['final_se'] or 0:.4f}"
-        lines.append(f"{r['task']:<9} {r['length']:>3} {label(r['method']):<28} {val:>22} {r['seeds']}")
+        lines.append(f"{r['task']:<9} {r['length']:>3} {method(r['method']).label:<28} {val:>22} {r['seeds']}")
     return "\n".join(lines)
 
 

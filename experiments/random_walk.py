@@ -4,9 +4,11 @@ For each method and lambda, the RMS error over the 19 states, measured at the en
 first 10 episodes and averaged over those episodes and over the runs, as a function of alpha.
 Methods (names of the learner registry, ``rvf_tabular.learners``): ``lambda_return`` (the offline
 lambda-return algorithm), ``td_lambda`` (online TD(lambda), accumulating traces) and
-``true_online_td_lambda``; any registered learner that takes ``alpha`` and ``lam`` can be added. All
-runs of one (method, lambda) pair, every alpha and every seed, go through the learner as one batch on
-the same sampled episodes. A run whose values become non-finite or leave +-10 (ten times the largest
+``true_online_td_lambda``; any registered learner that takes ``alpha`` and ``lam`` can be added
+(``--plugin FILE`` for your own; one that does not is refused in one line). Every run of a method,
+each lambda, alpha and seed, goes through the learner as one batch on the same sampled episodes. A
+learner whose grid has settings other than alpha and lambda is tuned on them first, on ``--runs``
+runs spawned from ``--search-seed``, by the smallest point of its sweep (``search`` in results.json). A run whose values become non-finite or leave +-10 (ten times the largest
 return, ``rvf_tabular.core.errors.value_bound``) is reported as diverged and left out of the averages; a
 point with any diverged run is not drawn.
 
@@ -21,34 +23,38 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.toolkit import plotting
 from rvf_tabular.core import stats
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.search import best_point, grid_points, lock_step_batches
 from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_distinct, check_names, check_out_dir,
                                      int_in, load_plugins, nonnegative_int, positive_int, unit_float)
 from rvf_tabular.processes.envs import random_walk
-from rvf_tabular.learners import LEARNERS, LearnerOutput, get_learner, run_episodes
+from rvf_tabular.learners import LEARNERS, LearnerOutput, method, run
 from rvf_tabular.core.errors import beyond_bound, divergence_bound, value_bound
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 
 DEFAULT_METHODS = ("lambda_return", "td_lambda", "true_online_td_lambda")
-FIGURES = {"lambda_return": "S&B Fig. 12.3", "td_lambda": "S&B Fig. 12.6", "true_online_td_lambda": "S&B Fig. 12.8"}
 DEFAULT_LAMBDAS = (0.0, 0.4, 0.8, 0.9, 0.95, 0.975, 0.99, 1.0)
+PROTOCOL = "random_walk"
+SWEPT = ("alpha", "lam")   # the settings the figure sweeps
 
 
-def sweep(method: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_states: int = 19, batch=None):
+def sweep(spec: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_states: int = 19, batch=None,
+          settings=None):
     """Mean and standard error over runs of the episode-averaged RMS error, per (lambda, alpha).
 
     ``batch``: the ``runs`` x ``episodes`` episodes of ``seed`` if already sampled (every method of a
-    comparison learns from the same ones); sampled here when None."""
+    comparison learns from the same ones); sampled here when None. ``settings``: the method's other
+    settings (those it is tuned on)."""
     mdp = random_walk(n_states)
     if batch is None:
         batch = sample_episodes(mdp, seed_streams(seed, runs), episodes)
     phi, v_true = mdp.one_hot_features(), mdp.true_values()
     bound = value_bound(1.0, mdp.gamma, horizon=1)  # one reward of +-1 per episode: |G| <= 1
     out = []
-    for lam, res in zip(lambdas, _learn(method, batch, phi, mdp, lambdas, alphas, runs, bound)):
+    for lam, res in zip(lambdas, _learn(spec, batch, phi, mdp, lambdas, alphas, runs, bound, settings or {})):
         values = res.weights[:, 1:] @ phi[:n_states].T  # (rows, episodes, states)
         with np.errstate(over="ignore", invalid="ignore"):
             err = np.sqrt(((values - v_true) ** 2).mean(axis=-1)).mean(axis=-1).reshape(len(alphas), runs)
@@ -65,28 +71,42 @@ def sweep(method: str, lambdas, alphas, runs: int, episodes: int, seed: int, n_s
     return out
 
 
-def _learn(method, batch, phi, mdp, lambdas, alphas, runs, bound):
+def _learn(spec, batch, phi, mdp, lambdas, alphas, runs, bound, settings):
     """The learner's output for each lambda, rows ``k * runs + j`` = alpha ``k`` on seed ``j``.
 
-    Common random numbers: every (lambda, alpha) learns from the same episodes. A learner that takes
-    ``rows=`` (each learner row names the episode row it reads) runs the whole grid as one batch on
-    the episodes as sampled, lambda outermost; any other runs once per lambda on the episodes tiled
-    once over the alphas. Rows are independent in both, so both give the same numbers."""
+    Common random numbers: every (lambda, alpha) learns from the same episodes. The whole grid is one
+    batch on the episodes as sampled, lambda outermost, each learner row reading its seed's episodes
+    (``rows``); rows are independent, so every point has the numbers of its own run."""
     alpha_rows = np.repeat(np.asarray(alphas, dtype=np.float64), runs)
     n = alpha_rows.size
-    if "rows" in get_learner(method).takes:
-        with divergence_bound(bound):
-            res = run_episodes(method, batch, phi, mdp=mdp, alpha=np.tile(alpha_rows, len(lambdas)),
-                               lam=np.repeat(np.asarray(lambdas, dtype=np.float64), n),
-                               rows=np.tile(np.arange(runs), len(lambdas) * len(alphas)), on_divergence="mark")
-        for i in range(len(lambdas)):
-            yield LearnerOutput(res.weights[i * n:(i + 1) * n], res.diverged_at[i * n:(i + 1) * n])
-        return
-    tiled = batch.select(np.tile(np.arange(runs), len(alphas)))
-    for lam in lambdas:
-        with divergence_bound(bound):
-            res = run_episodes(method, tiled, phi, mdp=mdp, alpha=alpha_rows, lam=lam, on_divergence="mark")
-        yield res
+    with divergence_bound(bound):
+        res = run(spec, batch, phi, mdp=mdp, alpha=np.tile(alpha_rows, len(lambdas)),
+                  lam=np.repeat(np.asarray(lambdas, dtype=np.float64), n),
+                  rows=np.tile(np.arange(runs), len(lambdas) * len(alphas)), on_divergence="mark", **settings)
+    for i in range(len(lambdas)):
+        yield LearnerOutput(res.weights[i * n:(i + 1) * n], res.diverged_at[i * n:(i + 1) * n])
+
+
+def tune(spec, lambdas, alphas, runs, episodes, seed) -> dict | None:
+    """For a method whose grid has settings besides alpha and lambda: each point of those on ``runs``
+    runs of ``seed`` (separate episodes), scored by the smallest mean error over its sweep (points
+    with a diverged run left out); None when there is nothing to tune."""
+    m = method(spec)
+    grid = {k: v for k, v in m.grid(PROTOCOL).items() if k not in SWEPT}
+    if not grid:
+        return None
+    batch = sample_episodes(random_walk(19), seed_streams(seed, runs), episodes)
+    points = grid_points(grid)
+    scores = []
+    for p in points:
+        curves = sweep(spec, lambdas, alphas, runs, episodes, seed, batch=batch, settings=p)
+        means = [np.where(c["diverged_runs"] > 0, np.nan, c["mean"]) for c in curves]
+        best = np.nanmin(means) if np.isfinite(means).any() else None
+        scores.append(None if best is None else float(best))
+    b = best_point(scores)
+    return dict(grid={k: list(v) for k, v in grid.items()}, seed=seed, runs=runs, scores=scores,
+                criterion="smallest mean episode-averaged RMS error over the sweep, no diverged run",
+                best=None if b is None else points[b])
 
 
 def plot(results, alphas, path):
@@ -100,14 +120,15 @@ def plot(results, alphas, path):
                              np.nan, np.asarray(c["mean"], dtype=float)) for c in curves] for m, curves in results.items()}
     plotting.robust_ylim(axes[0, 0], list(curves_y.values()), lo_q=0.0, hi_q=90.0)
     top = axes[0, 0].get_ylim()[1]
-    for ax, (method, curves) in zip(axes[0], results.items()):
-        for c, y in zip(curves, curves_y[method]):
+    for ax, (spec, curves) in zip(axes[0], results.items()):
+        for c, y in zip(curves, curves_y[spec]):
             # no band where the mean leaves the axis (a blowing-up run makes its s.e. huge there)
             se = np.where(np.isfinite(y) & (y <= top), np.asarray(c["stderr"], dtype=float), np.nan)
             plotting.band(ax, alphas, y, se, label=f"$\\lambda$ = {c['lam']:g}",
                           color=cmap(lams.index(c["lam"]) / max(1, len(lams) - 1)), marker="o", n_markers=len(alphas))
-        title = plotting.label_for(method)
-        ax.set_title(title + (f" ({FIGURES[method]})" if method in FIGURES else ""))
+        m = method(spec)
+        ref = m.protocol(PROTOCOL).reference
+        ax.set_title(plotting.mathify(m.label) + (f" ({ref})" if ref else ""))
         ax.set_xlabel(r"step size $\alpha$")
     axes[0, 0].set_ylabel("RMS error over 19 states,\nfirst 10 episodes")
     plotting.legend_outside(fig, axes, ncol=min(len(lams), 8))
@@ -120,6 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=positive_int, default=100, help="independent runs (seeds) per point (default 100)")
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per run (default 10)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="integer seed from which all runs are spawned")
+    p.add_argument("--search-seed", type=nonnegative_int, default=None,
+                   help="integer seed of the tuning of settings besides alpha and lambda (default --seed + 1000)")
     p.add_argument("--lambdas", type=unit_float, nargs="+", default=list(DEFAULT_LAMBDAS),
                    help="values of lambda in [0, 1], each once (default 0 0.4 0.8 0.9 0.95 0.975 0.99 1)")
     p.add_argument("--alphas", type=int_in(2, 1001), default=21,
@@ -136,19 +159,32 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     load_plugins(parser, args.plugin)
-    usable = [k for k, v in LEARNERS.items() if {"alpha", "lam"} <= set(v.defaults)]
+    usable = [k for k, v in LEARNERS.items() if set(SWEPT) <= set(v.defaults)]
+    for m in args.methods:
+        if m in LEARNERS and m not in usable:
+            parser.error(f"argument --methods: {m} does not take {' and '.join(k for k in SWEPT if k not in LEARNERS[m].defaults)}"
+                         f", which this sweep varies; methods here: {' '.join(usable)}")
     try:
         args.methods = check_names(args.methods, usable, "registered learners taking alpha and lam", sep=" ")
     except argparse.ArgumentTypeError as exc:
         parser.error(f"argument --methods: {exc}")
+    if args.search_seed is None:
+        args.search_seed = args.seed + 1000
+    if args.search_seed == args.seed:
+        parser.error("--search-seed must differ from --seed (the tuning runs on separate seeds)")
     args.lambdas = check_distinct(parser, "--lambdas", args.lambdas)
     check_out_dir(parser, args.out)
     alphas = np.linspace(0.0, 1.0, args.alphas)
     t0 = time.time()
-    results = {}
+    results, tuned = {}, {}
     batch = sample_episodes(random_walk(19), seed_streams(args.seed, args.runs), args.episodes)
     for m in args.methods:
-        results[m] = sweep(m, args.lambdas, alphas, args.runs, args.episodes, args.seed, batch=batch)
+        found = tune(m, args.lambdas, alphas, args.runs, args.episodes, args.search_seed)
+        if found is not None:
+            tuned[m] = found
+        settings = found["best"] if found is not None and found["best"] is not None else {}
+        results[m] = sweep(m, args.lambdas, alphas, args.runs, args.episodes, args.seed, batch=batch,
+                           settings=settings)
         print(f"[random_walk] {m} done ({time.time() - t0:.1f}s)", file=sys.stderr)
     best = {m: [dict(lam=c["lam"], alpha=float(alphas[np.nanargmin(np.where(c["diverged_runs"] > 0, np.nan, c["mean"]))]),
                      error=float(np.nanmin(np.where(c["diverged_runs"] > 0, np.nan, c["mean"]))))
@@ -158,6 +194,8 @@ def main(argv=None) -> int:
     summary = dict(**run_header("experiments.random_walk", argv, args.seed), config=dict(runs=args.runs, episodes=args.episodes, seed=args.seed, n_states=19,
                                gamma=1.0, lambdas=args.lambdas, alphas=alphas, methods=args.methods),
                    wall_time_s=time.time() - t0, curves=results, best=best)
+    if tuned:
+        summary["search"] = tuned
     js = write_json_atomic(args.out / "results.json", summary)
     print(f"wrote {js} and {png}")
     return 0

@@ -40,15 +40,18 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.toolkit import plotting
-from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_int, positive_int
-from rvf_tabular.learners import parse_method
-from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.evaluate import run_task
+from rvf_tabular.learners import load_plugin, method
+from rvf_tabular.learners.driver import takes_steps
 from rvf_tabular.processes.tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
-
-from .peers_common import (Progress, add_plugin_argument, available_cores, check_out_dir, error_curves, label,
-                           load_plugins, note_aliases, parse_methods, run_method, search, summarize, worker_pool,
-                           write_text_atomic)
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, load_plugins, nonnegative_int,
+                                     note_aliases, parse_methods, positive_int)
+from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic, write_text_atomic
+from rvf_tabular.toolkit.pool import available_cores, worker_pool
+from rvf_tabular.toolkit.progress import Progress
+from rvf_tabular.toolkit.search import search
+from rvf_tabular.toolkit.summary import error_curves, summarize
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
 DEFAULT_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "td0",
@@ -77,23 +80,22 @@ def _task(task_text: str):
     return make_task(*parse_task(task_text))
 
 
-def run_job(task_text: str, method: str, seeds: int, seed: int, search_seeds: int, search_seed: int,
+def run_job(task_text: str, spec: str, seeds: int, seed: int, search_seeds: int, search_seed: int,
             episodes: int | None, plugins=()) -> dict:
     """One (task, method) job: the search on its seeds, then the evaluation; a plain dict (picklable).
     ``plugins`` are loaded first (a Dask worker starts without them)."""
-    from rvf_tabular.learners import load_plugin
     for p in plugins:
         load_plugin(p)
     t0 = time.perf_counter()
     task = _task(task_text)
-    found = search(method, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
-    row = dict(task=task_text, task_name=task.name, method=method, label=label(method))
+    found = search(spec, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
+    row = dict(task=task_text, task_name=task.name, method=spec, label=method(spec).label)
     if found["best"] is None:
         row.update(seeds=0, diverged=seeds, final_mean=None, note="every searched setting diverged")
         return dict(row=row, curve=None, search=found, seconds=time.perf_counter() - t0)
     hyper = dict(found["best"]["setting"])
     streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
-    out = run_method(method, task, streams, hyper)
+    out = run_task(task, spec, streams, hyper, on_divergence="mark")[0]
     s = summarize(error_curves(task, out), out.diverged_at)
     curve = dict(mean=s.pop("curve_mean"), se=s.pop("curve_se"))
     row.update(s, hyper=hyper)
@@ -110,7 +112,7 @@ def table_markdown(rows) -> str:
         return f"{m:.4f} +- {se or 0:.4f} [{ci[0]:.4f}, {ci[1]:.4f}]" if ci else f"{m:.4f}"
     lines = ["| task | method | final MSE | median final | area under curve | seeds (diverged) | setting |",
              "|---|---|---|---|---|---|---|"]
-    for r in rows:
+    for r in sorted(rows, key=lambda r: (r["task"], method(r["method"]).order)):
         hyper = ", ".join(f"{k}={v}" for k, v in (r.get("hyper") or {}).items()) or "-"
         med = "-" if r.get("final_median") is None else f"{r['final_median']:.4f}"
         lines.append(f"| {r['task']} | {r['label']} | {cell(r, 'final')} | {med} | {cell(r, 'auc')} | "
@@ -127,14 +129,13 @@ def plot(results: dict, path: Path) -> None:
     fig, axes = plt.subplots(rows_n, cols, figsize=(6 * cols, 3.8 * rows_n), squeeze=False)
     for i, t in enumerate(tasks):
         ax = axes[i // cols, i % cols]
-        for j, m in enumerate(results["config"]["methods"]):
+        for m in sorted(results["config"]["methods"], key=lambda spec: method(spec).order):
             c = results["curves"].get(t, {}).get(m)
             if c is None or c["mean"] is None:
                 continue
-            mean = np.asarray(c["mean"], dtype=float)
-            line = plotting.band(ax, np.arange(mean.size), mean, None if c["se"] is None else np.asarray(c["se"], dtype=float),
-                                 label=plotting.mathify(label(m)), color=plotting.color_for(m, j))
-            line.set_linestyle("--" if j >= 10 else "-")
+            mean, meth = np.asarray(c["mean"], dtype=float), method(m)
+            plotting.band(ax, np.arange(mean.size), mean, None if c["se"] is None else np.asarray(c["se"], dtype=float),
+                          label=plotting.mathify(meth.label), style=meth.style)
         ax.set(title=f"{t}: mean $\\pm$ s.e. over seeds", xlabel="episode", ylabel="MSE (observed states)", yscale="log")
         plotting.plain_log_labels(ax)
     for k in range(len(tasks), rows_n * cols):
@@ -203,11 +204,16 @@ def parse_args(argv=None):
 
 
 def longest_first(jobs):
-    """The jobs in the order a pool should start them: the GRU's (backpropagation through every
-    episode), then RTD's forward view (whole episodes), then the rest, each kind in its given order."""
+    """The jobs in the order a pool should start them: methods with no step path (the GRU:
+    backpropagation through every episode), then those whose settings take a whole-episode kernel on
+    a task (RTD's forward view), then the rest, each kind in its given order."""
+    probe = sample_feature_streams(make_task("ychain", 2), seed=0, seeds=1, episodes=1)
+
     def kind(job):
-        name, fixed = parse_method(job[1])
-        return 0 if name == "gru" else 1 if fixed.get("view") == "offline" else 2
+        m = method(job[1])
+        if m.learner.stream is None:
+            return 0
+        return 2 if takes_steps(m.learner, probe, m.fixed) else 1
     return sorted(jobs, key=kind)
 
 

@@ -1,18 +1,21 @@
 """The aliased Y-chain (paper, "Partially observable multi-chain domain"; geometry in ``rvf_tabular.envs.y_chain``).
 
-Five methods of the learner registry (``rvf_tabular.learners``) learn on the same sampled episodes
-(common random numbers), every seed in lock-step:
+Methods of the learner registry (``rvf_tabular.learners``) learn on the same sampled episodes
+(common random numbers), every seed in lock-step. By default the paper's five, at the settings of
+its appendix (each learner's ``ychain`` protocol; each setting is a flag ``--NAME-SETTING``):
 
-    name       label      learner                           target
-    td0        TD(0)      td.td0, one-hot of the observation one-step TD
-    td_lambda  TD(lambda) td.td_lambda, accumulating traces  lambda-return (backward view), lambda 0.9
-    gru        GRU        gru.gru, 10 hidden units, BPTT    lambda-return of its predictions, lambda 0.9
-    rtd        RTD        rtd.rtd, learned beta              lambda-return on V^beta, lambda 0.9
-    ortd       O-RTD      rtd.ortd, beta = Y_CHAIN_ORTD_BETA lambda-return on V^beta, lambda 0.9
+    name       label      target
+    td0        TD(0)      one-step TD, one-hot of the observation
+    td_lambda  TD(lambda) lambda-return (backward view, accumulating traces), lambda 0.9
+    gru        GRU        lambda-return of its own predictions, lambda 0.9, 10 hidden units, BPTT
+    rtd        RTD        lambda-return on V^beta, lambda 0.9 (forward view), beta learned
+    ortd       O-RTD      the same with beta = Y_CHAIN_ORTD_BETA
 
-(the paper calls the recurrent ones "RTD(0)" although its runs use the lambda-return; the old names
-``rtd0`` and ``ortd0`` are accepted by ``--methods``). Any other registered learner can be added to
-``--methods`` and runs with its registry defaults.
+(the paper's figure labels the recurrent ones "RTD(0)" although its runs use the lambda-return
+target; the earlier names ``rtd0`` and ``ortd0`` are accepted by ``--methods``). Any other registered
+learner or spec ``name:key=value`` can be added to ``--methods`` (``--plugin FILE`` for your own): one
+that has no Y-chain settings is tuned on its own grid first, on ``--search-seeds`` seeds spawned from
+``--search-seed`` (separate episodes), by the score of ``--search`` below, and runs at the best point.
 The error on the aliased states, after each episode with that episode's parameters, is the mean over
 T1 and B1 (the paper's S4, S5) of ``|estimate - V_true|``: V^beta along the path from the start to the
 state for RTD and O-RTD, the GRU's prediction at that step of the path, and V of the shared
@@ -32,25 +35,23 @@ from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.toolkit import plotting
 from rvf_tabular.core import stats
-from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, finite_float, load_plugins,
-                                     nonnegative_float, nonnegative_int, parse_names, positive_int, unit_float)
 from rvf_tabular.core.errors import beyond_bound, divergence_bound, value_bound
-from rvf_tabular.processes.envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, y_chain
 from rvf_tabular.evaluate import initial_weights
-from rvf_tabular.learners import LEARNERS, get_learner, run_episodes
+from rvf_tabular.learners import LEARNERS, method
+from rvf_tabular.learners import run as run_method_on
+from rvf_tabular.processes.envs import Y_CHAIN_ALIASED, y_chain
 from rvf_tabular.processes.sampling import as_paths, check_paths, path_from_start, sample_episodes, seed_streams
-
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, load_plugins, nonnegative_int,
+                                     note_aliases, parse_methods, positive_int, setting_flag)
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.toolkit.search import best_point, grid_points, lock_step_batches, row_settings
 
 ALL_METHODS = ("td0", "td_lambda", "gru", "rtd", "ortd")
-ALIASES = {"rtd0": "rtd", "ortd0": "ortd"}  # earlier names of the recurrent methods
-STYLES = {"td0": (0, (5, 3))}  # TD(0) and TD(lambda) coincide at 0.9: dash one so both show
+PROTOCOL = "ychain"
 REPORT_EPISODES = (20, 50, 100, 200, 500)
-# Appendix "Hyper-parameter TOY MDP": learning rate and lambda tuned in [0, 1]; GRU cells {1,5,...,25}.
-SEARCH_GRID = dict(alpha=(0.05, 0.1, 0.25, 0.5, 0.75, 1.0), lam=(0.0, 0.5, 0.9, 1.0),
-                   alpha_beta=(0.1, 0.25, 0.5, 1.0), hidden=(1, 5, 10, 15, 20, 25))
+SCORE = "mean over episodes 1..E of the seed-mean aliased error"
 
 
 # ---- the problem ------------------------------------------------------------------------------------
@@ -58,23 +59,15 @@ def observation_names(mdp) -> list[str]:
     return ["/".join(mdp.state_name(s) for s in np.flatnonzero(mdp.obs == o)) for o in range(mdp.n_obs)]
 
 
-def method_kwargs(key: str, hp: dict) -> dict:
-    """The learner's keyword arguments for an experiment's hyper-parameters (O-RTD's beta as an array)."""
-    return {k: (np.asarray(v, dtype=np.float64) if k == "beta" else v) for k, v in hp.items()}
+def method_kwargs(hp: dict) -> dict:
+    """The learner's keyword arguments for an experiment's settings (a list, e.g. O-RTD's beta, as an array)."""
+    return {k: (np.asarray(v, dtype=np.float64) if isinstance(v, list) else v) for k, v in hp.items()}
 
 
-def target_description(key: str, hp: dict) -> str:
-    if key == "td0":
-        return "one-step TD target r + gamma V(s')"
-    if key == "td_lambda":
-        return f"lambda-return (online backward view, accumulating traces), lambda={hp['lam']}"
-    if key == "gru":
-        return f"lambda-return of the GRU's own predictions, lambda={hp['lam']}"
-    if key not in ("rtd", "ortd"):
-        return get_learner(key).description
-    on = "V^beta(s')" if hp["bootstrap"] == "vbeta" else "V(s')"
-    what = "TD(0) target" if hp["lam"] == 0 else f"lambda-return, lambda={hp['lam']}"
-    return f"{what} bootstrapping on {on}; gradient {hp['grad']}, {hp['view'] or 'default'} view"
+def target_description(spec: str, hp: dict) -> str:
+    """The method's description and the settings it runs at."""
+    return f"{method(spec).learner.description}; " + ", ".join(f"{k}={v}" for k, v in hp.items()
+                                                                if not isinstance(v, list))
 
 
 # ---- running ----------------------------------------------------------------------------------------
@@ -83,27 +76,25 @@ def probe_paths(mdp):
     return check_paths(as_paths([path_from_start(mdp, s) for s in Y_CHAIN_ALIASED], mdp.n_states), mdp)
 
 
-def aliased_errors(key, out, mdp, phi):
+def aliased_errors(spec, out, mdp, phi):
     """``(rows, E + 1, 2)`` signed errors on the aliased states, before training and after each episode:
     the learner's prediction at the end of the path to each (``predicts="paths"``) or V of its observation."""
     aliased = np.array(Y_CHAIN_ALIASED)
     v_true = mdp.true_values()[aliased]
-    if get_learner(key).predicts == "values":
+    if method(spec).learner.predicts == "values":
         est = (out.weights @ phi[: mdp.n_states].T)[:, :, aliased]
     else:
         est = out.extras["probe_predictions"][:, :, :, -1]
     return est - v_true
 
 
-def run_learner(key, hp, mdp, batch, phi, init_rows=None, seed=0):
-    """Run one method on ``batch`` through the registry (rows may tile seeds, hyper-parameters per row)."""
-    kw = method_kwargs(key, hp)
-    if key == "gru":
-        kw.update(init_seed=seed, init_rows=init_rows)
+def run_learner(spec, hp, mdp, batch, phi, rows=None, seed=0):
+    """Run one method on ``batch`` through the registry (``rows``: the seed row of each learner row,
+    settings per row); a learner with random initial parameters (the GRU) draws them from ``seed``."""
     with divergence_bound(value_bound(1.0, mdp.gamma)):  # |reward| <= 1: ten times 1 / (1 - gamma)
-        out = run_episodes(key, batch, phi, initial_weights(mdp, phi, 0.0), mdp=mdp, probe=probe_paths(mdp),
-                           on_divergence="mark", **kw)
-    if key != "gru":  # the GRU records no linear weights; its monitor checks its parameters
+        out = run_method_on(spec, batch, phi, initial_weights(mdp, phi, 0.0), mdp=mdp, probe=probe_paths(mdp), rows=rows,
+                  seed=seed, on_divergence="mark", **method_kwargs(hp))
+    if not np.isnan(out.weights).all():  # a learner without linear weights (the GRU) checks its own parameters
         out.diverged_at = beyond_bound(out.weights, out.diverged_at)
     return out
 
@@ -124,7 +115,7 @@ def run_method(key, hp, mdp, batch, phi, seed):
     abs_err, sq_err = np.abs(err).mean(-1), (err ** 2).mean(-1)
     mean, se, n = seed_stats(abs_err, ok)
     sq_mean, sq_se, _ = seed_stats(sq_err, ok)
-    res = dict(label=get_learner(key).label, target=target_description(key, hp), hyper=hp, n_seeds_used=n,
+    res = dict(label=method(key).label, target=target_description(key, hp), hyper=hp, n_seeds_used=n,
                mean=mean, stderr=se, sq_mean=sq_mean, sq_stderr=sq_se, runtime_s=round(runtime, 3),
                per_seed=np.where(np.isfinite(abs_err), abs_err, np.nan),  # (seeds, E + 1); diverged: null
                diverged=dict(seeds=np.flatnonzero(~ok).tolist(), episodes=out.diverged_at[~ok].tolist()))
@@ -152,20 +143,23 @@ def run(args, progress=True) -> dict:
     phi = mdp.one_hot_features()
     t0 = time.perf_counter()
     batch = sample_episodes(mdp, seed_streams(args.seed, args.seeds), args.episodes)
-    hps = hyper_parameters(args)
+    hps, tuned = hyper_parameters(args, mdp, phi)
     results = {}
     for key in args.methods:
         try:
             results[key] = run_method(key, hps[key], mdp, batch, phi, args.seed)
         except (ArithmeticError, RuntimeError) as exc:  # a failure of one method must not lose the others
-            results[key] = dict(label=get_learner(key).label, hyper=hps[key], error=f"{type(exc).__name__}: {exc}")
+            results[key] = dict(label=method(key).label, hyper=hps[key], error=f"{type(exc).__name__}: {exc}")
+        if key in tuned:
+            results[key]["tuned"] = tuned[key]
         if progress:
             print(f"[ychain] {key}: {_summary(results[key])}", file=sys.stderr)
     aliased = list(Y_CHAIN_ALIASED)
     return dict(
         **run_header("experiments.ychain", getattr(args, "argv", None), args.seed),
         config=dict(seeds=args.seeds, episodes=args.episodes, seed=args.seed, methods=list(args.methods),
-                    gamma=mdp.gamma, hyper={k: hps[k] for k in args.methods}),
+                    gamma=mdp.gamma, hyper={k: hps[k] for k in args.methods}, search_seed=args.search_seed,
+                    search_seeds=args.search_seeds),
         metric=("error on the aliased states: mean over T1 and B1 of |estimate - V_true|, after each episode "
                 "(index 0: before the first); estimate = V^beta along the path from the start (rtd, ortd), "
                 "the GRU's prediction at that step of the path (gru), V of the shared observation (td0, "
@@ -177,65 +171,60 @@ def run(args, progress=True) -> dict:
 
 
 # ---- search -----------------------------------------------------------------------------------------
-def search_configs(key):
-    g = SEARCH_GRID
-    if key == "td0":
-        return [dict(alpha=a) for a in g["alpha"]]
-    if key in ("td_lambda", "ortd"):
-        return [dict(alpha=a, lam=l) for a in g["alpha"] for l in g["lam"]]
-    if key == "rtd":
-        return [dict(alpha=a, lam=l, alpha_beta=b) for a in g["alpha"] for l in g["lam"] for b in g["alpha_beta"]]
-    if key == "gru":
-        return [dict(hidden=h, alpha=a, lam=l) for h in g["hidden"] for a in g["alpha"] for l in g["lam"]]
-    if "alpha" in get_learner(key).defaults:
-        return [dict(alpha=a) for a in g["alpha"]]
-    raise ValueError(f"--search has no grid for {key!r} (it takes no alpha)")
+def search_method(spec, given: dict, mdp, phi, batch, S, seed, grid=None) -> dict:
+    """Every point of the method's grid (its ``ychain`` protocol's, or its own; or ``grid``), each
+    lock-step batch in one run (rows = points x seeds), over ``given`` settings. Score: the mean over
+    episodes 1..E of the seed-mean aliased error (lower is better); a point with a diverged seed is
+    reported and not ranked."""
+    t0 = time.perf_counter()
+    m = method(spec)
+    points = grid_points(m.grid(PROTOCOL) if grid is None else grid)
+    rows = []
+    for idx in lock_step_batches(m.learner, points):
+        group = [points[i] for i in idx]
+        hp = {**given, **row_settings(m.learner, group, S)}
+        tiles = np.tile(np.arange(S), len(group))
+        out = run_learner(spec, hp, mdp, batch, phi, rows=tiles, seed=seed)
+        err = np.abs(aliased_errors(spec, out, mdp, phi)).mean(-1).reshape(len(group), S, -1)
+        ok = (out.diverged_at < 0).reshape(len(group), S)
+        for c, e, k in zip(group, err, ok):
+            curve = e.mean(0)
+            rows.append(dict(config=c, score=float(curve[1:].mean()) if k.all() else None,
+                             final=float(curve[-1]) if k.all() else None, diverged_seeds=int((~k).sum())))
+    ranked = sorted([r for r in rows if r["score"] is not None], key=lambda r: r["score"])
+    best = rows[best_point([r["score"] for r in rows])] if ranked else None
+    # The TD methods' error on the aliased states is exactly 0.9 for every setting: say so.
+    ties = sum(abs(r["score"] - best["score"]) <= 1e-12 for r in ranked) if best else 0
+    return dict(best=best, n_tied_with_best=ties, top5=ranked[:5], n_configs=len(rows),
+                n_diverged=sum(r["diverged_seeds"] > 0 for r in rows), all=rows,
+                runtime_s=round(time.perf_counter() - t0, 2))
 
 
 def search(args, progress=True) -> dict:
-    """The appendix's grid for every requested method, each grid as one batch (rows = configs x seeds).
-
-    Score: the mean over episodes 1..E of the seed-mean aliased error (lower is better); a config with
-    a diverged seed is reported and not ranked.
-    """
+    """The appendix's grid for every requested method on the evaluation episodes (``search_method``)."""
     mdp = y_chain()
     phi = mdp.one_hot_features()
     S = args.seeds
     batch = sample_episodes(mdp, seed_streams(args.seed, S), args.episodes)
-    hps = hyper_parameters(args)
-    report = dict(grid=SEARCH_GRID, score="mean over episodes 1..E of the seed-mean aliased error", methods={})
+    hps, _ = hyper_parameters(args, mdp, phi, tune=False)
+    report = dict(grid={k: list(v) for k, v in _appendix_grid(args.methods).items()}, score=SCORE, methods={})
     for key in args.methods:
-        t0 = time.perf_counter()
-        configs = search_configs(key)
-        groups = {}
-        for c in configs:  # the GRU's hidden size changes the parameter shapes: one batch per size
-            groups.setdefault(c.get("hidden"), []).append(c)
-        rows = []
-        for _, group in groups.items():
-            tiled = batch.select(np.tile(np.arange(S), len(group)))
-            hp = dict(hps[key])
-            for name in group[0]:
-                vals = np.array([c[name] for c in group], dtype=np.float64)
-                hp[name] = int(vals[0]) if name == "hidden" else np.repeat(vals, S)
-            out = run_learner(key, hp, mdp, tiled, phi, init_rows=np.tile(np.arange(S), len(group)), seed=args.seed)
-            err = np.abs(aliased_errors(key, out, mdp, phi)).mean(-1).reshape(len(group), S, -1)
-            ok = (out.diverged_at < 0).reshape(len(group), S)
-            for c, e, k in zip(group, err, ok):
-                curve = e.mean(0)
-                rows.append(dict(config=c, score=float(curve[1:].mean()) if k.all() else None,
-                                 final=float(curve[-1]) if k.all() else None, diverged_seeds=int((~k).sum())))
-        ranked = sorted([r for r in rows if r["score"] is not None], key=lambda r: r["score"])
-        best = ranked[0] if ranked else None
-        # The TD methods' error on the aliased states is exactly 0.9 for every setting: say so.
-        ties = sum(abs(r["score"] - best["score"]) <= 1e-12 for r in ranked) if best else 0
-        report["methods"][key] = dict(best=best, n_tied_with_best=ties, top5=ranked[:5], n_configs=len(rows),
-                                      n_diverged=sum(r["diverged_seeds"] > 0 for r in rows), all=rows,
-                                      runtime_s=round(time.perf_counter() - t0, 2))
+        r = report["methods"][key] = search_method(key, hps[key], mdp, phi, batch, S, args.seed)
+        best = r["best"]
         if progress:
             print(f"[ychain search] {key}: best {best['config'] if best else None} score "
-                  f"{best['score'] if best else float('nan'):.4f} ({len(rows)} configs, {ties} tied, "
-                  f"{time.perf_counter() - t0:.1f}s)", file=sys.stderr)
+                  f"{best['score'] if best else float('nan'):.4f} ({r['n_configs']} configs, {r['n_tied_with_best']} "
+                  f"tied, {r['runtime_s']:.1f}s)", file=sys.stderr)
     return report
+
+
+def _appendix_grid(specs) -> dict:
+    """The union of the methods' ``ychain`` grids (the appendix's values), for the record."""
+    out: dict = {}
+    for spec in specs:
+        for k, v in method(spec).grid(PROTOCOL).items():
+            out.setdefault(k, tuple(v))
+    return out
 
 
 # ---- figure -----------------------------------------------------------------------------------------
@@ -244,13 +233,14 @@ def plot(results: dict, path: Path):
     plt = plotting.pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     x = np.asarray(results["episodes"])
-    for key, r in results["methods"].items():
+    for key in sorted(results["methods"], key=lambda k: method(k).order):
+        r, m = results["methods"][key], method(key)
         if r.get("mean") is None:
             continue
         se = None if r["stderr"] is None else np.asarray(r["stderr"], dtype=float)
-        line = plotting.band(ax, x, np.asarray(r["mean"], dtype=float), se, method=key)
-        line.set_linestyle(STYLES.get(key, "-"))
-        line.set_zorder(3 if key == "td0" else 2)
+        line = plotting.band(ax, x, np.asarray(r["mean"], dtype=float), se, label=plotting.mathify(m.label),
+                             style=m.style)
+        line.set_zorder(2 if m.style.linestyle == "-" else 3)   # a dashed line on top, where curves coincide
     cfg = results["config"]
     ax.set_xlabel("episode")
     ax.set_ylabel(r"error on the aliased states, $|\hat v(s) - v_\pi(s)|$")
@@ -266,89 +256,105 @@ def plot(results: dict, path: Path):
 
 
 # ---- command line -----------------------------------------------------------------------------------
-def hyper_parameters(args) -> dict:
-    """Each method's hyper-parameters: the flags below for the five built-in methods, the registry's
-    defaults for any other registered learner."""
-    flags = dict(
-        td0=dict(alpha=args.td0_alpha),
-        td_lambda=dict(alpha=args.td_lambda_alpha, lam=args.td_lambda_lam),
-        gru=dict(alpha=args.gru_alpha, lam=args.gru_lam, hidden=args.gru_hidden, loss=args.gru_loss),
-        rtd=dict(alpha=args.rtd_alpha, alpha_beta=args.rtd_alpha_beta, lam=args.rtd_lam, grad=args.rtd_grad,
-                  view=args.rtd_view, bootstrap=args.rtd_bootstrap, threshold=args.rtd_threshold,
-                  beta_reg=args.rtd_beta_reg, reward_adjust=args.rtd_reward_adjust, omega0=args.rtd_omega0),
-        ortd=dict(alpha=args.ortd_alpha, lam=args.ortd_lam, grad=args.ortd_grad, view=args.ortd_view,
-                   bootstrap=args.ortd_bootstrap, threshold=args.ortd_threshold,
-                   reward_adjust=args.ortd_reward_adjust, beta=Y_CHAIN_ORTD_BETA.tolist()),
-    )
-    return {k: flags.get(k, dict(get_learner(k).defaults)) for k in args.methods}
+def given_settings(spec: str) -> dict | None:
+    """The method's Y-chain settings (its ``ychain`` protocol), or None: it is tuned on its grid."""
+    given = method(spec).protocol(PROTOCOL).given
+    return None if given is None else dict(given)
+
+
+def _dest(name: str, key: str) -> str:
+    return f"{name}_{key}"
+
+
+def hyper_parameters(args, mdp=None, phi=None, tune: bool = True):
+    """``(settings, tuned)``: each method's settings: its Y-chain settings with the flags' values and
+    the spec's; for a method without them, the best point of its own grid on the search seeds
+    (``tune``; else its defaults), with the search reported in ``tuned``."""
+    hps, tuned = {}, {}
+    for spec in args.methods:
+        m = method(spec)
+        given = given_settings(spec)
+        if given is not None:
+            flags = {k: getattr(args, _dest(m.name, k)) for k in given if hasattr(args, _dest(m.name, k))}
+            hps[spec] = {**given, **flags, **m.fixed}
+            continue
+        base = {**{k: v for k, v in m.learner.defaults.items() if k in m.learner.stream_hyper}, **m.fixed}
+        hps[spec] = base
+        if tune and mdp is not None and m.grid(PROTOCOL):
+            batch = sample_episodes(mdp, seed_streams(args.search_seed, args.search_seeds), args.episodes)
+            tuned[spec] = search_method(spec, base, mdp, phi, batch, args.search_seeds, args.search_seed)
+            tuned[spec].update(seed=args.search_seed, seeds=args.search_seeds, score=SCORE)
+            if tuned[spec]["best"] is not None:
+                hps[spec] = {**base, **tuned[spec]["best"]["config"]}
+    return hps, tuned
+
+
+def add_setting_flags(p) -> None:
+    """``--NAME-SETTING`` for each scalar Y-chain setting of every registered learner that has them."""
+    for name, learner in LEARNERS.items():
+        given = learner.protocols.get(PROTOCOL, None)
+        if given is None or given.given is None:
+            continue
+        g = p.add_argument_group(f"{learner.label} ({learner.description})")
+        for key, value in given.given.items():
+            kind = learner.allowed.get(key)
+            if kind is None or isinstance(value, (list, tuple)):
+                continue
+            flag = f"--{name.replace('_', '-')}-{key.replace('_', '-')}"
+            g.add_argument(flag, dest=_dest(name, key), default=value, **setting_flag(kind),
+                           help=f"{kind.help or key} (default {value})")
 
 
 def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
     p = OneLineParser(prog="python -m experiments.ychain", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog="Defaults follow the paper's appendix "
-                                       "(RTD: lr 0.5, beta lr 1.0, lambda 0.9; GRU: 10 units, lr 0.5, lambda 0.9).")
+                      formatter_class=argparse.RawDescriptionHelpFormatter,
+                      epilog="Defaults follow the paper's appendix "
+                             "(RTD: lr 0.5, beta lr 1.0, lambda 0.9; GRU: 10 units, lr 0.5, lambda 0.9).")
     p.add_argument("--seeds", type=positive_int, default=20, help="number of seeds (default 20)")
     p.add_argument("--episodes", type=positive_int, default=500, help="episodes per seed (default 500)")
     p.add_argument("--methods", default=",".join(ALL_METHODS),
-                   help=f"comma-separated registered learners, each once (default {','.join(ALL_METHODS)}; "
-                        "rtd0 / ortd0 are accepted for rtd / ortd)")
+                   help=f"comma-separated registered learners or specs name:key=value, each once (default "
+                        f"{','.join(ALL_METHODS)}; rtd0 / ortd0 are accepted for rtd / ortd)")
     add_plugin_argument(p)
     p.add_argument("--seed", type=nonnegative_int, default=0, help="the one integer seed (default 0)")
+    p.add_argument("--search-seed", type=nonnegative_int, default=None,
+                   help="integer seed of the tuning of methods without Y-chain settings (default --seed + 1000)")
+    p.add_argument("--search-seeds", type=positive_int, default=10, help="seeds of that tuning (default 10)")
     p.add_argument("--out", type=Path, default=Path("runs/ychain"),
                    help="output folder, checked before the run (default runs/ychain)")
     p.add_argument("--search", action="store_true",
                    help="also run the appendix's grid (lr, lambda, beta lr, GRU cells) and report the best settings")
     p.add_argument("--no-plot", action="store_true", help="write results.json only")
-    g = p.add_argument_group("TD(0) / TD(lambda)")
-    g.add_argument("--td0-alpha", type=nonnegative_float, default=0.5, help="TD(0) step size (default 0.5)")
-    g.add_argument("--td-lambda-alpha", type=nonnegative_float, default=0.5, help="TD(lambda) step size (default 0.5)")
-    g.add_argument("--td-lambda-lam", type=unit_float, default=0.9, help="TD(lambda) lambda (default 0.9)")
-    g = p.add_argument_group("GRU")
-    g.add_argument("--gru-alpha", type=nonnegative_float, default=0.5, help="learning rate (default 0.5)")
-    g.add_argument("--gru-lam", type=unit_float, default=0.9, help="lambda of the targets (default 0.9)")
-    g.add_argument("--gru-hidden", type=positive_int, default=10, help="hidden units (default 10)")
-    g.add_argument("--gru-loss", choices=("mean", "sum"), default="mean",
-                   help="reduction of the squared error over an episode (default mean)")
-    g = p.add_argument_group("RTD with learned beta (paper: RTD(0))")
-    g.add_argument("--rtd-alpha", type=nonnegative_float, default=0.5, help="value step size (default 0.5)")
-    g.add_argument("--rtd-alpha-beta", type=nonnegative_float, default=1.0, help="beta step size (default 1.0)")
-    g.add_argument("--rtd-lam", type=unit_float, default=0.9, help="lambda of the target, 0 = TD(0) (default 0.9)")
-    g.add_argument("--rtd-grad", choices=("trace", "exact"), default="trace", help="gradient of V^beta (default trace)")
-    g.add_argument("--rtd-view", choices=("online", "offline"), default="offline",
-                   help="online backward view or offline forward view (default offline: the lambda-return as target)")
-    g.add_argument("--rtd-bootstrap", choices=("vbeta", "v"), default="vbeta", help="bootstrap on V^beta or V (default vbeta)")
-    g.add_argument("--rtd-threshold", type=unit_float, default=0.0, help="skip updates with eligibility below C (default 0)")
-    g.add_argument("--rtd-beta-reg", type=nonnegative_float, default=0.0, help="beta regulariser coefficient (default 0)")
-    g.add_argument("--rtd-reward-adjust", action="store_true", help="reward-adjusted recursion (default off)")
-    g.add_argument("--rtd-omega0", type=finite_float, default=0.0, help="initial omega (default 0: beta = 0.5)")
-    g = p.add_argument_group("O-RTD with beta fixed to Y_CHAIN_ORTD_BETA")
-    g.add_argument("--ortd-alpha", type=nonnegative_float, default=0.5, help="value step size (default 0.5)")
-    g.add_argument("--ortd-lam", type=unit_float, default=0.9, help="lambda of the target (default 0.9)")
-    g.add_argument("--ortd-grad", choices=("trace", "exact"), default="trace", help="default trace")
-    g.add_argument("--ortd-view", choices=("online", "offline"), default="offline", help="default offline")
-    g.add_argument("--ortd-bootstrap", choices=("vbeta", "v"), default="vbeta", help="default vbeta")
-    g.add_argument("--ortd-threshold", type=unit_float, default=0.0, help="default 0")
-    g.add_argument("--ortd-reward-adjust", action="store_true", help="default off")
+    add_setting_flags(p)
     return p
 
 
 def parse_args(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--plugin", action="append", default=[])
+    plugins = pre.parse_known_args(argv)[0].plugin
+    parser = build_parser()
+    load_plugins(parser, plugins)        # before the flags: a plugin's learner may have Y-chain settings
     parser = build_parser()
     args = parser.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)
-    load_plugins(parser, args.plugin)
-    args.methods = parse_names(parser, "--methods", args.methods, LEARNERS, ALIASES, "registered learners")
+    args.argv = argv
+    methods_text, args.methods = args.methods, parse_methods(parser, args.methods, driver="episodes")
+    if args.search_seed is None:
+        args.search_seed = args.seed + 1000
+    if args.search_seed == args.seed:
+        parser.error("--search-seed must differ from --seed (the tuning runs on separate seeds)")
     # Let the learners validate their own options on a one-episode batch before the real run.
     mdp = y_chain()
     tiny = sample_episodes(mdp, seed_streams(0, 1), 1)
-    hps = hyper_parameters(args)
+    hps, _ = hyper_parameters(args, tune=False)
     for key in args.methods:
         try:
             run_learner(key, hps[key], mdp, tiny, mdp.one_hot_features())
         except ValueError as exc:
             parser.error(f"{key}: {exc}")
     check_out_dir(parser, args.out)
+    note_aliases(methods_text, context="")
     return args
 
 

@@ -21,13 +21,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .core.errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
-from .learners.registry import _needs_episodes, get_learner, parse_method, run_episodes, run_stacked, run_stream
-from .learners.peers import PER_STATE_UPPER, state_table
-from .learners.td import LearnerOutput
+from .core.checks import PER_STATE_UPPER, check_features, state_table
+from .learners import LearnerOutput, get_learner, parse_method, run, run_stacked
+from .learners.driver import takes_steps
 from .processes.mdp import TabularMDP
+from .processes.tasks import NoisyTask, sample_feature_streams
 from .processes.sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
                                  paths_from_episodes, sample_episodes, seed_streams)
-from .learners.td import check_features
 
 __all__ = ["evaluate", "EvaluationResult", "initial_weights", "evaluation_paths", "predictions_from_paths",
            "run_task", "run_task_batch", "mdp_bound", "GRU_EVAL_SEED", "GRU_EVAL_EPISODES"]
@@ -180,7 +180,6 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
         **hyper: the method's hyper-parameters (``get_learner(method).defaults`` lists them with
             their defaults), e.g. ``alpha=0.1, lam=0.9, trace="replacing"``.
     """
-    from .processes.tasks import NoisyTask
 
     if not isinstance(method, str):
         raise TypeError(f"method must be a string (a learner name), got {type(method).__name__}")
@@ -203,7 +202,9 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
     batch = sample_episodes(mdp, seed_streams(seed, seeds), episodes)
     bound = current_bound()
     with divergence_bound(mdp_bound(mdp, batch, v0) if np.isinf(bound) else bound):
-        out = run_episodes(name, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
+        out = run(name, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
+    if learner.predicts == "paths" and paths is not None and "probe_predictions" not in out.extras:
+        raise ValueError(f"learner {name!r} predicts along paths but returned no extras['probe_predictions']")
     values = out.weights @ phi[: mdp.n_states].T
     unvisited = []
     if paths is None or "probe_predictions" not in out.extras:
@@ -223,22 +224,18 @@ def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_di
     (``Learner.task_params``; a string value names one, ``NoisyTask.parameter``) and the task's
     divergence bound. Returns ``(LearnerOutput, error (B, E + 1))``: the task's error before and after
     each episode (the GRU's: of its mean prediction along evaluation episodes, ``gru.gru_stream``)."""
-    from .processes.sampling import TransitionStream as _TS
-    from .processes.tasks import sample_feature_streams
-
-    if not isinstance(streams, _TS):
+    if not isinstance(streams, TransitionStream):
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
     name, fixed = parse_method(method)
     learner = get_learner(name)
     kw = _task_kwargs(task, learner, fixed, hyper)
-    if learner.stream is None and learner.stream_fn is not None:
-        import inspect
-        if "eval_streams" in inspect.signature(learner.stream_fn).parameters:
-            kw.update(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=streams.shape[0],
-                                                          episodes=GRU_EVAL_EPISODES),
-                      observed=task.observed, v_true=task.true_values())
+
+    def evaluation():   # for a learner scored on evaluation episodes of its own (the GRU)
+        return dict(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=streams.shape[0],
+                                                        episodes=GRU_EVAL_EPISODES),
+                    observed=task.observed, v_true=task.true_values())
     with divergence_bound(task.divergence_bound):
-        out = run_stream(name, streams, on_divergence=on_divergence, **kw)
+        out = run(name, streams, on_divergence=on_divergence, evaluation=evaluation, **kw)
     err = out.extras["observed_error"] if "observed_error" in out.extras else task.error(out.weights)
     return out, err
 
@@ -284,7 +281,8 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
         groups.setdefault(m, []).append(i)
     stackable = (len({t.n_features for t in tasks}) == 1 and len({s.n_episodes for s in streams}) == 1
                  and len({t.divergence_bound for t in tasks}) == 1
-                 and all(_stackable(learners[idx[0]], [kws[i] for i in idx]) for idx in groups.values()))
+                 and all(_stackable(learners[idx[0]], [kws[i] for i in idx], [streams[i] for i in idx])
+                     for idx in groups.values()))
     if len(groups) > 1 and not (stackable and all(lr.trace is not None for lr in learners)):
         res = [None] * len(items)
         for m, idx in groups.items():
@@ -302,7 +300,8 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
     part_idx = []
     for name, idxs in by_name.items():
         union = [i for idx in idxs for i in idx]
-        part_idx += [union] if _stackable(learners[union[0]], [kws[i] for i in union]) else idxs
+        part_idx += [union] if _stackable(learners[union[0]], [kws[i] for i in union], [streams[i] for i in union]) \
+            else idxs
     order = [i for idx in part_idx for i in idx]
     N = max(t.n_states for t in tasks)
     K = max(s.shape[1] for s in streams)
@@ -316,7 +315,7 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
               sum(streams[i].shape[0] for i in idx)) for idx in part_idx]
     with divergence_bound(tasks[0].divergence_bound):
         if len(parts) == 1:
-            out = run_stream(parts[0][0], merged, rows=rows, on_divergence=on_divergence, **parts[0][1])
+            out = run(parts[0][0], merged, rows=rows, on_divergence=on_divergence, **parts[0][1])
         else:
             out = run_stacked(parts, merged, rows=rows, records=records, on_divergence=on_divergence)
     res, lo = [None] * len(items), 0
@@ -342,10 +341,10 @@ def _without_records(result, learner):
                          out.checkpoints, out.unit), err
 
 
-def _stackable(learner, kws) -> bool:
+def _stackable(learner, kws, streams) -> bool:
     """Whether items of ``learner`` with keyword arguments ``kws`` can share one batch: a step
     driver, no option that needs whole episodes, and the same value of every per-batch setting."""
-    if learner.stream is None or (learner.stream_fn is not None and any(_needs_episodes(k) for k in kws)):
+    if not all(takes_steps(learner, st, k) for k, st in zip(kws, streams)):
         return False
     scalar_keys = [k for k in kws[0] if k not in learner.per_state and k not in learner.stream_hyper]
     return all(_same_value(kws[0][k], kk[k]) for kk in kws[1:] for k in scalar_keys)
@@ -400,8 +399,6 @@ def _stack_streams(streams, N: int, K: int) -> TransitionStream:
 
 
 def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):
-    from .processes.tasks import sample_feature_streams
-
     if features is not None or probe is not None:
         raise ValueError("features and probe do not apply to a task (its streams carry their features)")
     episodes = task.episodes if episodes is None else _count("episodes", episodes)

@@ -7,7 +7,7 @@ from rvf_tabular import evaluate
 from rvf_tabular.processes.envs import y_chain
 from rvf_tabular.learners.rtd import RTDConfig, rtd
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
-from rvf_tabular.learners.td import td_lambda
+from tests.learner_calls import td_lambda
 
 
 def _batch():
@@ -185,7 +185,7 @@ def test_method_lists_with_an_empty_unknown_or_repeated_name_exit_2_before_runni
                                                                                     tmp_path, capsys):
     import importlib
 
-    from rvf_tabular.learners import registry as learners
+    from rvf_tabular.learners import specs as learners
     learners._SAID.clear()
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exc:
@@ -232,9 +232,10 @@ def test_method_lists_keep_settings_earlier_names_and_plugin_names(module, tmp_p
     ("ptd_figure", ["--lengths", "5", "--curve-length", "7"], "--curve-length must be one of --lengths (5)"),
     ("suite", ["--tasks", "rvf_ychain:5"], "task rvf_ychain has no length"),
     ("suite", ["--methods", "etd:interest"], "each setting must be key=value"),
-    ("suite", ["--methods", "etd:nope=1"], "etd has no hyper-parameter 'nope'"),
+    ("suite", ["--methods", "etd:nope=1"], "etd has no setting 'nope'"),
     ("suite", ["--methods", "etd:alpha=0.1:alpha=0.2"], "'alpha' is given twice"),
-    ("suite", ["--methods", "lambda_return"], "has no step or streams driver"),
+    ("suite", ["--methods", "lambda_return:lam=2"], "lam must be a number in [0, 1], got 2"),
+    ("ptd_figure", ["--methods", "gru:hidden=2.5"], "hidden must be an integer in [1, 10000], got 2.5"),
 ])
 def test_experiment_sizes_and_specs_are_one_line_errors(module, args, message, tmp_path, capsys):
     import importlib
@@ -255,10 +256,10 @@ def test_task_lengths_are_bounded():
 
 
 @pytest.mark.parametrize("hyper, message", [
-    (dict(alpha="0.1"), r"alpha must be a number or an array of numbers, got '0.1'"),
-    (dict(alpha=None), r"alpha must be a number or an array of numbers, got None"),
-    (dict(alpha=True), r"alpha must be a number or an array of numbers, got True"),
-    (dict(lam="x"), r"lam must be a number or an array of numbers, got 'x'"),
+    (dict(alpha="0.1"), r"method td_lambda: alpha must be a number >= 0, got '0.1'"),
+    (dict(alpha=None), r"method td_lambda: alpha must be a number >= 0, got None"),
+    (dict(alpha=True), r"method td_lambda: alpha must be a number >= 0, got True"),
+    (dict(lam="x"), r"method td_lambda: lam must be a number in \[0, 1\], got 'x'"),
     (dict(episodes="5"), r"episodes must be an integer >= 1, got '5'"),
     (dict(seeds=None), r"seeds must be an integer >= 1, got None"),
     (dict(seed=-1), r"seed must be an integer >= 0, got -1"),
@@ -270,7 +271,8 @@ def test_evaluate_numbers_given_as_strings_or_none_are_one_line(hyper, message):
 
 def test_ptd_beta_given_as_a_string_is_one_line():
     from rvf_tabular.processes.envs import random_walk
-    with pytest.raises(ValueError, match="beta must be a number or an array of numbers, got 'high'"):
+    with pytest.raises(ValueError, match="method ptd: beta must be a number or per-state array in \\[0, 1\\], or a "
+                                         "task's 'beta', got 'high'"):
         evaluate(random_walk(5), "ptd", episodes=2, beta="high")
 
 
@@ -282,15 +284,23 @@ def _fn_no_policy(episodes, phi, w0=0.0, *, alpha=0.1):
     raise AssertionError("not run")
 
 
+def _steps(hyper, B, gamma):
+    raise AssertionError("not run")
+
+
 @pytest.mark.parametrize("make, error, message", [
-    (lambda L: L("x1", "x", _fn, defaults=[1, 2]), TypeError, "defaults must be a dict"),
-    (lambda L: L("x2", "x", _fn, defaults={"alpha": 0.1, "lam": 0.5}), ValueError,
-     r"defaults name \['lam'\], which fn of learner 'x2' does not take"),
-    (lambda L: L("x3", None, _fn), ValueError, "label must be a non-empty string, got None"),
-    (lambda L: L("x4", "x", _fn, stream_hyper="alpha"), TypeError, "stream_hyper must be a tuple of hyper-parameter names"),
-    (lambda L: L("x5", "x", _fn_no_policy), TypeError, "must take on_divergence="),
-    (lambda L: L("x6", "x"), ValueError, "needs a driver"),
-    (lambda L: L("x:7", "x", _fn), ValueError, "name must be a non-empty string without"),
+    (lambda L: L("x1", "x", _steps, defaults=[1, 2]), TypeError, "defaults must be a dict"),
+    (lambda L: L("x2", "x", _steps, defaults={"alpha": 0.1}, search={"beta": (1.0,)}), ValueError,
+     r"learner 'x2': search names \['beta'\], which are not in defaults"),
+    (lambda L: L("x2b", "x", _steps, defaults={"alpha": 0.1}, task_params={"lam": "lam_td"}), ValueError,
+     r"learner 'x2b': task_params names \['lam'\], which are not in defaults"),
+    (lambda L: L("x2c", "x", _steps, defaults={"alpha": 0.1}, per_state=("beta",)), ValueError,
+     r"learner 'x2c': per_state names \['beta'\], which are not in defaults"),
+    (lambda L: L("x3", None, _steps), ValueError, "label must be a non-empty string, got None"),
+    (lambda L: L("x4", "x", _steps, stream_hyper="alpha"), TypeError, "stream_hyper must be a tuple of setting names"),
+    (lambda L: L("x5", "x", _fn_no_policy), TypeError, "must be a step factory"),
+    (lambda L: L("x6", "x"), ValueError, "needs a way to run"),
+    (lambda L: L("x:7", "x", _steps), ValueError, "name must be a non-empty string without"),
 ])
 def test_register_learner_rejects_bad_records(make, error, message):
     from rvf_tabular.learners import Learner
@@ -301,7 +311,7 @@ def test_register_learner_rejects_bad_records(make, error, message):
 def test_register_learner_replace_must_be_a_bool():
     from rvf_tabular.learners import Learner, register_learner
     with pytest.raises(TypeError, match="replace must be True or False, got 'yes'"):
-        register_learner(Learner("x8", "x", _fn), replace="yes")
+        register_learner(Learner("x8", "x", _steps), replace="yes")
 
 
 def test_rms_error_rejects_a_state_listed_twice():

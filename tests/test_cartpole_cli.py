@@ -80,7 +80,7 @@ def test_a_tiny_run_writes_results_and_figure(tmp_path, capsys):
     assert f"wrote {out / 'results.json'} and {out / 'cartpole.png'}" in cap.out
     assert "[cartpole]" in cap.err
     assert "ground truth rollouts: 800/800 (100%), elapsed" in cap.err and "ETA" in cap.err
-    assert "RVF vs TD(0): " in cap.err
+    assert "RTD vs TD(0): " in cap.err
     r = json.loads((out / "results.json").read_text())
     assert r["transitions"] == list(range(0, 301, 50))
     assert set(r["methods"]) == {"td0", "td_lambda", "true_online_td_lambda", "rtd"}
@@ -163,9 +163,9 @@ def test_finite_blow_ups_are_marked_diverged_and_the_figure_survives_them(tmp_pa
 
 
 def test_verdicts_read_better_worse_or_no_clear_difference():
-    from rvf_tabular.linear.policy_eval import paired_difference, verdict
+    from rvf_tabular.linear.policy_eval import paired_comparison, verdict
     x = np.array([1.0, 1.1, 0.9, 1.0])
-    assert verdict("RVF", "TD(0)", paired_difference(x - 0.016, x + np.r_[0, .001, -.001, 0], np.ones(4, bool))) \
+    assert verdict("RVF", "TD(0)", paired_comparison(x - 0.016, x + np.r_[0, .001, -.001, 0], np.ones(4, bool))) \
         == "RVF vs TD(0): -0.016 +- 0.000, better"
     assert verdict("A", "B", {"mean": 0.01, "stderr": 0.004, "samples": 9}) == "A vs B: +0.010 +- 0.004, worse"
     assert verdict("A", "B", {"mean": -0.01, "stderr": 0.006, "samples": 9}).endswith("no clear difference")

@@ -43,7 +43,7 @@ def test_a_tiny_run_writes_results_table_and_figure(tmp_path, capsys):
         assert set(c["best"]) == set(c["rmsve"])
         assert len(c["search_final_rmsve_mean"]["rtd"]) == 24 and len(c["search_final_rmsve_mean"]["td0"]) == 6
         d = c["paired_differences"]["rtd_vbeta_minus_td0"]
-        assert d["samples"] == 2 and d["verdict"].startswith("RVF (V^beta) vs TD(0): ")
+        assert d["samples"] == 2 and d["verdict"].startswith("RTD (V^beta) vs TD(0): ")
         assert c["features"]["kind"] == "mlp"
     table = (out / "table.md").read_text().splitlines()
     assert len(table) == 2 + 3 and table[2].startswith("| full state |")

@@ -7,9 +7,10 @@ import pytest
 from rvf_tabular import evaluate
 from rvf_tabular.processes.envs import two_corridors
 from rvf_tabular.processes.envs import y_chain
-from rvf_tabular.learners import LEARNERS, Learner, get_learner, register_learner, run_episodes
+from rvf_tabular.learners import LEARNERS, Learner, episode_kernel, get_learner, register_learner, run
 from rvf_tabular.processes.sampling import as_paths, check_paths, path_from_start
-from rvf_tabular.learners.td import LearnerOutput, td0
+from tests.learner_calls import td0
+from rvf_tabular.learners import LearnerOutput
 
 
 def test_two_corridors_td_lambda_is_off_by_1_5_and_rtd_predicts_the_aliased_states():
@@ -98,7 +99,7 @@ def _my_td0(episodes, phi, w0=0.0, *, alpha=0.2, on_divergence="raise"):
 
 @pytest.fixture
 def my_learner():
-    register_learner(Learner("my_td0", "my TD(0)", _my_td0, {"alpha": 0.2}))
+    register_learner(Learner("my_td0", "my TD(0)", kernels=(episode_kernel(_my_td0),), defaults={"alpha": 0.2}))
     yield get_learner("my_td0")
     del LEARNERS["my_td0"]
 
@@ -125,13 +126,14 @@ def test_a_registered_learner_runs_through_the_experiments(my_learner, tmp_path)
 
 def test_registry_rejects_duplicates_and_bad_records():
     with pytest.raises(ValueError, match="already registered"):
-        register_learner(Learner("td0", "x", td0))
+        register_learner(Learner("td0", "x", kernels=(episode_kernel(td0),)))
     with pytest.raises(ValueError, match="predicts must be one of"):
-        Learner("x", "x", td0, predicts="maybe")
+        Learner("x", "x", kernels=(episode_kernel(td0),), predicts="maybe")
     with pytest.raises(ValueError, match=r"method must be one of .*got 'sarsa'"):
-        run_episodes("sarsa", None, None)
+        run("sarsa", None, None)
 
 
 def test_one_name_per_method_in_the_registry():
-    assert list(LEARNERS)[:7] == ["td0", "td_lambda", "true_online_td_lambda", "lambda_return", "rtd", "ortd", "gru"]
+    assert list(LEARNERS)[:4] == ["td0", "td_lambda", "true_online_td_lambda", "lambda_return"]
+    assert [LEARNERS[k].order for k in LEARNERS] == list(range(len(LEARNERS)))   # their order in tables
     assert {k for k, v in LEARNERS.items() if v.predicts == "paths"} >= {"rtd", "ortd", "gru"}

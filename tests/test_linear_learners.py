@@ -13,11 +13,13 @@ from rvf_tabular.processes.envs import random_episodic_chain
 from rvf_tabular.core.errors import DivergenceError, divergence_bound
 from rvf_tabular.processes.mdp import TabularMDP
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
-from rvf_tabular.learners.td import td0, td_lambda, true_online_td_lambda
+from tests.learner_calls import td0, td_lambda, true_online_td_lambda
 from rvf_tabular.linear.features import OneHotFeatures
-from rvf_tabular.learners import run_stream as run_stream_learner
-from rvf_tabular.linear.metrics import mean_and_stderr, rmsve, rmsve_vbeta
-from rvf_tabular.linear.rtd_linear import rtd0_linear_step
+from rvf_tabular.learners import run as run_stream_learner
+from rvf_tabular.learners import LearnerOutput
+from rvf_tabular.learners.rtd import window_values
+from rvf_tabular.linear.metrics import mean_and_stderr, rmsve, rmsve_along_paths
+from tests.learner_calls import rtd0_linear_step
 from rvf_tabular.core.rvf import rvf_window_recursion as rvf_recursion
 from rvf_tabular.processes.sampling import TransitionStream
 
@@ -192,13 +194,14 @@ def test_rmsve_and_vbeta_metrics_on_hand_made_cases():
     feats = OneHotFeatures(np.eye(3))
     hist = np.array([[[0.0], [1.0], [2.0]]])
     theta = np.array([[[1.0, 2.0, 3.0]]])
-    e, tw = rmsve_vbeta(theta, np.zeros_like(theta), feats, hist, np.array([[False, True, True]]),
-                        np.array([1]), np.array([2.0]))
+    out = LearnerOutput(theta, np.array([-1]), {"omega": np.zeros_like(theta)})
+    e, tw = rmsve_along_paths(window_values, out, feats, hist, np.array([[False, True, True]]),
+                              np.array([1]), np.array([2.0]))
     np.testing.assert_allclose(e, [[0.5]])
     np.testing.assert_allclose(tw, [[0.0]])
     # A full window of an older episode: the first value keeps weight 0.5 * 0.5.
-    e, tw = rmsve_vbeta(theta, np.zeros_like(theta), feats, hist, np.ones((1, 3), bool), np.array([9]),
-                        np.array([0.0]))
+    e, tw = rmsve_along_paths(window_values, out, feats, hist, np.ones((1, 3), bool), np.array([9]),
+                              np.array([0.0]))
     np.testing.assert_allclose(e, [[0.25 * 1 + 0.25 * 2 + 0.5 * 3]])
     np.testing.assert_allclose(tw, [[0.25]])
     m, s = mean_and_stderr(np.array([[1.0], [3.0]]))
@@ -223,10 +226,8 @@ def test_bad_learner_inputs_raise_value_errors():
     f = OneHotFeatures(mdp.one_hot_features())
     with pytest.raises(ValueError, match="method must be one of"):
         run_stream_learner("sarsa", stream, f, gamma=0.9, alpha=0.1, checkpoints=[1])
-    with pytest.raises(ValueError, match="lam is required"):
-        run_stream_learner("td_lambda", stream, f, gamma=0.9, alpha=0.1, checkpoints=[1])
-    with pytest.raises(ValueError, match="alpha_beta is required"):
-        run_stream_learner("rtd", stream, f, gamma=0.9, alpha=0.1, checkpoints=[1])
+    with pytest.raises(ValueError, match=r"method 'td_lambda' does not take \['beta'\]"):
+        run_stream_learner("td_lambda", stream, f, gamma=0.9, alpha=0.1, beta=0.5, checkpoints=[1])
     with pytest.raises(ValueError, match="checkpoints must be increasing"):
         run_stream_learner("td0", stream, f, gamma=0.9, alpha=0.1, checkpoints=[5, 3])
     with pytest.raises(ValueError, match="alpha must be"):
@@ -234,8 +235,10 @@ def test_bad_learner_inputs_raise_value_errors():
     with pytest.raises(ValueError, match="bootstrap must be one of"):
         run_stream_learner("rtd", stream, f, gamma=0.9, alpha=0.1, alpha_beta=0.1, lam=0.0, checkpoints=[1],
                            bootstrap="q")
-    with pytest.raises(TypeError, match="TransitionStream"):
-        run_stream_learner("td0", ep, f, gamma=0.9, alpha=0.1, checkpoints=[1])
+    with pytest.raises(ValueError, match="checkpoints count transitions of a TransitionStream"):
+        run_stream_learner("td0", ep, mdp.one_hot_features(), gamma=0.9, alpha=0.1, checkpoints=[1])
+    with pytest.raises(TypeError, match="data must be an Episodes batch or a TransitionStream"):
+        run_stream_learner("td0", ep.states, f, gamma=0.9, alpha=0.1)
 
 
 @pytest.mark.bitwise

@@ -10,9 +10,9 @@ import pytest
 
 from rvf_tabular import LEARNERS, evaluate
 from rvf_tabular.processes.envs import random_walk
-from rvf_tabular.learners import Learner, learner_names, register_learner
+from rvf_tabular.learners import Learner, episode_kernel, learner_names, register_learner
 from rvf_tabular.processes.tasks import make_task
-from rvf_tabular.learners.td import LearnerOutput
+from rvf_tabular.learners import LearnerOutput
 
 ROOT = Path(__file__).resolve().parents[1]
 MC = str(ROOT / "examples" / "every_visit_mc.py")
@@ -91,7 +91,7 @@ def test_the_mc_example_is_a_plugin_of_the_suite_from_a_fresh_shell(tmp_path):
 
 def test_every_visit_mc_is_the_offline_monte_carlo_update(clean_registry):
     import importlib.util
-    from rvf_tabular.learners import run_stream
+    from rvf_tabular.learners import run
     from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     spec = importlib.util.spec_from_file_location("rvf_plugin_mc_test", MC)
     mod = importlib.util.module_from_spec(spec)
@@ -99,7 +99,7 @@ def test_every_visit_mc_is_the_offline_monte_carlo_update(clean_registry):
     spec.loader.exec_module(mod)
     mdp = random_walk(5)
     ep, phi = sample_episodes(mdp, seed_streams(0, 2), 40), mdp.one_hot_features()
-    out = run_stream("mc", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.02)
+    out = run("mc", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.02)
     for b in range(2):                       # w <- w + alpha sum_t (G_t - w . x_t) x_t once per episode
         w = np.zeros(5)
         for e in range(40):
@@ -171,8 +171,8 @@ def test_a_missing_plugin_file_or_module_is_a_one_line_error(tmp_path, capsys):
 
 def test_earlier_names_say_once_what_they_now_mean(tmp_path, capsys):
     from experiments import suite
-    from rvf_tabular.learners import registry as learners
-    learners._SAID.discard("etd_fixed")
+    from rvf_tabular.learners import specs
+    specs._SAID.discard("etd_fixed")
     for run in ("a", "b"):                       # twice in one process: the note comes the first time only
         assert suite.main(["--tasks", "ychain:5", "--methods", "etd_fixed", "--seeds", "2",
                            "--search-seeds", "2", "--episodes", "3", "--out", str(tmp_path / run)]) == 0
@@ -203,8 +203,8 @@ def _wrong_shape(episodes, phi, w0=0.0, *, alpha=0.1, on_divergence="raise"):
 
 
 def test_nan_weights_are_flagged_and_a_wrong_shape_is_one_line(clean_registry):
-    register_learner(Learner("nan_td", "NaN", _nan_learner, {"alpha": 0.1}))
-    register_learner(Learner("wide_td", "wide", _wrong_shape, {"alpha": 0.1}))
+    register_learner(Learner("nan_td", "NaN", kernels=(episode_kernel(_nan_learner),), defaults={"alpha": 0.1}))
+    register_learner(Learner("wide_td", "wide", kernels=(episode_kernel(_wrong_shape),), defaults={"alpha": 0.1}))
     res = evaluate(random_walk(5), "nan_td", episodes=3, seeds=2, on_divergence="mark")
     assert np.all(res.diverged_at >= 0)
     with pytest.raises(ValueError, match=r"learner 'wide_td' returned weights of shape \(2, 4, 7\); expected \(2, K, 5\)"):
@@ -213,20 +213,20 @@ def test_nan_weights_are_flagged_and_a_wrong_shape_is_one_line(clean_registry):
 
 def test_rtd_lambda_forward_view_on_streams_is_the_episode_driver_s():
     from rvf_tabular.processes.envs import y_chain
-    from rvf_tabular.learners import run_stream
+    from rvf_tabular.learners import run
     from rvf_tabular.learners.rtd import ortd, rtd
     from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     mdp = y_chain(0.9)
     ep, phi = sample_episodes(mdp, seed_streams(3, 3), 10), mdp.one_hot_features()
     for boot in ("v", "vbeta"):
         a = rtd(ep, phi, alpha=0.3, alpha_beta=0.5, lam=0.9, gamma=mdp.gamma, view="offline", bootstrap=boot)
-        b = run_stream("rtd", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.3, alpha_beta=0.5, lam=0.9,
+        b = run("rtd", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.3, alpha_beta=0.5, lam=0.9,
                        view="offline", bootstrap=boot)
         np.testing.assert_array_equal(a.weights, b.weights)
         np.testing.assert_array_equal(a.extras["omega"], b.extras["omega"])
     beta_obs = np.linspace(0.2, 1.0, mdp.n_obs)
     a = ortd(ep, phi, alpha=0.3, lam=0.9, gamma=mdp.gamma, view="offline", beta=beta_obs)
-    b = run_stream("ortd", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.3, lam=0.9, view="offline",
+    b = run("ortd", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.3, lam=0.9, view="offline",
                    beta=beta_obs[mdp.obs])
     np.testing.assert_array_equal(a.weights, b.weights)
 
@@ -271,13 +271,13 @@ def test_stacked_linear_trace_learners_give_every_row_its_own_run():
     each row's weights, divergence mark and ETD's emphasis are those of its learner run alone (ETD at
     alpha 3 diverges beyond the task's bound, so the rule's freezing is exercised on stacked rows too)."""
     from rvf_tabular.core.errors import divergence_bound
-    from rvf_tabular.learners import run_stacked, run_stream
+    from rvf_tabular.learners import run_stacked, run
     from rvf_tabular.processes.tasks import sample_feature_streams
     task = make_task("elevator", 4)
     st = sample_feature_streams(task, seed=5, seeds=4, episodes=12)
     specs = _trace_specs(task)
     with divergence_bound(task.divergence_bound):
-        alone = [run_stream(m, st, on_divergence="mark", **h) for m, h in specs]
+        alone = [run(m, st, on_divergence="mark", **h) for m, h in specs]
         both = run_stacked([(m, h, 4) for m, h in specs], st, rows=np.tile(np.arange(4), 3), records=True,
                            on_divergence="mark")
     for i, a in enumerate(alone):
@@ -318,13 +318,13 @@ def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run
 def test_stacked_trace_learners_on_a_tabular_stream_with_a_feature_table():
     """``run_stacked`` with a feature table indexed by state (a ``TabularMDP``'s episodes laid end
     to end): each part's rows are ``run_stream``'s."""
-    from rvf_tabular.learners import run_stacked, run_stream
+    from rvf_tabular.learners import run_stacked, run
     from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     mdp = random_walk(7)
     st = sample_episodes(mdp, seed_streams(1, 3), 10).as_streams()
     phi, lam, beta = mdp.one_hot_features(), np.full(mdp.n_states, 0.8), np.full(mdp.n_states, 0.5)
-    a = run_stream("td_lambda_sd", st, phi, gamma=1.0, alpha=0.1, lam=lam)
-    b = run_stream("ptd", st, phi, gamma=1.0, alpha=0.1, beta=beta)
+    a = run("td_lambda_sd", st, phi, gamma=1.0, alpha=0.1, lam=lam)
+    b = run("ptd", st, phi, gamma=1.0, alpha=0.1, beta=beta)
     c = run_stacked([("td_lambda_sd", dict(alpha=0.1, lam=lam), 3), ("ptd", dict(alpha=0.1, beta=beta), 3)], st, phi,
                     gamma=1.0, rows=np.tile(np.arange(3), 2))
     np.testing.assert_array_equal(c.weights[:3], a.weights)

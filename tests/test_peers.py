@@ -10,10 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular.learners import td
+from tests.learner_calls import td_lambda, true_online_td_lambda
 from rvf_tabular.core.errors import divergence_bound
 from rvf_tabular.evaluate import run_task
-from rvf_tabular.learners import learner_names, run_stream
+from rvf_tabular.learners import learner_names
+from rvf_tabular.learners import run as run_learner
 from rvf_tabular.processes.tasks import _noise_streams, ptd_y_chain, random_walk_task, sample_feature_streams
 from rvf_tabular.processes.sampling import TransitionStream, sample_episodes
 
@@ -22,7 +23,7 @@ def run(name, s, on_divergence="mark", **kw):
     """A learner of the registry on a stream of per-visit features, weights after each episode."""
     if name in ("rtd", "ortd"):
         kw = {"lam": 0.0, "bootstrap": "v", **kw}
-    return run_stream(name, s, on_divergence=on_divergence, **kw)
+    return run_learner(name, s, on_divergence=on_divergence, **kw)
 
 
 def tiny_stream(gamma=0.9):
@@ -105,7 +106,7 @@ def test_etd_follow_on_with_unit_interest_counts_steps_when_gamma_is_one(walk):
     _, s = walk
     out = run("etd", s, alpha=0.0, lam=0.25, interest=1.0)
     t = np.where(s.valid, np.cumsum(s.valid, axis=1) - 1, 0)
-    starts = np.maximum.accumulate(np.where(s.first, np.arange(s.shape[1]), 0), axis=1)
+    starts = np.maximum.accumulate(np.where(s.starts, np.arange(s.shape[1]), 0), axis=1)
     step_in_episode = np.arange(s.shape[1]) - starts
     expected = np.where(s.valid, 0.25 + 0.75 * (step_in_episode + 1), 0.0)
     np.testing.assert_allclose(out.extras["emphasis"], expected, atol=1e-12)
@@ -116,10 +117,10 @@ def test_state_dependent_lambda_constant_equals_td_lambda_of_td_module(walk):
     task, s = walk
     trans, _ = _noise_streams(3, 4)
     episodes = sample_episodes(task.mdp, trans, 30)
-    ref = td.td_lambda(episodes, task.phi, alpha=0.1, lam=0.7, gamma=1.0)
+    ref = td_lambda(episodes, task.phi, alpha=0.1, lam=0.7, gamma=1.0)
     got = run("td_lambda_sd", s, alpha=0.1, lam=np.full(task.n_states, 0.7))
     np.testing.assert_allclose(got.weights, ref.weights, atol=1e-13)
-    ref_to = td.true_online_td_lambda(episodes, task.phi, alpha=0.1, lam=0.7, gamma=1.0)
+    ref_to = true_online_td_lambda(episodes, task.phi, alpha=0.1, lam=0.7, gamma=1.0)
     np.testing.assert_allclose(run("true_online_td_lambda", s, alpha=0.1, lam=0.7).weights, ref_to.weights, atol=1e-13)
 
 
@@ -127,7 +128,7 @@ def _returns_regression(s, b, upto):
     """Least squares of the Monte Carlo returns on the features, over the first ``upto`` episodes."""
     X, G = [], []
     m = s.valid[b] & (s.episode[b] < upto)
-    xs, rs, first = s.x[b][m], s.rewards[b][m], s.first[b][m]
+    xs, rs, first = s.x[b][m], s.rewards[b][m], s.starts[b][m]
     starts = list(np.flatnonzero(first)) + [len(rs)]
     for i, j in zip(starts[:-1], starts[1:]):
         g = np.cumsum(rs[i:j][::-1])[::-1]
@@ -198,11 +199,11 @@ def test_divergence_is_marked_and_the_row_frozen_at_finite_weights():
 
 def test_bad_per_state_parameter_is_a_one_line_value_error():
     s = tiny_stream()
-    with pytest.raises(ValueError, match=r"beta must hold values in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"beta must be a number or per-state array in \[0, 1\]"):
         run("ptd", s, alpha=0.1, beta=[0.5, 2.0, 0.1])
     with pytest.raises(ValueError, match="lam must be a scalar, shape"):
         run("td_lambda_sd", s, alpha=0.1, lam=[0.5, 0.5])
-    with pytest.raises(TypeError, match="stream must be a TransitionStream"):
+    with pytest.raises(TypeError, match="data must be an Episodes batch or a TransitionStream"):
         run("td0", "nope", alpha=0.1)
 
 
@@ -219,8 +220,8 @@ def test_every_registered_learner_returns_weights_for_every_episode():
 
 
 def test_rtd_step_with_beta_on_the_value_features_is_the_linear_rtd0_step():
-    from rvf_tabular.learners.registry import _rtd_stream
-    from rvf_tabular.linear.rtd_linear import rtd0_linear_step
+    from rvf_tabular.learners.rtd import rtd_steps as _rtd_stream
+    from tests.learner_calls import rtd0_linear_step
     task = ptd_y_chain(5)
     s = sample_feature_streams(task, seed=4, seeds=3, episodes=8)
     B, F = 3, 3
@@ -231,7 +232,7 @@ def test_rtd_step_with_beta_on_the_value_features_is_the_linear_rtd0_step():
     ref = (w.copy(), om.copy(), np.zeros((B, F)), np.zeros((B, F)), np.zeros(B))
     for k in range(s.shape[1]):
         args = (s.rewards[:, k], s.discounts[:, k])
-        first, act = s.first[:, k], s.valid[:, k]
+        first, act = s.starts[:, k], s.valid[:, k]
         c = step(c, s.x[:, k], *args, s.x_next[:, k], first, act, s.states[:, k], s.next_states[:, k])
         r = list(ref)
         r[2], r[3] = np.where(first[:, None], 0, r[2]), np.where(first[:, None], 0, r[3])
@@ -247,7 +248,7 @@ def test_rtd_with_observation_type_features_learns_one_omega_per_kind():
     s = sample_feature_streams(task, seed=0, seeds=2, episodes=5)
     out = run("rtd", s, alpha=0.1, alpha_beta=1.0, beta_features=task.observation_type_features())
     assert out.extras["omega"].shape == (2, 6, 2)
-    noisy = np.append(task.noisy, False)[s.states] & s.valid & ~s.first
+    noisy = np.append(task.noisy, False)[s.states] & s.valid & ~s.starts
     om = out.extras["omega"]
     assert np.all((out.extras["beta"][noisy] > 0) & (out.extras["beta"][noisy] < 1))
     assert np.all(np.isfinite(om))
@@ -261,7 +262,7 @@ def test_etd_emphasis_ahead_is_the_step_by_step_recursion_bit_for_bit(seed, B, T
     within the episode gives the floats of ``etd_emphasis`` applied step by step. Bit-identical on any
     machine: both sides are the same elementwise IEEE operations on the same operands (no sum over
     an axis, so no kernel decides an order)."""
-    from rvf_tabular.learners.peers import etd_emphasis, etd_emphasis_ahead
+    from rvf_tabular.learners.traces import etd_emphasis, etd_emphasis_ahead
     rng = np.random.default_rng(seed)
     lam, interest = rng.random((T, B)), rng.random((T, B)) * 2
     restart = rng.random((T, B)) < 0.2

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from experiments import ptd_figure, suite
-from experiments.peers_common import grid, summarize
+from rvf_tabular.toolkit.search import grid_points as grid
+from rvf_tabular.toolkit.summary import summarize
 
 
 def test_ptd_figure_writes_rows_curves_and_figure(tmp_path):

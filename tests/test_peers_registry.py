@@ -35,7 +35,7 @@ def test_a_per_state_parameter_of_the_wrong_shape_is_one_line_naming_it():
 
 def test_the_gru_on_one_hot_feature_streams_learns_exactly_as_the_tabular_gru():
     from rvf_tabular.learners.gru import PARAM_NAMES, gru
-    from rvf_tabular.learners import run_stream
+    from rvf_tabular.learners import run
     from rvf_tabular.processes.envs import y_chain
     from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 
@@ -44,7 +44,7 @@ def test_the_gru_on_one_hot_feature_streams_learns_exactly_as_the_tabular_gru():
     phi_obs = np.vstack([np.eye(mdp.n_obs), np.zeros(mdp.n_obs)])           # one-hot of the observation
     phi = phi_obs[np.append(mdp.obs, mdp.n_obs)]                             # per state, zero terminal row
     a = gru(ep, alpha=0.5, lam=0.9, hidden=5)
-    b = run_stream("gru", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.5, lam=0.9, hidden=5)
+    b = run("gru", ep.as_streams(), phi, gamma=mdp.gamma, alpha=0.5, lam=0.9, hidden=5)
     for name in PARAM_NAMES:
         np.testing.assert_allclose(b.extras["params"][name], a.extras["params"][name], rtol=0, atol=1e-12)
 

@@ -34,7 +34,7 @@ def test_bad_arguments_give_one_line_and_status_2():
     (["--methods", "td_lambda", "td_lambda"], "argument --methods: 'td_lambda' is listed more than once"),
     (["--methods", "td_lambda", ""], "argument --methods: expected registered learners taking alpha and lam, "
                                      "got an empty name"),
-    (["--methods", "td0"], "argument --methods: expected registered learners taking alpha and lam from"),
+    (["--methods", "td0"], "argument --methods: td0 does not take lam, which this sweep varies"),
 ])
 def test_repeated_or_unusable_values_are_refused_before_any_run(args, fragment, tmp_path, capsys):
     with pytest.raises(SystemExit) as info:

@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rvf_tabular import evaluate
-from rvf_tabular.learners import td
+from tests import learner_calls as td
 from rvf_tabular.processes.envs import Y_CHAIN_ORTD_BETA, random_episodic_chain, random_walk, y_chain
 from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.processes.mdp import TabularMDP

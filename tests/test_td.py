@@ -9,8 +9,9 @@ from rvf_tabular.processes.envs import random_episodic_chain, random_walk, y_cha
 from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.core.returns import lambda_returns
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
-from rvf_tabular.learners.td import (lambda_return, lambda_return_targets, td0, td_lambda, td_lambda_step,
-                                     true_online_td_lambda)
+from tests.learner_calls import lambda_return, td0, td_lambda, true_online_td_lambda
+from rvf_tabular.learners import run
+from rvf_tabular.learners.td import lambda_return_targets, td_lambda_step
 
 
 def _random_problem(seed, n=5, F=4, episodes=3):
@@ -185,32 +186,29 @@ def test_divergence_raises_naming_method_seed_and_episode():
 @pytest.mark.parametrize("method, kw", [("td0", {}), ("td_lambda", {"trace": "accumulating"}),
                                         ("td_lambda", {"trace": "replacing"})])
 @pytest.mark.bitwise
-def test_one_hot_index_path_gives_the_same_floats_as_the_feature_vector_path(method, kw, monkeypatch):
+def test_one_hot_index_path_gives_the_same_floats_as_the_feature_vector_path(method, kw):
     """Bit-identical on any machine: with one-hot features every dot product has one nonzero term (exact
     in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
     never calls BLAS. The index path reads w[s]: the one nonzero term."""
-    from rvf_tabular.learners import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(5, 4), 6)
     phi = mdp.one_hot_features()
     rows = np.tile(np.arange(4), 6)                       # 6 (alpha, lambda) settings on shared episodes
-    hyper = dict(alpha=np.repeat([0.0, 0.1, 0.5, 1.0, 3.0, 1e150], 4), on_divergence="mark", rows=rows, **kw)
+    hyper = dict(alpha=np.repeat([0.0, 0.1, 0.5, 1.0, 3.0, 1e150], 4), on_divergence="mark", rows=rows, gamma=1.0, **kw)
     if method == "td_lambda":
-        hyper.update(lam=np.tile([0.0, 0.5, 0.9, 1.0], 6), gamma=1.0)
-    fast = getattr(td_mod, method)(ep, phi, **hyper)
-    monkeypatch.setattr(td_mod, "one_hot_columns", lambda phi: None)
-    slow = getattr(td_mod, method)(ep, phi, **hyper)
+        hyper.update(lam=np.tile([0.0, 0.5, 0.9, 1.0], 6))
+    fast = run(method, ep, phi, **hyper)                  # the one-hot index kernel
+    slow = run(method, ep, phi, kernels=False, **hyper)   # the general path: the step factory
     np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)
     assert (fast.diverged_at >= 0).any() and (fast.diverged_at < 0).any()
     np.testing.assert_array_equal(fast.weights, slow.weights)
-    alone = getattr(td_mod, method)(ep.select([2]), phi, **{**hyper, "rows": None,
-                                                              "alpha": hyper["alpha"][6],
-                                                              **({"lam": hyper["lam"][6]} if "lam" in hyper else {})})
+    alone = run(method, ep.select([2]), phi, **{**hyper, "rows": None, "alpha": hyper["alpha"][6],
+                                                **({"lam": hyper["lam"][6]} if "lam" in hyper else {})})
     np.testing.assert_array_equal(alone.weights[0], slow.weights[6])
 
 
 def test_trace_groups_lay_rows_sharing_an_episode_and_a_lambda_on_one_trace():
-    from rvf_tabular.learners.td import trace_groups
+    from rvf_tabular.learners.index import trace_groups
     run = np.array([3, 0, 3, 0, 3, 1])
     decay = np.array([0.5, 0.5, 0.5, 0.9, 0.9, 0.5])
     runs, slot, L, A = trace_groups(run, decay)
@@ -225,24 +223,23 @@ def test_trace_groups_lay_rows_sharing_an_episode_and_a_lambda_on_one_trace():
 
 @pytest.mark.bitwise
 @pytest.mark.parametrize("method", ["td0", "td_lambda"])
-def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method, monkeypatch):
+def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method):
     """Runs with different numbers of learner rows and lambdas (padding in the trace grid).
 
     Bit-identical on any machine: with one-hot features every dot product has one nonzero term
     (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
     never calls BLAS.
     """
-    from rvf_tabular.learners import td as td_mod
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(11, 5), 5)
     phi = mdp.one_hot_features()
     rows = np.array([4, 0, 0, 2, 2, 2, 2, 0, 4, 1])
-    hyper = dict(alpha=np.array([0.1, 0.2, 0.3, 0.05, 0.4, 0.4, 1e150, 0.1, 0.7, 0.3]), on_divergence="mark", rows=rows)
+    hyper = dict(alpha=np.array([0.1, 0.2, 0.3, 0.05, 0.4, 0.4, 1e150, 0.1, 0.7, 0.3]), on_divergence="mark", rows=rows,
+                 gamma=0.95)
     if method == "td_lambda":
-        hyper.update(lam=np.array([0.9, 0.0, 0.9, 0.5, 0.5, 0.8, 0.5, 0.9, 1.0, 0.3]), gamma=0.95)
-    fast = getattr(td_mod, method)(ep, phi, **hyper)
-    monkeypatch.setattr(td_mod, "one_hot_columns", lambda phi: None)
-    slow = getattr(td_mod, method)(ep, phi, **hyper)
+        hyper.update(lam=np.array([0.9, 0.0, 0.9, 0.5, 0.5, 0.8, 0.5, 0.9, 1.0, 0.3]))
+    fast = run(method, ep, phi, **hyper)
+    slow = run(method, ep, phi, kernels=False, **hyper)
     np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)
     np.testing.assert_array_equal(fast.weights, slow.weights)
     if method == "td_lambda":
@@ -250,17 +247,15 @@ def test_index_path_on_an_irregular_grid_gives_the_feature_vector_floats(method,
         assert (fast.diverged_at < 0).sum() >= 8
 
 
-def test_index_path_names_the_learner_row_that_diverged(monkeypatch):
-    from rvf_tabular.learners import td as td_mod
+def test_index_path_names_the_learner_row_that_diverged():
     mdp = random_walk(7)
     ep = sample_episodes(mdp, seed_streams(2, 3), 20)
     rows = np.array([2, 0, 1, 2, 0])
     hyper = dict(alpha=np.array([0.1, 0.1, 0.1, 30.0, 0.1]), lam=np.full(5, 0.9), gamma=1.0, rows=rows)
     with pytest.raises(DivergenceError) as fast:
-        td_mod.td_lambda(ep, mdp.one_hot_features(), **hyper)
-    monkeypatch.setattr(td_mod, "one_hot_columns", lambda phi: None)
+        run("td_lambda", ep, mdp.one_hot_features(), **hyper)
     with pytest.raises(DivergenceError) as slow:
-        td_mod.td_lambda(ep, mdp.one_hot_features(), **hyper)
+        run("td_lambda", ep, mdp.one_hot_features(), kernels=False, **hyper)
     assert fast.value.seed == slow.value.seed == 3
     assert fast.value.episode == slow.value.episode
 
@@ -275,18 +270,14 @@ def test_index_path_equals_the_feature_path_on_any_row_layout(seed, n_rows, trac
     (exact in any summation order, with or without FMA), and np.einsum (optimize=False, the default)
     never calls BLAS.
     """
-    from rvf_tabular.learners import td as td_mod
     rng = np.random.default_rng(seed)
     mdp = random_walk(5)
     ep = sample_episodes(mdp, seed_streams(seed, 3), 3)
     rows = rng.integers(0, 3, n_rows)
     lam = rng.choice([0.0, 0.5, 0.9, 1.0], n_rows)
     alpha = rng.choice([0.0, 0.05, 0.3, 1.0], n_rows)
-    fast = td_mod.td_lambda(ep, mdp.one_hot_features(), alpha=alpha, lam=lam, gamma=0.9, trace=trace,
-                            rows=rows, on_divergence="mark")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(td_mod, "one_hot_columns", lambda phi: None)
-        slow = td_mod.td_lambda(ep, mdp.one_hot_features(), alpha=alpha, lam=lam, gamma=0.9, trace=trace,
-                                rows=rows, on_divergence="mark")
+    kw = dict(alpha=alpha, lam=lam, gamma=0.9, trace=trace, rows=rows, on_divergence="mark")
+    fast = run("td_lambda", ep, mdp.one_hot_features(), **kw)
+    slow = run("td_lambda", ep, mdp.one_hot_features(), kernels=False, **kw)
     np.testing.assert_array_equal(fast.weights, slow.weights)
     np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)

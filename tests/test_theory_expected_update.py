@@ -9,7 +9,7 @@ import pytest
 
 from rvf_tabular.processes.envs import random_episodic_chain
 from rvf_tabular.processes.tasks import ptd_y_chain, sample_feature_streams
-from theory.expected_update import expected_update, expected_update_task, fixed_point, min_real_eig, visits
+from theory.expected_update import expected_update, expected_update_task, min_real_eig, solve_fixed_point, visits
 from theory.verify_peers import COUNTEREXAMPLE_TOL, decode, main as verify_main, run, score
 
 
@@ -50,7 +50,7 @@ def test_tabular_fixed_point_is_the_true_value():
     for method, kw in (("td_lambda", dict(lam=rng.random(5))), ("ptd", dict(beta=0.2 + 0.8 * rng.random(5))),
                        ("etd", dict(lam=rng.random(5), interest=0.1 + rng.random(5)))):
         A, b = expected_update(method, mdp, np.eye(5), **kw)
-        np.testing.assert_allclose(fixed_point(A, b), mdp.true_values(), atol=1e-10)
+        np.testing.assert_allclose(solve_fixed_point(A, b), mdp.true_values(), atol=1e-10)
 
 
 @pytest.mark.parametrize("method", ["td_lambda", "ptd", "etd"])
@@ -66,7 +66,7 @@ def test_a_and_b_match_sampled_episodes_of_the_noisy_y_chain(method):
     e, F = np.zeros(3), 0.0
     for k in np.flatnonzero(s.valid[0]):  # the traces written out from the methods' definitions
         st, x = s.states[0, k], s.x[0, k]
-        if s.first[0, k]:
+        if s.starts[0, k]:
             e, F = np.zeros(3), 0.0
         if method == "td_lambda":
             e = kw["lam"][st] * e + x

@@ -33,11 +33,11 @@ def test_bad_arguments_exit_with_status_2_and_a_one_line_message(argv, capsys, t
 
 
 @pytest.mark.parametrize("methods, fragment", [
-    ("td0,,rtd", "argument --methods: expected registered learners separated by single commas, got an empty "
+    ("td0,,rtd", "argument --methods: expected methods separated by single commas, got an empty "
                  "name in 'td0,,rtd'"),
     ("td0,td0", "argument --methods: 'td0' is listed more than once"),
     ("rtd,rtd0", "argument --methods: 'rtd' is listed more than once"),       # rtd0 is rtd's earlier name
-    ("", "argument --methods: expected registered learners separated by single commas, got an empty name"),
+    ("", "argument --methods: expected methods separated by single commas, got an empty name"),
 ])
 def test_an_empty_or_repeated_method_is_refused_in_one_line_naming_methods(methods, fragment, capsys, tmp_path):
     with pytest.raises(SystemExit) as info:

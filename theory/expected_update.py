@@ -30,16 +30,22 @@ enough steps) iff every eigenvalue of ``A`` has a positive real part.
 """
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 
+from rvf_tabular.core.checks import PER_STATE_UPPER
+from rvf_tabular.learners import LEARNERS, get_learner
 from rvf_tabular.processes.mdp import TabularMDP
 
 __all__ = ["visits", "trace_decay_and_weight", "a_matrix", "expected_update", "expected_update_task", "min_real_eig",
-           "fixed_point", "TRACE_METHODS"]
+           "solve_fixed_point", "trace_methods"]
 
-#: the methods whose expected update this module gives; ``td_lambda`` takes a scalar or per-state
-#: ``lam`` here, so it also covers the registry's ``td_lambda_sd`` (accepted under that name too)
-TRACE_METHODS = ("td_lambda", "td_lambda_sd", "etd", "ptd")
+
+def trace_methods() -> list[str]:
+    """The registered learners whose expected trace is declared (``Learner.expected``): TD(lambda),
+    TD(lambda) with a state-dependent lambda, ETD(lambda), PTD, and any plugin that declares one."""
+    return [k for k, v in LEARNERS.items() if v.expected is not None]
 
 
 def visits(mdp: TabularMDP) -> np.ndarray:
@@ -60,28 +66,23 @@ def _per_state(name, value, n, upper=1.0):
     return arr
 
 
-def trace_decay_and_weight(method: str, P: np.ndarray, gamma: float, d: np.ndarray, *, lam=None, beta=None,
-                           interest=None) -> tuple[np.ndarray, np.ndarray]:
+def trace_decay_and_weight(method: str, P: np.ndarray, gamma: float, d: np.ndarray, **params) -> tuple[np.ndarray, np.ndarray]:
     """``(c, kappa)``: each state's trace decay and expected trace weight per episode (module docstring),
-    for transitions ``P`` (n, n), discount ``gamma`` and visits ``d``."""
-    n, g = P.shape[0], float(gamma)
-    if method in ("td_lambda", "td_lambda_sd"):
-        lam = _per_state("lam", lam, n)
-        return g * lam, d
-    if method == "ptd":
-        beta = _per_state("beta", beta, n)
-        return g * (1.0 - beta), beta * d
-    if method == "etd":
-        lam = _per_state("lam", lam, n)
-        i = _per_state("interest", interest, n, upper=None)
-        f = np.linalg.solve(np.eye(n) - g * P.T, i * d)     # expected follow-on summed over visits
-        return g * lam, lam * i * d + (1.0 - lam) * f
-    raise ValueError(f"method must be one of {list(TRACE_METHODS)}, got {method!r}")
+    for transitions ``P`` (n, n), discount ``gamma`` and visits ``d``: the learner's declared expected
+    trace (``Learner.expected``), its per-state settings (``lam``, ``beta``, ``interest``) as scalars or
+    ``(n,)`` arrays checked here; settings the learner does not take are ignored."""
+    if method not in trace_methods():
+        raise ValueError(f"method must be one of {trace_methods()}, got {method!r}")
+    fn = get_learner(method).expected
+    names = set(inspect.signature(fn).parameters) - {"P", "gamma", "d"}
+    n = P.shape[0]
+    kw = {k: _per_state(k, params.get(k), n, PER_STATE_UPPER.get(k, 1.0)) for k in names}
+    return fn(P, float(gamma), d, **kw)
 
 
 def expected_update(method: str, mdp: TabularMDP, features, *, feature_cov=None, lam=None, beta=None,
                     interest=None) -> tuple[np.ndarray, np.ndarray]:
-    """``(A, b)`` of the expected update of ``method`` (``"td_lambda"``, ``"etd"``, ``"ptd"``).
+    """``(A, b)`` of the expected update of ``method`` (one of ``trace_methods()``).
 
     ``features``: ``(n, F)`` per-state mean feature vectors (``(n + 1, F)`` with a zero terminal row is
     accepted); ``feature_cov``: optional ``(n, F, F)`` per-state covariances; ``lam``, ``beta``,
@@ -123,6 +124,6 @@ def min_real_eig(A) -> float:
     return float(np.min(np.linalg.eigvals(np.asarray(A, dtype=np.float64)).real))
 
 
-def fixed_point(A, b) -> np.ndarray:
+def solve_fixed_point(A, b) -> np.ndarray:
     """``w* = A^{-1} b``, where the expected update is zero (least squares if ``A`` is singular)."""
     return np.linalg.lstsq(np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64), rcond=None)[0]

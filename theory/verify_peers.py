@@ -10,13 +10,13 @@ the method can drift away or diverge. The score is ``min Re eig(A) / lambda_min(
 an instance with score ``< -1e-9`` is a counterexample (``A`` singular: score 0, at the boundary).
 
     case        method       parameters                 published guarantee
-    td_const    TD(lambda)   lambda constant in [0, 1]  A positive definite on-policy (Tsitsiklis & Van Roy 1997)
-    td_state    TD(lambda)   lambda(s) in [0, 1]        none for a state-dependent lambda
-    etd         ETD(lambda)  lambda(s), i(s) in (0, 1]  A positive definite (Sutton, Mahmood & White 2016)
-    etd_zero    ETD(lambda)  as etd, i(s) = 0 on some   positive semi-definite only
-    ptd         PTD          beta(s) in [0, 1]          convergence with linear features (Anand & Precup 2021)
+    td_const    td_lambda    lambda constant in [0, 1]  A positive definite on-policy (Tsitsiklis & Van Roy 1997)
+    td_state    td_lambda_sd lambda(s) in [0, 1]        none for a state-dependent lambda
+    etd         etd          lambda(s), i(s) in (0, 1]  A positive definite (Sutton, Mahmood & White 2016)
+    etd_zero    etd          as etd, i(s) = 0 on some   positive semi-definite only
+    ptd         ptd          beta(s) in [0, 1]          convergence with linear features (Anand & Precup 2021)
 
-Then each case's worst instance is run online (``simulate``: the learner of ``rvf_tabular.learners.peers`` on
+Then each case's worst instance is run online (``simulate``: the case's learner of the registry on
 sampled episodes, zero rewards, ``w0 = 1``, alpha = 1e-4): a counterexample should make it diverge.
 Writes ``verify_peers.json`` (per case: fraction of random counterexamples, the worst random and
 adversarial scores, and the worst instance found) into ``--out``.
@@ -31,6 +31,12 @@ import numpy as np
 
 from ._cli import (OneLineParser, check_out_dir, finite_float, int_in, nonnegative_int, run_header,
                    write_json_atomic)
+from rvf_tabular.core.errors import divergence_bound
+from rvf_tabular.learners import get_learner
+from rvf_tabular.learners import run as run_learner
+from rvf_tabular.processes.mdp import TabularMDP
+from rvf_tabular.processes.tasks import NoisyTask, sample_feature_streams
+
 from .expected_update import a_matrix, trace_decay_and_weight
 
 __all__ = ["CASES", "decode", "score", "random_search", "adversarial_search", "simulate", "run", "main"]
@@ -38,7 +44,7 @@ __all__ = ["CASES", "decode", "score", "random_search", "adversarial_search", "s
 #: case -> (method, description)
 CASES = {
     "td_const": ("td_lambda", "TD(lambda), constant lambda"),
-    "td_state": ("td_lambda", "TD(lambda), state-dependent lambda"),
+    "td_state": ("td_lambda_sd", "TD(lambda), state-dependent lambda"),
     "etd": ("etd", "ETD(lambda), interest > 0 everywhere"),
     "etd_zero": ("etd", "ETD(lambda), interest 0 on some states"),
     "ptd": ("ptd", "PTD, state-dependent beta"),
@@ -138,36 +144,42 @@ def _instance_json(case, params, gamma):
 
 def simulate(case: str, inst: dict, *, alpha: float = 1e-4, episodes: int = 2000, seeds: int = 5, seed: int = 0,
              max_weight: float = 1e6) -> dict:
-    """Run the case's online learner (the registry's ``td_lambda_sd`` / ``etd`` / ``ptd``) on sampled episodes of an instance with zero
-    rewards (so ``w* = 0``), from ``w0 = 1``: how many seeds diverge (weights above ``max_weight``) and
-    how many end with ``|w|`` above ten times its start (diverged ones included). A negative eigenvalue
-    of ``A`` predicts growth for any small step."""
-    from rvf_tabular.core.errors import divergence_bound
-    from rvf_tabular.learners import run_stream
-    from rvf_tabular.processes.mdp import TabularMDP
-    from rvf_tabular.processes.tasks import NoisyTask, sample_feature_streams
-
+    """Run the case's online learner (``CASES``: a learner of the registry) on sampled episodes of an
+    instance with zero rewards (so ``w* = 0``), from ``w0 = 1``: how many seeds diverge (weights above
+    ``max_weight``) and how many end with ``|w|`` above ten times its start (diverged ones included). A
+    negative eigenvalue of ``A`` predicts growth for any small step."""
     P, phi = np.asarray(inst["P"]), np.asarray(inst["phi"])
     n, F = phi.shape
     mdp = TabularMDP(P=P, gamma=float(inst["gamma"]), start=np.asarray(inst["start"]))
     task = NoisyTask(f"{case}_instance", mdp, np.vstack([phi, np.zeros(F)]), np.zeros(n, dtype=bool), np.zeros(n),
                      np.arange(n), episodes=episodes)
     streams = sample_feature_streams(task, seed=seed, seeds=seeds)
-    kw = dict(alpha=alpha, w0=1.0, on_divergence="mark")
-    method = CASES[case][0]
+    learner = get_learner(CASES[case][0])
     with divergence_bound(max_weight):
-        if method == "td_lambda":
-            out = run_stream("td_lambda_sd", streams, lam=np.asarray(inst["lam"]), **kw)
-        elif method == "etd":
-            out = run_stream("etd", streams, lam=np.asarray(inst["lam"]), interest=np.asarray(inst["interest"]), **kw)
-        else:
-            out = run_stream("ptd", streams, beta=np.asarray(inst["beta"]), **kw)
+        out = run_learner(learner.name, streams, alpha=alpha, w0=1.0, on_divergence="mark", **_settings(learner, inst))
     ok = out.diverged_at < 0
     norms = np.linalg.norm(out.weights, axis=2)                  # (seeds, episodes + 1)
     grew = (norms[:, -1] > 10 * norms[:, 0]) | ~ok
     return dict(alpha=alpha, episodes=episodes, seeds=seeds, diverged=int((~ok).sum()),
                 diverged_at=out.diverged_at.tolist(), grew_tenfold=int(grew.sum()),
                 initial_norm=float(norms[0, 0]), final_norms=norms[:, -1].tolist())
+
+
+def _settings(learner, inst: dict) -> dict:
+    """The instance's parameters as the learner takes them: per state (``Learner.per_state``), or one
+    value for the whole chain (a constant per-state array, e.g. TD(lambda)'s lambda)."""
+    out = {}
+    for k in ("lam", "beta", "interest"):
+        if k not in inst or k not in learner.defaults:
+            continue
+        arr = np.asarray(inst[k], dtype=np.float64)
+        if k in learner.per_state:
+            out[k] = arr
+        elif np.all(arr == arr.flat[0]):
+            out[k] = float(arr.flat[0])
+        else:
+            raise ValueError(f"{learner.name} takes one {k} for every state; the instance's varies")
+    return out
 
 
 def run(*, cases=tuple(CASES), gamma=0.9, states=5, features=3, instances=500, population=24, iters=600,

@@ -30,11 +30,13 @@ import numpy as np
 from ..core.errors import DivergenceMonitor
 from ..core.returns import lambda_returns
 from ..core.rvf import sigmoid as _sig
-from ..processes.sampling import Episodes, as_paths, check_paths
-from .td import LearnerOutput, check_rate
+from ..core.checks import check_rate
+from ..processes.sampling import Episodes, TransitionStream, as_paths, check_paths, episodes_of, per_visit
+from .output import LearnerOutput
+from .registry import Kernel
 
-__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru_loss_and_grad", "gru", "gru_stream",
-           "episodes_of"]
+__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru_loss_and_grad", "gru",
+           "gru_stream", "GRU_KERNEL"]
 
 PARAM_NAMES = ("W_z", "W_r", "W_n", "U_z", "U_r", "U_n", "b_z", "b_r", "b_n", "w", "c")
 _INIT_KEY = 0x475255  # separates the GRU's initialisation streams from the episode streams of a seed
@@ -323,33 +325,8 @@ def gru(episodes: Episodes, phi=None, w0=0.0, *, alpha, lam, hidden=10, loss="me
 
 
 # ---- the GRU on streams of per-visit features (tasks with noisy observations) ------------------------
-def episodes_of(streams):
-    """Each row's episodes as padded arrays: ``x (B, E, T, F)``, ``rewards``, ``discounts``, ``mask``
-    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``."""
-    B, K = streams.shape
-    E, F, n = streams.n_episodes, streams.n_features, streams.n_states
-    if streams.x is None or n is None:
-        raise ValueError("the GRU on streams needs per-visit features (stream.x) and state indices")
-    idx = np.broadcast_to(np.arange(K), (B, K))
-    start = np.maximum.accumulate(np.where(streams.first, idx, 0), axis=1)
-    pos = idx - start
-    v = streams.valid
-    lengths = np.zeros((B, E), dtype=np.int64)
-    b_idx = np.broadcast_to(np.arange(B)[:, None], (B, K))
-    np.add.at(lengths, (b_idx[v], streams.episode[v]), 1)
-    T = max(int(lengths.max()), 1)
-    x = np.zeros((B, E, T, F))
-    rewards, discounts = np.zeros((B, E, T)), np.zeros((B, E, T))
-    mask = np.zeros((B, E, T), dtype=bool)
-    states = np.full((B, E, T), n, dtype=np.int64)
-    at = (b_idx[v], streams.episode[v], pos[v])
-    x[at], rewards[at], discounts[at], mask[at], states[at] = (streams.x[v], streams.rewards[v],
-                                                               streams.discounts[v], True, streams.states[v])
-    return x, rewards, discounts, mask, states, lengths
-
-
 def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eval_streams=None, observed=None,
-               v_true=None, on_divergence="raise", **ignored) -> LearnerOutput:
+               v_true=None, on_divergence="raise") -> LearnerOutput:
     """The RVF paper's GRU baseline on streams of per-visit features: the GRU reads the feature vector seen at each
     step (``gru.gru_forward`` with feature inputs) and, after each episode, takes one SGD step on
     ``1/2 mean_t (G^lambda_t - v_t)^2`` with lambda-returns from its own predictions (``gru.gru``).
@@ -360,11 +337,9 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
     is the mean over ``observed`` of the squared error of the GRU's mean prediction over the visits of
     each state in the evaluation episodes (states no evaluation episode visits are left out and
     counted in ``extras["unvisited"]``), before training and after each episode. Divergence: the one
-    rule (``rvf_tabular.core.errors``) over every parameter, with the bound in effect. ``ignored``: the
-    stream driver's ``w0`` / ``loss`` (a GRU has no weight vector; the loss is the mean over steps).
+    rule (``rvf_tabular.core.errors``) over every parameter, with the bound in effect. The loss is the
+    mean over an episode's steps.
     """
-    from ..processes.sampling import TransitionStream
-
     if not isinstance(streams, TransitionStream):
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
     B = streams.shape[0]
@@ -422,3 +397,31 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
     if err_curve is not None:
         extras.update(observed_error=err_curve, unvisited=unvisited, state_predictions=state_pred)
     return LearnerOutput(W, monitor.diverged_at, extras)
+
+
+def _accepts(inp):
+    if inp.checkpoints is not None:
+        return "it records per episode (checkpoints=None)"
+    if inp.episodes is None and inp.stream.x is None and not isinstance(inp.features, np.ndarray):
+        return "on a stream it needs per-visit features or a feature table"
+    if inp.episodes is None and inp.hyper["loss"] != "mean":
+        return "on a stream its loss is the mean over an episode (loss='mean')"
+    return None
+
+
+def _run(inp) -> LearnerOutput:
+    """``gru`` on an ``Episodes`` batch (row ``b`` initialised as seed ``row_seeds[b]`` of ``seed``), or
+    ``gru_stream`` on a stream (with the task's evaluation episodes, if any)."""
+    h = inp.hyper
+    if inp.episodes is not None:
+        return gru(inp.episodes, inp.features, inp.w0, alpha=h["alpha"], lam=h["lam"], hidden=h["hidden"],
+                   loss=h["loss"], init_seed=inp.seed, init_rows=inp.seeds_of_rows(), probe=inp.probe, mdp=inp.mdp,
+                   on_divergence=inp.on_divergence)
+    stream = per_visit(inp.stream, inp.features)
+    evaluation = inp.evaluation() if inp.evaluation is not None else {}
+    return gru_stream(stream, alpha=h["alpha"], lam=h["lam"], hidden=h["hidden"], init_seed=inp.seed,
+                      on_divergence=inp.on_divergence, **evaluation)
+
+
+#: the GRU's one way to run: backpropagation through each episode (it has no step form)
+GRU_KERNEL = Kernel("backpropagation through episodes", _accepts, _run)

@@ -2,8 +2,8 @@
 
 A plugin registers learners (``rvf_tabular.learners.register_learner``) or deep algorithms
 (``rvf_tabular.deep.algos.register_critic`` / ``register_algorithm``) when it is imported; each
-registry's ``load_plugin`` calls ``import_plugin`` and then looks at what the import added. Every
-failure is one line (``PluginError``), whatever the plugin raised or printed.
+registry's ``load_plugin`` (the learners' is here) calls ``import_plugin`` and then looks at what the
+import added. Every failure is one line (``PluginError``), whatever the plugin raised or printed.
 """
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ import importlib.util
 import sys
 from pathlib import Path
 
-__all__ = ["PluginError", "import_plugin", "is_file_plugin"]
+from .registry import LEARNERS, is_builtin
+
+__all__ = ["PluginError", "import_plugin", "is_file_plugin", "load_plugin"]
 
 
 class PluginError(ValueError):
@@ -63,3 +65,34 @@ def import_plugin(source: str):
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         raise PluginError(f"plugin {source!r} failed to import: {type(exc).__name__}"
                           + (f": {detail}" if detail else "")) from None
+
+
+def load_plugin(source: str) -> list[str]:
+    """Import a module (``pkg.mod``) or a ``.py`` file that calls ``register_learner``; return the names
+    it registered. ``PluginError`` (one line) if it fails to import, registers nothing, or registers a
+    name that is built in. A plugin imported before returns the names it registered then."""
+    before = dict(LEARNERS)
+    try:
+        module, fresh = import_plugin(source)
+    except PluginError:
+        _restore(before)
+        raise
+    if not fresh:
+        names = list(getattr(module, "_rvf_registered", []))
+        if not names:
+            raise PluginError(f"plugin {source!r} registers no learner (call rvf_tabular.learners.register_learner)")
+        return names
+    new = [k for k in LEARNERS if k not in before or LEARNERS[k] is not before[k]]
+    clash = [k for k in new if is_builtin(k)]
+    if clash:
+        _restore(before)
+        raise PluginError(f"plugin {source!r} registers {clash}, the name of a built-in method; choose another name")
+    if not new:
+        raise PluginError(f"plugin {source!r} registers no learner (call rvf_tabular.learners.register_learner)")
+    module.__dict__.setdefault("_rvf_registered", new)
+    return new
+
+
+def _restore(before: dict) -> None:
+    LEARNERS.clear()
+    LEARNERS.update(before)

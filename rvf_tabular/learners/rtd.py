@@ -27,15 +27,21 @@ from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
+from scipy.special import expit
 
 from ..core.errors import DivergenceMonitor
 from ..core.returns import lambda_returns
-from ..core.rvf import (BOOTSTRAPS, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step, rvf_value_step,
+from ..core.rvf import (BOOTSTRAPS, rvf_window_recursion, omega_trace_step, rtd_td_error, rvf_backward, rvf_trace_step, rvf_value_step,
                         rvf_values, rvf_weights, sigmoid, omega_local_gradient)
-from ..processes.sampling import Episodes, as_paths, check_paths
-from .td import LearnerOutput, check_episode_inputs, check_rate, dot
+from ..core.checks import check_rate
+from ..processes.sampling import Episodes, as_paths, check_paths, episodes_of, per_visit
+from .inputs import check_episode_inputs
+from .output import LearnerOutput
+from .registry import Kernel
+from .td import dot
 
 __all__ = ["RTDConfig", "RTDState", "RTDStepInput", "rtd_step", "rtd_exact_update", "rtd", "ortd", "rtd_stream",
+           "rtd_steps", "ortd_steps", "needs_episodes", "rtd_kernel", "check_options", "window_values",
            "GRADS", "VIEWS", "BOOTSTRAPS", "sigmoid", "rvf_values", "rvf_weights", "rvf_trace_step",
            "omega_trace_step", "omega_local_gradient", "rvf_backward", "rtd_td_error"]
 
@@ -469,8 +475,6 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
     with ``omega (B, E + 1, F_beta)`` (learned beta) and ``beta (B, K)``: the emphasis of each step
     with the parameters of its episode's start (1 at a start, 0 on padding).
     """
-    from .gru import episodes_of
-
     options = {k: v for k, v in options.items() if k in OPTIONS or k == "w0"}
     w0 = options.pop("w0", 0.0)
     if stream.gamma is not None:
@@ -521,3 +525,122 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
     if cfg.learn_beta:
         extras["omega"] = Om
     return LearnerOutput(W, monitor.diverged_at, extras)
+
+
+# ---- the step factory (online view) and the whole-episode kernel ---------------------------------------------
+def needs_episodes(hyper: dict) -> bool:
+    """RTD options that need whole episodes (the kernel): the forward view, the exact gradient, the
+    threshold C, the reward-adjusted recursion."""
+    return (hyper.get("view") == "offline" or hyper.get("grad") == "exact"
+            or float(hyper.get("threshold") or 0.0) > 0.0 or bool(hyper.get("reward_adjust", False)))
+
+
+@dataclass
+class _Carry:
+    s: RTDState
+    record: dict
+
+    @property
+    def theta(self):
+        return self.s.theta
+
+    @property
+    def omega(self):
+        return self.s.omega
+
+
+def rtd_steps(hyper, B, gamma):
+    """RTD / O-RTD as a step factory: ``rtd_step`` (Algorithm 1, online view) with ``V = theta . x``
+    and ``beta = sigmoid(omega . x_beta)`` learned (``x_beta``: the value's features at this visit,
+    or the per-state table ``beta_features``), or ``beta`` given per state (O-RTD). ``lam`` is the
+    target (0: TD(0)'s, > 0: the lambda-return by the backward view). Records ``beta`` and ``vbeta``."""
+    if needs_episodes(hyper):
+        raise ValueError("RTD's step path runs the online view (grad='trace', view='online', threshold 0, "
+                         "no reward adjustment); the other options run on its whole-episode kernel")
+    fixed, table = hyper.get("beta"), hyper.get("beta_features")
+    if fixed is not None and table is not None:
+        raise ValueError("beta_features only applies to a learned beta; got a fixed beta as well")
+    if table is not None:
+        table = _feature_table("beta_features", table, np.asarray(table).shape[0] - 1)
+    cfg = RTDConfig(alpha=hyper["alpha"], alpha_beta=hyper.get("alpha_beta", 0.0) if fixed is None else 0.0,
+                    lam=hyper["lam"], gamma=gamma, bootstrap=hyper.get("bootstrap", "vbeta"),
+                    beta=None if fixed is None else "per-state", beta_reg=hyper.get("beta_reg", 0.0)).for_batch(B)
+    zeros, r_ = np.zeros(B), np.arange(B)
+
+    def init(th, om):
+        Fb = 0 if fixed is not None else (th.shape[1] if table is None else table.shape[1])
+        o = np.asarray(hyper.get("omega0", 0.0), dtype=np.float64)
+        if o.ndim > 1 or (o.ndim == 1 and o.shape != (Fb,)) or not np.all(np.isfinite(o)):
+            raise ValueError(f"omega0 must be a finite scalar or have shape ({Fb},), got {hyper.get('omega0')!r:.60}")
+        return _Carry(RTDState.start(th, np.broadcast_to(o, (B, Fb)).copy()), {})
+
+    def step(c, x, r, d, xn, start, active, s, s_next):
+        st = c.s
+        if fixed is not None:
+            xb = xbn = np.zeros((B, 0))
+            b, b1 = fixed[r_, s], fixed[r_, s_next]
+        else:
+            xb, xbn = (x, xn) if table is None else (table[s], table[s_next])
+            b, b1 = sigmoid(dot(st.omega, xb)), sigmoid(dot(st.omega, xbn))
+        new, bt, _ = rtd_step(st, RTDStepInput(x, xb, b, xn, b1, r, zeros, d, start, active), cfg)
+        c.s, c.record = new, {"beta": bt, "vbeta": new.vbeta}
+        return c
+    return init, step
+
+
+def ortd_steps(hyper, B, gamma):
+    """O-RTD as a step factory: ``rtd_steps`` with ``beta`` given per state (required)."""
+    if hyper.get("beta") is None:
+        raise ValueError("beta must be given for ortd: the fixed emphasis of each state (scalar or (n_states,) "
+                         "in [0, 1]; on a task, its beta)")
+    return rtd_steps(hyper, B, gamma)
+
+
+def check_options(settings: dict) -> None:
+    """A combination of RTD settings ``RTDConfig`` refuses (e.g. ``grad='exact'`` with ``view='online'``)
+    is one ``ValueError``."""
+    RTDConfig(**{k: v for k, v in settings.items() if k in OPTIONS and k not in ("alpha", "alpha_beta", "lam",
+                                                                                  "beta", "omega0")})
+
+
+def _accepts(inp):
+    if inp.checkpoints is not None:
+        return "it records per episode (checkpoints=None)"
+    if inp.episodes is not None or needs_episodes(inp.hyper):
+        return None
+    return "the online view on a stream runs on the step path"
+
+
+def _run(inp, learned: bool) -> LearnerOutput:
+    """``rtd`` (``learned``) / ``ortd`` on an ``Episodes`` batch (every option, probes), ``rtd_stream`` on a stream."""
+    h = {k: v for k, v in inp.hyper.items() if k in OPTIONS}
+    if inp.episodes is not None:
+        kw = dict(gamma=inp.gamma, probe=inp.probe, mdp=inp.mdp, on_divergence=inp.on_divergence)
+        if learned:
+            return rtd(inp.episodes, inp.features, inp.w0, beta_features=inp.hyper.get("beta_features"), **kw,
+                       **{k: v for k, v in h.items() if k != "beta"})
+        return ortd(inp.episodes, inp.features, inp.w0, **kw, **h)
+    if not learned and h.get("beta") is None:
+        ortd_steps(inp.hyper, 0, inp.gamma)                     # the one message for a missing beta
+    stream = per_visit(inp.stream, inp.features)
+    return rtd_stream(stream, on_divergence=inp.on_divergence, beta_features=inp.hyper.get("beta_features"),
+                      w0=inp.w0, **{**h, "gamma": inp.gamma})
+
+
+def rtd_kernel(learned: bool) -> Kernel:
+    """RTD's (``learned``) or O-RTD's whole-episode kernel: every option (the forward view, the exact
+    gradient, the threshold, the reward-adjusted recursion), and on an ``Episodes`` batch the
+    predictions along probe paths."""
+    return Kernel("whole episodes", _accepts, lambda inp: _run(inp, learned))
+
+
+def window_values(out: LearnerOutput, X, valid):
+    """RTD's V^beta at the end of feature windows (Eq. (value) restarted at each window's first valid
+    step, ``rvf_window_recursion``) with ``V = theta . x`` and ``beta = sigmoid(omega . x)`` of every
+    checkpoint of ``out``: ``X (P, L, F)``, ``valid (P, L)``; returns ``(V^beta (B K, P), weight (B K, P))``."""
+    B, K, F = out.weights.shape
+    P, L = valid.shape
+    Xh = X.reshape(P * L, F)
+    v = (Xh @ out.weights.reshape(B * K, F).T).reshape(P, L, B * K).transpose(2, 0, 1)
+    beta = expit(Xh @ out.omegas.reshape(B * K, F).T).reshape(P, L, B * K).transpose(2, 0, 1)
+    return rvf_window_recursion(v, beta, valid[None])

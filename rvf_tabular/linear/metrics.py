@@ -12,11 +12,10 @@ earlier (a truncation whose weight, ``prod (1 - beta)`` over the window, is repo
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import expit
 
-from ..core.rvf import rvf_window_recursion
+from ..core.stats import mean_and_se
 
-__all__ = ["rmsve", "rmsve_vbeta", "mean_and_stderr"]
+__all__ = ["rmsve", "rmsve_along_paths", "mean_and_stderr"]
 
 
 def rmsve(weights: np.ndarray, X: np.ndarray, v_true: np.ndarray) -> np.ndarray:
@@ -25,26 +24,22 @@ def rmsve(weights: np.ndarray, X: np.ndarray, v_true: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((pred - v_true) ** 2, axis=-1))
 
 
-def rmsve_vbeta(theta: np.ndarray, omega: np.ndarray, features, history: np.ndarray,
-                history_valid: np.ndarray, ages: np.ndarray, v_true: np.ndarray, chunk: int = 250):
-    """RMSVE of ``V^beta`` along the trajectories that end at the ground-truth states.
+def rmsve_along_paths(path_values, out, features, history: np.ndarray, history_valid: np.ndarray, ages: np.ndarray,
+                      v_true: np.ndarray, chunk: int = 250):
+    """RMSVE of a path learner's prediction (``Learner.path_values``: RTD's ``V^beta``) along the
+    trajectories that end at the ground-truth states, at each checkpoint of ``out`` (``(B, K)``).
 
-    ``theta, omega (B, K, F)``; ``history (N, L, 4)``, ``history_valid (N, L)``, ``ages (N,)``.
-    Returns ``(rmsve (B, K), truncated_weight (B, K))``, the second the mean over states of the weight
-    ``V^beta`` puts on a window start that is not the episode start.
+    ``history (N, L, 4)``, ``history_valid (N, L)``, ``ages (N,)``. Returns ``(rmsve (B, K),
+    truncated_weight (B, K))``, the second the mean over states of the weight the prediction puts on a
+    window start that is not the episode start.
     """
-    B, K, F = theta.shape
+    B, K, F = out.weights.shape
     N, L = history_valid.shape
-    Th = theta.reshape(B * K, F).T   # (F, B K)
-    Om = omega.reshape(B * K, F).T
     sq = np.zeros((B * K,))
     trunc = np.zeros((B * K,))
     for lo in range(0, N, chunk):
         hi = min(N, lo + chunk)
-        Xh = features(history[lo:hi]).reshape((hi - lo) * L, F)
-        v = (Xh @ Th).reshape(hi - lo, L, B * K).transpose(2, 0, 1)          # (BK, n, L)
-        beta = expit(Xh @ Om).reshape(hi - lo, L, B * K).transpose(2, 0, 1)
-        vb, w0 = rvf_window_recursion(v, beta, history_valid[lo:hi][None])
+        vb, w0 = path_values(out, features(history[lo:hi]), history_valid[lo:hi])
         sq += ((vb - v_true[lo:hi]) ** 2).sum(axis=1)
         trunc += (w0 * (ages[lo:hi] >= L)).sum(axis=1)
     return np.sqrt(sq / N).reshape(B, K), (trunc / N).reshape(B, K)
@@ -52,8 +47,6 @@ def rmsve_vbeta(theta: np.ndarray, omega: np.ndarray, features, history: np.ndar
 
 def mean_and_stderr(values: np.ndarray, axis: int = 0):
     """Mean and standard error along ``axis`` (``rvf_tabular.core.stats.mean_and_se``; NaN s.e. below two values)."""
-    from ..core.stats import mean_and_se
-
     mean, se = mean_and_se(values, axis=axis)
     mean = np.asarray(mean, dtype=np.float64)
     return mean, (np.full(mean.shape, np.nan) if se is None else np.asarray(se, dtype=np.float64))

@@ -1,54 +1,36 @@
-"""Searching and scoring the linear learners on CartPole: the paper's grids, RMSVE with divergence by
-magnitude, best-by-grid selection and paired comparisons. Used by ``experiments.cartpole`` (fully
-observed) and ``experiments.cartpole_po`` (partially observed).
+"""Searching and scoring the linear learners on CartPole: RMSVE with divergence by magnitude,
+best-by-grid selection and paired comparisons. Used by ``experiments.cartpole`` (fully observed) and
+``experiments.cartpole_po`` (partially observed). The grid each method is searched on is its
+``cartpole`` protocol's in the learner registry (the paper's appendix "Policy Evaluation"), or its own.
 
-* ``PAPER_GRIDS`` / ``grid(method)``: the grid each method is searched on (appendix "Policy Evaluation").
 * ``GroundTruth``: Monte Carlo values of on-policy states and what the learner observes of them.
-* ``score_configs(method, stream, features, configs, truth, ...)``: every config on every sample in one
-  batch; RMSVE of V at checkpoints (and of V^beta for RTD); a sample whose prediction on a
-  ground-truth state leaves ``[-bound, bound]`` (``rvf_tabular.core.errors.value_bound``) is diverged.
+* ``score_configs(spec, stream, features, configs, truth, ...)``: every config on every sample in one
+  batch; RMSVE of V at checkpoints, and for a learner that predicts along paths (``path_values``:
+  RTD's V^beta) along the trajectories that lead to the ground-truth states; a sample whose
+  prediction on a ground-truth state leaves ``[-bound, bound]`` (``core.errors.value_bound``) is diverged.
 * ``best_config``: the config with the lowest mean final RMSVE among those with no diverged sample.
-* ``paired_difference`` and ``verdict``: ``"RVF vs TD(0): -0.016 +- 0.003, better"``.
+* ``paired_comparison`` and ``verdict``: ``"RTD vs TD(0): -0.016 +- 0.003, better"``.
 """
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import expit
 
+from ..core import stats
 from ..core.errors import divergence_bound
-from ..learners.registry import get_learner, learner_names, run_stream
-from .metrics import rmsve_vbeta
+from ..learners import method, run
+from .metrics import rmsve_along_paths
 
-__all__ = ["PAPER_GRIDS", "grid", "GroundTruth", "Evaluation", "score_configs", "best_config",
-           "paired_difference", "verdict", "Progress"]
+__all__ = ["PROTOCOL", "GroundTruth", "Evaluation", "score_configs", "best_config", "paired_comparison", "verdict"]
+
+PROTOCOL = "cartpole"
 
 #: the bound of the one divergence rule on the learners' weights over CartPole's features (weights of
 #: 1e6 are a blow-up that overflows a few hundred transitions later); predictions are held to ``bound``
 WEIGHT_BOUND = 1e6
-
-PAPER_GRIDS = {"alpha": (1e-4, 5e-4, 1e-3, 5e-3, 1e-2, 5e-2),
-               "alpha_beta": (1e-4, 1e-3, 5e-3, 1e-2),
-               "lam": (0.1, 0.4, 0.7, 0.9)}
-
-
-def grid(method: str, grids: dict = PAPER_GRIDS) -> list[dict]:
-    """The hyper-parameter settings searched for ``method``: alpha for TD(0); alpha x lambda for the
-    TD(lambda) variants; alpha x alpha_beta for RTD(0)."""
-    if method == "td0":
-        return [{"alpha": a} for a in grids["alpha"]]
-    if method in ("td_lambda", "true_online_td_lambda"):
-        return [{"alpha": a, "lam": l} for a, l in itertools.product(grids["alpha"], grids["lam"])]
-    if method == "rtd":
-        return [{"alpha": a, "alpha_beta": b} for a, b in itertools.product(grids["alpha"], grids["alpha_beta"])]
-    if method not in learner_names("stream"):
-        raise ValueError(f"method must be one of {learner_names('stream')}, got {method!r}")
-    keys = [k for k in get_learner(method).defaults if k in grids]     # a learner registered by a user
-    return [dict(zip(keys, v)) for v in itertools.product(*(grids[k] for k in keys))]
-
 
 @dataclass(frozen=True)
 class GroundTruth:
@@ -74,7 +56,7 @@ class Evaluation:
     (C, n, N)`` (beta on the ground-truth states at the end); None for the other methods.
     """
 
-    method: str
+    method: str     # the method spec
     configs: list
     checkpoints: np.ndarray
     rmsve: np.ndarray
@@ -91,17 +73,21 @@ class Evaluation:
         return self.diverged_at < 0
 
 
-def score_configs(method: str, stream, features, configs: list, truth: GroundTruth, *, gamma: float,
-             checkpoints, bound: float, vbeta_checkpoints=None, bootstrap: str = "v",
-             step_scale: float = 1.0) -> Evaluation:
+def score_configs(spec: str, stream, features, configs: list, truth: GroundTruth, *, gamma: float,
+                  checkpoints, bound: float, vbeta_checkpoints=None, bootstrap: str = "v",
+                  step_scale: float = 1.0) -> Evaluation:
     """Run every config of ``configs`` on every sample of ``stream`` as one batch and score it.
 
-    Row ``c n + i`` is config ``c`` on sample ``i`` (all configs share the streams). Step sizes are
-    used as ``alpha * step_scale`` (and ``alpha_beta * step_scale``). A row is diverged at the first
+    Row ``c n + i`` is config ``c`` on sample ``i`` (all configs share the streams); the settings the
+    method's ``cartpole`` protocol fixes apply to every row (RTD: ``lam = 0``, RTD(0), as in the
+    paper's appendix), and ``bootstrap`` to a learner that has that setting. Step sizes are used as
+    ``alpha * step_scale`` (and ``alpha_beta * step_scale``). A row is diverged at the first
     checkpoint where the learner found its weights non-finite or huge, where ``|V|`` on a ground-truth
-    state exceeds ``bound``, or (RTD) where V^beta's RMSVE exceeds ``bound`` or is non-finite.
+    state exceeds ``bound``, or (a path learner) where its RMSVE along paths exceeds ``bound`` or is
+    non-finite.
     """
     t0 = time.perf_counter()
+    m = method(spec)
     n = stream.shape[0]
     C = len(configs)
     ck = np.asarray(checkpoints, dtype=np.int64)
@@ -110,35 +96,36 @@ def score_configs(method: str, stream, features, configs: list, truth: GroundTru
     for k in ("alpha", "alpha_beta"):
         if k in per_row:
             per_row[k] = per_row[k] * float(step_scale)
-    if method == "rtd":
-        per_row.setdefault("lam", 0.0)   # CartPole's RTD is RTD(0) (the paper's appendix)
+    fixed = dict(m.protocol(PROTOCOL).fixed)
+    if "bootstrap" in m.learner.defaults:
+        fixed["bootstrap"] = bootstrap
     with divergence_bound(WEIGHT_BOUND):
-        out = run_stream(method, stream, features, gamma=gamma, checkpoints=ck, rows=rows,
-                         bootstrap=bootstrap, on_divergence="mark", **per_row)
+        out = run(spec, stream, features, gamma=gamma, checkpoints=ck, rows=rows, on_divergence="mark",
+                  **{**fixed, **per_row})
     X = features(truth.observed)
     with np.errstate(over="ignore", invalid="ignore"):
         pred = np.einsum("bkf,nf->bkn", out.weights, X)
         err = np.sqrt(np.mean((pred - truth.values) ** 2, axis=-1))            # (R, K)
         bad = ~(np.abs(pred) <= bound).all(axis=-1)                             # (R, K)
     div = _first_bad(bad, ck, out.diverged_at)
-    res = Evaluation(method, list(configs), ck, err.reshape(C, n, -1), div.reshape(C, n))
-    if method == "rtd":
+    res = Evaluation(spec, list(configs), ck, err.reshape(C, n, -1), div.reshape(C, n))
+    if m.learner.path_values is not None:
         vb_ck = ck if vbeta_checkpoints is None else np.asarray(vbeta_checkpoints, dtype=np.int64)
         idx = np.searchsorted(ck, vb_ck)
         if np.any(idx >= ck.size) or np.any(ck[np.minimum(idx, ck.size - 1)] != vb_ck):
             raise ValueError(f"vbeta_checkpoints must be a subset of checkpoints, got {vbeta_checkpoints!r}")
         with np.errstate(over="ignore", invalid="ignore"):
-            eb, trunc = rmsve_vbeta(out.weights[:, idx], out.omegas[:, idx], features, truth.history,
-                                    truth.history_valid, truth.ages, truth.values)
+            eb, trunc = rmsve_along_paths(m.learner.path_values, out.pick(idx), features, truth.history,
+                                          truth.history_valid, truth.ages, truth.values)
             bad_b = np.zeros_like(bad)
             bad_b[:, idx] = ~(eb <= bound)
-            beta = expit(np.einsum("bf,nf->bn", out.omegas[:, -1], X))
+            beta = expit(np.einsum("bf,nf->bn", out.omegas[:, -1], X)) if out.omegas is not None else None
         div = _first_bad(bad | bad_b, ck, div)
         res.diverged_at = div.reshape(C, n)
         res.vbeta_checkpoints = vb_ck
         res.rmsve_vbeta = eb.reshape(C, n, -1)
         res.truncated_weight = trunc[:, -1].reshape(C, n)
-        res.beta_final = beta.reshape(C, n, -1)
+        res.beta_final = None if beta is None else beta.reshape(C, n, -1)
     res.seconds = time.perf_counter() - t0
     return res
 
@@ -160,15 +147,13 @@ def best_config(ev: Evaluation, score: str = "rmsve"):
     return (min(cand, key=lambda i: means[i]) if cand else None), means
 
 
-def paired_difference(x: np.ndarray, y: np.ndarray, ok: np.ndarray) -> dict:
+def paired_comparison(x: np.ndarray, y: np.ndarray, ok: np.ndarray) -> dict:
     """Mean and standard error over samples of ``x - y`` (paired: same samples, same ground truth),
-    on the samples ``ok`` where neither diverged."""
-    from ..core.stats import paired_difference as paired
-
+    on the samples ``ok`` where neither diverged (``stats.paired_difference``); ``stderr``, ``samples``."""
     x, y = np.asarray(x, dtype=np.float64)[ok], np.asarray(y, dtype=np.float64)[ok]
     if x.size < 2:
         return {"mean": None, "stderr": None, "samples": int(x.size)}
-    d = paired(x, y)
+    d = stats.paired_difference(x, y)
     return {"mean": d["mean"], "stderr": d["se"], "samples": d["n"]}
 
 
@@ -180,22 +165,3 @@ def verdict(name_x: str, name_y: str, diff: dict, digits: int = 3) -> str:
         return f"{name_x} vs {name_y}: not enough samples that did not diverge ({diff['samples']})"
     word = "better" if m + 2 * s < 0 else "worse" if m - 2 * s > 0 else "no clear difference"
     return f"{name_x} vs {name_y}: {m:+.{digits}f} +- {s:.{digits}f}, {word}"
-
-
-class Progress:
-    """``progress(done, total)`` callback logging ``label: done/total, elapsed s, ETA s`` via ``log``,
-    at most every ``every`` seconds (and always at the end)."""
-
-    def __init__(self, label: str, log, every: float = 0.0):
-        self.label, self.log, self.every = label, log, float(every)
-        self.t0 = time.perf_counter()
-        self.last = -np.inf
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.perf_counter() - self.t0
-        if done < total and now - self.last < self.every:
-            return
-        self.last = now
-        eta = now * (total - done) / done if done else float("nan")
-        self.log(f"{self.label}: {done}/{total} ({100.0 * done / total:.0f}%), elapsed {now:.1f} s, "
-                 f"ETA {eta:.1f} s")

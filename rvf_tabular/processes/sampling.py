@@ -22,7 +22,8 @@ import numpy as np
 from .mdp import TabularMDP
 
 __all__ = ["UNIFORM_BLOCK", "Episodes", "TransitionStream", "Paths", "seed_streams", "evaluation_stream",
-           "sample_episodes", "inverse_cdf", "cdf_knots", "as_paths", "check_paths", "paths_from_episodes", "path_from_start"]
+           "sample_episodes", "inverse_cdf", "cdf_knots", "as_paths", "check_paths", "paths_from_episodes", "path_from_start",
+           "episodes_of", "per_visit"]
 
 UNIFORM_BLOCK = 64
 
@@ -168,11 +169,6 @@ class TransitionStream:
                                 take(self.terminated), take(self.starts), take(self.valid), take(self.discounts),
                                 take(self.x), take(self.x_next), self.n_states, self.gamma)
 
-    @property
-    def first(self) -> np.ndarray:
-        """``(B, T)`` True where ``s_t`` starts an episode (``starts``)."""
-        return self.starts
-
     @cached_property
     def last(self) -> np.ndarray:
         """``(B, T)`` True on the transition that ends an episode (a valid terminated one)."""
@@ -212,6 +208,42 @@ class TransitionStream:
                    rewards=lay(ep.rewards, 0.0, np.float64), terminated=valid & (next_states == ep.n_states),
                    starts=lay(np.broadcast_to(np.arange(T) == 0, (B, E, T)), False, bool), valid=valid,
                    discounts=lay(ep.discounts, 0.0, np.float64), n_states=ep.n_states)
+
+
+def episodes_of(streams):
+    """Each row's episodes as padded arrays: ``x (B, E, T, F)``, ``rewards``, ``discounts``, ``mask``
+    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``."""
+    B, K = streams.shape
+    E, F, n = streams.n_episodes, streams.n_features, streams.n_states
+    if streams.x is None or n is None:
+        raise ValueError("episodes_of needs a stream of per-visit features (stream.x) and state indices")
+    idx = np.broadcast_to(np.arange(K), (B, K))
+    start = np.maximum.accumulate(np.where(streams.starts, idx, 0), axis=1)
+    pos = idx - start
+    v = streams.valid
+    lengths = np.zeros((B, E), dtype=np.int64)
+    b_idx = np.broadcast_to(np.arange(B)[:, None], (B, K))
+    np.add.at(lengths, (b_idx[v], streams.episode[v]), 1)
+    T = max(int(lengths.max()), 1)
+    x = np.zeros((B, E, T, F))
+    rewards, discounts = np.zeros((B, E, T)), np.zeros((B, E, T))
+    mask = np.zeros((B, E, T), dtype=bool)
+    states = np.full((B, E, T), n, dtype=np.int64)
+    at = (b_idx[v], streams.episode[v], pos[v])
+    x[at], rewards[at], discounts[at], mask[at], states[at] = (streams.x[v], streams.rewards[v],
+                                                               streams.discounts[v], True, streams.states[v])
+    return x, rewards, discounts, mask, states, lengths
+
+
+def per_visit(stream: TransitionStream, features) -> TransitionStream:
+    """``stream`` with per-visit features: its own (``features`` None), or those of a feature table
+    ``(n_states + 1, F)`` indexed by its states (zero where an episode terminates)."""
+    if features is None:
+        return stream
+    X = features[stream.states]
+    Xn = np.where(stream.terminated[..., None], 0.0, features[stream.next_states])
+    return TransitionStream(stream.states, stream.next_states, stream.rewards, stream.terminated, stream.starts,
+                            stream.valid, stream.discounts, X, Xn, stream.n_states, stream.gamma)
 
 
 def sample_episodes(mdp: TabularMDP, rngs: list[np.random.Generator], episodes: int,

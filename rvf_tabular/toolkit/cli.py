@@ -9,12 +9,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..learners.plugins import PluginError
-from ..learners.registry import load_plugin
+from ..learners import EARLIER_NAMES, LEARNERS, learner_names, method_key, parse_method, resolve_alias
+from ..learners import settings as st
+from ..learners.plugins import PluginError, load_plugin
 
 __all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
-           "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem"]
+           "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem", "parse_methods",
+           "note_aliases", "setting_flag"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -206,3 +208,70 @@ def load_plugins(parser, plugins, load=None) -> list:
         except PluginError as exc:
             parser.error(f"--plugin: {exc}")
     return names
+
+
+def parse_methods(parser, text: str, *, driver: str = "task") -> list[str]:
+    """``--methods``: comma-separated specs ``name[:key=value...]`` of learners that run on the
+    experiment's data (``learner_names(driver)``; call it after ``load_plugins``, so a plugin's names
+    are allowed), each checked against its learner's settings and allowed values. Returns the
+    canonical specs (``learners.method_key``) in the given order; ``note_aliases`` then says what
+    earlier names now mean.
+
+    An empty name (``td0,,rtd``), an unknown name, a name that cannot run on the data, a bad
+    setting, or a method given twice is ``parser.error`` (one line, exit 2) before anything runs.
+    Twice means the same canonical spec: an earlier name and its current spec (``etd_fixed`` and
+    ``etd:interest=fixed``), or the same settings in another order or spelling (``rtd:lam=0.9:view=offline``
+    and ``rtd:view=offline:lam=0.90``).
+    """
+    allowed = learner_names(driver)
+    items = [t.strip() for t in str(text).split(",")]
+    canonical, by_content = {}, {}
+    for t in items:
+        if not t or t in canonical:
+            continue                                   # empty or repeated: parse_names says so below
+        spec = EARLIER_NAMES[t][0] if t in EARLIER_NAMES else t    # the note waits until the list is good
+        name = spec.split(":")[0]
+        if name not in allowed:
+            if name in LEARNERS:
+                parser.error(f"argument --methods: {name!r} cannot run on this experiment's data (it has no "
+                             f"step factory or kernel for it); methods here: {','.join(allowed)}")
+            parser.error(f"argument --methods: expected methods from {','.join(allowed)} (optionally "
+                         f"name:key=value), got {t!r}")
+        try:
+            name, fixed = parse_method(spec)
+        except ValueError as exc:
+            parser.error(f"argument --methods: {exc}")
+        key = method_key(name, fixed)
+        # the same settings in another order are the same method: map both to the first one's spec
+        content = method_key(name, dict(sorted(fixed.items())))
+        canonical[t] = by_content.setdefault(content, key)
+    return parse_names(parser, "--methods", text, list(allowed) + list(canonical.values()), canonical, "methods")
+
+
+def note_aliases(text: str, *, context: str = "tasks") -> None:
+    """Say once, on stderr, what each earlier name in ``--methods`` now means (``learners.resolve_alias``);
+    call it when every argument has been checked, so that a bad argument is the only line."""
+    for t in str(text).split(","):
+        resolve_alias(t.strip(), context=context)
+
+
+def setting_flag(kind) -> dict:
+    """argparse keywords (``type``, ``choices`` or ``action``) for one setting of a learner, from its
+    declared allowed values (``learners.settings``): a number in its range, an integer, a choice, a
+    flag for a boolean."""
+    inner = kind.kind if isinstance(kind, st.Optional) else kind
+    if isinstance(inner, st.Boolean):
+        return dict(action=argparse.BooleanOptionalAction)
+    if isinstance(inner, st.Choice):
+        return dict(choices=inner.values)
+    if isinstance(inner, st.Integer):
+        return dict(type=int_in(inner.lo if inner.lo is not None else -2**31, inner.hi if inner.hi is not None else 2**31))
+    if isinstance(inner, st.Real):
+        def parse(text):
+            value = _number(text, float)
+            if not inner.allows(value):
+                raise argparse.ArgumentTypeError(f"expected {inner.describe()}, got {text!r}")
+            return value
+        parse.__name__ = inner.describe()
+        return dict(type=parse)
+    return dict(type=str)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_json_atomic", "write_bytes_atomic", "save_figure_atomic", "to_jsonable",
+__all__ = ["write_json_atomic", "write_bytes_atomic", "write_text_atomic", "save_figure_atomic", "to_jsonable",
            "remove_stale_temporaries", "run_header", "machine_info"]
 
 
@@ -69,6 +69,11 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (``write_bytes_atomic``)."""
+    return write_bytes_atomic(path, text.encode())
 
 
 def write_json_atomic(path, data) -> Path:

@@ -80,13 +80,16 @@ def plain_log_labels(ax, axis: str = "y") -> None:
     a.set_minor_formatter(ticker.NullFormatter())
 
 
-def band(ax, x, mean, se=None, *, method: str = "", label=None, color=None, marker=None, n_markers: int = 8):
-    """Plot mean(x) with a +-1 s.e. band; markers every len(x)/n_markers points (for print in grey)."""
+def band(ax, x, mean, se=None, *, method: str = "", label=None, style=None, color=None, marker=None,
+         n_markers: int = 8):
+    """Plot mean(x) with a +-1 s.e. band; markers every len(x)/n_markers points (for print in grey).
+    ``style``: a ``learners.Style`` (colour, marker, line style); ``color`` / ``marker`` override it."""
     x, mean = np.asarray(x, float), np.asarray(mean, float)
-    color = color or COLORS.get(method)
-    marker = marker or MARKERS.get(method)
+    linestyle = "-" if style is None else style.linestyle
+    color = color or (style.color if style is not None else COLORS.get(method))
+    marker = marker or (style.marker if style is not None else MARKERS.get(method))
     every = max(1, len(x) // n_markers)
-    line, = ax.plot(x, mean, color=color, marker=marker, markevery=every, ms=4, lw=1.3,
+    line, = ax.plot(x, mean, color=color, marker=marker, markevery=every, ms=4, lw=1.3, linestyle=linestyle,
                     label=label if label is not None else label_for(method))
     if se is not None:
         se = np.nan_to_num(np.asarray(se, float), nan=0.0)

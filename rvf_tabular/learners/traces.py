@@ -1,34 +1,24 @@
-r"""The RVF's peers as step functions: Preferential TD, Emphatic TD(lambda), TD(lambda) with a
-state-dependent lambda, LSTD(lambda).
+r"""The linear-trace learners: Preferential TD, Emphatic TD(lambda), TD(lambda) with a state-dependent
+lambda, as one update with a trace rule each.
 
-Each learner is a small step function over arrays with a leading batch axis (seeds x hyper-parameter
-rows, in lock-step, per-row step size) and a stream-step factory that the one stream driver
-(``rvf_tabular.learners.run_stream``) runs over a ``sampling.TransitionStream``; the driver owns the
-checkpoints and the divergence rule (``rvf_tabular.core.errors``). They are registered in
-``rvf_tabular.learners`` as ``ptd``, ``etd``, ``td_lambda_sd`` and ``lstd_lambda``. A per-state
-parameter (``beta``, ``lam``, ``interest``) is a scalar, an ``(n_states,)`` array or a
-``(B, n_states)`` array (one row per batch row); it is read at the state ``s_t`` of each step, so
-these learners need streams of state indices (tabular, or a task's noisy observations).
+Every one is ``td.trace_td_step`` (``e_t = decay_t e_{t-1} + m_t x_t``, ``w <- w + alpha delta_t e_t``)
+with a *trace rule* for the decay and the emphasis ``m_t``, so rows of different trace learners can
+run in one lock-step batch (``stacked_trace``), every row computing what its learner computes alone.
+A per-state parameter (``beta``, ``lam``, ``interest``) is a ``(B, n_states + 1)`` table read at the
+state ``s_t`` of each step (``core.checks.state_table``), so these learners need streams of state
+indices (tabular, or a task's noisy observations).
 
 Recursions (``x_t`` the features at step t, ``delta_t = r_{t+1} + gamma_{t+1} w.x_{t+1} - w.x_t``,
 ``gamma_{t+1} = 0`` into the terminal state, traces reset at every episode start):
 
-* PTD (Anand & Precup 2021, backward view):  ``e_t = beta_t x_t + gamma (1 - beta_t) e_{t-1}``,
-  ``w <- w + alpha delta_t e_t``;
+* PTD (Anand & Precup 2021, backward view):  ``e_t = beta_t x_t + gamma (1 - beta_t) e_{t-1}``;
 * ETD(lambda) on-policy (Sutton, Mahmood & White 2016: their follow-on, emphasis and trace equations, rho = 1):
   ``F_t = gamma F_{t-1} + i_t``, ``M_t = lambda_t i_t + (1 - lambda_t) F_t``,
-  ``e_t = gamma lambda_t e_{t-1} + M_t x_t``, ``w <- w + alpha delta_t e_t``;
-* TD(lambda) with a state-dependent lambda: ``e_t = gamma lambda_t e_{t-1} + x_t``
-  (``td.td_lambda_step`` with a per-step decay);
-* LSTD(lambda) (Boyan 2002): ``A = sum_t e_t (x_t - gamma_{t+1} x_{t+1})^T``, ``b = sum_t e_t r_{t+1}``,
-  ``w = A^+ b`` after each episode.
-
-The first three are one update, ``td.trace_td_step`` (``e_t = decay_t e_{t-1} + m_t x_t``), with a
-*trace rule* each for the decay and the emphasis ``m_t``; so rows of different trace learners can
-run in one lock-step batch (``stacked_trace``), every row computing what its learner computes alone.
+  ``e_t = gamma lambda_t e_{t-1} + M_t x_t``;
+* TD(lambda) with a state-dependent lambda: ``e_t = gamma lambda_t e_{t-1} + x_t``.
 
 PTD with gamma = 1 has the RVF paper's trace, Eq. (trace), exactly; the two differ in the TD error:
-PTD's ``delta`` is TD(0)'s, RTD's is measured from ``V^beta(s_t)`` (``rvf_tabular.learners.rtd``).
+PTD's ``delta`` is TD(0)'s, RTD's is measured from ``V^beta(s_t)`` (``learners.rtd``).
 """
 from __future__ import annotations
 
@@ -36,31 +26,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .td import _numbers, trace_td_step
+from .td import trace_td_step
 
-__all__ = ["ptd_coefficients", "ptd_step", "etd_emphasis", "etd_step", "lstd_accumulate", "state_table",
-           "TraceRule", "ptd_trace", "etd_trace", "td_lambda_sd_trace", "trace_stream", "stacked_trace", "lstd_lambda_stream",
-           "PER_STATE_UPPER"]
-
-#: the largest value each per-state parameter may take (None: no upper limit)
-PER_STATE_UPPER = {"beta": 1.0, "lam": 1.0, "interest": None}
+__all__ = ["td_expected", "ptd_expected", "etd_expected", "ptd_coefficients", "etd_emphasis", "etd_emphasis_ahead", "TraceRule", "TraceCarry", "ptd_trace",
+           "etd_trace", "td_lambda_sd_trace", "trace_stream", "stacked_trace"]
 
 
-# ---- step functions ---------------------------------------------------------------------------------
 def ptd_coefficients(beta, gamma):
     """PTD's trace coefficients: the decay ``gamma (1 - beta_t)`` and the emphasis ``beta_t``."""
     return gamma * (1.0 - beta), beta
-
-
-def ptd_step(w, e, x, r, discount, x_next, alpha, beta, gamma, active):
-    """Preferential TD, backward view (Anand & Precup 2021, the PTD algorithm box):
-
-    ``e_t = beta_t x_t + gamma (1 - beta_t) e_{t-1}``;  ``delta_t = r + discount w.x' - w.x``;
-    ``w <- w + alpha delta_t e_t`` on active rows. ``beta``, ``gamma``, ``alpha``: ``(B,)``.
-    Returns ``(w, e)``. (``td.trace_td_step`` with ``ptd_coefficients``.)
-    """
-    decay, m = ptd_coefficients(beta, gamma)
-    return trace_td_step(w, e, x, r, discount, x_next, alpha, decay, m, active)
 
 
 def etd_emphasis(F, lam, interest, gamma):
@@ -70,61 +44,14 @@ def etd_emphasis(F, lam, interest, gamma):
     return F, lam * interest + (1.0 - lam) * F
 
 
-def etd_step(w, e, F, x, r, discount, x_next, alpha, lam, interest, gamma, active):
-    """On-policy emphatic TD(lambda) (Sutton, Mahmood & White 2016, ETD(lambda) with rho = 1):
-
-    ``F_t = gamma F_{t-1} + i(S_t)`` (follow-on trace), ``M_t = lambda_t i(S_t) + (1 - lambda_t) F_t``
-    (emphasis, ``etd_emphasis``), ``e_t = gamma lambda_t e_{t-1} + M_t x_t``,
-    ``w <- w + alpha delta_t e_t`` (``td.trace_td_step``). ``F`` (B,) enters as ``F_{t-1}`` (0 at an
-    episode start). Returns ``(w, e, F, M)``.
-    """
-    F, M = etd_emphasis(F, lam, interest, gamma)
-    w, e = trace_td_step(w, e, x, r, discount, x_next, alpha, gamma * lam, M, active)
-    return w, e, F, M
-
-
-def lstd_accumulate(A, b, z, x, r, discount, x_next, decay, active):
-    """LSTD(lambda) statistics (Boyan 2002): ``z_t = gamma lambda_t z_{t-1} + x_t``,
-    ``A <- A + z_t (x_t - discount x_{t+1})^T``, ``b <- b + z_t r_{t+1}`` on active rows.
-    ``A (B, F, F)``, ``b, z (B, F)``, ``decay = gamma lambda_t (B,)``. Returns ``(A, b, z)``."""
-    z = decay[:, None] * z + x
-    zm = np.where(active[:, None], z, 0.0)
-    A = A + np.einsum("bf,bg->bfg", zm, x - discount[:, None] * x_next)
-    return A, b + zm * r[:, None], z
-
-
-def state_table(name: str, value, batch: int, n_states: int, upper: float | None = 1.0) -> np.ndarray:
-    """A per-state parameter as a ``(batch, n_states + 1)`` table (last column, the terminal / padding
-    state, 0). ``value``: scalar, ``(n_states,)``, ``(batch, n_states)`` or ``(batch, 1)`` (one constant
-    per row), finite, >= 0, <= ``upper``."""
-    arr = _numbers(name, value)
-    if arr.shape not in ((), (n_states,), (batch, n_states), (batch, 1)):
-        raise ValueError(f"{name} must be a scalar, shape ({n_states},), ({batch}, {n_states}) or ({batch}, 1), "
-                         f"got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or (upper is not None and np.any(arr > upper)):
-        allowed = f"[0, {upper:g}]" if upper is not None else ">= 0"
-        raise ValueError(f"{name} must hold values in {allowed}, got {np.asarray(value).tolist()!r}")
-    out = np.zeros((batch, n_states + 1))
-    out[:, :n_states] = np.broadcast_to(arr, (batch, n_states))
-    return out
-
-
-# ---- stream-step factories (the protocol of ``rvf_tabular.learners``) --------------------------------
 @dataclass
-class Carry:
-    """What a peer's step carries: the weights ``theta``, its trace ``e`` (LSTD: ``z``), LSTD's
-    statistics ``A`` and ``b``, and ``record`` (per-step values the driver keeps in ``extras``, e.g.
-    ETD's emphasis)."""
+class TraceCarry:
+    """What a trace learner's step carries: the weights ``theta``, its trace ``e`` and ``record``
+    (per-step values the driver keeps in ``extras``, e.g. ETD's emphasis)."""
 
     theta: np.ndarray
     e: np.ndarray
-    A: np.ndarray | None = None
-    b: np.ndarray | None = None
     record: dict = field(default_factory=dict)
-
-
-def _rows(B):
-    return np.arange(B)
 
 
 @dataclass(frozen=True)
@@ -246,7 +173,7 @@ def stacked_trace(parts, records: bool = False):
                 for k in getattr(rule, "records", ()) if records else ():
                     kept.setdefault(k, np.zeros((states.shape[1], B)))[:, sl] = a
         any_emphasis = bool(ahead) or any(r.emphasis is not None for r in rules)
-        r_ = _rows(B)
+        r_ = np.arange(B)
 
         def coefficients(s, t):
             emp = emphasis[r_, s] if any_emphasis else None
@@ -255,25 +182,26 @@ def stacked_trace(parts, records: bool = False):
             return decay[r_, s], emp
 
         alpha = np.concatenate([h["alpha"] for _, h, _ in parts])
-        return (lambda th, om: Carry(th, np.zeros_like(th))), _trace_step(alpha, coefficients, kept)
+        return (lambda th, om: TraceCarry(th, np.zeros_like(th))), _trace_step(alpha, coefficients, kept)
     return factory
 
 
-def lstd_lambda_stream(hyper, B, gamma):
-    """LSTD(lambda) (``lstd_accumulate``): after each episode ``w = A^+ b`` (minimum-norm least-squares
-    solution, ``numpy.linalg.pinv``) of the statistics of all episodes so far; ``w0`` before any."""
-    decay, r_ = gamma * hyper["lam"], _rows(B)
+# ---- the expected trace of each rule (for the expected update, ``theory.expected_update``) --------------
+# ``(c, kappa)``: each state's trace decay and the expected trace weight summed over its visits per
+# episode, for transitions ``P (n, n)`` among non-terminal states, discount ``gamma`` and visits ``d (n,)``
+# (the trace is ``e_t = c(S_t) e_{t-1} + g_t x_t`` and ``kappa(s) = E[sum_t 1{S_t = s} g_t]``).
+def td_expected(P, gamma, d, lam):
+    """TD(lambda): ``c = gamma lambda(s)``, ``g = 1``, so ``kappa = d``."""
+    return gamma * np.broadcast_to(lam, d.shape), d
 
-    def init(th, om):
-        F = th.shape[1]
-        return Carry(th, np.zeros((B, F)), A=np.zeros((B, F, F)), b=np.zeros((B, F)))
 
-    def step(c, x, r, d, xn, start, active, s, end):
-        z = np.where(start[:, None], 0.0, c.e)
-        c.A, c.b, c.e = lstd_accumulate(c.A, c.b, z, x, r, d, xn, decay[r_, s], active)
-        rows = np.flatnonzero(end & active)
-        if rows.size:
-            c.theta = c.theta.copy()
-            c.theta[rows] = np.einsum("bfg,bg->bf", np.linalg.pinv(c.A[rows]), c.b[rows])
-        return c
-    return init, step
+def ptd_expected(P, gamma, d, beta):
+    """PTD: ``c = gamma (1 - beta(s))``, ``g = beta(s)``, so ``kappa = beta d``."""
+    return gamma * (1.0 - beta), beta * d
+
+
+def etd_expected(P, gamma, d, lam, interest):
+    """ETD(lambda): ``c = gamma lambda(s)``, ``g = M_t``, so ``kappa = lambda i d + (1 - lambda) f`` with the
+    expected follow-on summed over visits ``f = (I - gamma P^T)^{-1} (i d)``."""
+    f = np.linalg.solve(np.eye(P.shape[0]) - gamma * P.T, interest * d)
+    return gamma * lam, lam * interest * d + (1.0 - lam) * f

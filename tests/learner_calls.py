@@ -1,19 +1,32 @@
-"""RTD(0) with a linear value and a linear-sigmoid emphasis, as one step over a batch of feature vectors.
-
-``V(s) = theta . x(s)`` and ``beta(s) = sigmoid(omega . x(s))`` on the same features. The step is
-``rvf_tabular.learners.rtd.rtd_step`` (Algorithm 1 with Eq. (trace) and the omega trace) at ``lam = 0``, in
-the online view; this module only adapts its arguments to the stream learners' layout. The RVF
-equations themselves live in ``rvf_tabular.core.rvf``.
-"""
-from __future__ import annotations
-
+"""The classic TD learners as functions of an ``Episodes`` batch, for the tests: each is the one
+driver (``rvf_tabular.learners.run``) with the learner's name. TD(0) and the offline lambda-return
+read the stored discounts and need no gamma. ``rtd0_linear_step``: one step of RTD(0) with a linear V
+and a linear-sigmoid beta on the same features, ``rtd_step`` at ``lam = 0`` with its arguments laid out
+as the linear learners' tests give them."""
 import numpy as np
 
-from ..learners.rtd import RTDConfig, RTDState, RTDStepInput, rtd_step
-from ..core.rvf import BOOTSTRAPS, sigmoid
-from ..learners.td import dot
+from rvf_tabular.core.rvf import sigmoid
+from rvf_tabular.learners import run
+from rvf_tabular.learners.rtd import RTDConfig, RTDState, RTDStepInput, rtd_step
+from rvf_tabular.learners.td import dot
 
-__all__ = ["BOOTSTRAPS", "rtd0_linear_step"]
+
+def td0(episodes, phi, w0=0.0, *, alpha, on_divergence="raise", rows=None):
+    return run("td0", episodes, phi, w0, gamma=1.0, alpha=alpha, on_divergence=on_divergence, rows=rows)
+
+
+def td_lambda(episodes, phi, w0=0.0, *, alpha, lam, gamma, trace="accumulating", on_divergence="raise", rows=None):
+    return run("td_lambda", episodes, phi, w0, gamma=gamma, alpha=alpha, lam=lam, trace=trace,
+               on_divergence=on_divergence, rows=rows)
+
+
+def true_online_td_lambda(episodes, phi, w0=0.0, *, alpha, lam, gamma, on_divergence="raise"):
+    return run("true_online_td_lambda", episodes, phi, w0, gamma=gamma, alpha=alpha, lam=lam,
+               on_divergence=on_divergence)
+
+
+def lambda_return(episodes, phi, w0=0.0, *, alpha, lam, on_divergence="raise"):
+    return run("lambda_return", episodes, phi, w0, gamma=1.0, alpha=alpha, lam=lam, on_divergence=on_divergence)
 
 
 def rtd0_linear_step(theta, omega, e_theta, e_omega, vbeta_prev, x, r, discount, x_next, alpha,

@@ -1,0 +1,450 @@
+"""The one driver of every learner: ``run(method, data, ...)``.
+
+``data`` is an ``Episodes`` batch (a tabular process) or a ``TransitionStream`` (per-visit features,
+a feature table indexed by state, or continuous states with a feature function). The driver builds
+one ``LearnerInput``, then runs the first of the learner's kernels that accepts it, or else the
+general path: the learner's step factory over the stream, one lock-step loop for every row, with the
+checkpoints and the one divergence rule (``core.errors``) owned here::
+
+    for each chunk of steps (time first, contiguous):
+        for each step t:   carry = step(carry, x_t, r_t, discount_t, x_{t+1}, start_t, active_t)
+                           snapshot the rows whose episode ends; every check_every steps, freeze
+                           the rows that diverged at their last good snapshot
+
+Kernels never call back into the registry; a kernel that cannot take the input says why, and a
+learner with no step factory and no kernel that accepts it is one ``ValueError`` with the reasons.
+"""
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.checks import PER_STATE_UPPER, check_features, check_rate, check_scalar, state_table
+from ..core.errors import DEFAULT_POLICY, DivergenceError, DivergenceMonitor, check_policy
+from ..processes.sampling import Episodes, Paths, TransitionStream
+from .inputs import LearnerInput
+from .output import LearnerOutput, checked_output
+from .registry import LEARNERS, Learner, get_learner
+from .settings import check_settings
+from .specs import parse_method
+from .traces import stacked_trace
+
+__all__ = ["run", "run_stacked", "pick_kernel", "takes_steps", "step_hyper", "drive_steps", "RATE_UPPER"]
+
+RATE_UPPER = {"lam": 1.0}   # upper bounds of per-row rates (alpha, alpha_beta: >= 0)
+
+
+# ---- the front door -------------------------------------------------------------------------------------
+def run(method: str, data, features=None, w0=0.0, *, gamma: float | None = None, checkpoints=None, rows=None,
+        on_divergence: str = DEFAULT_POLICY, check_every: int = 16, probe=None, mdp=None, seed: int = 0,
+        row_seeds=None, evaluation=None, kernels: bool = True, **hyper) -> LearnerOutput:
+    """Run ``method`` (a registered name or spec ``name:key=value``) on every row of ``data``.
+
+    Args:
+        data: an ``Episodes`` batch, or a ``TransitionStream``.
+        features: a ``(n_states + 1, F)`` feature table (zero last row) indexed by state; for a
+            stream also a callable ``(..., d) -> (..., F)`` with ``n_features`` (continuous states,
+            applied chunk by chunk), or None for a stream with per-visit features.
+        w0: the initial weights (scalar or ``(F,)``).
+        gamma: the discount in [0, 1] (default the stream's, or ``mdp``'s).
+        checkpoints: None: the weights before the first episode and after each (``(B, E + 1, F)``,
+            ``unit="episodes"``); or increasing transition counts in ``[0, T]``.
+        rows: optional ``(R,)`` data row of each learner row, so that a grid of settings runs on shared
+            data without copying it.
+        on_divergence: ``"raise"`` a ``DivergenceError`` naming method, row and episode; ``"mark"`` the
+            row (``diverged_at``) and freeze it at its last good checkpoint. The rule is checked every
+            ``check_every`` transitions and at the end, or at every transition checkpoint.
+        probe, mdp: state paths along which a path learner reports its predictions, and the process.
+        seed, row_seeds: the integer seed of learners with random initial parameters, and the seed
+            row of each learner row (default: ``rows``).
+        evaluation: a callable giving a task's evaluation data (``evaluate.run_task`` passes it).
+        kernels: False runs the general path (the step factory) even where a kernel accepts the input,
+            e.g. to check that a kernel gives its floats.
+        **hyper: the learner's settings (defaults: the learner's); rates may be one per row.
+
+    Returns the ``LearnerOutput`` of the kernel or of the step path, checked (``checked_output``).
+    """
+    name, fixed = parse_method(method)
+    learner = get_learner(name)
+    inp = _input(learner, data, features, w0, gamma, checkpoints, rows, on_divergence, check_every, probe,
+                 mdp, seed, row_seeds, evaluation, {**fixed, **hyper})
+    kernel, reasons = pick_kernel(learner, inp) if kernels else (None, ["kernels=False"])
+    if kernel is not None:
+        out = kernel.run(inp if kernel.rows else inp.selected())
+    elif learner.stream is not None:
+        out = drive_steps(learner, inp)
+    else:
+        raise ValueError(f"method {name!r} cannot run on this input: " + "; ".join(reasons))
+    F = _n_features(inp)
+    return checked_output(name, learner.predicts, out, inp.n_rows, F)
+
+
+def pick_kernel(learner: Learner, inp: LearnerInput):
+    """``(kernel, reasons)``: the first of the learner's kernels that accepts ``inp`` (None if none),
+    and why each of the others does not."""
+    layout = "episodes" if inp.episodes is not None else "stream"
+    reasons = []
+    for k in learner.kernels:
+        why = f"it takes {' or '.join(k.layouts)}" if layout not in k.layouts else k.accepts(inp)
+        if why is None:
+            return k, reasons
+        reasons.append(f"{k.name}: {why}")
+    return None, reasons
+
+
+def takes_steps(learner: Learner, stream: TransitionStream, hyper: dict) -> bool:
+    """Whether ``learner`` with settings ``hyper`` runs its step path on ``stream`` (per-visit
+    features): it has one, and none of its kernels takes the input."""
+    if learner.stream is None:
+        return False
+    inp = LearnerInput(learner.name, stream, None, 1.0, {**learner.defaults, **hyper})
+    return pick_kernel(learner, inp)[0] is None
+
+
+def _input(learner, data, features, w0, gamma, checkpoints, rows, on_divergence, check_every, probe, mdp, seed,
+           row_seeds, evaluation, given) -> LearnerInput:
+    """The checked ``LearnerInput`` of ``run``."""
+    check_policy(on_divergence)
+    if not isinstance(data, (Episodes, TransitionStream)):
+        raise TypeError(f"data must be an Episodes batch or a TransitionStream, got {type(data).__name__}")
+    unknown = sorted(set(given) - set(learner.defaults))
+    if unknown:
+        raise ValueError(f"method {learner.name!r} does not take {unknown}; it takes {sorted(learner.defaults)}")
+    check_settings(learner.name, learner.allowed, given)
+    if isinstance(data, Episodes):
+        features = check_features("phi", features, data.n_states)
+    gamma = (data.gamma if isinstance(data, TransitionStream) else None) if gamma is None else gamma
+    gamma = mdp.gamma if gamma is None and mdp is not None else gamma
+    if gamma is None:
+        raise ValueError(f"method {learner.name!r} needs gamma= (or mdp=, or a stream that records it)")
+    n = data.shape[0]
+    rows = _rows(rows, n)
+    T = data.shape[1] if isinstance(data, TransitionStream) else None
+    if checkpoints is not None:
+        if T is None:
+            raise ValueError("checkpoints count transitions of a TransitionStream; an Episodes batch "
+                             "records per episode (checkpoints=None)")
+        checkpoints = _checkpoints(checkpoints, T)
+    if probe is not None and not isinstance(probe, Paths):
+        raise TypeError(f"probe must be sampling.Paths, got {type(probe).__name__}")
+    return LearnerInput(learner.name, data, features, check_scalar("gamma", gamma, 0.0, 1.0),
+                        {**learner.defaults, **given}, rows, checkpoints, w0, on_divergence, int(check_every),
+                        probe, mdp, int(seed), None if row_seeds is None else np.asarray(row_seeds), evaluation)
+
+
+def _rows(rows, n):
+    if rows is None:
+        return None
+    rows = np.asarray(rows)
+    if rows.ndim != 1 or rows.size == 0 or not np.issubdtype(rows.dtype, np.integer) or rows.min() < 0 \
+            or rows.max() >= n:
+        raise ValueError(f"rows must be a non-empty 1-d integer array of data rows in [0, {n}), got {rows!r:.60}")
+    rows = rows.astype(np.int64)
+    return None if rows.size == n and np.array_equal(rows, np.arange(n)) else rows
+
+
+def _checkpoints(checkpoints, T):
+    c = np.asarray(checkpoints)
+    if c.ndim != 1 or c.size == 0 or not np.issubdtype(c.dtype, np.integer) or c.min() < 0 or c.max() > T \
+            or np.any(np.diff(c) <= 0):
+        raise ValueError(f"checkpoints must be increasing integers in [0, {T}], got {checkpoints!r}")
+    return c.astype(np.int64)
+
+
+def _n_features(inp: LearnerInput) -> int:
+    f = inp.features
+    if f is None:
+        return inp.stream.n_features
+    return f.shape[1] if isinstance(f, np.ndarray) else int(f.n_features)
+
+
+# ---- the step path ----------------------------------------------------------------------------------------
+def step_hyper(learner: Learner, hyper: dict, B: int, n_states) -> dict:
+    """The settings a step factory gets: its rates (``stream_hyper``) as checked ``(B,)`` arrays,
+    per-state parameters as ``(B, n_states + 1)`` tables, the rest as given."""
+    out = dict(hyper)
+    for k in learner.stream_hyper:
+        if out.get(k) is None:
+            raise ValueError(f"{k} is required for {learner.name}")
+        if k not in learner.per_state:
+            out[k] = check_rate(k, out[k], B, upper=RATE_UPPER.get(k))
+    for k in learner.per_state:
+        if out.get(k) is None:
+            continue
+        if n_states is None:
+            raise ValueError(f"{k} is a per-state parameter of {learner.name}, which needs a stream of state indices")
+        out[k] = state_table(k, out[k], B, n_states, upper=PER_STATE_UPPER.get(k, 1.0))
+    return out
+
+
+def _feature_source(stream: TransitionStream, features, rows):
+    """``(F, chunk(t0, t1) -> (X, Xn))``: the features of steps ``t0 .. t1 - 1`` of every row, time
+    first (``(t1 - t0, B, F)``, contiguous, so each step's features are one block): the stream's
+    per-visit features, a feature table indexed by state, or a callable ``(..., d) -> (..., F)`` of
+    continuous states (with ``n_features``)."""
+    # time first: a view for features stored time first (the tasks' streams), else one copy
+    tm = (lambda a: np.ascontiguousarray(a.transpose(1, 0, 2))) if rows is None else \
+        (lambda a: np.take(a.transpose(1, 0, 2), rows, axis=1))  # noqa: E731
+    if stream.x is not None:
+        if features is not None:
+            raise ValueError("the stream carries per-visit features (stream.x); give features=None")
+        return stream.x.shape[2], lambda t0, t1: (tm(stream.x[:, t0:t1]), tm(stream.x_next[:, t0:t1]))
+    if isinstance(features, np.ndarray):
+        table = features
+        if stream.n_states is None or table.ndim != 2 or table.shape[0] != stream.n_states + 1:
+            raise ValueError(f"features: a table needs a stream of state indices and shape (n_states + 1, F), "
+                             f"got {table.shape}")
+        S = stream.states if rows is None else stream.states[rows]
+        S1 = stream.next_states if rows is None else stream.next_states[rows]
+        return table.shape[1], lambda t0, t1: (table[S[:, t0:t1].T], table[S1[:, t0:t1].T])
+    if features is None or not callable(features):
+        raise ValueError("features must be a feature table, a callable with n_features, or None for a stream "
+                         "with per-visit features")
+    F = int(features.n_features)
+
+    def chunk(t0, t1):
+        X = features(stream.states[:, t0:t1])
+        Xn = np.where(stream.terminated[:, t0:t1, None], 0.0, features(stream.next_states[:, t0:t1]))
+        return tm(X), tm(Xn)
+    return F, chunk
+
+
+def _initial(name, value, B, F):
+    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, str) else None
+    if arr is None or arr.ndim > 1 or (arr.ndim == 1 and arr.shape != (F,)) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite scalar or have shape ({F},), got {value!r:.60}")
+    return np.broadcast_to(arr, (B, F)).copy()
+
+
+def _factory(learner: Learner, inp: LearnerInput):
+    """``(init, step, wanted)``: the learner's step functions for ``inp``'s rows, and the keywords its
+    step asks for (``s``, ``s_next``, ``end``, ``t``)."""
+    stream, rows, B = inp.stream, inp.rows, inp.n_rows
+    want = set(inspect.signature(learner.stream).parameters) & {"states", "starts", "valid"}
+    ahead = {k: getattr(stream, k) if rows is None else getattr(stream, k)[rows] for k in want}
+    made = learner.stream(step_hyper(learner, inp.hyper, B, stream.n_states), B, inp.gamma, **ahead)
+    if not (isinstance(made, tuple) and len(made) == 2 and all(callable(f) for f in made)):
+        raise TypeError(f"the step factory of learner {learner.name!r} must return (init, step), two functions; "
+                        f"got {type(made).__name__}")
+    init, step = made
+    return init, step, set(inspect.signature(step).parameters) & {"s", "s_next", "end", "t"}
+
+
+class _Snapshots:
+    """The weights (and emphasis weights omega) at the checkpoints, and the divergence rule applied to them."""
+
+    def __init__(self, learner, inp, carry, theta0, n_ck):
+        B, F = theta0.shape
+        self.name, self.inp, self.theta0 = learner.name, inp, theta0
+        omega = getattr(carry, "omega", None)
+        self.has_omega = omega is not None and omega.shape[-1] > 0
+        self.W = np.empty((B, n_ck, F))
+        self.Om = np.empty((B, n_ck, carry.omega.shape[1])) if self.has_omega else None
+        self.monitor = DivergenceMonitor(learner.name, B, inp.on_divergence)
+
+    def take(self, carry, idx, where=slice(None)):
+        """Store the rows ``where`` of ``carry`` as checkpoint ``idx``."""
+        self.W[where, idx] = carry.theta[where]
+        if self.has_omega:
+            self.Om[where, idx] = carry.omega[where]
+
+    def bad(self, carry) -> np.ndarray:
+        """Rows alive whose weights break the rule (omega: non-finite)."""
+        bad = self.monitor.bad_rows(carry.theta)
+        if self.has_omega:
+            bad |= ~np.isfinite(carry.omega).all(axis=1)
+        return bad & self.monitor.alive
+
+    def bad_snapshots(self, b, upto) -> np.ndarray:
+        """Which of row ``b``'s episode snapshots 1 .. upto break the rule."""
+        snaps = self.monitor.bad_rows(self.W[b, 1:upto + 1])
+        if self.has_omega:
+            snaps |= ~np.isfinite(self.Om[b, 1:upto + 1]).all(axis=1)
+        return snaps
+
+    def freeze(self, carry, b, j, when, by_episode):
+        """Row ``b`` diverged in checkpoint interval ``j`` (after ``when``): back to snapshot ``j - 1``."""
+        inp = self.inp
+        if self.monitor.policy == "raise":
+            row = int(b if inp.rows is None else inp.rows[b])
+            ep = int(when) if by_episode else int(np.cumsum(inp.stream.starts[row])[max(int(when) - 1, 0)] - 1)
+            raise DivergenceError(self.name, int(b), ep,
+                                  f"values non-finite or above the bound {self.monitor.bound:g}; "
+                                  "try a smaller learning rate")
+        self.monitor.diverged_at[b] = j - 1 if by_episode else when
+        carry.theta[b] = self.W[b, j - 1] if j > 0 else self.theta0[b]
+        if self.has_omega:
+            carry.omega[b] = self.Om[b, j - 1]
+        if by_episode:
+            self.W[b, j:] = self.W[b, j - 1]
+            if self.has_omega:
+                self.Om[b, j:] = self.Om[b, j - 1]
+
+
+def _time_first(a, t0, t1, rows):
+    """Steps ``t0 .. t1 - 1`` of the learner rows of ``a`` (data rows), time first and contiguous."""
+    v = np.swapaxes(a[:, t0:t1], 0, 1)
+    return np.ascontiguousarray(v) if rows is None else np.take(v, rows, axis=1)
+
+
+@dataclass
+class _Chunk:
+    """One chunk of steps of every learner row, time first: features, rewards, discounts, flags."""
+
+    X: np.ndarray
+    Xn: np.ndarray
+    R: np.ndarray
+    D: np.ndarray
+    start: np.ndarray
+    valid: np.ndarray
+    last: np.ndarray
+    ends: np.ndarray
+    S: np.ndarray | None
+    S1: np.ndarray | None
+
+
+def _chunk(stream, D, chunk_of, t0, t1, rows, wanted) -> _Chunk:
+    X, Xn = chunk_of(t0, t1)
+    valid = _time_first(stream.valid, t0, t1, rows)
+    last = valid & _time_first(stream.terminated, t0, t1, rows)
+    return _Chunk(X, Xn, _time_first(stream.rewards, t0, t1, rows), _time_first(D, t0, t1, rows),
+                  _time_first(stream.starts, t0, t1, rows), valid, last, last.any(axis=1),
+                  _time_first(stream.states, t0, t1, rows) if "s" in wanted else None,
+                  _time_first(stream.next_states, t0, t1, rows) if "s_next" in wanted else None)
+
+
+def _step_keywords(c: _Chunk, j: int, t: int, wanted) -> dict:
+    kw = {}
+    if c.S is not None:
+        kw["s"] = c.S[j]
+    if c.S1 is not None:
+        kw["s_next"] = c.S1[j]
+    if "end" in wanted:
+        kw["end"] = c.last[j]
+    if "t" in wanted:
+        kw["t"] = t
+    return kw
+
+
+def drive_steps(learner: Learner, inp: LearnerInput) -> LearnerOutput:
+    """The general path: ``learner``'s step over every transition of every row (module docstring)."""
+    stream, rows, B = inp.stream, inp.rows, inp.n_rows
+    T, E = stream.shape[1], stream.n_episodes
+    F, chunk_of = _feature_source(stream, inp.features, rows)
+    init, step, wanted = _factory(learner, inp)
+    by_episode = inp.checkpoints is None
+    ck = np.arange(E + 1) if by_episode else inp.checkpoints
+    theta0 = _initial("w0", inp.w0, B, F)
+    carry = init(theta0.copy(), np.zeros((B, F)))
+    snaps = _Snapshots(learner, inp, carry, theta0, ck.size)
+    snaps.take(carry, 0)
+    k_ck = 0
+    if not by_episode:
+        k_ck = 1 if ck[0] == 0 else 0
+        if ck[0] != 0:
+            snaps.W[:, 0] = np.nan  # overwritten at the first checkpoint
+    D = stream.discounts if stream.discounts is not None else inp.gamma * ~stream.terminated
+    done = np.zeros(B, dtype=np.int64)   # the episodes each row has finished
+    records: dict = {}
+    alive = np.ones(B, dtype=bool)
+    chunk = int(max(1, min(250, 2**22 // max(1, B * F))))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for t0 in range(0, T, chunk):
+            c = _chunk(stream, D, chunk_of, t0, min(T, t0 + chunk), rows, wanted)
+            for j in range(c.R.shape[0]):
+                t = t0 + j
+                carry = step(carry, c.X[j], c.R[j], c.D[j], c.Xn[j], c.start[j], c.valid[j] & alive,
+                             **_step_keywords(c, j, t, wanted))
+                _record(records, carry, c.valid[j], t, T, B)
+                if by_episode:
+                    _episode_checkpoints(snaps, carry, c, j, done)
+                    if (t + 1) % inp.check_every == 0 or t + 1 == T:
+                        _check_episodes(snaps, carry, c, j, done, alive, E)
+                else:
+                    k_ck = _check_transitions(snaps, carry, ck, k_ck, t, alive)
+    extras = {"omega": snaps.Om} if snaps.has_omega else {}
+    extras.update({name: np.ascontiguousarray(v.T) for name, v in records.items()})
+    return LearnerOutput(snaps.W, snaps.monitor.diverged_at, extras, checkpoints=None if by_episode else ck,
+                         unit="episodes" if by_episode else "transitions")
+
+
+def _record(records, carry, valid, t, T, B):
+    """Keep the step's ``carry.record`` values (0 on padding)."""
+    rec = getattr(carry, "record", None)
+    if rec:
+        for name, v in rec.items():
+            if name not in records:
+                records[name] = np.zeros((T, B))
+            records[name][t] = np.where(valid, v, 0.0)
+
+
+def _episode_checkpoints(snaps, carry, c, j, done):
+    """Snapshot the rows whose episode ends at step ``j`` of the chunk."""
+    ending = np.flatnonzero(c.last[j]) if c.ends[j] else ()
+    if len(ending):
+        snaps.take(carry, done[ending] + 1, ending)
+        done[ending] += 1
+
+
+def _check_episodes(snaps, carry, c, j, done, alive, E):
+    """The divergence rule at step ``j``: a bad row is frozen at its first bad episode snapshot."""
+    bad = snaps.bad(carry)
+    for b in np.flatnonzero(bad):   # cur: the episode of step t (the last one past the end)
+        cur = int(done[b] - c.last[j, b]) if c.valid[j, b] else E - 1
+        snapped = snaps.bad_snapshots(b, cur)
+        jj = int(np.argmax(snapped)) + 1 if snapped.any() else cur + 1
+        snaps.freeze(carry, b, jj, jj - 1, True)
+    alive &= ~bad
+
+
+def _check_transitions(snaps, carry, ck, k_ck, t, alive) -> int:
+    """At each transition checkpoint reached after step ``t``: the rule, then the snapshot."""
+    while k_ck < ck.size and ck[k_ck] == t + 1:
+        bad = snaps.bad(carry)
+        for b in np.flatnonzero(bad):
+            snaps.freeze(carry, b, k_ck, t + 1, False)
+        alive &= ~bad
+        snaps.take(carry, k_ck)
+        k_ck += 1
+    return k_ck
+
+
+# ---- linear-trace learners stacked in one batch -------------------------------------------------------------
+def run_stacked(parts, stream: TransitionStream, features=None, *, gamma: float | None = None, rows=None,
+                records: bool = False, on_divergence: str = DEFAULT_POLICY, check_every: int = 16) -> LearnerOutput:
+    """Several linear-trace learners (``Learner.trace``: PTD, ETD(lambda), TD(lambda) with a
+    state-dependent lambda) in one lock-step batch, by the step path.
+
+    ``parts``: a list of ``(method, hyper, n_rows)`` covering the learner rows in order (``hyper``
+    as for ``run``, per-row values for that part's rows); ``rows``: the stream row of each learner
+    row; ``features``: None for the stream's per-visit features, or a ``(n_states + 1, F)`` table.
+    Each row computes exactly what ``run`` of its method computes on that row alone (the trace rules
+    of ``learners.traces``, one ``trace_td_step`` for all rows). Returns the ``LearnerOutput`` of
+    all rows; with ``records``, a learner's per-step records (ETD's ``emphasis``), 0 on the others'.
+    """
+    if not isinstance(stream, TransitionStream):
+        raise TypeError(f"stream must be a TransitionStream, got {type(stream).__name__}")
+    if not parts:
+        raise ValueError("parts must hold at least one (method, hyper, n_rows)")
+    learners = [get_learner(m) for m, _, _ in parts]
+    plain = [lr.name for lr in learners if lr.trace is None]
+    if plain:
+        traced = [n for n in LEARNERS if LEARNERS[n].trace is not None]
+        raise ValueError(f"run_stacked takes linear-trace learners ({','.join(traced)}), got {plain[0]!r}")
+    sizes = [n for _, _, n in parts]
+    rows = _rows(rows, stream.shape[0])
+    n_rows = stream.shape[0] if rows is None else rows.size
+    if any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 for n in sizes) \
+            or sum(sizes) != n_rows:
+        raise ValueError(f"the parts' row counts must be positive and sum to the {n_rows} learner rows, "
+                         f"got {sizes}")
+    built = [(lr.trace, step_hyper(lr, {**lr.defaults, **h}, int(n), stream.n_states), int(n))
+             for lr, (_, h, n) in zip(learners, parts)]
+    group = Learner("+".join(dict.fromkeys(lr.name for lr in learners)), "stacked linear-trace learners",
+                    stream=stacked_trace(built, records=records))
+    g = check_scalar("gamma", stream.gamma if gamma is None else gamma, 0.0, 1.0)
+    inp = LearnerInput(group.name, stream, features, g, {}, rows, None, 0.0, on_divergence, check_every)
+    check_policy(on_divergence)
+    return drive_steps(group, inp)

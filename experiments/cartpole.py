@@ -178,7 +178,7 @@ def method_hyper(a):
     return out
 
 
-def search(a, stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
+def search_grids(a, stream, features, truth, gamma, bound, scale, bootstrap, logger=log):
     """Every grid point of every method on ``stream`` (one batch per method; the grid of its
     ``cartpole`` protocol, or its own); the best is the lowest mean RMSVE of V after the last
     transition among grid points with no diverged sample."""
@@ -420,7 +420,7 @@ def run(a, argv=None):
     hyper = method_hyper(a)
     search_table = None
     if a.search:
-        search_table, hyper, grids = search(a, s_stream, features, truth, gamma, bound, scale, a.rtd_bootstrap)
+        search_table, hyper, grids = search_grids(a, s_stream, features, truth, gamma, bound, scale, a.rtd_bootstrap)
     ck, out = run_methods(a, stream, features, hyper, truth, gamma, bound, scale)
     se = mc.stderr
     v = mc.values

@@ -51,7 +51,7 @@ from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_o
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.toolkit.pool import available_cores, worker_pool
 from rvf_tabular.toolkit.progress import Progress
-from rvf_tabular.toolkit.search import search, search_tasks
+from rvf_tabular.toolkit.search import search_task, search_tasks
 from rvf_tabular.toolkit.summary import error_curves, learned_beta_summary, summarize
 
 ALL_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "ortd", "rtd",
@@ -103,7 +103,7 @@ def run_cell(task_name: str, length: int, methods, args, progress: Progress | No
             hyper = dict(alpha=paper_alpha(task_name, m, length))
         else:
             found = found_searches[m] if m in found_searches else \
-                search(m, task, seed=args.search_seed, seeds=args.search_seeds, episodes=args.episodes)
+                search_task(m, task, seed=args.search_seed, seeds=args.search_seeds, episodes=args.episodes)
             searches[m] = found
             if found["best"] is None:
                 rows.append(dict(task=task_name, length=length, method=m, final_mean=None, final_se=None,

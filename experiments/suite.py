@@ -50,7 +50,7 @@ from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_o
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic, write_text_atomic
 from rvf_tabular.toolkit.pool import available_cores, worker_pool
 from rvf_tabular.toolkit.progress import Progress
-from rvf_tabular.toolkit.search import search
+from rvf_tabular.toolkit.search import search_task
 from rvf_tabular.toolkit.summary import error_curves, summarize
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
@@ -88,7 +88,7 @@ def run_job(task_text: str, spec: str, seeds: int, seed: int, search_seeds: int,
         load_plugin(p)
     t0 = time.perf_counter()
     task = _task(task_text)
-    found = search(spec, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
+    found = search_task(spec, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
     row = dict(task=task_text, task_name=task.name, method=spec, label=method(spec).label)
     if found["best"] is None:
         row.update(seeds=0, diverged=seeds, final_mean=None, note="every searched setting diverged")

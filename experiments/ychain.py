@@ -200,7 +200,7 @@ def search_method(spec, given: dict, mdp, phi, batch, S, seed, grid=None) -> dic
                 runtime_s=round(time.perf_counter() - t0, 2))
 
 
-def search(args, progress=True) -> dict:
+def appendix_search(args, progress=True) -> dict:
     """The appendix's grid for every requested method on the evaluation episodes (``search_method``)."""
     mdp = y_chain()
     phi = mdp.one_hot_features()
@@ -363,7 +363,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     results = run(args)
     if args.search:
-        results["search"] = search(args)
+        results["search"] = appendix_search(args)
         for key, r in results["search"]["methods"].items():
             b = r["best"]
             tie = f" ({r['n_tied_with_best']} settings tie: no preference)" if r["n_tied_with_best"] > 1 else ""

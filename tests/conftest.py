@@ -25,3 +25,18 @@ def single_threaded_blas():
     yield
     if before:
         set_blas_threads(before)
+
+
+@pytest.fixture
+def clean_registry():
+    """Learners a test registers (its plugins) are removed afterwards, and the plugins' modules forgotten."""
+    import sys
+    from rvf_tabular.learners import LEARNERS
+
+    before, mods = dict(LEARNERS), set(sys.modules)
+    yield
+    LEARNERS.clear()
+    LEARNERS.update(before)
+    for m in set(sys.modules) - mods:
+        if m.startswith("rvf_plugin_"):
+            del sys.modules[m]

@@ -55,7 +55,6 @@ def test_vector_env_reports_next_step_autoreset_rows_as_not_ready():
 def test_policy_probabilities_and_action_rule():
     pol = LinearPolicy(gains=(0, 0, 1, 0.5), epsilon=0.4)
     S = np.array([[0, 0, 0.1, 0.0], [0, 0, -0.1, 0.0]])
-    np.testing.assert_allclose(pol.prob_right(S), [0.8, 0.2])
     u = np.array([0.1, 0.1])            # < eps/2: action 0 whatever the state
     assert pol.actions(S, u).tolist() == [0, 0]
     u = np.array([0.3, 0.3])            # in [eps/2, eps): action 1

@@ -33,6 +33,11 @@ def stream_from_episodes(ep):
                             terminated=s.terminated, starts=s.starts & s.valid, valid=s.valid)
 
 
+def episode_ends(stream):
+    """For each row, the number of transitions processed when each terminated episode ends."""
+    return [np.flatnonzero(stream.terminated[b] & stream.valid[b]) + 1 for b in range(stream.shape[0])]
+
+
 def tabular_problem(seed, n=5, seeds=3, episodes=6):
     rng = np.random.default_rng(seed)
     mdp = random_episodic_chain(n, rng, p_terminate=0.25, gamma=float(rng.uniform(0.6, 0.99)))
@@ -41,7 +46,7 @@ def tabular_problem(seed, n=5, seeds=3, episodes=6):
 
 
 def weights_after_each_episode(out, stream):
-    return [out.weights[b, ends] for b, ends in enumerate(stream.episode_ends())]
+    return [out.weights[b, ends] for b, ends in enumerate(episode_ends(stream))]
 
 
 def run_all_checkpoints(method, stream, phi, gamma, **kw):
@@ -73,7 +78,7 @@ def test_linear_rtd0_matches_the_tabular_rtd_of_rvf_tabular_rtd(seed, bootstrap)
     phi = mdp.one_hot_features()
     ref = rtd_mod.rtd(ep, phi, alpha=0.2, alpha_beta=0.7, lam=0.0, gamma=mdp.gamma, bootstrap=bootstrap)
     out = run_all_checkpoints("rtd", stream, phi, mdp.gamma, alpha=0.2, alpha_beta=0.7, lam=0.0, bootstrap=bootstrap)
-    for b, ends in enumerate(stream.episode_ends()):
+    for b, ends in enumerate(episode_ends(stream)):
         np.testing.assert_allclose(out.weights[b, ends], ref.weights[b, 1:], rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(out.omegas[b, ends], ref.extras["omega"][b, 1:], rtol=1e-10, atol=1e-12)
 

@@ -41,18 +41,6 @@ register_learner(Learner("my_td_lambda", "my TD(lambda)", stream=steps, defaults
 '''
 
 
-@pytest.fixture
-def clean_registry():
-    """Plugins registered by a test are removed afterwards (and their modules forgotten)."""
-    before, mods = dict(LEARNERS), set(sys.modules)
-    yield
-    LEARNERS.clear()
-    LEARNERS.update(before)
-    for m in set(sys.modules) - mods:
-        if m.startswith("rvf_plugin_"):
-            del sys.modules[m]
-
-
 def test_grep_finds_one_learner_table_and_one_stream_type():
     for path in list((ROOT / "rvf_tabular").rglob("*.py")) + list((ROOT / "experiments").glob("*.py")):
         text = path.read_text()

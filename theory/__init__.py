@@ -14,8 +14,8 @@ Modules (each maps to a piece of the paper's "Asymptotic convergence" section an
 * ``theory.expected_update`` / ``theory.verify_peers``  the expected linear updates of TD(lambda), ETD
   and PTD and the search for unstable ones (``python -m theory.verify_peers``).
 
-``operator`` and ``markov`` import only NumPy and SciPy (``markov`` borrows one helper of ``select_c``
-inside a function). The rest uses ``rvf_tabular``: the command
+``operator`` and ``markov`` import only NumPy and SciPy (``markov`` holds the input checks, ``as_real``
+among them, that ``select_c`` uses too). The rest uses ``rvf_tabular``: the command
 lines (``_cli``, so ``select_c``, ``verify`` and ``verify_peers``) its plumbing (arguments, run
 headers, atomic JSON, figures); ``simulate``, and through it ``checks``, the RVF core
 (``rvf_tabular.core.rvf``); ``expected_update`` its ``TabularMDP``; ``verify_peers`` also the learner

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .markov import random_ergodic_chains
-from .operator import inf_norm, rtd_operator
+from .operator import apply_operator, inf_norm, rtd_operator
 from .simulate import simulate_rtd0
 
 __all__ = ["box_bounds", "sample_instances", "map_margin", "fixed_point", "fixed_point_iteration",
@@ -91,7 +91,7 @@ def fixed_point_iteration(M, b, V0, V_star, iters: int = 5000, rtol: float = 1e-
     V = np.array(V0, dtype=np.float64)
     with np.errstate(over="ignore", invalid="ignore"):
         for _ in range(iters):
-            V = b + np.einsum("...ij,...j->...i", M, V)
+            V = apply_operator(M, b, V)
         err = np.abs(V - V_star).max(-1)
     tol = rtol * np.maximum(1.0, np.abs(V_star).max(-1))
     return np.isfinite(err) & (err <= tol)

@@ -6,11 +6,12 @@ instance); vectors (r, beta) have shape (n,) or (B, n). float64 throughout.
 from __future__ import annotations
 
 import bisect
+import math
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-__all__ = ["check_chain", "check_vector", "check_beta", "check_gamma", "check_threshold", "period",
+__all__ = ["as_real", "check_chain", "check_vector", "check_beta", "check_gamma", "check_threshold", "period",
            "stationary_distribution", "reversed_chain", "sample_paths", "random_ergodic_chains"]
 
 ROW_SUM_ATOL = 1e-10
@@ -27,6 +28,24 @@ def period(P: np.ndarray) -> int:
     u, v = np.nonzero(A)
     diffs = (dist[u] + 1 - dist[v]).astype(np.int64)
     return int(np.gcd.reduce(np.abs(diffs))) if diffs.size else 0
+
+
+def as_real(name: str, value) -> float:
+    """``value`` as a Python float: ints, floats, NumPy real scalars (``np.float32(0.5)``) and 0-d real
+    arrays are accepted; booleans, strings, complex numbers, larger arrays and NaN/inf give a one-line
+    ``ValueError`` naming ``name``."""
+    arr = value if isinstance(value, np.ndarray) else None
+    if isinstance(value, (bool, np.bool_)) or (arr is not None and arr.dtype == bool):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+    if arr is not None:
+        if arr.ndim != 0 or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
+            raise ValueError(f"{name} must be a finite real number (a scalar or 0-d array), got {value!r}")
+        value = arr.item()
+    if isinstance(value, (np.integer, np.floating)):
+        value = value.item()
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+    return float(value)
 
 
 def check_chain(P, name: str = "P") -> np.ndarray:
@@ -82,8 +101,6 @@ def check_beta(beta, n: int, batch: int | None = None) -> np.ndarray:
 def _real_or_none(value):
     """``value`` as a float if it is a real number (a Python or NumPy scalar, or a 0-d real array; not a
     bool), else None."""
-    from .select_c import as_real
-
     try:
         return as_real("value", value)
     except ValueError:

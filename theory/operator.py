@@ -61,10 +61,15 @@ import numpy as np
 from .markov import (check_beta, check_chain, check_gamma, check_threshold, check_vector,
                      reversed_chain, sample_paths, stationary_distribution)
 
-__all__ = ["RTDOperator", "rtd_operator", "past_value_matrix", "inf_norm", "MC_TRUNCATION"]
+__all__ = ["RTDOperator", "rtd_operator", "apply_operator", "past_value_matrix", "inf_norm", "MC_TRUNCATION"]
 
 #: Monte Carlo truncates V^beta_t where prod(1 - beta) over the lags drops below this.
 MC_TRUNCATION = 1e-15
+
+
+def apply_operator(M: np.ndarray, b: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """The affine operator ``T^beta V = b + M V`` (batched over leading axes)."""
+    return b + np.einsum("...ij,...j->...i", M, V)
 
 
 @dataclass(frozen=True)
@@ -101,7 +106,7 @@ class RTDOperator:
 
     def apply(self, V: np.ndarray) -> np.ndarray:
         """T^beta V = b + M V (NaN on never-updated states)."""
-        return self.b + np.einsum("...ij,...j->...i", self.M, V)
+        return apply_operator(self.M, self.b, V)
 
     def modulus(self) -> np.ndarray:
         """||M||_inf over the updated rows (the inf-norm contraction modulus of T^beta there)."""

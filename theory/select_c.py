@@ -81,6 +81,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ._cli import OneLineParser, dumps, finite_float
+from .markov import as_real
 
 __all__ = [
     "validate_assumptions", "contraction_modulus", "v_min", "v_max", "printed_lhs",
@@ -90,24 +91,6 @@ __all__ = [
 
 #: The paper's example: "for D = 0.8 and gamma = 0.5 any C >= 0.33 satisfies this inequality".
 PAPER_EXAMPLE_C = 0.33
-
-
-def as_real(name: str, value) -> float:
-    """``value`` as a Python float: ints, floats, NumPy real scalars (``np.float32(0.5)``) and 0-d real
-    arrays are accepted; booleans, strings, complex numbers, larger arrays and NaN/inf give a one-line
-    ``ValueError`` naming ``name``."""
-    arr = value if isinstance(value, np.ndarray) else None
-    if isinstance(value, (bool, np.bool_)) or (arr is not None and arr.dtype == bool):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    if arr is not None:
-        if arr.ndim != 0 or not np.issubdtype(arr.dtype, np.number) or np.iscomplexobj(arr):
-            raise ValueError(f"{name} must be a finite real number (a scalar or 0-d array), got {value!r}")
-        value = arr.item()
-    if isinstance(value, (np.integer, np.floating)):
-        value = value.item()
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    return float(value)
 
 
 def validate_assumptions(gamma: float, D: float) -> tuple[float, float]:

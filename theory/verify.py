@@ -26,6 +26,9 @@ import time
 
 import numpy as np
 
+from rvf_tabular.toolkit import plotting
+from rvf_tabular.toolkit.output import save_figure_atomic
+
 from . import select_c
 from ._cli import (OneLineParser, check_out_dir, dumps, finite_float, int_in, nonnegative_int, run_header,
                    write_json_atomic)
@@ -90,9 +93,6 @@ def _summary(P, r, beta, gamma, D, C, claims, i, what) -> dict:
 def _plot(path: str, moduli: np.ndarray, claimed: float, adv: float, title: str) -> None:
     """Histogram of ||M||_inf over the random instances, with the claimed modulus, the adversarial
     maximum and 1 marked (``rvf_tabular.toolkit.plotting`` style, legend outside the data)."""
-    from rvf_tabular.toolkit import plotting
-    from rvf_tabular.toolkit.output import save_figure_atomic
-
     plt = plotting.pyplot()
     fig, ax = plt.subplots(figsize=(6, 3.6))
     finite = moduli[np.isfinite(moduli)]

@@ -93,7 +93,7 @@ def _rtd_allowed(learned: bool) -> dict:
 
 
 def _register_rtd():
-    defaults = {k: getattr(rtd.RTDConfig(), k) for k in rtd.OPTIONS if k not in ("gamma", "beta")}
+    defaults = {k: getattr(rtd.RTDConfig(), k) for k in rtd.CONFIG_FIELDS if k not in ("gamma", "beta")}
     defaults.update(alpha=0.5, lam=0.9, beta_features=None)
     ychain = dict(alpha=0.5, lam=0.9, grad="trace", view="offline", bootstrap="vbeta", threshold=0.0,
                   reward_adjust=False)

@@ -44,11 +44,6 @@ class LearnerOutput:
         return LearnerOutput(self.weights[:, idx], self.diverged_at, extras, np.asarray(self.checkpoints)[idx],
                              self.unit)
 
-    def rows(self, sl) -> "LearnerOutput":
-        """The output of the learner rows ``sl`` (a slice): weights, marks and every per-row extra."""
-        extras = {k: (v[sl] if isinstance(v, np.ndarray) and v.ndim >= 1 else v) for k, v in self.extras.items()}
-        return LearnerOutput(self.weights[sl], self.diverged_at[sl], extras, self.checkpoints, self.unit)
-
 
 def checked_output(name: str, predicts: str, out, B: int, F: int) -> LearnerOutput:
     """A learner's output, checked: a ``LearnerOutput`` whose weights are ``(B, K, F)``; a row that is

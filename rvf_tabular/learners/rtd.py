@@ -130,7 +130,7 @@ class RTDConfig:
                        alpha_beta=check_rate("alpha_beta", self.alpha_beta, B) if self.learn_beta else np.zeros(B))
 
 
-OPTIONS = tuple(f.name for f in fields(RTDConfig))
+CONFIG_FIELDS = tuple(f.name for f in fields(RTDConfig))
 
 
 class RTDState(NamedTuple):
@@ -307,9 +307,9 @@ def rtd(episodes: Episodes, phi, w0=0.0, config: RTDConfig | None = None, *, gam
     """
     if gamma is not None:
         options["gamma"] = gamma
-    unknown = sorted(set(options) - set(OPTIONS))
+    unknown = sorted(set(options) - set(CONFIG_FIELDS))
     if unknown:
-        raise TypeError(f"rtd got unknown options {unknown}; RTDConfig takes {list(OPTIONS)}")
+        raise TypeError(f"rtd got unknown options {unknown}; RTDConfig takes {list(CONFIG_FIELDS)}")
     if config is not None and not isinstance(config, RTDConfig):
         raise TypeError(f"config must be an RTDConfig, got {type(config).__name__}")
     cfg = replace(config, **options) if config is not None else RTDConfig(**options)
@@ -475,7 +475,7 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
     with ``omega (B, E + 1, F_beta)`` (learned beta) and ``beta (B, K)``: the emphasis of each step
     with the parameters of its episode's start (1 at a start, 0 on padding).
     """
-    options = {k: v for k, v in options.items() if k in OPTIONS or k == "w0"}
+    options = {k: v for k, v in options.items() if k in CONFIG_FIELDS or k == "w0"}
     w0 = options.pop("w0", 0.0)
     if stream.gamma is not None:
         options.setdefault("gamma", stream.gamma)
@@ -599,7 +599,7 @@ def ortd_steps(hyper, B, gamma):
 def check_options(settings: dict) -> None:
     """A combination of RTD settings ``RTDConfig`` refuses (e.g. ``grad='exact'`` with ``view='online'``)
     is one ``ValueError``."""
-    RTDConfig(**{k: v for k, v in settings.items() if k in OPTIONS and k not in ("alpha", "alpha_beta", "lam",
+    RTDConfig(**{k: v for k, v in settings.items() if k in CONFIG_FIELDS and k not in ("alpha", "alpha_beta", "lam",
                                                                                   "beta", "omega0")})
 
 
@@ -613,7 +613,7 @@ def _accepts(inp):
 
 def _run(inp, learned: bool) -> LearnerOutput:
     """``rtd`` (``learned``) / ``ortd`` on an ``Episodes`` batch (every option, probes), ``rtd_stream`` on a stream."""
-    h = {k: v for k, v in inp.hyper.items() if k in OPTIONS}
+    h = {k: v for k, v in inp.hyper.items() if k in CONFIG_FIELDS}
     if inp.episodes is not None:
         kw = dict(gamma=inp.gamma, probe=inp.probe, mdp=inp.mdp, on_divergence=inp.on_divergence)
         if learned:

@@ -100,10 +100,6 @@ class LinearPolicy:
         eps = self.epsilon
         return np.where(u < eps, (u >= 0.5 * eps).astype(np.int64), self.greedy(states))
 
-    def prob_right(self, states: np.ndarray) -> np.ndarray:
-        """``pi(1 | s)`` for ``(N, 4)`` states."""
-        return (1.0 - self.epsilon) * self.greedy(states) + 0.5 * self.epsilon
-
     def config(self) -> dict:
         return {"kind": "linear controller with epsilon random actions", "gains": list(self.gains),
                 "epsilon": self.epsilon,

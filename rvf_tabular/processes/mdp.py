@@ -156,21 +156,6 @@ class TabularMDP:
             self.__dict__["_true_values"] = kept   # a frozen dataclass: cache beside the fields
         return kept.copy()
 
-    def observation_values(self, weights: np.ndarray | None = None) -> np.ndarray:
-        """``(n_obs,)`` value of each observation: the ``weights``-weighted mean of the true values of
-        the states that share it (default weights: expected visits from the start distribution).
-
-        This is the best a function of the observation alone can do in the on-policy squared error.
-        Observations that no state maps to get NaN.
-        """
-        if weights is None:
-            weights = self.visit_distribution()
-        v = self.true_values()
-        num = np.bincount(self.obs, weights * v, minlength=self.n_obs)
-        den = np.bincount(self.obs, weights, minlength=self.n_obs)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
-
     def visit_distribution(self) -> np.ndarray:
         """``(n,)`` expected visits per episode, ``start^T (I - P)^{-1}``, normalised to sum to one.
 

@@ -183,10 +183,6 @@ class TransitionStream:
         """``(B, T)`` index of the episode each transition belongs to (0 for the first)."""
         return np.cumsum(self.starts, axis=1) - 1
 
-    def episode_ends(self) -> list[np.ndarray]:
-        """For each row, the number of transitions processed when each terminated episode ends."""
-        return [np.flatnonzero(self.terminated[b] & self.valid[b]) + 1 for b in range(self.shape[0])]
-
     @classmethod
     def from_episodes(cls, ep: "Episodes") -> "TransitionStream":
         """Each seed's episodes of a tabular batch laid end to end (state indices, stored discounts).

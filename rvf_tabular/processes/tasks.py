@@ -34,8 +34,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .envs import random_walk, y_chain
 from ..core.errors import DIVERGENCE_FACTOR
+from .envs import (TWO_CORRIDORS_ALIASED, Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA, random_walk, two_corridors,
+                   y_chain)
 from .mdp import TabularMDP
 from .sampling import TransitionStream, sample_episodes
 
@@ -340,7 +341,6 @@ def aliased_task(name: str, mdp, aliased, beta) -> NoisyTask:
 def rvf_y_chain_task(gamma: float = 0.9) -> NoisyTask:
     """The RVF paper's aliased Y-chain (``envs.y_chain``) as an ``aliased_task``; ``beta`` is O-RTD's
     hand-set emphasis per state (``envs.Y_CHAIN_ORTD_BETA``)."""
-    from .envs import Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA
     mdp = y_chain(gamma)
     return aliased_task("rvf_ychain", mdp, Y_CHAIN_ALIASED, Y_CHAIN_ORTD_BETA[mdp.obs])
 
@@ -348,7 +348,6 @@ def rvf_y_chain_task(gamma: float = 0.9) -> NoisyTask:
 def two_corridors_task() -> NoisyTask:
     """The two-corridor aliased MDP (``envs.two_corridors``) as an ``aliased_task``; ``beta`` = 0 on the
     two aliased states and 1 elsewhere (trust a state unless it is aliased)."""
-    from .envs import TWO_CORRIDORS_ALIASED, two_corridors
     mdp = two_corridors()
     beta = np.ones(mdp.n_states)
     beta[list(TWO_CORRIDORS_ALIASED)] = 0.0

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._version import __version__
+
 __all__ = ["write_json_atomic", "write_bytes_atomic", "write_text_atomic", "save_figure_atomic", "to_jsonable",
            "remove_stale_temporaries", "run_header", "machine_info"]
 
@@ -325,7 +327,6 @@ def run_header(experiment: str, argv=None, seed=None) -> dict:
 
     args = sys.argv[1:] if argv is None else list(argv)
     mod = f"python -m {experiment}" if "." in experiment else experiment
-    from .._version import __version__
 
     return {"experiment": experiment, "command": " ".join([mod, *map(shlex.quote, map(str, args))]),
             "seed": seed, "rvf_version": __version__,

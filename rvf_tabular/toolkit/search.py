@@ -17,7 +17,7 @@ from ..evaluate import run_task_batch
 from ..learners import Learner, method
 from ..processes.tasks import sample_feature_streams
 
-__all__ = ["grid_points", "lock_step_batches", "row_settings", "best_point", "search", "search_tasks",
+__all__ = ["grid_points", "lock_step_batches", "row_settings", "best_point", "search_task", "search_tasks",
            "SEARCH_CRITERION"]
 
 SEARCH_CRITERION = "mean area under the curve"
@@ -66,7 +66,7 @@ def best_point(scores) -> int | None:
     return min(valid, key=lambda i: scores[i]) if valid else None
 
 
-def search(spec: str, task, *, seed: int, seeds: int, episodes: int | None = None, grid: dict | None = None) -> dict:
+def search_task(spec: str, task, *, seed: int, seeds: int, episodes: int | None = None, grid: dict | None = None) -> dict:
     """``search_tasks`` on one task."""
     return search_tasks(spec, {None: task}, seed=seed, seeds=seeds, episodes=episodes, grid=grid)[None]
 

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from rvf_tabular.deep.normalize import ObservationNormalizer, RewardScaler, RunningMeanStd
-from rvf_tabular.deep.losses import gae_advantages
+from rvf_tabular.core.returns import gae
 
 
 def test_gae_matches_hand_computed_vector_with_termination_and_truncation():
@@ -20,13 +20,13 @@ def test_gae_matches_hand_computed_vector_with_termination_and_truncation():
     trunc = [False, False, False, True, False]
     # deltas: 1+0.5*1-0.5 = 1.0; 0-1 = -1.0; 2+0.5*0.4-0.2 = 2.0; 1+0.5*2-0.4 = 1.6; 3+0.5*0.6-0.8 = 2.5
     # A4 = 2.5; A3 = 1.6 (trace cut); A2 = 2.0+0.25*1.6 = 2.4; A1 = -1.0; A0 = 1.0+0.25*(-1.0) = 0.75
-    adv = gae_advantages(r, v, v_next, term, trunc, 0.5, 0.5, truncation="bootstrap")
+    adv = gae(r, v, v_next, term, trunc, 0.5, 0.5, truncation="bootstrap")
     np.testing.assert_allclose(adv, [0.75, -1.0, 2.4, 1.6, 2.5], rtol=1e-15)
     # CleanRL's treatment (truncation = termination): delta3 = 1-0.4 = 0.6, A2 = 2.0+0.25*0.6 = 2.15
-    adv_c = gae_advantages(r, v, v_next, term, trunc, 0.5, 0.5, truncation="terminate")
+    adv_c = gae(r, v, v_next, term, trunc, 0.5, 0.5, truncation="terminate")
     np.testing.assert_allclose(adv_c, [0.75, -1.0, 2.15, 0.6, 2.5], rtol=1e-15)
-    # the authors' proper time limits ("cut", the default): A3 = 0, so A2 = 2.0 + 0.25 * 0 = 2.0
-    adv_p = gae_advantages(r, v, v_next, term, trunc, 0.5, 0.5)
+    # the authors' proper time limits ("cut", PPO's default): A3 = 0, so A2 = 2.0 + 0.25 * 0 = 2.0
+    adv_p = gae(r, v, v_next, term, trunc, 0.5, 0.5, truncation="cut")
     np.testing.assert_allclose(adv_p, [0.75, -1.0, 2.0, 0.0, 2.5], rtol=1e-15)
 
 
@@ -57,7 +57,7 @@ def test_cut_truncation_equals_the_proper_time_limit_recursion(T, seed, gamma, l
     term, trunc = u < 0.15, (u >= 0.15) & (u < 0.3)
     v_next = np.append(v[1:], rng.normal())          # V(s_{t+1}) inside an episode; unused at its end
     v_next[term | trunc] = rng.normal(size=int((term | trunc).sum()))
-    ours = gae_advantages(r, v, v_next, term, trunc, gamma, lam, truncation="cut")
+    ours = gae(r, v, v_next, term, trunc, gamma, lam, truncation="cut")
     ref = proper_time_limit_gae(r, v, term | trunc, trunc, v_next[-1], gamma, lam)
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12)
 
@@ -84,7 +84,7 @@ def test_gae_equals_cleanrl_when_episodes_only_terminate(T, seed, gamma, lam):
     r, v = rng.normal(size=T), rng.normal(size=T)
     term = rng.random(T) < 0.2
     v_next = np.append(v[1:], rng.normal())          # V(s_{t+1}); garbage where term (ignored)
-    ours = gae_advantages(r, v, v_next, term, np.zeros(T, bool), gamma, lam, truncation="terminate")
+    ours = gae(r, v, v_next, term, np.zeros(T, bool), gamma, lam, truncation="terminate")
     dones = np.concatenate([[False], term[:-1]])     # CleanRL: done flag of the *observation*
     ref = cleanrl_gae(r, v, dones.astype(float), v_next[-1], float(term[-1]), gamma, lam)
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-12)

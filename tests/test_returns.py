@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rvf_tabular.core.returns import discounted_returns, gae, lambda_returns, n_step_returns
+from rvf_tabular.core.returns import TRUNCATIONS, discounted_returns, gae, lambda_returns, n_step_returns
 
 
 def test_lambda_returns_hand_computed_vector():
@@ -72,11 +72,62 @@ def test_per_step_lambda_matches_scalar_lambda_and_batch_axes():
 
 def test_n_step_returns_hand_computed():
     r = np.array([1.0, 2.0, 3.0])
-    d = np.array([0.5, 0.5, 0.5])
-    v = np.array([10.0, 20.0, 30.0])
+    v = np.array([10.0, 20.0, 30.0])                         # V(s'_t): the next state's value
+    flags = np.zeros(3, bool)
     # n=2: G0 = 1 + .5*2 + .25*20 = 7; G1 = 2 + .5*3 + .25*30 = 11; G2 = 3 + .5*30 = 18 (truncated)
-    np.testing.assert_allclose(n_step_returns(r, d, v, 2), [7.0, 11.0, 18.0])
-    np.testing.assert_allclose(n_step_returns(r, d, v, 1), r + d * v)
+    np.testing.assert_allclose(n_step_returns(r, np.zeros(3), v, flags, None, 0.5, 2), [7.0, 11.0, 18.0])
+    np.testing.assert_allclose(n_step_returns(r, np.zeros(3), v, flags, None, 0.5, 1), r + 0.5 * v)
+
+
+def test_n_step_returns_of_a_rollout_with_termination_and_truncation():
+    """n=None: to the end of the rollout, bootstrapped after its last step (A2C's targets), time last."""
+    g = 0.5
+    r = np.array([1.0, 2.0, 3.0, 4.0])
+    v = np.array([10.0, 20.0, 30.0, 40.0])
+    vn = np.array([0.0, 0.0, 6.0, 8.0])                      # V(s'_2) = 6 (final obs of step 2), V(s_4) = 8
+    term = np.array([False, True, False, False])
+    trunc = np.zeros(4, bool)
+    # R3 = 4 + .5*8 = 8; R2 = 3 + .5*8 = 7; R1 = 2 (terminal); R0 = 1 + .5*2 = 2
+    np.testing.assert_array_equal(n_step_returns(r, v, vn, term, trunc, g), [2.0, 2.0, 7.0, 8.0])
+    trunc[2] = True
+    np.testing.assert_array_equal(n_step_returns(r, v, vn, term, trunc, g, truncation="cut"), [2, 2, 30, 8])
+    np.testing.assert_array_equal(n_step_returns(r, v, vn, term, trunc, g, truncation="bootstrap"),
+                                  [2, 2, 3 + 0.5 * 6, 8])
+    np.testing.assert_array_equal(n_step_returns(r, v, vn, term, trunc, g, truncation="terminate"), [2, 2, 3, 8])
+    with pytest.raises(ValueError, match="truncation"):
+        n_step_returns(r, v, vn, term, trunc, g, truncation="clip")
+    with pytest.raises(ValueError, match="n must be a positive integer or None"):
+        n_step_returns(r, v, vn, term, trunc, g, 0)
+
+
+@pytest.mark.bitwise
+@settings(max_examples=30)
+@given(seed=st.integers(0, 2**31 - 1), T=st.integers(1, 12), n=st.integers(1, 14), gamma=st.floats(0.0, 1.0))
+def test_n_step_returns_equal_the_windowed_sum_and_batch_axes(seed, T, n, gamma):
+    """Bit-identical on any machine for the batch axes (elementwise, the same operations per element);
+    the explicit sum of each window to rounding."""
+    r, v, vn, term, trunc = _stream(seed, (3, T))
+    for mode in TRUNCATIONS:
+        got = n_step_returns(r, v, vn, term, trunc, gamma, n, mode)
+        for b in range(3):
+            np.testing.assert_array_equal(n_step_returns(r[b], v[b], vn[b], term[b], trunc[b], gamma, n, mode), got[b])
+            for t in range(T):
+                acc, disc, k = 0.0, 1.0, t
+                while True:
+                    if trunc[b, k] and not term[b, k] and mode == "cut":
+                        acc += disc * v[b, k]
+                        break
+                    acc += disc * r[b, k]
+                    if term[b, k] or (trunc[b, k] and mode == "terminate"):
+                        break
+                    if trunc[b, k] or k == min(t + n, T) - 1:
+                        acc += disc * gamma * vn[b, k]
+                        break
+                    disc *= gamma
+                    k += 1
+                np.testing.assert_allclose(got[b, t], acc, rtol=1e-12, atol=1e-12)
+        if n >= T:
+            np.testing.assert_array_equal(n_step_returns(r, v, vn, term, trunc, gamma, None, mode), got)
 
 
 def test_gae_hand_computed_and_lambda_one_is_return_minus_value():

@@ -1,10 +1,17 @@
-"""Returns as small pure functions, with rlax semantics.
+"""Returns as small pure functions. One axis convention: time is the LAST axis; any leading axes are
+batch axes (streams, seeds, envs); a caller holding time-first arrays passes their transposes.
 
-Time is the last axis; any leading axes are batch axes. For a trajectory
-``s_0 -r_1-> s_1 -r_2-> ... ``, index ``t`` of ``r_t``, ``discount_t`` and ``v_t`` refers to the
-transition out of ``s_t``: ``r_t`` is the reward it yields, ``discount_t`` its discount (``gamma``, or
-0 where ``s_{t+1}`` is terminal) and ``v_t`` the value estimate of ``s_{t+1}`` used to bootstrap.
-All returns bootstrap on the last ``v_t`` (``v_t[..., -1]``) at the end of the window.
+Two vocabularies, each for its kind of data:
+
+* rlax's, for ``lambda_returns`` and ``discounted_returns``: for a trajectory
+  ``s_0 -r_1-> s_1 -r_2-> ... ``, index ``t`` of ``r_t``, ``discount_t`` and ``v_t`` refers to the
+  transition out of ``s_t``: ``r_t`` is the reward it yields, ``discount_t`` its discount (``gamma``,
+  or 0 where ``s_{t+1}`` is terminal) and ``v_t`` the value estimate of ``s_{t+1}`` used to bootstrap;
+  they bootstrap on the last ``v_t`` (``v_t[..., -1]``) at the end of the window.
+* streams of environment steps with time limits, for ``gae`` and ``n_step_returns`` (the deep
+  trainers'): ``rewards``, ``values`` (V(s_t)), ``next_values`` (V(s'_t), s'_t the true next
+  observation, the final one where an episode ended), boolean ``terminated`` / ``truncated`` and a
+  scalar ``gamma``; ``truncation`` (``TRUNCATIONS``) says what a time-limit cut does.
 """
 from __future__ import annotations
 
@@ -81,27 +88,32 @@ def discounted_returns(r_t, discount_t, v_t=0.0):
     return lambda_returns(r_t, discount_t, v_t, 1.0)
 
 
-def n_step_returns(r_t, discount_t, v_t, n: int):
-    """n-step returns ``G_t = sum_{k<m} (prod_{j<k} d_{t+j}) r_{t+k} + (prod_{j<m} d_{t+j}) v_{t+m-1}``
-
-    with ``m = min(n, T - t)``: near the end of the window the return is truncated and bootstraps on
-    the last value.
-    """
-    r_t, discount_t, v_t = _check(r_t, discount_t, v_t)
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
-    T = r_t.shape[-1]
-    out = np.empty_like(r_t)
-    for t in range(T):
-        m = min(n, T - t)
-        g = v_t[..., t + m - 1]
-        for k in range(m - 1, -1, -1):
-            g = r_t[..., t + k] + discount_t[..., t + k] * g
-        out[..., t] = g
-    return out
-
-
 TRUNCATIONS = ("bootstrap", "terminate", "cut")
+
+
+def _check_streams(rewards, values, next_values, terminated, truncated, gamma: float, truncation: str):
+    """The inputs of ``gae`` and ``n_step_returns`` as arrays (float64 values, boolean flags), each
+    checked: a one-line ValueError naming the argument otherwise. ``truncated`` None is all False."""
+    r = np.asarray(rewards, dtype=np.float64)
+    if r.ndim == 0 or r.shape[-1] == 0:
+        raise ValueError(f"rewards must have a non-empty time axis (last axis), got shape {r.shape}")
+    v = np.asarray(values, dtype=np.float64)
+    vn = np.asarray(next_values, dtype=np.float64)
+    term = np.asarray(terminated)
+    trunc = np.zeros(r.shape, dtype=bool) if truncated is None else np.asarray(truncated)
+    for name, arr in (("values", v), ("next_values", vn), ("terminated", term), ("truncated", trunc)):
+        if arr.shape != r.shape:
+            raise ValueError(f"{name} must have the shape of rewards {r.shape}, got {arr.shape}")
+    for name, arr in (("terminated", term), ("truncated", trunc)):
+        if arr.dtype != bool:
+            raise ValueError(f"{name} must be a boolean array, got dtype {arr.dtype}")
+    if truncation not in TRUNCATIONS:
+        raise ValueError(f"truncation must be one of {list(TRUNCATIONS)}, got {truncation!r}")
+    if isinstance(gamma, bool) or not np.isscalar(gamma) or not np.isfinite(gamma) or not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
+    if not np.all(np.isfinite(r)):
+        raise ValueError("rewards must be finite, got NaN or inf")
+    return r, v, vn, term, trunc
 
 
 def gae(rewards, values, next_values, terminated, truncated, gamma: float, lam: float,
@@ -122,26 +134,9 @@ def gae(rewards, values, next_values, terminated, truncated, gamma: float, lam: 
     (None: all False): ``(..., T)``. Returns ``A (..., T)`` in float64; the returns are ``A + values``.
     The first two modes give the same floats as the deep PPO's original per-stream loop.
     """
-    r = np.asarray(rewards, dtype=np.float64)
-    if r.ndim == 0 or r.shape[-1] == 0:
-        raise ValueError(f"rewards must have a non-empty time axis (last axis), got shape {r.shape}")
-    v = np.asarray(values, dtype=np.float64)
-    vn = np.asarray(next_values, dtype=np.float64)
-    term = np.asarray(terminated)
-    trunc = np.zeros(r.shape, dtype=bool) if truncated is None else np.asarray(truncated)
-    for name, arr in (("values", v), ("next_values", vn), ("terminated", term), ("truncated", trunc)):
-        if arr.shape != r.shape:
-            raise ValueError(f"{name} must have the shape of rewards {r.shape}, got {arr.shape}")
-    for name, arr in (("terminated", term), ("truncated", trunc)):
-        if arr.dtype != bool:
-            raise ValueError(f"{name} must be a boolean array, got dtype {arr.dtype}")
-    if truncation not in TRUNCATIONS:
-        raise ValueError(f"truncation must be one of {list(TRUNCATIONS)}, got {truncation!r}")
-    for name, x, hi in (("gamma", gamma, 1.0), ("lam", lam, 1.0)):
-        if isinstance(x, bool) or not np.isscalar(x) or not np.isfinite(x) or not 0.0 <= x <= hi:
-            raise ValueError(f"{name} must be a number in [0, 1], got {x!r}")
-    if not np.all(np.isfinite(r)):
-        raise ValueError("rewards must be finite, got NaN or inf")
+    r, v, vn, term, trunc = _check_streams(rewards, values, next_values, terminated, truncated, gamma, truncation)
+    if isinstance(lam, bool) or not np.isscalar(lam) or not np.isfinite(lam) or not 0.0 <= lam <= 1.0:
+        raise ValueError(f"lam must be a number in [0, 1], got {lam!r}")
     done = term | trunc
     stop = done if truncation == "terminate" else term
     delta = r + gamma * np.where(stop, 0.0, vn) - v
@@ -164,3 +159,50 @@ def gae(rewards, values, next_values, terminated, truncated, gamma: float, lam: 
             a = np.where(restart[..., t], 0.0, a)
         adv[..., t] = a
     return adv
+
+
+def n_step_returns(rewards, values, next_values, terminated, truncated, gamma: float, n=None,
+                   truncation: str = "bootstrap") -> np.ndarray:
+    """n-step returns along streams of steps (time last), with episode ends and time limits as in ``gae``.
+
+    ``G_t = r_t + gamma r_{t+1} + ... + gamma^{m-1} r_{t+m-1} + gamma^m V(s'_{t+m-1})``: ``m`` steps
+    (at most ``n``, at most to the end of the streams; ``n=None``: always to the end, the return of a
+    rollout bootstrapped after its last step, as A2C's) computed backwards,
+    ``G_t = r_t + gamma G_{t+1}`` with ``V(s'_t)`` (``next_values``) at the window's last step. An
+    episode ends the window: at a terminated step ``G_t = r_t``; at a truncated (not terminated) one,
+    per ``truncation``, ``"bootstrap"`` (default) ``G_t = r_t + gamma V(s'_t)``, ``"terminate"``
+    ``G_t = r_t``, ``"cut"`` ``G_t = V(s_t)`` (``values``; pytorch-a2c-ppo-acktr's proper time limits).
+
+    Inputs as ``gae``'s, ``(..., T)``; returns ``G (..., T)`` in float64. Algebraically ``n=None`` is
+    ``gae`` with lambda = 1 plus ``values``, but not in floating point (the GAE form adds and
+    subtracts V(s_t) at every step), and A2C's recorded runs are this recursion's floats.
+    """
+    r, v, vn, term, trunc = _check_streams(rewards, values, next_values, terminated, truncated, gamma, truncation)
+    T = r.shape[-1]
+    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+        raise ValueError(f"n must be a positive integer or None, got {n!r}")
+    trunc = trunc & ~term
+    if truncation == "bootstrap":
+        ended = r + gamma * vn                      # what a truncated step returns
+    else:
+        ended = v if truncation == "cut" else r
+
+    def back(t, g):
+        """One step of the recursion: G_t from G_{t+1} (``g``)."""
+        g = r[..., t] + gamma * g
+        g = np.where(term[..., t], r[..., t], g)
+        return np.where(trunc[..., t], ended[..., t], g)
+
+    out = np.empty_like(r)
+    if n is None or n >= T:                         # every window reaches the end: one recursion
+        g = vn[..., T - 1]
+        for t in range(T - 1, -1, -1):
+            out[..., t] = g = back(t, g)
+        return out
+    for t in range(T):
+        m = min(n, T - t)
+        g = vn[..., t + m - 1]
+        for k in range(m - 1, -1, -1):
+            g = back(t + k, g)
+        out[..., t] = g
+    return out

@@ -12,7 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from .losses import clipped_value_loss, gae_advantages
+from ..core.returns import gae
+from .losses import clipped_value_loss
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 
 __all__ = ["Critic", "MLPCritic"]
@@ -85,8 +86,8 @@ class MLPCritic:
     def targets(self, ro, cfg):
         """A = GAE over V; R = A + V; the value loss is clipped around the rollout's V."""
         v = ro.heads[:, 0].astype(np.float64)
-        adv = gae_advantages(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
-                             cfg.gamma, cfg.gae_lambda, cfg.truncation)
+        adv = gae(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
+                  cfg.gamma, cfg.gae_lambda, cfg.truncation)
         return adv, adv + v, v
 
     def loss_and_grad(self, obs, loss_fn, scale: float):

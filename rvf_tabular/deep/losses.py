@@ -1,5 +1,6 @@
-"""PPO's maths as small pure functions: GAE with time limits, advantage normalisation, the clipped
-losses and A2C's squared error (each returning (loss, gradient)), explained variance.
+"""PPO's maths as small pure functions: advantage normalisation, the clipped losses and A2C's
+squared error (each returning (loss, gradient)), explained variance. The returns (GAE with time
+limits, the n-step return) are ``rvf_tabular.core.returns``'s ``gae`` and ``n_step_returns``.
 
 Nothing here knows about networks or environments; ``ppo`` and the critics call these.
 """
@@ -9,22 +10,10 @@ import math
 
 import numpy as np
 
-from ..core.returns import TRUNCATIONS, gae
+from ..core.returns import TRUNCATIONS
 
-__all__ = ["TRUNCATIONS", "gae_advantages", "normalize_advantages", "clipped_surrogate_loss",
+__all__ = ["TRUNCATIONS", "normalize_advantages", "clipped_surrogate_loss",
            "clipped_value_loss", "squared_error_loss", "explained_variance"]
-
-
-def gae_advantages(rewards, values, next_values, terminated, truncated, gamma: float, lam: float,
-                   truncation: str = "cut") -> np.ndarray:
-    """Generalised advantage estimation over one stream of steps: ``returns.gae``, default "cut".
-
-    delta_t = r_t + gamma (1 - term_t) V(s'_t) - V(s_t);   A_t = delta_t + gamma lam (1 - done_t) A_{t+1},
-    done_t = term_t or trunc_t, s'_t the true next observation of step t. At a time-limit
-    truncation ``truncation`` is "cut" (A_t = 0: the authors' proper time limits), "bootstrap"
-    (delta_t bootstraps from V(s'_t)) or "terminate" (as a termination, CleanRL).
-    """
-    return gae(rewards, values, next_values, terminated, truncated, gamma, lam, truncation)
 
 
 def normalize_advantages(adv: np.ndarray, eps: float) -> np.ndarray:

@@ -57,7 +57,7 @@ class PPOConfig:
     pytorch-a2c-ppo-acktr), since their R-PPO is compared with that PPO:
       adv_norm    "batch": (A - mean) / (std + 1e-5) once over the whole rollout (the authors');
                   "minibatch": (A - mean) / (std + 1e-8) per minibatch (CleanRL); "none".
-      truncation  what a time-limit cut does to GAE (``gae_advantages``): "cut" (the authors' proper
+      truncation  what a time-limit cut does to GAE (``returns.gae``): "cut" (the authors' proper
                   time limits: the recursion restarts, the cut step gets advantage 0), "bootstrap"
                   (bootstrap from V(final observation)), "terminate" (CleanRL: as a termination).
     ``PPOConfig.cleanrl(**kw)`` gives CleanRL's choices for both. ``total_steps`` is rounded up to

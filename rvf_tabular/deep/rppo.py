@@ -35,7 +35,8 @@ import numpy as np
 
 from ..core.rvf import (rvf_online, rvf_window_backward, rvf_window_coefficients, rvf_window_forward, sigmoid,
                         window_indices)
-from .losses import clipped_value_loss, gae_advantages
+from ..core.returns import gae
+from .losses import clipped_value_loss
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 from .optim import SCHEDULES, ParamGroup
 
@@ -100,8 +101,8 @@ class RecurrentCritic:
         vb = rvf_online(v, beta, ro.episode_start, self.vb_last)
         if not np.all(np.isfinite(vb)):
             raise FloatingPointError("non-finite V^beta in the rollout")
-        adv = gae_advantages(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
-                             cfg.gamma, cfg.gae_lambda, cfg.truncation)
+        adv = gae(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
+                  cfg.gamma, cfg.gae_lambda, cfg.truncation)
         self._vb_ext = np.concatenate([[self.vb_last], vb])
         self.vb_last = float(vb[-1])
         self._stats = {"beta_mean": float(beta.mean()), "beta_std": float(beta.std()),

@@ -117,12 +117,11 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     agent, norm, meta = restore_agent(ckpt)
     sigma = float(sig["config"]["noise"]) if noise is None else float(noise)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
-    A = agent.act_dim
     rec = {k: [] for k in ("beta", "v", "vbeta", "reward", "contact", "foot_height", "torso_height",
                            "torso_angle", "contact_geoms")}
     ep = PolicyEpisode(env, agent, norm, seed, sigma, rng, max_steps=max_steps)
-    for t, _z, out in ep:
-        v, beta = float(out[A]), float(sigmoid(np.float64(out[A + 1])))
+    for t, _z, _mu, heads in ep:                      # heads: V, then beta's logit
+        v, beta = float(heads[0]), float(sigmoid(np.float64(heads[1])))
         touching = floor_contacts(model, data, floor_id)
         rec["beta"].append(beta)
         rec["v"].append(v)

@@ -76,6 +76,8 @@ def load_run(run_dir: str) -> dict:
     if not (isinstance(d, dict) and d.get("experiment") == "mujoco"
             and all(k in d for k in ("algo", "signature", "curve"))):
         raise ValueError(f"RUN_DIR {run_dir}: results.json is not a run summary of experiments.mujoco")
+    if isinstance(d["curve"], list) and all(isinstance(row, dict) for row in d["curve"]):   # rows, not columns
+        d["curve"] = {k: [row.get(k) for row in d["curve"]] for k in (d["curve"][0] if d["curve"] else {})}
     return d
 
 

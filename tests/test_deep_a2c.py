@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rvf_tabular.deep import ppo as P
-from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_loss_and_grad, make_rmsprop, nstep_returns, train_a2c,
+from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_batch, a2c_loss_and_grad, make_rmsprop, train_a2c,
                                   train_ra2c)
 from rvf_tabular.deep.optim import RMSprop
 from rvf_tabular.deep.optim import ParamGroup
@@ -19,24 +19,21 @@ pytestmark = pytest.mark.usefixtures("single_threaded_blas")
 
 
 # ------------------------------------------------------------------------------ pure functions
-def test_nstep_returns_match_hand_computation_with_termination_and_truncation():
-    g = 0.5
+def test_a2c_targets_are_the_rollouts_returns_bootstrapped_after_its_last_step():
+    """a2c_batch: returns.n_step_returns over a [T, N] rollout (time first), V(s_t) and V(s'_t) from
+    the critic's first head; the hand computation is test_returns' (gamma 0.5)."""
     r = np.array([[1.0], [2.0], [3.0], [4.0]])
     v = np.array([[10.0], [20.0], [30.0], [40.0]])
+    vn = np.array([[0.0], [0.0], [6.0], [8.0]])              # V(s'_2) = 6 (final obs), V(s_4) = 8
     term = np.array([[False], [True], [False], [False]])
-    trunc = np.array([[False], [False], [False], [False]])
-    R = nstep_returns(r, v, np.array([8.0]), term, trunc, g)
-    # R3 = 4 + .5*8 = 8; R2 = 3 + .5*8 = 7; R1 = 2 (terminal); R0 = 1 + .5*2 = 2
-    np.testing.assert_array_equal(R[:, 0], [2.0, 2.0, 7.0, 8.0])
-    trunc[2, 0] = True
-    fv = np.zeros((4, 1))
-    fv[2, 0] = 6.0
-    np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "cut")[:, 0], [2, 2, 30, 8])
-    np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "bootstrap", fv)[:, 0],
-                                  [2, 2, 3 + 0.5 * 6, 8])
-    np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "terminate")[:, 0], [2, 2, 3, 8])
-    with pytest.raises(ValueError, match="truncation"):
-        nstep_returns(r, v, np.array([8.0]), term, trunc, g, "clip")
+    trunc = np.array([[False], [False], [True], [False]])
+    z = np.zeros((4, 1, OBS))
+    ro = P.Rollout(z, np.zeros((4, 1, ACT)), None, None, r, term, trunc, np.zeros((4, 1), bool), v[..., None],
+                   vn[..., None])
+    for truncation, want in (("cut", [2, 2, 30, 8]), ("bootstrap", [2, 2, 6, 8]), ("terminate", [2, 2, 3, 8])):
+        batch = a2c_batch(ro, A2CConfig(gamma=0.5, truncation=truncation))
+        np.testing.assert_array_equal(batch.returns[:, 0], want)
+        assert batch.obs is ro.obs and batch.vb_prev is None
 
 
 def test_rmsprop_two_steps_match_hand_computation_and_torch_semantics():
@@ -201,7 +198,7 @@ def test_stepping_one_env_matches_ppo_collect_bit_for_bit():
     streams = EnvRunner("Hopper-v4", 1, gamma=cfg.gamma, obs_clip=10.0, reward_clip=10.0, noise=0.1,
                         dtype="float32", env_rng=np.random.default_rng(5), noise_rng=np.random.default_rng(9))
     agent = P.make_agent(11, 3, cfg, np.random.default_rng(0))
-    ro = runner.collect(agent, 200, np.random.default_rng(1))
+    ro = runner.collect(agent, 200, np.random.default_rng(1)).env(0)
     obs, rew, starts = [], [], []
     for t in range(200):
         obs.append(streams.obs[0].copy())

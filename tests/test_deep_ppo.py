@@ -136,7 +136,7 @@ def test_truncated_episode_bootstraps_from_the_final_observation_or_is_cut():
     agent = P.make_agent(4, 1, cfg, rng)
     agent.actor.log_std[...] = -20.0          # near-deterministic, near-zero actions keep it balanced
     agent.actor.mean.W[-1][...] = 0.0
-    ro = runner.collect(agent, 64, rng)
+    ro = runner.collect(agent, 64, rng).env(0)
     assert ro.truncated.sum() >= 10 and not ro.terminated.any()
     t = int(np.flatnonzero(ro.truncated)[0])
     assert ro.episode_start[t + 1]
@@ -165,8 +165,8 @@ def test_sensor_noise_is_added_after_normalisation_with_its_own_stream_except_at
     noisy = EnvRunner.from_config("Hopper-v4", cfg1, np.random.default_rng(5), np.random.default_rng(9))
     agent = P.make_agent(11, 3, cfg0, np.random.default_rng(0))
     agent.actor.mean.W[-1][...] = 0.0          # actions ignore the observation: both runners act alike
-    ro_c = clean.collect(agent, 256, np.random.default_rng(1))
-    ro_n = noisy.collect(agent, 256, np.random.default_rng(1))
+    ro_c = clean.collect(agent, 256, np.random.default_rng(1)).env(0)
+    ro_n = noisy.collect(agent, 256, np.random.default_rng(1)).env(0)
     np.testing.assert_array_equal(ro_n.actions, ro_c.actions)
     np.testing.assert_array_equal(noisy.obs_norm.rms.mean, clean.obs_norm.rms.mean)   # clean statistics
     starts = ro_c.episode_start

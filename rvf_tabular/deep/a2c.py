@@ -29,7 +29,7 @@ Eq. (grad_rvf), truncated. Both critics are used through the ``critics.Critic`` 
 computes the window (``rppo.RecurrentCritic.window_loss``, Eq. (value) from ``rvf_tabular.core.rvf``).
 With beta = 1 the R-A2C update is A2C's exactly (tested).
 
-Pieces: ``nstep_returns`` (the targets), ``optim.RMSprop`` (the optimiser, ``make_rmsprop``),
+Pieces: ``a2c_batch`` (the targets: ``returns.n_step_returns`` over the rollout), ``optim.RMSprop`` (the optimiser, ``make_rmsprop``),
 ``a2c_loss_and_grad`` (the loss, with either critic), ``A2C`` (what ``loop.train_loop`` trains),
 ``train_a2c`` / ``train_ra2c``.
 """
@@ -41,6 +41,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..core.returns import n_step_returns
 from .common import run_signature, training_streams, stderr_log
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
@@ -49,10 +50,10 @@ from .loop import train_loop
 from .observe import OBSERVATIONS
 from .optim import ParamGroup, RMSprop
 from .ppo import make_agent
-from .rollout import EnvRunner, evaluate_policy
+from .rollout import EnvRunner, Rollout
 from .rppo import RecurrentCritic
 
-__all__ = ["A2CConfig", "nstep_returns", "make_rmsprop", "A2CBatch", "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
+__all__ = ["A2CConfig", "make_rmsprop", "A2CBatch", "a2c_batch", "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
 
 
 @dataclass(frozen=True)
@@ -119,45 +120,6 @@ class A2CConfig:
         return self.num_updates * self.batch_size
 
 
-# ------------------------------------------------------------------------------- pure functions
-def nstep_returns(rewards, values, last_values, terminated, truncated, gamma: float,
-                  truncation: str = "cut", final_values=None) -> np.ndarray:
-    """n-step returns of a rollout [T, N] bootstrapped from V after its last step, envs in columns.
-
-    R_T = V(s_T) (``last_values`` [N]);  R_t = r_t + gamma (1 - d_t) R_{t+1} with d_t the end of an
-    episode at step t: a termination gives R_t = r_t; a time-limit truncation gives, per
-    ``truncation``, "cut" R_t = V(s_t) (``values``; pytorch-a2c-ppo-acktr's proper time limits),
-    "bootstrap" R_t = r_t + gamma V(s'_t) (``final_values``, V at the final observation), "terminate"
-    R_t = r_t. Returns R[T, N] in float64.
-
-    Algebraically these are ``returns.gae`` with lambda = 1 plus V, but not in floating point (the
-    GAE form adds and subtracts V_t at every step; on a random 5 x 16 rollout half the entries differ
-    in the last bits), so the recorded A2C runs keep this recursion.
-    """
-    if truncation not in TRUNCATIONS:
-        raise ValueError(f"truncation must be one of {TRUNCATIONS}, got {truncation!r}")
-    r = np.asarray(rewards, np.float64)
-    v = np.asarray(values, np.float64)
-    term, trunc = np.asarray(terminated, bool), np.asarray(truncated, bool) & ~np.asarray(terminated, bool)
-    if truncation == "bootstrap":
-        if final_values is None:
-            raise ValueError("final_values must be given with truncation='bootstrap'")
-        fv = np.asarray(final_values, np.float64)
-    R = np.empty_like(r)
-    nxt = np.asarray(last_values, np.float64)
-    for t in range(r.shape[0] - 1, -1, -1):
-        rt = r[t] + gamma * nxt
-        rt = np.where(term[t], r[t], rt)
-        if truncation == "cut":
-            rt = np.where(trunc[t], v[t], rt)
-        elif truncation == "bootstrap":
-            rt = np.where(trunc[t], r[t] + gamma * fv[t], rt)
-        else:
-            rt = np.where(trunc[t], r[t], rt)
-        R[t] = nxt = rt
-    return R
-
-
 # ------------------------------------------------------------------------------------ optimiser
 def make_rmsprop(agent, cfg: A2CConfig) -> RMSprop:
     """RMSprop over "main" (actor + V) and, for R-A2C, "beta" (lr ``cfg.beta_lr`` or ``cfg.lr``); one joint clip."""
@@ -178,8 +140,15 @@ class A2CBatch:
     returns: np.ndarray      # [T, N] n-step returns (float64)
     starts: np.ndarray       # [T, N] bool: s_t is an episode's first observation
     vb_prev: Optional[np.ndarray] = None   # [N] R-A2C: V^beta before the rollout (detached)
-    rewards: Optional[np.ndarray] = None   # [T, N] the scaled rewards the returns were built from
-    episodes: list = field(default_factory=list)   # episodes finished while collecting
+
+
+def a2c_batch(ro: Rollout, cfg: A2CConfig, vb_prev: Optional[np.ndarray] = None) -> A2CBatch:
+    """A rollout of N envs ([T, N, ...]) with its targets: the returns to the end of the rollout
+    bootstrapped from V after its last step (``returns.n_step_returns``, n = None, on the transposes:
+    time last), with V(s_t) and V(s'_t) the critic's first head and ``cfg.truncation``."""
+    R = n_step_returns(ro.rewards.T, ro.heads[..., 0].T, ro.next_heads[..., 0].T, ro.terminated.T,
+                       ro.truncated.T, cfg.gamma, None, cfg.truncation).T
+    return A2CBatch(ro.obs, ro.actions, R, ro.episode_start, vb_prev)
 
 
 def a2c_loss_and_grad(agent, batch: A2CBatch, cfg: A2CConfig) -> dict:
@@ -239,42 +208,18 @@ class A2C:
         self.signature = run_signature(env_id, self.name, seed, cfg)
         self.rngs, self.eval_rng = {"act": rs["act"]}, rs["eval"]
         self.num_updates, self.steps_per_update, self.rows_every = cfg.num_updates, cfg.batch_size, cfg.log_every
-        T, N, dt = cfg.num_steps, cfg.num_envs, self.agent.params.dtype
-        self._obs, self._act = np.empty((T, N, D), dt), np.empty((T, N, A), dt)
-        self._v, self._fv = np.empty((T, N)), np.zeros((T, N))
-        self._rew, self._starts = np.empty((T, N)), np.zeros((T, N), bool)
-        self._term, self._trunc = np.zeros((T, N), bool), np.zeros((T, N), bool)
-        self.vb_prev = np.zeros(N)
+        self.vb_prev = np.zeros(cfg.num_envs)
         self._keys = ("loss", "policy_loss", "value_loss", "entropy", "grad_norm", "explained_variance") + (
             ("beta_mean", "beta_std", "vbeta_minus_v_abs") if self.recurrent else ())
         self._sums, self._n = dict.fromkeys(self._keys, 0.0), 0
 
-    def collect(self, step0: int) -> A2CBatch:
-        """``num_steps`` steps of every env with the fused forward; the n-step returns from V."""
-        streams, fused, cfg = self.runner, self.agent.fused, self.cfg
-        T, N, A = cfg.num_steps, cfg.num_envs, self.runner.act_dim
-        dt, act_rng = self.agent.params.dtype, self.rngs["act"]
-        fused.refresh()
-        sigma = np.exp(self.agent.actor.log_std)
-        episodes, gs = [], step0
-        for t in range(T):
-            out = fused.forward1(streams.obs)
-            self._obs[t], self._starts[t] = streams.obs, streams.episode_start
-            self._v[t] = out[:, A]
-            self._act[t] = out[:, :A] + sigma * act_rng.standard_normal((N, A)).astype(dt)
-            res = streams.step(self._act[t], gs)
-            gs += N
-            self._rew[t], self._term[t], self._trunc[t] = res.rewards, res.terminated, res.truncated
-            done = res.terminated | res.truncated
-            if cfg.truncation == "bootstrap" and done.any():
-                self._fv[t, done] = fused.forward1(res.final_obs[done])[:, A]
-            episodes.extend(res.episodes)
-        last_v = fused.forward1(streams.obs)[:, A]
-        R = nstep_returns(self._rew, self._v, last_v, self._term, self._trunc, cfg.gamma, cfg.truncation, self._fv)
-        return A2CBatch(self._obs, self._act, R, self._starts.copy(), self.vb_prev if self.recurrent else None,
-                        self._rew, episodes)
+    def collect(self, step0: int) -> Rollout:
+        """``num_steps`` steps of every env (``EnvRunner.collect``, the fused forward)."""
+        return self.runner.collect(self.agent, self.cfg.num_steps, self.rngs["act"], step0)
 
-    def update(self, batch: A2CBatch) -> float:
+    def update(self, ro: Rollout) -> float:
+        """One RMSprop step on the rollout's loss (``a2c_batch``, ``a2c_loss_and_grad``)."""
+        batch = a2c_batch(ro, self.cfg, self.vb_prev if self.recurrent else None)
         info = a2c_loss_and_grad(self.agent, batch, self.cfg)
         info["grad_norm"] = self.opt.step(self.agent.params.data, self.agent.params.grad)["joint"]
         if self.recurrent:
@@ -299,10 +244,6 @@ class A2C:
 
     def load(self, d: dict) -> None:
         self.vb_prev = np.array(d.get("vb_prev", np.zeros(self.cfg.num_envs)), dtype=np.float64)
-
-    def evaluate(self, episodes: int, seed: int, rng):
-        return evaluate_policy(self.runner.envs[0], self.agent, self.runner.obs_norm, episodes, seed,
-                               self.cfg.noise, rng)
 
 
 def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, recurrent: bool = False,

@@ -19,6 +19,7 @@ from ..core.errors import DivergenceError
 from .blas import single_blas_thread
 from .common import evaluating_text, progress_text, recent_return, return_text, stderr_log, training_result
 from .resume import TrainingRun
+from .rollout import evaluate_policy
 
 __all__ = ["Algorithm", "train_loop"]
 
@@ -41,8 +42,8 @@ class Algorithm(Protocol):
       row_stats() -> dict        the algorithm's columns of a curve row (over the row's updates)
       log_text(row) -> str       the end of an iteration line
       state() / load(d)          carried values for a checkpoint
-      evaluate(episodes, seed, rng) -> (returns, lengths)
-                                 the deterministic policy on the runner's first env
+
+    The loop evaluates ``agent`` (a ``rollout.Policy``) on the runner's first env itself.
     """
 
     name: str
@@ -58,7 +59,6 @@ class Algorithm(Protocol):
     def log_text(self, row: dict) -> str: ...
     def state(self) -> dict: ...
     def load(self, d: dict) -> None: ...
-    def evaluate(self, episodes: int, seed: int, rng: np.random.Generator): ...
 
 
 @single_blas_thread
@@ -132,6 +132,7 @@ def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: in
             if log:
                 log(f"{tag} {evaluating_text(eval_episodes)}")
             rng = algo.eval_rng
-            evaluation = algo.evaluate(eval_episodes, int(rng.integers(2**31 - 1)), rng)
+            evaluation = evaluate_policy(algo.runner.env, algo.agent, algo.runner.obs_norm, eval_episodes,
+                                         int(rng.integers(2**31 - 1)), algo.cfg.noise, rng)
     return training_result(algo.signature, curve, episodes, finished, evaluation, algo.agent,
                            algo.runner.obs_norm)

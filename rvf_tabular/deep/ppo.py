@@ -37,7 +37,7 @@ from .losses import TRUNCATIONS, clipped_surrogate_loss, explained_variance, nor
 from .loop import train_loop
 from .nn import MLP, SQRT2, FlatParams, FusedMLPs, ParamLayout
 from .optim import Adam, ParamGroup
-from .rollout import EnvRunner, Rollout, evaluate_policy
+from .rollout import EnvRunner, Rollout
 
 __all__ = ["PPOConfig", "ADV_NORMS", "GaussianActor", "Agent", "make_agent", "make_optimizer",
            "ppo_loss_and_grad", "ppo_update", "PPO", "train", "restore_agent"]
@@ -150,7 +150,10 @@ class GaussianActor:
 
 @dataclass
 class Agent:
-    """Actor and critic sharing one flat parameter vector, plus the fused rollout network."""
+    """Actor and critic sharing one flat parameter vector, plus the fused rollout network.
+
+    A ``rollout.Policy``: one fused forward per step gives mu and the critic's heads together.
+    """
     params: FlatParams
     actor: GaussianActor
     critic: object
@@ -158,6 +161,34 @@ class Agent:
     obs_dim: int
     act_dim: int
     n_heads: int
+
+    values_after = False                  # the heads come with the action
+
+    @property
+    def log_std(self) -> np.ndarray:
+        return self.actor.log_std
+
+    def begin(self) -> None:
+        """Pack the current parameters into the fused network (once per rollout or episode)."""
+        self.fused.refresh()
+
+    def initial_state(self, n: int) -> None:
+        return None                       # feed-forward: no state
+
+    def act(self, obs: np.ndarray, start: np.ndarray, state=None):
+        """(mu [n, A], heads [n, H], state) at obs [n, D]: one fused forward."""
+        out = self.fused.forward1(obs[0])[None] if obs.shape[0] == 1 else self.fused.forward1(obs)   # _forward
+        A = self.act_dim
+        return out[:, :A], out[:, A:], state
+
+    def heads(self, obs: np.ndarray) -> np.ndarray:
+        """The critic's heads at obs [k, D] (the fused forward's last H outputs)."""
+        return self._forward(obs)[:, self.act_dim:]
+
+    def _forward(self, obs: np.ndarray) -> np.ndarray:
+        """The fused outputs at obs [k, D]; one row goes through as a vector: the same numbers (a
+        matrix-vector product either way) with less overhead than a one-row matrix."""
+        return self.fused.forward1(obs[0])[None] if obs.shape[0] == 1 else self.fused.forward1(obs)
 
 
 def make_agent(obs_dim: int, act_dim: int, cfg: PPOConfig, rng: np.random.Generator,
@@ -298,7 +329,8 @@ class PPO:
         self._row = {}
 
     def collect(self, step0: int) -> Rollout:
-        return self.runner.collect(self.agent, self.cfg.num_steps, self.rngs["act"], step0=step0)
+        """One rollout of the one env (``EnvRunner.collect``), its env axis dropped."""
+        return self.runner.collect(self.agent, self.cfg.num_steps, self.rngs["act"], step0).env(0)
 
     def update(self, ro: Rollout) -> float:
         adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
@@ -319,10 +351,6 @@ class PPO:
 
     def load(self, d: dict) -> None:
         self.agent.critic.load(d)
-
-    def evaluate(self, episodes: int, seed: int, rng):
-        return evaluate_policy(self.runner.env, self.agent, self.runner.obs_norm, episodes, seed, self.cfg.noise,
-                               rng)
 
 
 def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_kwargs: Optional[dict] = None,

@@ -47,7 +47,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .common import frozen_copy, run_signature, training_streams, stderr_log
+from .common import run_signature, training_streams, stderr_log
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .losses import clipped_surrogate_loss, explained_variance, normalize_advantages
@@ -60,7 +60,7 @@ from .rppo import sigmoid, window_indices
 __all__ = ["RecurrentPPOConfig", "VARIANTS", "gru_sequence_forward", "gru_sequence_backward",
            "GRUGaussianActor", "RecurrentAgent", "make_recurrent_agent", "SequenceBatch",
            "episode_batch", "window_batch", "trajectory_bounds", "minibatches", "recurrent_ppo_loss_and_grad",
-           "recurrent_ppo_update", "collect", "RecurrentPPO", "train_recurrent_ppo", "evaluate_recurrent_policy"]
+           "recurrent_ppo_update", "RecurrentPPO", "train_recurrent_ppo"]
 
 VARIANTS = ("episode", "window")
 
@@ -219,12 +219,39 @@ class GRUGaussianActor:
 
 @dataclass
 class RecurrentAgent:
-    """GRU actor and MLP critic in one flat parameter vector (group "main")."""
+    """GRU actor and MLP critic in one flat parameter vector (group "main").
+
+    A ``rollout.Policy`` with a recurrent state (h [n, H]); the critic's V runs after a rollout,
+    over all its states at once (``values_after``).
+    """
     params: FlatParams
     actor: GRUGaussianActor
     critic: MLPCritic
     obs_dim: int
     act_dim: int
+
+    n_heads = 1                           # V
+    values_after = True
+
+    @property
+    def log_std(self) -> np.ndarray:
+        return self.actor.log_std
+
+    def begin(self) -> None:
+        pass                              # nothing is packed: the GRU runs on the parameters
+
+    def initial_state(self, n: int) -> np.ndarray:
+        """h = 0 for n fresh envs."""
+        return np.zeros((n, self.actor.H), self.params.dtype)
+
+    def act(self, obs: np.ndarray, start: np.ndarray, state: np.ndarray):
+        """(mu [n, A], None, h_t) from obs [n, D], the episode starts and h_{t-1} (``GRUGaussianActor.step``)."""
+        h, mu = self.actor.step(obs, state, start)
+        return mu, None, h
+
+    def heads(self, obs: np.ndarray) -> np.ndarray:
+        """V at obs [k, D]: [k, 1]."""
+        return self.critic.v.forward(obs)[0]
 
 
 def make_recurrent_agent(obs_dim: int, act_dim: int, cfg: RecurrentPPOConfig,
@@ -359,67 +386,6 @@ def recurrent_ppo_update(agent, opt, ro, h_prev, adv, ret, pred_old, cfg, rng) -
     return {k: v / n for k, v in sums.items()}
 
 
-# ------------------------------------------------------------------------------------ rollout
-def collect(agent: RecurrentAgent, streams: EnvRunner, h: np.ndarray, T: int, rng, step0: int):
-    """T steps of one env: (Rollout, h_prev[T, H] the state entering each step, h after the last)."""
-    actor, dt = agent.actor, agent.params.dtype
-    A = agent.act_dim
-    eps = (rng.standard_normal((T, A)).astype(dt)) * np.exp(actor.log_std)
-    obs_buf = np.empty((T, agent.obs_dim), dt)
-    act_buf, mean_buf = np.empty((T, A), dt), np.empty((T, A), dt)
-    h_prev = np.empty((T, actor.H), dt)
-    rewards, starts = np.empty(T), np.zeros(T, bool)
-    terms, truncs = np.zeros(T, bool), np.zeros(T, bool)
-    final = np.empty((T, agent.obs_dim), dt)
-    episodes = []
-    for t in range(T):
-        obs, start = streams.obs[0], bool(streams.episode_start[0])
-        obs_buf[t], starts[t], h_prev[t] = obs, start, h[0]
-        h, mu = actor.step(obs[None], h, np.array([start]))
-        mean_buf[t] = mu[0]
-        act_buf[t] = mu[0] + eps[t]
-        res = streams.step(act_buf[t:t + 1], step0 + t)
-        rewards[t], terms[t], truncs[t], final[t] = res.rewards[0], res.terminated[0], res.truncated[0], res.final_obs[0]
-        episodes += res.episodes
-    critic = agent.critic
-    v = critic.v.forward(obs_buf)[0]
-    done = terms | truncs
-    nxt = np.empty_like(v)
-    nxt[:-1] = v[1:]
-    nxt[-1] = critic.v.forward(streams.obs[:1])[0][0]
-    if done.any():
-        nxt[done] = critic.v.forward(final[done])[0]
-    logp, _ = gaussian_log_prob(act_buf, mean_buf, actor.log_std)
-    ro = Rollout(obs_buf, act_buf, mean_buf, logp, rewards, terms, truncs, starts, v, nxt, episodes)
-    return ro, h_prev, h
-
-
-def evaluate_recurrent_policy(env, agent: RecurrentAgent, obs_norm, episodes: int, seed: int,
-                              noise: float = 0.0, noise_rng: Optional[np.random.Generator] = None):
-    """Raw returns / lengths of the deterministic policy a = clip(mu(h_t)) on ``env``, h reset per
-    episode; frozen statistics (``common.frozen_copy``); episode i resets ``env`` with seed ``seed + i``."""
-    norm = frozen_copy(obs_norm)
-    dt = agent.params.dtype
-    low, high = env.action_space.low, env.action_space.high
-    returns, lengths = [], []
-    for i in range(episodes):
-        raw, _ = env.reset(seed=int(seed) + i)
-        h = np.zeros((1, agent.actor.H), dt)
-        total, n, done = 0.0, 0, False
-        while not done:
-            z = norm(raw)
-            if noise > 0 and n > 0:
-                z += noise * noise_rng.standard_normal(z.shape)
-            h, mu = agent.actor.step(z.astype(dt)[None], h, np.array([n == 0]))
-            raw, r, term, trunc, _ = env.step(np.clip(mu[0], low, high))
-            total += r
-            n += 1
-            done = term or trunc
-        returns.append(float(total))
-        lengths.append(n)
-    return returns, lengths
-
-
 # ----------------------------------------------------------------------------- the algorithm
 class RecurrentPPO:
     """PPO with the GRU policy (variant ``cfg.variant``) as a ``loop.Algorithm``, named gru_ppo_VARIANT.
@@ -442,17 +408,19 @@ class RecurrentPPO:
         self.signature = run_signature(env_id, self.name, seed, cfg)
         self.rngs, self.eval_rng = {"act": rs["act"], "shuffle": rs["shuffle"]}, rs["eval"]
         self.num_updates, self.steps_per_update = cfg.num_iterations, cfg.num_steps
-        self.h = np.zeros((1, cfg.gru_hidden), self.agent.params.dtype)
-        self._h_prev, self._row = None, {}
+        self.h = self.agent.initial_state(1)
+        self._row = {}
 
     def collect(self, step0: int) -> Rollout:
-        ro, self._h_prev, self.h = collect(self.agent, self.runner, self.h, self.cfg.num_steps, self.rngs["act"],
-                                           step0)
-        return ro
+        """One rollout of the one env from the carried GRU state (``EnvRunner.collect``); the state
+        entering each step is the rollout's ``states``, the one after it carried on."""
+        ro = self.runner.collect(self.agent, self.cfg.num_steps, self.rngs["act"], step0, state=self.h)
+        self.h = ro.final_state
+        return ro.env(0)
 
     def update(self, ro: Rollout) -> float:
         adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
-        stats = recurrent_ppo_update(self.agent, self.opt, ro, self._h_prev, adv, ret, pred_old, self.cfg,
+        stats = recurrent_ppo_update(self.agent, self.opt, ro, ro.states, adv, ret, pred_old, self.cfg,
                                      self.rngs["shuffle"])
         self._row = {"explained_variance": explained_variance(pred_old, ret), **stats}
         return stats["loss"]
@@ -467,11 +435,7 @@ class RecurrentPPO:
         return {"gru_h": self.h}
 
     def load(self, d: dict) -> None:
-        self.h[...] = d["gru_h"]
-
-    def evaluate(self, episodes: int, seed: int, rng):
-        return evaluate_recurrent_policy(self.runner.envs[0], self.agent, self.runner.obs_norm, episodes, seed,
-                                         self.cfg.noise, rng)
+        self.h = np.array(d["gru_h"], dtype=self.agent.params.dtype).reshape(1, self.cfg.gru_hidden)
 
 
 def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,

@@ -1,16 +1,22 @@
-"""Rollouts: the one environment runner of every trainer, and episodes of a trained policy.
+"""Rollouts: the one collector of every trainer, the environment runner it steps, and episodes of a
+trained policy.
 
-``EnvRunner`` plays ``n`` envs (one for PPO) with CleanRL's wrappers done by hand (clip action,
-normalise observation, scale reward) plus sensor noise; ``EnvRunner.collect`` returns PPO's typed
-``Rollout``, ``EnvRunner.step`` one ``StepResult`` of every env. ``PolicyEpisode``
-plays one episode of the deterministic policy a = clip(mu(s)) and lets the caller look at the
-simulator before every step (``experiments.mujoco_beta`` records the gait that way);
-``evaluate_policy`` runs several.
+``EnvRunner`` plays ``n`` envs as one vector env (one for the PPO family, 16 for A2C) with
+CleanRL's wrappers done by hand (clip action, normalise observation, scale reward) plus sensor
+noise. ``EnvRunner.collect(policy, T, rng, step0, state)`` is the one collect loop: T steps of
+every env with a ``Policy`` (the fused MLP agent of PPO, R-PPO and A2C, or the GRU agent, whose
+recurrent state it carries and records), returning a typed ``Rollout``: one dataclass of arrays,
+time first ([T, n, ...]), as Stable-Baselines3's rollout buffer; ``Rollout.env(i)`` is one env's
+steps. ``EnvRunner.step`` steps every env once with given actions (the same code as a collection
+step). ``PolicyEpisode`` plays one episode of the deterministic policy a = clip(mu) and lets the
+caller look at the simulator before every step (``experiments.mujoco_beta`` records the gait that
+way); ``evaluate_policy`` runs several, for every algorithm.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Optional, Protocol
 
 import numpy as np
 
@@ -19,23 +25,68 @@ from .common import frozen_copy
 from .envs import env_state, make_env, set_env_state
 from .normalize import ObservationNormalizer, RewardScaler
 
-__all__ = ["Rollout", "StepResult", "EnvRunner", "PolicyEpisode", "evaluate_policy"]
+__all__ = ["Policy", "Rollout", "StepResult", "EnvRunner", "PolicyEpisode", "evaluate_policy"]
+
+
+class Policy(Protocol):
+    """What the collector and ``PolicyEpisode`` ask of an agent (``ppo.Agent``,
+    ``recurrent_policy.RecurrentAgent``): a Gaussian policy N(mu, sigma^2) and the critic's outputs.
+
+      params, act_dim, n_heads  the flat parameters (their dtype), the action size, the number of
+                                critic outputs per state (the "heads": V, and beta's logit for V^beta)
+      log_std                   log sigma (fixed during a rollout)
+      values_after              False: ``act`` gives the heads with the action (one fused forward a
+                                step; the final observation's at once); True: the heads are computed
+                                after the rollout by ``heads``, over all its states in one batch
+      begin()                   before a rollout or an episode (e.g. refresh the fused networks)
+      initial_state(n)          the recurrent state of n fresh envs, None for a feed-forward policy
+      act(obs [n, D], start [n] bool, state) -> (mu [n, A], heads [n, H] or None, state)
+                                one step; ``start`` marks an episode's first observation (a
+                                recurrent policy resets its state there)
+      heads(obs [k, D]) -> [k, H]
+    """
+
+    act_dim: int
+    n_heads: int
+    values_after: bool
+
+    def begin(self) -> None: ...
+    def initial_state(self, n: int): ...
+    def act(self, obs: np.ndarray, start: np.ndarray, state): ...
+    def heads(self, obs: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass
 class Rollout:
-    """One rollout of T steps. obs are what the networks saw (normalised, clipped, plus noise)."""
-    obs: np.ndarray            # [T, obs_dim]
-    actions: np.ndarray        # [T, A] unclipped samples
-    means: np.ndarray          # [T, A] mu(s_t) at sampling time
-    logp: np.ndarray           # [T] log pi_old(a_t | s_t)
-    rewards: np.ndarray        # [T] scaled rewards (float64)
-    terminated: np.ndarray     # [T] bool
-    truncated: np.ndarray      # [T] bool
-    episode_start: np.ndarray  # [T] bool: s_t is the first observation of an episode
-    heads: np.ndarray          # [T, H] critic nets' outputs at s_t
-    next_heads: np.ndarray     # [T, H] critic nets' outputs at the true next observation s'_t
-    episodes: list = field(default_factory=list)   # (step, raw return, length) finished in this rollout
+    """T steps of n envs, time first ([T, n, ...]); ``env(i)`` drops the env axis ([T, ...]).
+
+    obs are what the networks saw (normalised, clipped, plus noise), in the parameters' dtype.
+    """
+    obs: np.ndarray            # [T, n, D]
+    actions: np.ndarray        # [T, n, A] unclipped samples
+    means: np.ndarray          # [T, n, A] mu at sampling time
+    logp: np.ndarray           # [T, n] log pi_old(a_t | .)
+    rewards: np.ndarray        # [T, n] scaled rewards (float64)
+    terminated: np.ndarray     # [T, n] bool
+    truncated: np.ndarray      # [T, n] bool
+    episode_start: np.ndarray  # [T, n] bool: obs t is the first observation of an episode
+    heads: np.ndarray          # [T, n, H] critic outputs at s_t
+    next_heads: np.ndarray     # [T, n, H] critic outputs at the true next observation s'_t
+    episodes: list = field(default_factory=list)   # (global step, raw return, length) finished here
+    next_obs: Optional[np.ndarray] = None   # [T, n, D] s'_t: obs t+1, or the final obs where an episode ended
+    states: Optional[np.ndarray] = None     # [T, n, S] a recurrent policy's state entering step t (before
+                                            # the reset at an episode start); None for a feed-forward one
+    final_state: Optional[np.ndarray] = None   # [n, S] its state after the last step (the next rollout's)
+
+    def env(self, i: int) -> "Rollout":
+        """Env i's steps alone: every array with the env axis dropped ([T, ...] views), e.g. the one
+        env of the PPO family; ``episodes`` are the rollout's."""
+        def pick(f):
+            x = getattr(self, f.name)
+            if f.name == "episodes" or x is None:
+                return x
+            return x[i] if f.name == "final_state" else x[:, i]
+        return Rollout(**{f.name: pick(f) for f in dataclasses.fields(self)})
 
 
 @dataclass
@@ -47,6 +98,30 @@ class StepResult:
     truncated: np.ndarray    # [n] bool
     final_obs: np.ndarray    # [n, D] the true next observation s' (differs from obs only where the episode ended)
     episodes: list           # (global step, raw return, length) of episodes finished in this step
+
+
+class _Steps:
+    """What a collection of T steps of n envs fills step by step (``EnvRunner._advance``): the
+    observations (T + 1 rows: the one after the last step too), the final observations where an
+    episode ended, rewards, flags, episode starts (T + 1 rows), finished episodes; ``noise`` [T, n, D]
+    is the sensor noise to add (None without)."""
+
+    def __init__(self, T: int, n: int, D: int, dtype, noise: Optional[np.ndarray]):
+        self.obs = np.empty((T + 1, n, D), dtype)
+        self.final_obs = np.empty((T, n, D), dtype)
+        self.rewards = np.empty((T, n), np.float64)
+        self.terminated = np.zeros((T, n), bool)
+        self.truncated = np.zeros((T, n), bool)
+        self.starts = np.zeros((T + 1, n), bool)
+        self.episodes: list = []
+        self.noise = noise
+
+    def next_obs(self) -> np.ndarray:
+        """s'_t of every step: obs t+1, or the final observation where the episode ended."""
+        done = self.terminated | self.truncated
+        out = self.obs[1:].copy()
+        out[done] = self.final_obs[done]
+        return out
 
 
 class EnvRunner:
@@ -64,10 +139,11 @@ class EnvRunner:
       returns, never to an episode's first observation; the statistics come from the clean ones.
 
     ``env_rng`` draws each env's reset seed once; ``noise_rng`` draws the sensor noise, one [n, D]
-    block per vector step. ``obs`` [n, D] and ``episode_start`` [n] describe the current step; the
-    episode statistics are kept between rollouts. ``step`` steps every env once; ``collect`` runs
-    PPO's rollout of one env with the fused forward. ``envs[0]`` (``env``) is where the trained
-    policy is evaluated. Built once per run (``from_config``).
+    block per vector step (drawn for a whole collection at once: the same numbers). ``obs`` [n, D] and
+    ``episode_start`` [n] describe the current step; the episode statistics are kept between
+    rollouts. ``collect`` runs a policy for T steps, ``step`` steps every env once with given
+    actions; both through ``_advance``. ``envs[0]`` (``env``) is where the trained policy is
+    evaluated. Built once per run (``from_config``).
     """
 
     def __init__(self, env_id: str, n_envs: int = 1, *, gamma: float, obs_clip: float, reward_clip: float,
@@ -120,109 +196,106 @@ class EnvRunner:
         Env i's step is global step step0 + i + 1 (envs are stepped in turn). Finished episodes are
         reset at once; ``self.obs`` / ``self.episode_start`` then describe the next step.
         """
-        n, D = self.n, self.obs_dim
-        acts = np.minimum(np.maximum(actions, self.low), self.high)
-        noise = self.noise * self.noise_rng.standard_normal((n, D)) if self.noise > 0 else None
-        obs = np.empty((n, D), self.dtype)
-        final = np.empty((n, D), self.dtype)
-        rewards = np.empty(n, np.float64)
-        term = np.zeros(n, bool)
-        trunc = np.zeros(n, bool)
-        starts = np.zeros(n, bool)
-        episodes = []
-        scaler = self.rew_scale
+        noise = self.noise * self.noise_rng.standard_normal((1, self.n, self.obs_dim)) if self.noise > 0 else None
+        steps = _Steps(1, self.n, self.obs_dim, self.dtype, noise)
+        steps.obs[0], steps.starts[0] = self.obs, self.episode_start
+        self._advance(steps, 0, np.minimum(np.maximum(actions, self.low), self.high), step0)
+        self.obs, self.episode_start = steps.obs[1].copy(), steps.starts[1].copy()
+        return StepResult(steps.obs[1].copy(), steps.rewards[0], steps.terminated[0], steps.truncated[0],
+                          steps.next_obs()[0], steps.episodes)
+
+    def _advance(self, steps: _Steps, t: int, acts: np.ndarray, step0: int) -> list:
+        """Step env i with the clipped action acts[i], each in turn: step t of ``steps`` (its obs row
+        t + 1 is written); an ended episode is recorded and its env reset at once. Env i's step is
+        global step step0 + n t + i + 1. Returns the envs whose episode ended, in order."""
+        nxt, rewards, scaler, norm, ended = steps.obs[t + 1], steps.rewards[t], self.rew_scale, self.obs_norm, []
+        noise = None if steps.noise is None else steps.noise[t]
+        ep_return, ep_length, returns = self.ep_return, self.ep_length, self.returns
         for i, env in enumerate(self.envs):
             raw, r, te, tr, _ = env.step(acts[i])
-            self.ep_return[i] += r
-            self.ep_length[i] += 1
-            scaler.ret = self.returns[i]
+            ep_return[i] += r
+            ep_length[i] += 1
+            scaler.ret = returns[i]
             rewards[i] = scaler(r, te)
-            self.returns[i] = scaler.ret
-            z = self.obs_norm(raw)
+            returns[i] = scaler.ret
+            z = norm(raw)
             if noise is not None:
                 z += noise[i]
-            final[i] = z
             if te or tr:
-                term[i], trunc[i] = te, tr
-                episodes.append((int(step0) + i + 1, float(self.ep_return[i]), self.ep_length[i]))
-                self.ep_return[i], self.ep_length[i] = 0.0, 0
+                ended.append(i)
+                steps.final_obs[t, i] = z
+                steps.terminated[t, i], steps.truncated[t, i] = te, tr
+                steps.episodes.append((int(step0) + self.n * t + i + 1, float(ep_return[i]), ep_length[i]))
+                ep_return[i], ep_length[i] = 0.0, 0
                 raw, _ = env.reset()
-                obs[i] = self.obs_norm(raw)                    # an episode's first obs: no noise
-                starts[i] = True
+                nxt[i] = norm(raw)                             # an episode's first obs: no noise
+                steps.starts[t + 1, i] = True
             else:
-                obs[i] = z
-        self.obs, self.episode_start = obs, starts
-        return StepResult(obs.copy(), rewards, term, trunc, final, episodes)
+                nxt[i] = z
+        return ended
 
-    def collect(self, agent, num_steps: int, rng: np.random.Generator, step0: int = 0) -> Rollout:
-        """PPO's rollout: the current policy for ``num_steps`` steps of the one env (n = 1), with the
-        fused forward (refreshed first) giving mu and the critic's heads in one pass per step.
+    def collect(self, policy: Policy, num_steps: int, rng: np.random.Generator, step0: int = 0,
+                state=None) -> Rollout:
+        """The one collect loop: ``policy`` (a ``Policy``) for ``num_steps`` steps of every env.
 
-        The arithmetic is ``step``'s for n = 1 (the same normaliser, scaler and noise stream), one
-        observation vector at a time.
+        a_t = mu_t + sigma * eps_t, eps from ``rng`` (one [T, n, A] draw); the envs step with
+        clip(a_t). ``state`` is a recurrent policy's state entering the first step (None for a
+        feed-forward one); the rollout records it at every step and after the last. The critic's
+        heads come with the action, or after the loop (``Policy.values_after``); ``step0`` is the
+        global step before the rollout.
         """
-        if self.n != 1:
-            raise ValueError(f"collect steps one env; this runner has n_envs={self.n} (use step)")
-        T, A, H = num_steps, self.act_dim, agent.n_heads
-        dt = self.dtype
-        fused = agent.fused
-        fused.refresh()
-        env, obs_norm, rew_scale = self.envs[0], self.obs_norm, self.rew_scale
-        low, high = self.low, self.high
-        log_std = agent.actor.log_std.copy()
-        eps = rng.standard_normal((T, A)).astype(dt)
-        scaled = eps * np.exp(log_std)                         # a_t = mu(s_t) + sigma * eps_t
-        noisy = self.noise > 0
-        noise = self.noise * self.noise_rng.standard_normal((T, self.obs_dim)) if noisy else None
-
-        obs_buf = np.empty((T, self.obs_dim), dt)
-        act_buf = np.empty((T, A), dt)
-        mean_buf = np.empty((T, A), dt)
-        heads = np.empty((T, H), dt)
-        next_heads = np.empty((T, H), dt)
-        rewards = np.empty(T, np.float64)
-        terms = np.zeros(T, bool)
-        truncs = np.zeros(T, bool)
-        starts = np.zeros(T, bool)
-        episodes = []
-        obs = self.obs[0]
-        starts[0] = self.episode_start[0]
-        ep_ret, ep_len = self.ep_return[0], self.ep_length[0]
-        rew_scale.ret = self.returns[0]
+        T, n, A, dt = int(num_steps), self.n, self.act_dim, self.dtype
+        policy.begin()
+        log_std = np.array(policy.log_std)
+        scaled = rng.standard_normal((T, n, A)).astype(dt) * np.exp(log_std)
+        noise = self.noise * self.noise_rng.standard_normal((T, n, self.obs_dim)) if self.noise > 0 else None
+        steps = _Steps(T, n, self.obs_dim, dt, noise)
+        steps.obs[0], steps.starts[0] = self.obs, self.episode_start
+        means, actions = np.empty((T, n, A), dt), np.empty((T, n, A), dt)
+        heads = np.empty((T, n, policy.n_heads), dt)
+        next_heads = np.empty_like(heads)
+        states = None if state is None else np.empty((T, *np.shape(state)), dt)
+        with_action, act, advance = not policy.values_after, policy.act, self._advance
+        low, high = np.broadcast_to(self.low, (n, A)).copy(), np.broadcast_to(self.high, (n, A)).copy()
+        obs, starts = steps.obs, steps.starts
         for t in range(T):
-            out = fused.forward1(obs)
-            obs_buf[t] = obs
-            mu = out[:A]
-            mean_buf[t] = mu
-            heads[t] = out[A:]
-            a = mu + scaled[t]
-            act_buf[t] = a
-            raw, r, term, trunc, _ = env.step(np.minimum(np.maximum(a, low), high))
-            ep_ret += r
-            ep_len += 1
-            rewards[t] = rew_scale(r, term)
-            z = obs_norm(raw)
-            if noisy:
-                z += noise[t]
-            obs = z.astype(dt)
-            if term or trunc:
-                terms[t], truncs[t] = term, trunc
-                next_heads[t] = fused.forward1(obs)[A:]        # V of the true final observation
-                episodes.append((step0 + t + 1, float(ep_ret), ep_len))
-                ep_ret, ep_len = 0.0, 0
-                raw, _ = env.reset()
-                obs = obs_norm(raw).astype(dt)                 # an episode's first obs: no noise
-                if t + 1 < T:
-                    starts[t + 1] = True
-        done = terms | truncs
-        next_heads[:-1][~done[:-1]] = heads[1:][~done[:-1]]
-        if not done[-1]:
-            next_heads[-1] = fused.forward1(obs)[A:]
-        self.obs, self.episode_start = obs[None].copy(), np.array([done[-1]])
-        self.ep_return[0], self.ep_length[0], self.returns[0] = ep_ret, ep_len, rew_scale.ret
-        logp, _ = gaussian_log_prob(act_buf, mean_buf, log_std)
-        return Rollout(obs_buf, act_buf, mean_buf, logp, rewards, terms, truncs, starts, heads,
-                       next_heads, episodes)
+            if states is not None:
+                states[t] = state
+            mu, hd, state = act(obs[t], starts[t], state)
+            means[t] = mu
+            if with_action:
+                heads[t] = hd
+            a = np.add(mu, scaled[t], out=actions[t])
+            ended = advance(steps, t, np.minimum(np.maximum(a, low), high), step0)
+            if ended and with_action:                   # V of the true final observations
+                next_heads[t, ended] = policy.heads(steps.final_obs[t, ended])
+        self._next_heads(policy, steps, heads, next_heads, with_action)
+        self.obs, self.episode_start = steps.obs[T].copy(), steps.starts[T].copy()
+        logp = gaussian_log_prob(actions.reshape(T * n, A), means.reshape(T * n, A), log_std)[0].reshape(T, n)
+        return Rollout(steps.obs[:T], actions, means, logp, steps.rewards, steps.terminated, steps.truncated,
+                       steps.starts[:T], heads, next_heads, steps.episodes, steps.next_obs(), states, state)
+
+    @staticmethod
+    def _next_heads(policy: Policy, steps: _Steps, heads: np.ndarray, next_heads: np.ndarray,
+                    with_action: bool) -> None:
+        """The heads at s'_t after the loop: those of step t+1 inside an episode, the policy's on the
+        observation after the last step (on every env at once); with ``values_after`` also the heads
+        of every state, in one batch, and of the final observations, in another."""
+        T = heads.shape[0]
+        done = steps.terminated | steps.truncated
+        last = steps.obs[T]
+        if with_action:
+            inside = ~done[:-1]
+            next_heads[:-1][inside] = heads[1:][inside]
+            tail = ~done[-1]
+            if tail.any():
+                next_heads[-1][tail] = policy.heads(last)[tail]
+            return
+        heads[...] = policy.heads(steps.obs[:T].reshape(T * last.shape[0], -1)).reshape(heads.shape)
+        next_heads[:-1] = heads[1:]
+        next_heads[-1] = policy.heads(last)
+        if done.any():
+            next_heads[done] = policy.heads(steps.final_obs[done])
 
     def close(self) -> None:
         for env in self.envs:
@@ -275,37 +348,40 @@ class EnvRunner:
 
 
 class PolicyEpisode:
-    """One episode of the deterministic policy a = clip(mu(s)), to iterate over step by step.
+    """One episode of the deterministic policy a = clip(mu), to iterate over step by step.
 
-    Iterating yields ``(t, z_t, out_t)`` with the env still in state s_t: z_t the observation the
-    networks see (normalised with frozen statistics, plus sensor noise sigma * N(0, 1) from ``rng``
-    except on the first observation, as in training) and out_t the fused outputs (mu, then the
-    critic's heads). The env then steps with clip(mu). Afterwards ``rewards``, ``total``, ``length``
-    and ``terminated`` describe the episode. The env is reset with ``seed`` and not closed.
+    Iterating yields ``(t, z_t, mu_t, heads_t)`` with the env still in state s_t: z_t the
+    observation the networks see (normalised with frozen statistics, plus sensor noise
+    sigma * N(0, 1) from ``rng`` except on the first observation, as in training), mu_t [A] the
+    action mean and heads_t [H] the critic's outputs (None for a ``values_after`` policy). The env
+    then steps with clip(mu_t). A recurrent policy starts from its initial state. Afterwards
+    ``rewards``, ``total``, ``length`` and ``terminated`` describe the episode. The env is reset with
+    ``seed`` and not closed.
     """
 
-    def __init__(self, env, agent, obs_norm: ObservationNormalizer, seed: int, noise: float = 0.0,
+    def __init__(self, env, policy: Policy, obs_norm: ObservationNormalizer, seed: int, noise: float = 0.0,
                  rng: Optional[np.random.Generator] = None, max_steps: Optional[int] = None):
         if noise > 0 and rng is None:
             raise ValueError("rng must be a numpy Generator when noise > 0")
-        self.env, self.agent, self.norm = env, agent, obs_norm
+        self.env, self.policy, self.norm = env, policy, obs_norm
         self.seed, self.noise, self.rng, self.max_steps = int(seed), float(noise), rng, max_steps
         self.rewards, self.total, self.length, self.terminated = [], 0.0, 0, False
 
     def __iter__(self):
-        env, agent, norm = self.env, self.agent, self.norm
-        dt, A = agent.params.dtype, agent.act_dim
+        env, policy, norm = self.env, self.policy, self.norm
+        dt = policy.params.dtype
         low, high = env.action_space.low, env.action_space.high
-        agent.fused.refresh()
+        policy.begin()
+        state = policy.initial_state(1)
         raw, _ = env.reset(seed=self.seed)
         done = False
         while not done and (self.max_steps is None or self.length < self.max_steps):
             z = norm(raw)
             if self.noise > 0 and self.length > 0:
                 z += self.noise * self.rng.standard_normal(z.shape)
-            out = agent.fused.forward1(z.astype(dt))
-            yield self.length, z, out
-            raw, r, term, trunc, _ = env.step(np.clip(out[:A], low, high))
+            mu, heads, state = policy.act(z.astype(dt)[None], np.array([self.length == 0]), state)
+            yield self.length, z, mu[0], None if heads is None else heads[0]
+            raw, r, term, trunc, _ = env.step(np.clip(mu[0], low, high))
             self.rewards.append(float(r))
             self.total += r
             self.length += 1
@@ -313,9 +389,9 @@ class PolicyEpisode:
             done = term or trunc
 
 
-def evaluate_policy(env, agent, obs_norm: ObservationNormalizer, episodes: int, seed: int,
+def evaluate_policy(env, policy: Policy, obs_norm: ObservationNormalizer, episodes: int, seed: int,
                     noise: float = 0.0, noise_rng: Optional[np.random.Generator] = None):
-    """(returns, lengths) of ``episodes`` episodes of the deterministic policy a = clip(mu(s)).
+    """(returns, lengths) of ``episodes`` episodes of the deterministic policy a = clip(mu) (``PolicyEpisode``).
 
     Observation statistics are frozen at their training values; sensor noise, if any, is applied as
     in training. Episode i resets ``env`` with seed ``seed + i``.
@@ -323,7 +399,7 @@ def evaluate_policy(env, agent, obs_norm: ObservationNormalizer, episodes: int, 
     norm = frozen_copy(obs_norm)
     returns, lengths = [], []
     for i in range(episodes):
-        ep = PolicyEpisode(env, agent, norm, int(seed) + i, noise, noise_rng)
+        ep = PolicyEpisode(env, policy, norm, int(seed) + i, noise, noise_rng)
         for _ in ep:
             pass
         returns.append(float(ep.total))

@@ -7,7 +7,7 @@ steps/s and the ratio to PPO's in the same run:
     python -m benchmarks.bench_baselines [--env Hopper-v4] [--iterations 2] [--algos ppo,gru_ppo_window,...]
 
 Algorithms: the names of the algorithm table ``rvf_tabular.deep.algos`` (ppo, rppo, ppo_large,
-gru_ppo_episode, gru_ppo_window, a2c, ra2c), each trained with ``algos.train_algo``. BLAS runs single-threaded (``rvf_tabular.deep.blas``), as experiments.mujoco.
+gru_ppo_episode, gru_ppo_window, a2c, ra2c), each trained with ``algos.train``. BLAS runs single-threaded (``rvf_tabular.deep.blas``), as experiments.mujoco.
 Short runs on a shared machine: the absolute rates depend on its load; the ratios are more stable.
 
 A few iterations from scratch see only the short episodes of an untrained policy. ``--episode-length L``
@@ -31,7 +31,7 @@ ALGOS = table.BUILT_IN
 def train_once(env_id: str, algo: str, steps: int, seed: int = 0) -> tuple[int, float]:
     """(steps trained, wall-clock seconds) of one training run of at least ``steps`` steps."""
     t0 = time.perf_counter()
-    res = table.train_algo(algo, env_id, table.make_config(algo, total_steps=steps), seed, log=None)
+    res = table.train(algo, env_id, table.make_config(algo, total_steps=steps), seed, log=None)
     return res["curve"][-1]["global_step"], time.perf_counter() - t0
 
 

@@ -2,7 +2,7 @@
 
 Prints (1) the bare env's steps/s with uniformly random actions (``gymnasium.make(ENV)`` with its
 default wrappers, resets included), (2) PPO's training steps/s over ``--iterations`` full iterations
-(rollout of 2048 steps + 10 x 32 minibatch updates, end to end through ``ppo.train``, logging and
+(rollout of 2048 steps + 10 x 32 minibatch updates, end to end through ``algos.train``, logging and
 per-iteration checkpoints included), their ratio (goal >= 0.8), the rollout / update split, and the
 wall time of a 1M-step run extrapolated from the measured rate.
 
@@ -47,13 +47,14 @@ def bare_env_sps(env_id: str, steps: int, seed: int = 0) -> float:
 
 
 def _train(env_id: str, iterations: int, seed: int = 0):
-    """(cfg, result, wall seconds) of ``iterations`` PPO iterations through ``ppo.train`` with a run folder."""
-    from rvf_tabular.deep.ppo import PPOConfig, train
+    """(cfg, result, wall seconds) of ``iterations`` PPO iterations through ``algos.train`` with a run folder."""
+    from rvf_tabular.deep.algos import train
+    from rvf_tabular.deep.ppo import PPOConfig
 
     cfg = PPOConfig(total_steps=iterations * 2048)
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        res = train(env_id, cfg, seed, run_dir=d, log=None)
+        res = train("ppo", env_id, cfg, seed, run_dir=d, log=None)
         return cfg, res, time.perf_counter() - t0
 
 

@@ -1,6 +1,6 @@
 """Speed of R-PPO against PPO on the same task, measured in one run.
 
-Prints the training steps/s of PPO and of R-PPO (end to end through ``ppo.train``: rollouts, the
+Prints the training steps/s of PPO and of R-PPO (end to end through ``algos.train``: rollouts, the
 10 x 32 minibatch updates, logging and per-iteration checkpoints), their ratio R-PPO / PPO (the paper
 reports R-PPO 2x slower, i.e. 0.5; our goal is >= 0.8), and the rollout / update split of each.
 
@@ -25,13 +25,14 @@ from rvf_tabular.toolkit.cli import OneLineParser
 
 
 def train_once(env_id: str, algo: str, iterations: int, backprop_steps: int, seed: int):
-    from rvf_tabular.deep.ppo import PPOConfig, train
+    from rvf_tabular.deep.algos import train
+    from rvf_tabular.deep.ppo import PPOConfig
 
     cfg = PPOConfig(total_steps=iterations * 2048)
     kw = {} if algo == "ppo" else {"backprop_steps": backprop_steps}
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        res = train(env_id, cfg, seed, algo=algo, critic_kwargs=kw, run_dir=d, log=None)
+        res = train(algo, env_id, cfg, seed, critic_kwargs=kw, run_dir=d, log=None)
         dt = time.perf_counter() - t0
     curve = res["curve"]
     return {"steps": cfg.total_steps, "wall": dt, "rollout": sum(r["rollout_s"] for r in curve),

@@ -139,16 +139,16 @@ def versions() -> dict:
 # ------------------------------------------------------------------------------------ the run
 def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_kwargs=None,
                    resume: bool = False, eval_episodes: int = 10, checkpoint_every: int = 1, log=None,
-                   stop_after_iterations=None, argv=None) -> dict:
-    """Train (``algos.train_algo`` with a run folder), evaluate, write results.json and the PNG; return the results.
+                   stop_after=None, argv=None) -> dict:
+    """Train (``algos.train`` with a run folder), evaluate, write results.json and the PNG; return the results.
 
     Inputs are the CLI's, already checked (``main``). Raises the library's ValueErrors
     (CheckpointError, CheckpointMismatch, RunLocked, a bad env) and DivergenceError.
     """
     kwargs = {} if log is None else {"log": log}
-    res = algos.train_algo(algo, env_id, cfg, seed, critic_kwargs=critic_kwargs, run_dir=out, resume=resume,
+    res = algos.train(algo, env_id, cfg, seed, critic_kwargs=critic_kwargs, run_dir=out, resume=resume,
                            checkpoint_every=checkpoint_every, eval_episodes=eval_episodes,
-                           stop_after_iterations=stop_after_iterations, **kwargs)
+                      stop_after=stop_after, **kwargs)
     cols = list(res["curve"][0].keys()) if res["curve"] else []
     results = {
         **run_header("experiments.mujoco", argv, seed=int(seed)),

@@ -88,7 +88,7 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     """
     from rvf_tabular.deep.checkpoint import load_checkpoint
     from rvf_tabular.deep.envs import is_mujoco_env, make_env
-    from rvf_tabular.deep.ppo import restore_agent
+    from rvf_tabular.deep.algos import restore_agent
     from rvf_tabular.deep.rollout import PolicyEpisode
     from rvf_tabular.core.rvf import rvf_online, sigmoid
 

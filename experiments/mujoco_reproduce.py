@@ -78,17 +78,10 @@ def load_run(run_dir: str) -> dict:
         raise ValueError(f"RUN_DIR {run_dir}: results.json is not a run summary of experiments.mujoco")
     if isinstance(d["curve"], list) and all(isinstance(row, dict) for row in d["curve"]):   # rows, not columns
         d["curve"] = {k: [row.get(k) for row in d["curve"]] for k in (d["curve"][0] if d["curve"] else {})}
-    return d
-
-
-def config_from_signature(algo: str, signature: dict):
-    """The training config a run recorded in its signature (``algos.config_from_signature``).
-
-    ValueError (one line) if the signature does not make a config of this version.
-    """
     from rvf_tabular.deep import algos
 
-    return algos.config_from_signature(algo, signature)
+    d["signature"] = algos.current_signature(d["algo"], d["signature"])   # as this version records it
+    return d
 
 
 def first_difference(recorded: dict, curve: list, rows: int):
@@ -274,7 +267,7 @@ def prepare(run_dir: str, iterations: int) -> dict:
     except EnvError as e:
         raise ValueError(f"RUN_DIR {run_dir}: {e}") from None
     try:
-        cfg = config_from_signature(algo, sig)
+        cfg = algos.config_from_signature(algo, sig)
     except ValueError as e:
         raise ValueError(f"RUN_DIR {run_dir}: {e}") from None
     n_rows = len(d["curve"].get("iteration", []))
@@ -289,15 +282,15 @@ def reproduce(run: dict, iterations: int, log=None, tolerance: float = 0.0) -> t
     status is ``verdict``'s ("identical", "within tolerance", "differs"); a rebuilt signature that is
     not the recorded one "differs".
     """
-    from rvf_tabular.deep.algos import train_algo
+    from rvf_tabular.deep.algos import train
     from rvf_tabular.toolkit.output import to_jsonable
 
     run_dir, d = run["run_dir"], run["summary"]
     sig, recorded = d["signature"], d["curve"]
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        res = train_algo(d["algo"], sig["env_id"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
-                         run_dir=tmp, log=log, stop_after_iterations=int(recorded["iteration"][iterations - 1]))
+        res = train(d["algo"], sig["env_id"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
+                    run_dir=tmp, log=log, stop_after=int(recorded["iteration"][iterations - 1]))
     wall = time.perf_counter() - t0
     if json.loads(json.dumps(res["signature"])) != sig:
         return "differs", f"{run_dir}: the rebuilt configuration differs from the recorded one (signature)"

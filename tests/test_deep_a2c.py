@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from rvf_tabular.deep import ppo as P
-from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_batch, a2c_loss_and_grad, make_rmsprop, train_a2c,
-                                  train_ra2c)
+from rvf_tabular.deep import algos
+from rvf_tabular.deep.a2c import A2CBatch, A2CConfig, a2c_batch, a2c_loss_and_grad, make_rmsprop
 from rvf_tabular.deep.optim import RMSprop
 from rvf_tabular.deep.optim import ParamGroup
 from rvf_tabular.deep.rppo import RecurrentCritic, rvf_online
@@ -216,20 +216,20 @@ def _strip(curve):
 
 
 @pytest.mark.bitwise
-@pytest.mark.parametrize("train", [train_a2c, train_ra2c])
-def test_training_is_bit_identical_for_a_seed_and_differs_for_another(train):
+@pytest.mark.parametrize("algo", ["a2c", "ra2c"])
+def test_training_is_bit_identical_for_a_seed_and_differs_for_another(algo):
     """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
     one process, and NumPy and BLAS use one kernel per shape and thread count."""
     pytest.importorskip("mujoco")
     cfg = A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10, noise=0.1)
-    a = train("InvertedPendulum-v4", cfg, 3, log=None)
-    b = train("InvertedPendulum-v4", cfg, 3, log=None)
-    c = train("InvertedPendulum-v4", cfg, 4, log=None)
+    a = algos.train(algo, "InvertedPendulum-v4", cfg, 3, log=None)
+    b = algos.train(algo, "InvertedPendulum-v4", cfg, 3, log=None)
+    c = algos.train(algo, "InvertedPendulum-v4", cfg, 4, log=None)
     np.testing.assert_array_equal(a["agent"].params.data, b["agent"].params.data)
     assert _strip(a["curve"]) == _strip(b["curve"]) and a["episodes"] == b["episodes"]
     assert not np.array_equal(a["agent"].params.data, c["agent"].params.data)
     assert a["finished"] and [r["global_step"] for r in a["curve"]] == [800, 1600, 2400, 3200]
-    if train is train_ra2c:
+    if algo == "ra2c":
         assert all(0.0 < r["beta_mean"] < 1.0 and r["beta_std"] > 0 for r in a["curve"])
     # the episodes' global steps are increasing and within the run
     steps = [e[0] for e in a["episodes"]]
@@ -259,12 +259,12 @@ def _random_return(env_id, episodes=20, seed=0):
     return float(np.mean(rets))
 
 
-@pytest.mark.parametrize("train", [train_a2c, train_ra2c])
-def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(train):
+@pytest.mark.parametrize("algo", ["a2c", "ra2c"])
+def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(algo):
     # the paper's defaults (lr 1e-4, 16 envs x 5 steps), 500 updates = 40000 steps: a few seconds
     pytest.importorskip("mujoco")
     random_ret = _random_return("InvertedPendulum-v4")
-    res = train("InvertedPendulum-v4", A2CConfig(total_steps=40_000), 0, log=None, eval_episodes=5)
+    res = algos.train(algo, "InvertedPendulum-v4", A2CConfig(total_steps=40_000), 0, log=None, eval_episodes=5)
     first10 = np.mean([e[1] for e in res["episodes"][:10]])
     last10 = np.mean([e[1] for e in res["episodes"][-10:]])
     assert first10 < 3 * random_ret
@@ -273,8 +273,8 @@ def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(train):
 
 
 @pytest.mark.bitwise
-@pytest.mark.parametrize("train", [train_a2c, train_ra2c])
-def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(train, tmp_path):
+@pytest.mark.parametrize("algo", ["a2c", "ra2c"])
+def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(algo, tmp_path):
     """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
     one process, and NumPy and BLAS use one kernel per shape and thread count. The checkpoint
     stores every array exactly."""
@@ -282,19 +282,19 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint
 
     cfg = A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10, noise=0.1)
-    full = train("InvertedPendulum-v4", cfg, 5, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    full = algos.train(algo, "InvertedPendulum-v4", cfg, 5, run_dir=tmp_path / "a", log=None, eval_episodes=2)
     run = tmp_path / "b"
     ck = str(run / "checkpoint.npz")
-    part = train("InvertedPendulum-v4", cfg, 5, run_dir=run, log=None, stop_after_updates=20)
+    part = algos.train(algo, "InvertedPendulum-v4", cfg, 5, run_dir=run, log=None, stop_after=20)
     assert not part["finished"] and len(part["curve"]) == 2
     meta, _ = load_checkpoint(ck)
     assert meta["update"] == 20 and meta["runner"]["env_exact"] and max(meta["runner"]["ep_length"]) > 0
-    resumed = train("InvertedPendulum-v4", cfg, 5, run_dir=run, resume=True, log=None, eval_episodes=2)
+    resumed = algos.train(algo, "InvertedPendulum-v4", cfg, 5, run_dir=run, resume=True, log=None, eval_episodes=2)
     assert resumed["finished"]
     np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
     assert resumed["episodes"] == full["episodes"]
     assert _strip(resumed["curve"]) == _strip(full["curve"])
     assert resumed["eval_returns"] == full["eval_returns"]
     with pytest.raises(CheckpointMismatch, match="noise"):
-        train("InvertedPendulum-v4", A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10), 5,
-              run_dir=run, resume=True, log=None)
+        algos.train(algo, "InvertedPendulum-v4", A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10), 5,
+                    run_dir=run, resume=True, log=None)

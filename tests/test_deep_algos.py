@@ -1,4 +1,4 @@
-"""The algorithm table: configs by name, one tiny run of each through train_algo, registering a
+"""The algorithm table: configs by name, one tiny run of each through train, registering a
 critic (in process and through ``experiments.mujoco --plugin``), and a task of the user's own module."""
 import json
 import os
@@ -20,7 +20,7 @@ def run_cli(*args, module="experiments.mujoco"):
 
 
 def test_configs_carry_each_algorithms_defaults():
-    assert algos.BUILT_IN == ("ppo", "rppo", "ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c")
+    assert algos.BUILT_IN == ("ppo", "rppo", "ppo_large", "gru_ppo_window", "gru_ppo_episode", "a2c", "ra2c")
     assert algos.make_config("gru_ppo_window", total_steps=2048, noise=0.1).variant == "window"
     assert algos.make_config("gru_ppo_episode", total_steps=2048).variant == "episode"
     c = algos.make_config("ra2c", total_steps=800, lr=1e-3)
@@ -45,7 +45,7 @@ def test_the_larger_ppo_takes_its_width_from_the_one_env_it_builds(monkeypatch):
     for env_id in ("Hopper-v4", "Walker2d-v4"):
         run = algos.build("ppo_large", env_id, algos.make_config("ppo_large", total_steps=2048), 0)
         assert run.cfg.hidden == (80, 80) and run.signature["config"]["hidden"] == [80, 80]
-        assert run.signature["algo"] == "ppo" and run.name == "ppo_large"   # resumes the runs recorded as ppo
+        assert run.signature["algo"] == run.name == "ppo_large"
         run.runner.close()
     assert made == ["Hopper-v4", "Walker2d-v4"]                              # one env per run
 
@@ -69,7 +69,7 @@ def test_every_algorithm_trains_and_returns_the_one_result_shape(algo):
     if algo == "ppo_large":
         small.pop("hidden")
     cfg = algos.make_config(algo, total_steps=256, noise=0.1, **small)
-    res = algos.train_algo(algo, "InvertedPendulum-v4", cfg, 0, log=None, eval_episodes=1)
+    res = algos.train(algo, "InvertedPendulum-v4", cfg, 0, log=None, eval_episodes=1)
     assert res["finished"] and res["curve"][-1]["global_step"] == cfg.steps_trained
     for row in res["curve"]:
         for k in ("global_step", "wall_time", "return_recent", "policy_loss", "value_loss", "explained_variance"):
@@ -90,8 +90,8 @@ def test_a_registered_critic_trains_by_name_and_a_name_is_taken_once():
     with pytest.raises(ValueError, match="already registered"):
         algos.register_critic("rppo", MLPCritic)
     cfg = algos.make_config("mlp_again_test", total_steps=256, num_steps=128, num_minibatches=4, update_epochs=1)
-    res = algos.train_algo("mlp_again_test", "Pendulum-v1", cfg, 0, log=None)
-    ref = algos.train_algo("ppo", "Pendulum-v1", cfg, 0, log=None)
+    res = algos.train("mlp_again_test", "Pendulum-v1", cfg, 0, log=None)
+    ref = algos.train("ppo", "Pendulum-v1", cfg, 0, log=None)
     assert res["signature"]["algo"] == "mlp_again_test"
     np.testing.assert_array_equal(res["agent"].params.data, ref["agent"].params.data)   # the same critic
 
@@ -129,10 +129,10 @@ def test_ppo_and_rppo_train_on_a_users_own_task_and_on_pendulum(algo, env_id, tm
     check_env_id(env_id)                             # imports the module, which registers the task
     cfg = algos.make_config(algo, total_steps=3 * 128, num_steps=128, num_minibatches=4, update_epochs=2,
                             noise=0.1)
-    res = algos.train_algo(algo, env_id, cfg, 0, log=None, eval_episodes=1, run_dir=tmp_path)
+    res = algos.train(algo, env_id, cfg, 0, log=None, eval_episodes=1, run_dir=tmp_path)
     assert res["finished"] and len(res["curve"]) == 3 and res["signature"]["env_id"] == env_id
     assert all(np.isfinite(r["value_loss"]) for r in res["curve"]) and res["episodes"]
-    again = algos.train_algo(algo, env_id, cfg, 0, log=None)                 # one seed, one result
+    again = algos.train(algo, env_id, cfg, 0, log=None)                 # one seed, one result
     np.testing.assert_array_equal(again["agent"].params.data, res["agent"].params.data)
 
 

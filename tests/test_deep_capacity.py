@@ -12,7 +12,16 @@ def test_rppo_count_on_hopper_dimensions_matches_a_hand_count():
     assert param_count(D, A, "ppo") == actor + v == 10119
     assert param_count(D, A, "rppo") == actor + 2 * v == 15112
     gru_actor = D * 192 + 64 * 192 + 192 + (64 * A + A) + A
-    assert param_count(D, A, "gru_ppo") == gru_actor + v
+    assert param_count(D, A, "gru_ppo_window") == param_count(D, A, "gru_ppo_episode") == gru_actor + v
+    assert param_count(D, A, "a2c") == param_count(D, A, "ppo") and param_count(D, A, "ra2c") == 15112
+    assert param_count(D, A, "ppo_large") == param_count(D, A, "ppo", (80, 80))     # R-PPO's count's width
+
+
+def test_every_built_in_algorithm_is_counted_by_its_name():
+    from rvf_tabular.deep import algos
+    from rvf_tabular.deep.capacity import COUNTED
+
+    assert set(algos.BUILT_IN) == set(COUNTED)
 
 
 @settings(max_examples=10)

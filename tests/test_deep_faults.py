@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from rvf_tabular.deep import ppo as P
+from rvf_tabular.deep import algos, ppo as P
 from rvf_tabular.deep.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rvf_tabular.deep.resume import RunLock, RunLocked
 
@@ -64,7 +64,7 @@ def test_a_damaged_checkpoint_raises_a_checkpoint_error_naming_the_file(good_run
         load_checkpoint(str(ck))
     assert "\n" not in str(e.value)
     with pytest.raises(CheckpointError):
-        P.restore_agent(str(ck))
+        algos.restore_agent(str(ck))
 
 
 @pytest.mark.parametrize("how", ["truncated", "bad_meta"])
@@ -127,10 +127,10 @@ def test_a_run_removes_its_lock_file_when_it_ends(ending, tmp_path):
             raise KeyboardInterrupt
 
     if ending == "finished":
-        P.train(ENV, P.PPOConfig(**TINY), 0, run_dir=tmp_path, log=None)
+        algos.train("ppo", ENV, P.PPOConfig(**TINY), 0, run_dir=tmp_path, log=None)
     else:
         with pytest.raises(_Stop if ending == "failed" else KeyboardInterrupt):
-            P.train(ENV, P.PPOConfig(**TINY), 0, run_dir=tmp_path, log=log)
+            algos.train("ppo", ENV, P.PPOConfig(**TINY), 0, run_dir=tmp_path, log=log)
     assert not (tmp_path / ".lock").exists()
     with RunLock(tmp_path):                          # and the folder can be taken again
         assert (tmp_path / ".lock").read_text() == str(os.getpid())
@@ -173,16 +173,16 @@ def test_a_lock_taken_on_a_file_its_holder_just_removed_moves_to_the_new_file(tm
 def test_a_run_folder_is_locked_while_a_process_trains_it(tmp_path):
     with RunLock(tmp_path):
         with pytest.raises(RunLocked, match=str(os.getpid())):
-            P.train(ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0,
+            algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0,
                     run_dir=tmp_path, log=None)
         proc = run_cli("--env", ENV, "--steps", "2048", "--out", str(tmp_path), "--eval-episodes", "0")
         assert proc.returncode == 2 and "being trained by another process" in proc.stderr, proc.stderr
-    P.train(ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
+    algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
 
 
 @pytest.mark.parametrize("algo", ["a2c", "gru_ppo_window"])
 def test_the_baselines_lock_their_run_folder_and_resume_only_when_asked(algo, tmp_path):
-    from rvf_tabular.deep.algos import make_config, train_algo as train
+    from rvf_tabular.deep.algos import make_config, train
 
     small = {"hidden": (8, 8)} if algo == "a2c" else {"hidden": (8, 8), "num_steps": 128,
                                                       "num_minibatches": 4, "update_epochs": 1}
@@ -215,7 +215,7 @@ def test_a_training_run_without_a_folder_reads_and_writes_nothing(tmp_path, monk
 def test_a_stale_temporary_checkpoint_is_removed_at_the_next_save(tmp_path):
     stale = tmp_path / ".checkpoint.npz.12345.tmp"
     stale.write_bytes(b"left by a killed writer")
-    P.train(ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
+    algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
     assert not stale.exists() and (tmp_path / "checkpoint.npz").exists()
     assert oct((tmp_path / "checkpoint.npz").stat().st_mode & 0o777) == oct(0o666 & ~_umask())
 

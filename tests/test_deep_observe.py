@@ -75,11 +75,12 @@ def test_unknown_task_or_setting_is_one_line():
 
 def test_ppo_trains_on_positions_with_noise_and_records_it():
     from rvf_tabular.deep.common import run_signature
-    from rvf_tabular.deep.ppo import PPOConfig, train
+    from rvf_tabular.deep import algos
+    from rvf_tabular.deep.ppo import PPOConfig
 
     cfg = PPOConfig(total_steps=2 * 256, num_steps=256, num_minibatches=4, update_epochs=1,
                     observe="positions", noise=0.1)
-    res = train("Hopper-v4", cfg, seed=0, log=None)
+    res = algos.train("ppo", "Hopper-v4", cfg, 0, log=None)
     assert res["agent"].params.data.size > 0 and res["obs_norm"].rms.mean.shape == (5,)
     assert res["signature"]["config"]["observe"] == "positions"
     # "all" is left out of the signature, so checkpoints made before the option existed still match

@@ -10,7 +10,8 @@ from rvf_tabular.deep import ppo as P
 from rvf_tabular.deep.envs import make_env
 from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint, save_checkpoint
 from rvf_tabular.deep.common import training_streams
-from rvf_tabular.deep.ppo import PPOConfig, train
+from rvf_tabular.deep import algos
+from rvf_tabular.deep.ppo import PPOConfig
 
 TIMING_KEYS = {"wall_time", "sps", "rollout_s", "update_s"}
 
@@ -34,7 +35,7 @@ def random_policy_return(env_id, episodes=20, seed=0):
 def test_ppo_learns_inverted_pendulum_well_above_the_random_policy():
     # 8 iterations of CleanRL's defaults (16384 steps, lr annealed over them): a few seconds.
     random_ret = random_policy_return("InvertedPendulum-v4")
-    res = train("InvertedPendulum-v4", PPOConfig(total_steps=8 * 2048), seed=0, log=None, eval_episodes=5)
+    res = algos.train("ppo", "InvertedPendulum-v4", PPOConfig(total_steps=8 * 2048), seed=0, log=None, eval_episodes=5)
     last10 = np.mean([e[1] for e in res["episodes"][-10:]])
     first10 = np.mean([e[1] for e in res["episodes"][:10]])
     assert first10 < 3 * random_ret                    # it starts out as a random-like policy
@@ -63,16 +64,16 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     stores every array exactly."""
     cfg = _short_cfg(noise=0.1)
     env_id = "InvertedPendulum-v4"
-    full = train(env_id, cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    full = algos.train("ppo", env_id, cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
 
     ck = str(tmp_path / "b" / "checkpoint.npz")
-    part = train(env_id, cfg, 7, run_dir=tmp_path / "b", log=None, stop_after_iterations=2)
+    part = algos.train("ppo", env_id, cfg, 7, run_dir=tmp_path / "b", log=None, stop_after=2)
     assert not part["finished"] and len(part["curve"]) == 2
     meta, _ = load_checkpoint(ck)
     assert meta["iteration"] == 2
     assert meta["runner"]["env_exact"] and meta["runner"]["ep_length"][0] > 0   # killed mid-episode
     assert not list((tmp_path / "b").glob(".checkpoint.npz.*"))                # no temporary file left
-    resumed = train(env_id, cfg, 7, run_dir=tmp_path / "b", resume=True, log=None, eval_episodes=2)
+    resumed = algos.train("ppo", env_id, cfg, 7, run_dir=tmp_path / "b", resume=True, log=None, eval_episodes=2)
 
     assert resumed["finished"]
     np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
@@ -88,9 +89,9 @@ def test_same_seed_is_bit_identical_and_another_seed_differs():
     """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
     one process, and NumPy and BLAS use one kernel per shape and thread count."""
     cfg = PPOConfig(total_steps=2 * 512, num_steps=512, num_minibatches=8, update_epochs=2)
-    a = train("InvertedPendulum-v4", cfg, 3, log=None)
-    b = train("InvertedPendulum-v4", cfg, 3, log=None)
-    c = train("InvertedPendulum-v4", cfg, 4, log=None)
+    a = algos.train("ppo", "InvertedPendulum-v4", cfg, 3, log=None)
+    b = algos.train("ppo", "InvertedPendulum-v4", cfg, 3, log=None)
+    c = algos.train("ppo", "InvertedPendulum-v4", cfg, 4, log=None)
     np.testing.assert_array_equal(a["agent"].params.data, b["agent"].params.data)
     assert _strip(a["curve"]) == _strip(b["curve"])
     assert not np.array_equal(a["agent"].params.data, c["agent"].params.data)
@@ -98,11 +99,11 @@ def test_same_seed_is_bit_identical_and_another_seed_differs():
 
 def test_resume_refuses_a_checkpoint_of_another_configuration(tmp_path):
     d = tmp_path / "c"
-    train("InvertedPendulum-v4", _short_cfg(), 1, run_dir=d, log=None, stop_after_iterations=1)
+    algos.train("ppo", "InvertedPendulum-v4", _short_cfg(), 1, run_dir=d, log=None, stop_after=1)
     with pytest.raises(CheckpointMismatch, match="noise"):
-        train("InvertedPendulum-v4", _short_cfg(noise=0.1), 1, run_dir=d, resume=True, log=None)
+        algos.train("ppo", "InvertedPendulum-v4", _short_cfg(noise=0.1), 1, run_dir=d, resume=True, log=None)
     with pytest.raises(CheckpointMismatch, match="seed"):
-        train("InvertedPendulum-v4", _short_cfg(), 2, run_dir=d, resume=True, log=None)
+        algos.train("ppo", "InvertedPendulum-v4", _short_cfg(), 2, run_dir=d, resume=True, log=None)
 
 
 def test_a_crash_while_saving_leaves_the_previous_checkpoint_intact(tmp_path, monkeypatch):
@@ -231,10 +232,10 @@ def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
 
     if "with_beta_test" not in names():
         register_critic("with_beta_test", _CriticWithBeta)
-    res = train("InvertedPendulum-v4", cfg, 0, algo="with_beta_test", critic_kwargs={"beta_lr": 1e-3},
+    res = algos.train("with_beta_test", "InvertedPendulum-v4", cfg, 0, critic_kwargs={"beta_lr": 1e-3},
                 run_dir=tmp_path, log=None)
     np.testing.assert_array_equal(res["agent"].critic.beta.W[0], before)   # zero grads: untouched
-    agent2, norm, meta = P.restore_agent(str(tmp_path / "checkpoint.npz"))
+    agent2, norm, meta = algos.restore_agent(str(tmp_path / "checkpoint.npz"))
     np.testing.assert_array_equal(agent2.params.data, res["agent"].params.data)
     assert norm.update is False and meta["iteration"] == 1
 
@@ -250,15 +251,15 @@ def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_ep
         real_make_env(env_id, observe), lambda r: float("nan")))
     cfg = PPOConfig(total_steps=1024, num_steps=512, num_minibatches=4, update_epochs=1)
     with pytest.raises(DivergenceError, match=r"ppo diverged .* seed 3 in episode \d+: .*iteration 1"):
-        train("InvertedPendulum-v4", cfg, 3, log=None)
+        algos.train("ppo", "InvertedPendulum-v4", cfg, 3, log=None)
 
 
 def test_a_checkpoint_in_the_earlier_one_env_format_resumes_bit_for_bit(tmp_path):
     """PPO checkpoints written before the env runners merged hold one env's state (runner_obs, env_blob,
     scalar episode counters); they resume and finish exactly as the run that was never stopped."""
     cfg = PPOConfig(total_steps=3 * 256, num_steps=256, num_minibatches=4, update_epochs=2, noise=0.1)
-    whole = train("Hopper-v4", cfg, 4, log=None)
-    train("Hopper-v4", cfg, 4, run_dir=tmp_path, log=None, stop_after_iterations=2)
+    whole = algos.train("ppo", "Hopper-v4", cfg, 4, log=None)
+    algos.train("ppo", "Hopper-v4", cfg, 4, run_dir=tmp_path, log=None, stop_after=2)
     path = str(tmp_path / "checkpoint.npz")
     meta, arrays = load_checkpoint(path)
     r = meta["runner"]
@@ -270,6 +271,6 @@ def test_a_checkpoint_in_the_earlier_one_env_format_resumes_bit_for_bit(tmp_path
     arrays["runner_obs"] = arrays.pop("streams_obs")[0]
     arrays["env_blob"] = arrays.pop("env_blob_0")
     save_checkpoint(path, meta, arrays)
-    res = train("Hopper-v4", cfg, 4, run_dir=tmp_path, resume=True, log=None)
+    res = algos.train("ppo", "Hopper-v4", cfg, 4, run_dir=tmp_path, resume=True, log=None)
     np.testing.assert_array_equal(res["agent"].params.data, whole["agent"].params.data)
     assert res["episodes"] == whole["episodes"]

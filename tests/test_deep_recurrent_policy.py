@@ -5,11 +5,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from rvf_tabular.learners import gru as tabular_gru
-from rvf_tabular.deep import ppo as P
+from rvf_tabular.deep import algos, ppo as P
 from rvf_tabular.deep.distributions import gaussian_log_prob
 from rvf_tabular.deep.recurrent_policy import (RecurrentPPOConfig, episode_batch, gru_sequence_backward,
                                                gru_sequence_forward, make_recurrent_agent,
-                                               recurrent_ppo_loss_and_grad, trajectory_bounds, train_recurrent_ppo,
+                                               recurrent_ppo_loss_and_grad, trajectory_bounds,
                                                window_batch)
 
 from gradcheck import rel_err, num_grad
@@ -177,9 +177,9 @@ def test_training_is_bit_identical_for_a_seed_and_differs_for_another(variant):
     pytest.importorskip("mujoco")
     cfg = RecurrentPPOConfig(total_steps=2 * 256, num_steps=256, num_minibatches=4, update_epochs=2,
                              hidden=(8, 8), gru_hidden=8, variant=variant, noise=0.1)
-    a = train_recurrent_ppo("InvertedPendulum-v4", cfg, 3, log=None)
-    b = train_recurrent_ppo("InvertedPendulum-v4", cfg, 3, log=None)
-    c = train_recurrent_ppo("InvertedPendulum-v4", cfg, 4, log=None)
+    a = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 3, log=None)
+    b = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 3, log=None)
+    c = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 4, log=None)
     np.testing.assert_array_equal(a["agent"].params.data, b["agent"].params.data)
     assert _strip(a["curve"]) == _strip(b["curve"]) and a["episodes"] == b["episodes"]
     assert not np.array_equal(a["agent"].params.data, c["agent"].params.data)
@@ -196,8 +196,8 @@ def test_window_variant_learns_inverted_pendulum_above_the_random_policy():
     from test_deep_a2c import _random_return
 
     random_ret = _random_return("InvertedPendulum-v4")
-    res = train_recurrent_ppo("InvertedPendulum-v4", RecurrentPPOConfig(total_steps=8 * 2048), 0, log=None,
-                              eval_episodes=5)
+    res = algos.train("gru_ppo_window", "InvertedPendulum-v4", RecurrentPPOConfig(total_steps=8 * 2048), 0,
+                      log=None, eval_episodes=5)
     first10 = np.mean([e[1] for e in res["episodes"][:10]])
     last10 = np.mean([e[1] for e in res["episodes"][-10:]])
     assert first10 < 3 * random_ret
@@ -216,23 +216,23 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
 
     cfg = RecurrentPPOConfig(total_steps=4 * 128, num_steps=128, num_minibatches=4, update_epochs=2,
                              hidden=(8, 8), gru_hidden=8, variant=variant, noise=0.1)
-    full = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    full = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
     run = tmp_path / "b"
     ck = str(run / "checkpoint.npz")
-    part = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, run_dir=run, log=None, stop_after_iterations=2)
+    part = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 7, run_dir=run, log=None, stop_after=2)
     assert not part["finished"]
     meta, arrays = load_checkpoint(ck)
     assert meta["iteration"] == 2 and meta["runner"]["ep_length"][0] > 0       # killed mid-episode
     assert np.any(arrays["state_gru_h"] != 0)                                         # the carried hidden state
-    resumed = train_recurrent_ppo("InvertedPendulum-v4", cfg, 7, run_dir=run, resume=True, log=None,
-                                  eval_episodes=2)
+    resumed = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 7, run_dir=run, resume=True, log=None,
+                          eval_episodes=2)
     np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
     assert resumed["episodes"] == full["episodes"]
     assert _strip(resumed["curve"]) == _strip(full["curve"])
     assert resumed["eval_returns"] == full["eval_returns"]
     import dataclasses
     with pytest.raises(CheckpointMismatch, match="seed"):
-        train_recurrent_ppo("InvertedPendulum-v4", cfg, 8, run_dir=run, resume=True, log=None)
+        algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 8, run_dir=run, resume=True, log=None)
     with pytest.raises(CheckpointMismatch, match="gru_hidden"):
-        train_recurrent_ppo("InvertedPendulum-v4", dataclasses.replace(cfg, gru_hidden=4), 7,
-                            run_dir=run, resume=True, log=None)
+        algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", dataclasses.replace(cfg, gru_hidden=4), 7,
+                    run_dir=run, resume=True, log=None)

@@ -14,11 +14,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def tiny_run(folder, algo):
     """A one-iteration training run (256 steps, 1 epoch) that leaves folder/checkpoint.npz."""
-    from rvf_tabular.deep import ppo as P
+    from rvf_tabular.deep import algos, ppo as P
     os.makedirs(folder)
     critic = {"critic_kwargs": {"backprop_steps": 3}} if algo == "rppo" else {}
     cfg = P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4, update_epochs=1)
-    P.train("Hopper-v4", cfg, 0, algo=algo, run_dir=folder, log=None, **critic)
+    algos.train(algo, "Hopper-v4", cfg, 0, run_dir=folder, log=None, **critic)
     return folder
 
 

@@ -10,6 +10,8 @@ import sys
 
 import pytest
 
+from rvf_tabular.deep import algos
+
 pytest.importorskip("mujoco")
 
 from experiments import mujoco as M
@@ -145,7 +147,7 @@ def test_every_committed_summary_rebuilds_its_recorded_configuration():
     assert len(runs) >= 100
     for path in runs:
         d = json.load(open(path))
-        cfg = R.config_from_signature(d["algo"], d["signature"])
+        cfg = algos.config_from_signature(d["algo"], d["signature"])
         rebuilt = json.loads(json.dumps(signature_config(cfg)))
         assert rebuilt == d["signature"]["config"], path
 

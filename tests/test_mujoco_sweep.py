@@ -51,12 +51,13 @@ def test_dask_local_cluster_writes_the_same_folder_layout_as_a_local_sweep(tmp_p
 
 def test_a_dask_run_killed_remotely_resumes_from_the_checkpoint_it_sent_back(tmp_path, capfd):
     distributed = pytest.importorskip("distributed")
-    from rvf_tabular.deep.ppo import PPOConfig, train
+    from rvf_tabular.deep.algos import train
+    from rvf_tabular.deep.ppo import PPOConfig
 
     spec = dict(_specs(["ppo"], [0])[0], steps=4096)
     run_dir = tmp_path / "runs" / sweep.run_name(spec)
     # what the client holds after a remote run died after its first iteration: its shipped checkpoint
-    train(spec["env"], PPOConfig(total_steps=4096), 0, run_dir=run_dir, log=None, stop_after_iterations=1)
+    train("ppo", spec["env"], PPOConfig(total_steps=4096), 0, run_dir=run_dir, log=None, stop_after=1)
     logs = []
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:

@@ -30,30 +30,29 @@ computes the window (``rppo.RecurrentCritic.window_loss``, Eq. (value) from ``rv
 With beta = 1 the R-A2C update is A2C's exactly (tested).
 
 Pieces: ``a2c_batch`` (the targets: ``returns.n_step_returns`` over the rollout), ``optim.RMSprop`` (the optimiser, ``make_rmsprop``),
-``a2c_loss_and_grad`` (the loss, with either critic), ``A2C`` (what ``loop.train_loop`` trains),
-``train_a2c`` / ``train_ra2c``.
+``a2c_loss_and_grad`` (the loss, with either critic), ``A2C`` (what ``loop.train_loop`` trains;
+``algos.train("a2c" | "ra2c", ...)``).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 
 from ..core.returns import n_step_returns
-from .common import run_signature, training_streams, stderr_log
+from .common import run_signature, training_streams
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .losses import TRUNCATIONS, explained_variance, squared_error_loss
-from .loop import train_loop
 from .observe import OBSERVATIONS
 from .optim import ParamGroup, RMSprop
 from .ppo import make_agent
 from .rollout import EnvRunner, Rollout
 from .rppo import RecurrentCritic
 
-__all__ = ["A2CConfig", "make_rmsprop", "A2CBatch", "a2c_batch", "a2c_loss_and_grad", "A2C", "train_a2c", "train_ra2c"]
+__all__ = ["A2CConfig", "make_rmsprop", "A2CBatch", "a2c_batch", "a2c_loss_and_grad", "A2C"]
 
 
 @dataclass(frozen=True)
@@ -192,7 +191,7 @@ class A2C:
 
     unit, time_columns = "update", ("sps",)
 
-    def __init__(self, env_id: str, cfg: A2CConfig, seed: int, *, recurrent: bool = False):
+    def __init__(self, env_id: str, cfg: A2CConfig, seed: int, *, name: str, recurrent: bool = False):
         if not isinstance(cfg, A2CConfig):
             raise TypeError(f"cfg must be an A2CConfig, got {type(cfg).__name__}")
         rs = training_streams(seed)
@@ -204,7 +203,7 @@ class A2C:
         else:
             self.agent = make_agent(D, A, cfg, rs["init"], MLPCritic)
         self.opt = make_rmsprop(self.agent, cfg)
-        self.name, self.env_id, self.seed, self.cfg = "ra2c" if recurrent else "a2c", env_id, int(seed), cfg
+        self.name, self.env_id, self.seed, self.cfg = name, env_id, int(seed), cfg
         self.signature = run_signature(env_id, self.name, seed, cfg)
         self.rngs, self.eval_rng = {"act": rs["act"]}, rs["eval"]
         self.num_updates, self.steps_per_update, self.rows_every = cfg.num_updates, cfg.batch_size, cfg.log_every
@@ -244,24 +243,3 @@ class A2C:
 
     def load(self, d: dict) -> None:
         self.vb_prev = np.array(d.get("vb_prev", np.zeros(self.cfg.num_envs)), dtype=np.float64)
-
-
-def train_a2c(env_id: str, cfg: A2CConfig, seed: int, *, recurrent: bool = False,
-              log: Optional[Callable[[str], None]] = stderr_log, run_dir=None, checkpoint_every: int = 1,
-              resume: bool = False, eval_episodes: int = 0, stop_after_updates: Optional[int] = None) -> dict:
-    """Train A2C, or R-A2C with ``recurrent``, on ``env_id``: ``loop.train_loop`` over ``A2C``.
-
-    One curve row per ``cfg.log_every`` updates. With ``run_dir`` the full training state goes to
-    RUN_DIR/checkpoint.npz every ``checkpoint_every`` curve rows and at the end, with curve.csv /
-    episodes.csv beside it and the folder locked; ``resume`` continues from it bit for bit
-    (CheckpointMismatch for another configuration). ``stop_after_updates`` ends early, as if killed
-    (updates after the last row are lost). Returns ``common.training_result``'s dict.
-    """
-    return train_loop(A2C(env_id, cfg, seed, recurrent=recurrent), run_dir=run_dir, resume=resume,
-                      checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
-                      stop_after=stop_after_updates)
-
-
-def train_ra2c(env_id: str, cfg: A2CConfig, seed: int, **kwargs) -> dict:
-    """``train_a2c(..., recurrent=True)``: R-A2C, curve rows add beta_mean / beta_std / vbeta_minus_v_abs."""
-    return train_a2c(env_id, cfg, seed, recurrent=True, **kwargs)

@@ -11,6 +11,7 @@ import io
 import json
 import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 
@@ -33,8 +34,6 @@ CHECKPOINT_VERSION = 1
 
 def save_checkpoint(path: str, meta: dict, arrays: dict) -> None:
     """Atomically write arrays + JSON meta to ``path`` (np.savez into a temp file, fsync, os.replace)."""
-    from pathlib import Path
-
     target = Path(path)
     remove_stale_temporaries(target.parent if str(target.parent) else ".", target.name)
     tmp = _atomic_target(target)

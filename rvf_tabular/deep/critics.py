@@ -2,8 +2,8 @@
 
 A PPO-family algorithm is a name plus a critic class: ``ppo`` -> ``MLPCritic``, ``rppo`` ->
 ``rppo.RecurrentCritic`` (the table ``algos``). A run's checkpoint records the name, and
-``algos.critic_class`` gives the class back from it, so ``ppo.restore_agent(checkpoint)`` needs
-nothing else. ``algos.register_critic`` adds an algorithm of your own; ``ppo.train(..., algo=NAME)``
+``algos.critic_class`` gives the class back from it, so ``algos.restore_agent(checkpoint)`` needs
+nothing else. ``algos.register_critic`` adds an algorithm of your own; ``algos.train(NAME, ...)``
 and ``experiments.mujoco --algo NAME`` then train it.
 """
 from __future__ import annotations

@@ -11,11 +11,16 @@ therefore a trusted file, like a ``torch.save`` file.
 """
 from __future__ import annotations
 
+import importlib
 import pickle
 import warnings
 from typing import Optional
 
+import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import TimeLimit
+
+from .observe import check_observe, select_observation
 
 __all__ = ["make_env", "check_env_id", "env_state", "set_env_state", "is_mujoco_env", "EnvError"]
 
@@ -28,10 +33,6 @@ def check_env_id(env_id: str) -> None:
     """EnvError (one line) unless ``env_id`` is a registered gymnasium id, or MODULE:ID whose MODULE
     imports and registers ID (gymnasium's own "module:Env-v0" form; ``gymnasium.make`` imports
     MODULE the same way). Does not build the env (``make_env`` checks its spaces)."""
-    import importlib
-
-    import gymnasium
-
     if not isinstance(env_id, str) or not env_id:
         raise EnvError(f"env must be a gymnasium environment id such as 'Hopper-v4', got {env_id!r}")
     module, _, name = env_id.rpartition(":")
@@ -41,7 +42,7 @@ def check_env_id(env_id: str) -> None:
         except Exception as e:
             msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise EnvError(f"env {env_id!r}: module {module!r} cannot be imported ({msg})") from None
-    if name not in gymnasium.registry:
+    if name not in gym.registry:
         where = f" (module {module} registers no {name})" if module else ""
         raise EnvError(f"env must be a registered gymnasium id such as Hopper-v4 or MODULE:ID{where}, "
                        f"got {env_id!r}")
@@ -54,10 +55,6 @@ def make_env(env_id: str, observe: str = "all"):
     ``observe`` other than "all" wraps the env to observe only its joint positions or velocities
     (``observe.select_observation``).
     """
-    from .observe import check_observe, select_observation
-
-    import gymnasium as gym
-
     if not isinstance(env_id, str) or not env_id:
         raise EnvError(f"env must be a gymnasium environment id such as 'Hopper-v4', got {env_id!r}")
     try:
@@ -88,13 +85,13 @@ def make_env(env_id: str, observe: str = "all"):
 
 
 def is_mujoco_env(env) -> bool:
+    """True if ``env`` is a MuJoCo task (its unwrapped env has a model and an ``MjData``)."""
     u = env.unwrapped
     return hasattr(u, "model") and hasattr(u, "data") and type(u.data).__name__ == "MjData"
 
 
 def _time_limit(env):
-    from gymnasium.wrappers import TimeLimit
-
+    """The env's TimeLimit wrapper, or None."""
     e = env
     while True:
         if isinstance(e, TimeLimit):
@@ -118,7 +115,7 @@ def env_state(env) -> Optional[tuple[dict, np.ndarray]]:
 
 def set_env_state(env, meta: dict, blob: np.ndarray) -> None:
     """Restore a snapshot from ``env_state`` into an env of the same id (after one reset)."""
-    import mujoco
+    import mujoco      # lazily: an optional package, slow to import, needed only for a MuJoCo env
 
     u = env.unwrapped
     data = pickle.loads(np.asarray(blob, dtype=np.uint8).tobytes())

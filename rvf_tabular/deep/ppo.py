@@ -14,33 +14,29 @@ choices. The gradient-norm clip is one joint clip over all parameters (a critic 
 separate clips per group, ``make_optimizer``).
 
 Data flows one way: ``losses`` (the maths) <- ``critics`` (V, and R-PPO's V^beta in ``rppo``) <-
-``rollout`` (collecting a batch) <- ``resume`` (checkpoints) <- this module: the config, the agent,
-the update and ``PPO``, what ``loop.train_loop`` trains. An algorithm is a critic
-(``algos.critic_class``).
+``rollout`` (collecting a batch) <- this module: the config, the agent, the update and ``PPO``,
+what ``loop.train_loop`` trains with the critic it is given. The algorithm table ``algos`` names
+the PPO-family algorithms by their critics and trains them (``algos.train``).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 
-from .checkpoint import CheckpointError, join_arrays, load_checkpoint
-from .common import frozen_normalizer, run_signature, training_streams, stderr_log
-from .algos import config_from_signature, critic_class
+from .common import run_signature, training_streams
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
-from .envs import make_env
 from .observe import OBSERVATIONS
 from .losses import TRUNCATIONS, clipped_surrogate_loss, explained_variance, normalize_advantages
-from .loop import train_loop
 from .nn import MLP, SQRT2, FlatParams, FusedMLPs, ParamLayout
 from .optim import Adam, ParamGroup
 from .rollout import EnvRunner, Rollout
 
 __all__ = ["PPOConfig", "ADV_NORMS", "GaussianActor", "Agent", "make_agent", "make_optimizer",
-           "ppo_loss_and_grad", "ppo_update", "PPO", "train", "restore_agent"]
+           "ppo_loss_and_grad", "ppo_update", "PPO"]
 
 MAX_TOTAL_STEPS = 10**9
 
@@ -297,24 +293,22 @@ def ppo_update(agent: Agent, opt: Adam, ro: Rollout, adv: np.ndarray, ret: np.nd
 
 # ------------------------------------------------------------------------------ the algorithm
 class PPO:
-    """PPO with the critic of ``algo`` (``algos.critic_class``), as a ``loop.Algorithm``.
+    """PPO with critic ``critic_cls`` (``critics.Critic``), as a ``loop.Algorithm``, named ``name``.
 
     Random streams (``common.training_streams``): init, actions, sensor noise, minibatch shuffle, env,
     evaluation. One env (``rollout.EnvRunner``); one iteration collects ``cfg.num_steps`` steps,
     computes the critic's targets and runs ``ppo_update``; a curve row per iteration holds the
-    update's means, the explained variance and the critic's ``iteration_stats``. ``algo`` is the
-    name the signature records, ``name`` the one the log shows (default ``algo``);
-    ``fit_config(cfg, obs_dim, act_dim)``, if given, sets the config from the env's dimensions
-    before the agent is built (the larger PPO's widths).
+    update's means, the explained variance and the critic's ``iteration_stats``. ``name`` is what the
+    signature records and the log shows; ``fit_config(cfg, obs_dim, act_dim)``, if given, sets the
+    config from the env's dimensions before the agent is built (the larger PPO's widths).
     """
 
     unit, rows_every, time_columns = "iteration", 1, ("sps", "rollout_s", "update_s")
 
-    def __init__(self, env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_cls=None,
-                 critic_kwargs: Optional[dict] = None, name: Optional[str] = None, fit_config=None):
+    def __init__(self, env_id: str, cfg: PPOConfig, seed: int, *, name: str, critic_cls,
+                 critic_kwargs: Optional[dict] = None, fit_config=None):
         if not isinstance(cfg, PPOConfig):
             raise TypeError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
-        critic_cls = critic_cls or critic_class(algo)
         rs = training_streams(seed)
         self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"])
         obs_dim, act_dim = self.runner.obs_dim, self.runner.act_dim
@@ -322,8 +316,8 @@ class PPO:
             cfg = fit_config(cfg, obs_dim, act_dim)
         self.agent = make_agent(obs_dim, act_dim, cfg, rs["init"], critic_cls, **(critic_kwargs or {}))
         self.opt = make_optimizer(self.agent, cfg)
-        self.name, self.env_id, self.seed, self.cfg = name or algo, env_id, int(seed), cfg
-        self.signature = run_signature(env_id, algo, seed, cfg, self.agent.critic)
+        self.name, self.env_id, self.seed, self.cfg = name, env_id, int(seed), cfg
+        self.signature = run_signature(env_id, name, seed, cfg, self.agent.critic)
         self.rngs, self.eval_rng = {"act": rs["act"], "shuffle": rs["shuffle"]}, rs["eval"]
         self.num_updates, self.steps_per_update = cfg.num_iterations, cfg.num_steps
         self._row = {}
@@ -351,47 +345,3 @@ class PPO:
 
     def load(self, d: dict) -> None:
         self.agent.critic.load(d)
-
-
-def train(env_id: str, cfg: PPOConfig, seed: int, *, algo: str = "ppo", critic_kwargs: Optional[dict] = None,
-          run_dir=None, resume: bool = False, checkpoint_every: int = 1, eval_episodes: int = 0,
-          log: Optional[Callable[[str], None]] = stderr_log, stop_after_iterations: Optional[int] = None,
-          critic_cls=None) -> dict:
-    """Train PPO, or the variant ``algo`` names (its critic, ``algos.critic_class``), on ``env_id``.
-
-    ``loop.train_loop`` over ``PPO``: with ``run_dir`` the run checkpoints into RUN_DIR/checkpoint.npz
-    every ``checkpoint_every`` iterations and keeps RUN_DIR/curve.csv and episodes.csv current,
-    holding the folder's lock; ``resume=True`` continues from the checkpoint if there is one.
-    ``stop_after_iterations`` ends early (as if killed after a checkpoint), for tests of resume.
-    ``critic_cls`` overrides the registry (tests). Returns the curve (one row per iteration), the
-    finished episodes, the evaluation returns and the final agent / normaliser.
-    """
-    ppo = PPO(env_id, cfg, seed, algo=algo, critic_cls=critic_cls, critic_kwargs=critic_kwargs)
-    return train_loop(ppo, run_dir=run_dir, resume=resume, checkpoint_every=checkpoint_every,
-                      eval_episodes=eval_episodes, log=log, stop_after=stop_after_iterations)
-
-
-def restore_agent(checkpoint_path: str):
-    """(agent, obs_normaliser, meta) rebuilt from a checkpoint of ``train``, e.g. to analyse a trained policy.
-
-    The env id, config, algorithm (hence critic class) and critic arguments come from the
-    checkpoint's signature; the normaliser is frozen (update=False). CheckpointError if the file
-    cannot be read.
-    """
-    meta, arrays = load_checkpoint(checkpoint_path, required=("params", "obs_mean", "obs_var"))
-    try:
-        sig = meta["signature"]
-        cfg = config_from_signature(sig["algo"], sig)
-        critic_cls, critic_kwargs = critic_class(sig["algo"]), sig["critic"]
-        env = make_env(sig["env_id"], cfg.observe)
-    except (KeyError, TypeError, ValueError) as e:
-        raise CheckpointError(f"checkpoint {checkpoint_path} cannot be read ({type(e).__name__}: {e})") from None
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
-    agent = make_agent(obs_dim, act_dim, cfg, np.random.default_rng(0), critic_cls, **critic_kwargs)
-    agent.params.data[...] = arrays["params"]
-    agent.critic.load(join_arrays(meta.get("critic_state", {}), arrays, "state_"))
-    agent.fused.refresh()
-    norm = frozen_normalizer({"mean": arrays["obs_mean"], "var": arrays["obs_var"],
-                              "count": meta["runner"]["obs_count"]}, cfg.obs_clip)
-    return agent, norm, meta

@@ -43,15 +43,13 @@ re-runs), ``recurrent_ppo_loss_and_grad``, ``train_recurrent_ppo``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
 
 import numpy as np
 
-from .common import run_signature, training_streams, stderr_log
+from .common import run_signature, training_streams
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .losses import clipped_surrogate_loss, explained_variance, normalize_advantages
-from .loop import train_loop
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
 from .ppo import PPOConfig, make_optimizer
 from .rollout import EnvRunner, Rollout
@@ -60,7 +58,7 @@ from .rppo import sigmoid, window_indices
 __all__ = ["RecurrentPPOConfig", "VARIANTS", "gru_sequence_forward", "gru_sequence_backward",
            "GRUGaussianActor", "RecurrentAgent", "make_recurrent_agent", "SequenceBatch",
            "episode_batch", "window_batch", "trajectory_bounds", "minibatches", "recurrent_ppo_loss_and_grad",
-           "recurrent_ppo_update", "RecurrentPPO", "train_recurrent_ppo"]
+           "recurrent_ppo_update", "RecurrentPPO"]
 
 VARIANTS = ("episode", "window")
 
@@ -397,14 +395,14 @@ class RecurrentPPO:
 
     unit, rows_every, time_columns = "iteration", 1, ("sps", "rollout_s", "update_s")
 
-    def __init__(self, env_id: str, cfg: RecurrentPPOConfig, seed: int):
+    def __init__(self, env_id: str, cfg: RecurrentPPOConfig, seed: int, *, name: str):
         if not isinstance(cfg, RecurrentPPOConfig):
             raise TypeError(f"cfg must be a RecurrentPPOConfig, got {type(cfg).__name__}")
         rs = training_streams(seed)
         self.runner = EnvRunner.from_config(env_id, cfg, rs["env"], rs["noise"])
         self.agent = make_recurrent_agent(self.runner.obs_dim, self.runner.act_dim, cfg, rs["init"])
         self.opt = make_optimizer(self.agent, cfg)
-        self.name, self.env_id, self.seed, self.cfg = f"gru_ppo_{cfg.variant}", env_id, int(seed), cfg
+        self.name, self.env_id, self.seed, self.cfg = name, env_id, int(seed), cfg
         self.signature = run_signature(env_id, self.name, seed, cfg)
         self.rngs, self.eval_rng = {"act": rs["act"], "shuffle": rs["shuffle"]}, rs["eval"]
         self.num_updates, self.steps_per_update = cfg.num_iterations, cfg.num_steps
@@ -436,20 +434,3 @@ class RecurrentPPO:
 
     def load(self, d: dict) -> None:
         self.h = np.array(d["gru_h"], dtype=self.agent.params.dtype).reshape(1, self.cfg.gru_hidden)
-
-
-def train_recurrent_ppo(env_id: str, cfg: RecurrentPPOConfig, seed: int, *,
-                        log: Optional[Callable[[str], None]] = stderr_log, run_dir=None,
-                        checkpoint_every: int = 1, resume: bool = False, eval_episodes: int = 0,
-                        stop_after_iterations: Optional[int] = None) -> dict:
-    """Train PPO with the GRU policy on ``env_id``: ``loop.train_loop`` over ``RecurrentPPO``.
-
-    With ``run_dir`` the full training state goes to RUN_DIR/checkpoint.npz every
-    ``checkpoint_every`` iterations and at the end, with curve.csv / episodes.csv beside it and the
-    folder locked; ``resume`` continues from it bit for bit (MuJoCo envs continue the same episode;
-    CheckpointMismatch if it was written by another configuration). ``stop_after_iterations`` ends
-    early (as if killed after a checkpoint). Returns ``common.training_result``'s dict.
-    """
-    return train_loop(RecurrentPPO(env_id, cfg, seed), run_dir=run_dir, resume=resume,
-                      checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
-                      stop_after=stop_after_iterations)

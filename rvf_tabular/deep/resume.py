@@ -1,6 +1,6 @@
 """Resume: the whole training state in one checkpoint, the progress files beside it, and a lock.
 
-``save_training_state`` / ``restore_training_state`` write and read everything that ``ppo.train``
+``save_training_state`` / ``restore_training_state`` write and read everything that ``loop.train_loop``
 needs to continue bit for bit: parameters, Adam moments and step, the random streams, the runner
 (normalisers, the MuJoCo simulator state mid-episode), the critic's carried state, the curve and
 the finished episodes. ``write_progress`` keeps ``curve.csv`` and ``episodes.csv`` current so a
@@ -13,8 +13,10 @@ is kept, as ``checkpoint.npz.damaged`` (``set_aside_if_damaged``), and only the 
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import os
+import shutil
 from pathlib import Path
 from typing import Optional
 
@@ -101,8 +103,6 @@ def set_aside(path) -> Path:
     path = Path(path)
     target = path.with_name(path.name + ".damaged")
     if target.is_dir() and not target.is_symlink():      # a rename replaces a file, not a folder
-        import shutil
-
         shutil.rmtree(target)
     elif os.path.lexists(target) and path.is_dir():
         target.unlink()
@@ -169,8 +169,6 @@ class RunLock:
             return False
 
     def __enter__(self) -> "RunLock":
-        import fcntl
-
         self.path.parent.mkdir(parents=True, exist_ok=True)
         for _ in range(100):                 # each retry means another holder just released the folder
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -193,8 +191,6 @@ class RunLock:
         return self
 
     def __exit__(self, *exc) -> None:
-        import fcntl
-
         if self._fd is not None:
             try:
                 if self._holds_the_path(self._fd):

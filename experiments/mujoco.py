@@ -37,138 +37,23 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from rvf_tabular.toolkit.cli import OneLineParser, load_plugins
+from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos
+from rvf_tabular.deep.blas import set_blas_threads
+from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
+from rvf_tabular.deep.envs import EnvError, check_env_id
 from rvf_tabular.deep.losses import TRUNCATIONS
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.optim import SCHEDULES
 from rvf_tabular.deep.ppo import ADV_NORMS, MAX_TOTAL_STEPS
+from rvf_tabular.deep.resume import RunLocked, set_aside_if_damaged
 from rvf_tabular.deep.rppo import CLIPS, MAX_BACKPROP_STEPS
-from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
+from rvf_tabular.deep.runs import MAX_NOISE, default_out, run_experiment
+from rvf_tabular.toolkit.cli import OneLineParser, load_plugins
 
 ROLLOUT = 2048
 MAX_STEPS = MAX_TOTAL_STEPS
-MAX_NOISE = 10.0   # bound of --noise (here, in mujoco_beta and mujoco_sweep): sigma on the normalised observation
 CRITIC_FLAGS = ("backprop_steps", "beta_lr", "clip", "beta_max_grad_norm", "beta_lr_schedule")   # R-PPO's
-
-
-def run_name(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
-    """ENV_ALGO_noiseSIGMA_seedS, with _OBSERVE after ALGO when the run does not observe everything
-    (a MODULE:ID env is named MODULE_ID)."""
-    obs = "" if observe == "all" else f"_{observe}"
-    return f"{env_id.replace(':', '_')}_{algo}{obs}_noise{noise:g}_seed{seed}"
-
-
-def default_out(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
-    return os.path.join("runs", "mujoco", run_name(env_id, algo, noise, seed, observe))
-
-
-# --------------------------------------------------------------------------------- the report
-def summarize(res: dict, steps_trained: int) -> dict:
-    """Final numbers of a run: the last 10 training episodes (the paper's measure), the evaluation."""
-    eps = res["episodes"]
-    rets = np.array([e[1] for e in eps], dtype=float)
-    steps = np.array([e[0] for e in eps], dtype=float)
-    last_steps = rets[steps > 0.9 * steps_trained]
-    ev = np.array(res["eval_returns"], dtype=float)
-    curve, wall = res["curve"], res["wall_time"]
-    return {
-        "episodes": int(len(rets)),
-        "return_last10": float(rets[-10:].mean()) if len(rets) else None,
-        "return_last10pct_steps": float(last_steps.mean()) if len(last_steps) else None,
-        "eval_mean": float(ev.mean()) if len(ev) else None,
-        "eval_std": float(ev.std()) if len(ev) else None,
-        "wall_time_s": wall,
-        "steps_per_s": (curve[-1]["global_step"] / wall) if curve and wall > 0 else None,
-    }
-
-
-def plot(out: str, res: dict, title: str) -> str:
-    """learning_curve.png: episodic return, KL / clip fraction, value loss / explained variance, entropy."""
-    from rvf_tabular.toolkit import plotting
-
-    plt = plotting.pyplot()
-    eps, curve = res["episodes"], res["curve"]
-    fig, axes = plt.subplots(1, 4, figsize=(19, 4))
-    ax = axes[0]
-    if eps:
-        s = np.array([e[0] for e in eps], dtype=float)
-        r = np.array([e[1] for e in eps], dtype=float)
-        ax.plot(s, r, ".", ms=2, alpha=0.3, color="tab:blue", label="episode")
-        k = min(20, len(r))
-        ax.plot(s[k - 1:], np.convolve(r, np.ones(k) / k, mode="valid"), color="tab:blue", label=f"mean of {k}")
-        ax.legend(loc="upper left")
-    ax.set_ylabel("episodic return (raw)")
-    ax.set_title(title)
-    steps = [c["global_step"] for c in curve]
-    nan = lambda x: np.nan if x is None else x
-    axes[1].plot(steps, [nan(c.get("approx_kl")) for c in curve], label="approx KL")
-    axes[1].plot(steps, [nan(c.get("clipfrac")) for c in curve], label="clip fraction")
-    axes[1].legend()
-    axes[2].semilogy(steps, [nan(c.get("value_loss")) for c in curve], color="tab:red", label="value loss")
-    axes[2].set_ylabel("value loss (normalised rewards)")
-    twin = axes[2].twinx()
-    twin.plot(steps, [nan(c.get("explained_variance")) for c in curve], color="tab:green")
-    twin.set_ylabel("explained variance", color="tab:green")
-    twin.set_ylim(-0.1, 1.05)
-    axes[3].plot(steps, [nan(c.get("entropy")) for c in curve], label="policy entropy")
-    axes[3].legend()
-    for a in axes:
-        plotting.steps_in_millions(a)
-    fig.tight_layout()
-    path = save_figure_atomic(fig, os.path.join(out, "learning_curve.png"), dpi=100)
-    plt.close(fig)
-    return str(path)
-
-
-def versions() -> dict:
-    """Package versions for results.json (mujoco: None when not installed)."""
-    import gymnasium
-
-    from rvf_tabular import __version__ as rvf_version
-    try:
-        import mujoco
-        mj = mujoco.__version__
-    except ImportError:
-        mj = None
-    return {"rvf": rvf_version, "numpy": np.__version__, "gymnasium": gymnasium.__version__, "mujoco": mj}
-
-
-# ------------------------------------------------------------------------------------ the run
-def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_kwargs=None,
-                   resume: bool = False, eval_episodes: int = 10, checkpoint_every: int = 1, log=None,
-                   stop_after=None, argv=None) -> dict:
-    """Train (``algos.train`` with a run folder), evaluate, write results.json and the PNG; return the results.
-
-    Inputs are the CLI's, already checked (``main``). Raises the library's ValueErrors
-    (CheckpointError, CheckpointMismatch, RunLocked, a bad env) and DivergenceError.
-    """
-    kwargs = {} if log is None else {"log": log}
-    res = algos.train(algo, env_id, cfg, seed, critic_kwargs=critic_kwargs, run_dir=out, resume=resume,
-                           checkpoint_every=checkpoint_every, eval_episodes=eval_episodes,
-                      stop_after=stop_after, **kwargs)
-    cols = list(res["curve"][0].keys()) if res["curve"] else []
-    results = {
-        **run_header("experiments.mujoco", argv, seed=int(seed)),
-        "experiment": "mujoco", "env_id": env_id, "algo": algo, "seed": int(seed), "noise": float(cfg.noise),
-        **({} if cfg.observe == "all" else {"observe": cfg.observe}),
-        "steps": int(cfg.total_steps), "steps_trained": cfg.steps_trained, "finished": res["finished"],
-        "signature": res["signature"], "versions": versions(),
-        "summary": summarize(res, cfg.steps_trained),
-        "eval": {"episodes": len(res["eval_returns"]), "returns": res["eval_returns"],
-                 "lengths": res["eval_lengths"], "policy": "deterministic (mean action), obs stats frozen"},
-        "curve": {k: [row.get(k) for row in res["curve"]] for k in cols},
-        "episodes": {"global_step": [e[0] for e in res["episodes"]], "return": [e[1] for e in res["episodes"]],
-                     "length": [e[2] for e in res["episodes"]]},
-        "notes": ["null in a curve means undefined (no finished episode yet, or zero return variance)"],
-    }
-    write_json_atomic(os.path.join(out, "results.json"), results)
-    seen = "" if cfg.observe == "all" else f", observing {cfg.observe} only"
-    results["png"] = plot(out, res, f"{algo.upper()} on {env_id}, seed {seed}, noise {cfg.noise:g}{seen}")
-    results["out"] = out
-    return results
 
 
 # ------------------------------------------------------------------------------------ the CLI
@@ -230,8 +115,6 @@ def build_parser() -> OneLineParser:
 
 def check_args(p: OneLineParser, args) -> None:
     """Every check of the command line, once, before any computation (p.error exits 2 with one line)."""
-    from rvf_tabular.deep.envs import EnvError, check_env_id
-
     load_plugins(p, args.plugin, algos.load_plugin)
     if args.algo not in algos.names():
         p.error(f"--algo must be one of {', '.join(algos.names())} (or a name a --plugin registers), "
@@ -304,12 +187,6 @@ def critic_kwargs(args) -> dict:
 
 
 def main(argv=None) -> int:
-    from rvf_tabular.deep.blas import set_blas_threads
-    from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
-    from rvf_tabular.deep.envs import EnvError
-    from rvf_tabular.deep.resume import RunLocked, set_aside_if_damaged
-    from rvf_tabular.core.errors import DivergenceError
-
     p = build_parser()
     args = p.parse_args(argv)
     check_args(p, args)

@@ -29,10 +29,16 @@ import sys
 
 import numpy as np
 
+from rvf_tabular.core.rvf import rvf_online, sigmoid
+from rvf_tabular.deep.algos import restore_agent
+from rvf_tabular.deep.blas import set_blas_threads
+from rvf_tabular.deep.checkpoint import load_checkpoint
+from rvf_tabular.deep.envs import is_mujoco_env, make_env
+from rvf_tabular.deep.rollout import PolicyEpisode
+from rvf_tabular.deep.runs import MAX_NOISE
+from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
-
-from .mujoco import MAX_NOISE
 
 
 # ------------------------------------------------------------------------------------- gait
@@ -86,12 +92,6 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     episode is ``rollout.PolicyEpisode`` (noise as in training); V^beta follows Eq. (value) from
     V^beta_0 = V_0.
     """
-    from rvf_tabular.deep.checkpoint import load_checkpoint
-    from rvf_tabular.deep.envs import is_mujoco_env, make_env
-    from rvf_tabular.deep.algos import restore_agent
-    from rvf_tabular.deep.rollout import PolicyEpisode
-    from rvf_tabular.core.rvf import rvf_online, sigmoid
-
     ckpt = os.path.join(run_dir, "checkpoint.npz")
     if not os.path.isfile(ckpt):
         raise ValueError(f"--run must be an experiments.mujoco output folder with checkpoint.npz, got {run_dir!r}")
@@ -104,7 +104,7 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     if not is_mujoco_env(env):
         env.close()
         raise ValueError(f"--run must be on a MuJoCo task, got {env_id!r}")
-    import mujoco
+    import mujoco      # lazily: an optional package, slow to import (the run's env needed it already)
 
     model, data = env.unwrapped.model, env.unwrapped.data
     geoms = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) or f"geom{i}" for i in range(model.ngeom)]
@@ -179,10 +179,7 @@ def analyse(rec: dict, radius: int, aligned_radius: int = 30) -> dict:
 
 
 def plot(rec: dict, summary: dict, path: str, window: int) -> str:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plotting.pyplot()
 
     beta = np.asarray(rec["beta"])
     contact = np.asarray(rec["contact"], dtype=bool)
@@ -275,8 +272,6 @@ def main(argv=None) -> int:
         p.error(f"--aligned-radius and --event-radius must be <= --max-steps ({args.max_steps})")
     out = args.out or os.path.join(args.run, "beta_trajectory")
     check_out_dir(p, out)
-    from rvf_tabular.deep.blas import set_blas_threads
-
     set_blas_threads(1)
     try:
         rec = play_episode(args.run, args.seed, args.noise, args.max_steps)

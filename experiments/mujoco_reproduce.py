@@ -38,6 +38,7 @@ Exit status: 0 every run identical; 3 none differs but at least one is only with
 """
 from __future__ import annotations
 
+import importlib.metadata as md
 import json
 import math
 import os
@@ -45,7 +46,13 @@ import sys
 import tempfile
 import time
 
+from rvf_tabular.core.errors import DivergenceError
+from rvf_tabular.deep import algos
+from rvf_tabular.deep.blas import set_blas_threads
+from rvf_tabular.deep.common import stderr_log
+from rvf_tabular.deep.envs import EnvError, check_env_id
 from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_float
+from rvf_tabular.toolkit.output import library_versions, run_header, to_jsonable
 
 TIME_COLUMNS = ("wall_time", "sps", "rollout_s", "update_s")     # measured, not computed
 MAX_ITERATIONS = 1000
@@ -78,8 +85,6 @@ def load_run(run_dir: str) -> dict:
         raise ValueError(f"RUN_DIR {run_dir}: results.json is not a run summary of experiments.mujoco")
     if isinstance(d["curve"], list) and all(isinstance(row, dict) for row in d["curve"]):   # rows, not columns
         d["curve"] = {k: [row.get(k) for row in d["curve"]] for k in (d["curve"][0] if d["curve"] else {})}
-    from rvf_tabular.deep import algos
-
     d["signature"] = algos.current_signature(d["algo"], d["signature"])   # as this version records it
     return d
 
@@ -104,14 +109,11 @@ def first_difference(recorded: dict, curve: list, rows: int):
 def current_environment() -> dict:
     """This process's environment in the shape a run records it: {"versions", "machine", "git_commit"}.
 
-    ``versions`` as ``experiments.mujoco.versions()`` records them, ``machine`` and ``git_commit`` as
-    ``rvf_tabular.toolkit.output.run_header`` does.
+    ``versions`` as a run records them (``toolkit.output.library_versions``), ``machine`` and
+    ``git_commit`` as ``rvf_tabular.toolkit.output.run_header`` does.
     """
-    from experiments.mujoco import versions
-    from rvf_tabular.toolkit.output import run_header
-
     header = run_header("experiments.mujoco_reproduce", [])
-    return {"versions": versions(), "machine": header["machine"], "git_commit": header["git_commit"]}
+    return {"versions": library_versions(), "machine": header["machine"], "git_commit": header["git_commit"]}
 
 
 def recorded_environment(summary: dict) -> dict:
@@ -120,8 +122,7 @@ def recorded_environment(summary: dict) -> dict:
 
 
 def _installed_version(pkg: str):
-    import importlib.metadata as md
-
+    """The installed version of distribution ``pkg``, None if it is not installed."""
     try:
         return md.version(pkg)
     except md.PackageNotFoundError:
@@ -255,9 +256,6 @@ def prepare(run_dir: str, iterations: int) -> dict:
 
     Returns {"run_dir", "summary", "config"}; ValueError (one line, naming the folder) otherwise.
     """
-    from rvf_tabular.deep import algos
-    from rvf_tabular.deep.envs import EnvError, check_env_id
-
     d = load_run(run_dir)
     algo, sig = d["algo"], d["signature"]
     if algo not in algos.names():
@@ -282,15 +280,12 @@ def reproduce(run: dict, iterations: int, log=None, tolerance: float = 0.0) -> t
     status is ``verdict``'s ("identical", "within tolerance", "differs"); a rebuilt signature that is
     not the recorded one "differs".
     """
-    from rvf_tabular.deep.algos import train
-    from rvf_tabular.toolkit.output import to_jsonable
-
     run_dir, d = run["run_dir"], run["summary"]
     sig, recorded = d["signature"], d["curve"]
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        res = train(d["algo"], sig["env_id"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
-                    run_dir=tmp, log=log, stop_after=int(recorded["iteration"][iterations - 1]))
+        res = algos.train(d["algo"], sig["env_id"], run["config"], int(sig["seed"]), critic_kwargs=sig.get("critic"),
+                          run_dir=tmp, log=log, stop_after=int(recorded["iteration"][iterations - 1]))
     wall = time.perf_counter() - t0
     if json.loads(json.dumps(res["signature"])) != sig:
         return "differs", f"{run_dir}: the rebuilt configuration differs from the recorded one (signature)"
@@ -325,10 +320,6 @@ def main(argv=None) -> int:
         runs = [prepare(r, args.iterations) for r in args.run_dirs]     # every input, before any training
     except ValueError as e:
         p.error(str(e))
-    from rvf_tabular.deep.blas import set_blas_threads
-    from rvf_tabular.deep.common import stderr_log
-    from rvf_tabular.core.errors import DivergenceError
-
     set_blas_threads(1)               # as experiments.mujoco trains
     here = current_environment()
     statuses = []

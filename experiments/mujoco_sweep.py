@@ -4,8 +4,8 @@
         --workers 2 --out runs/sweep
     python -m experiments.mujoco_sweep ... --scheduler tcp://HOST:8786     # on a Dask cluster
 
-Every run is one ``python -m experiments.mujoco`` run (same code path, same output files), in
-``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes, or, with
+Every run is one ``experiments.mujoco`` run (the same library path, ``runs.run_experiment``, the
+same output files; its results.json records that command line), in ``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes, or, with
 ``--scheduler``, to a Dask distributed cluster through its ``concurrent.futures`` executor (install
 the ``dask`` extra). The sweep is resumable: a run whose ``results.json`` says it finished is not
 redone, and a local run that was killed continues from its checkpoint. A remote run trains in a
@@ -13,8 +13,8 @@ temporary folder on its worker and sends its output files back, so the folder la
 either way. A run that fails or diverges is recorded in the sweep's ``results.json`` and the others
 go on.
 
-Outputs: ``OUT/results.json`` (per run: status; per (task, method, noise): the report of
-``experiments.mujoco_report`` over the sweep's finished runs, with Welch tests), ``OUT/sweep.png``
+Outputs: ``OUT/results.json`` (per run: status; per (task, method, noise): the report of the
+sweep's finished runs, ``rvf_tabular.deep.report``, with Welch tests), ``OUT/sweep.png``
 (the paper's layout: tasks in columns, noise levels in rows; mean over seeds +- one standard error)
 and ``OUT/beta.png`` (mean and standard deviation of beta over training, R-PPO runs).
 """
@@ -33,49 +33,41 @@ import tempfile
 import time
 from pathlib import Path
 
-
-from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
-from rvf_tabular.deep.envs import EnvError, check_env_id
+from rvf_tabular.core.errors import DivergenceError
+from rvf_tabular.deep import algos, runs
+from rvf_tabular.deep.checkpoint import CheckpointError, load_checkpoint
+from rvf_tabular.deep.envs import EnvError, check_env_id, make_env
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
-
+from rvf_tabular.deep.report import markdown, plot_beta, plot_table, report
+from rvf_tabular.deep.resume import set_aside
+from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES
+from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
-
-from .mujoco import MAX_NOISE
-
-RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")
-
-# sweep entries beyond the algorithm table's names: name -> (experiments.mujoco --algo, extra flags).
-# "rppo" is the authors' R-PPO (one joint gradient clip); "rppo-separate" clips beta's gradient on its own.
-SETTINGS = {"rppo": ("rppo", ["--clip", "joint"]), "rppo-separate": ("rppo", ["--clip", "separate"])}
-
-
-def variants() -> dict:
-    """Every sweep entry: each algorithm of ``rvf_tabular.deep.algos`` (with those --plugin
-    registered) under its own name, plus ``SETTINGS``."""
-    from rvf_tabular.deep import algos
-
-    table = {name: (name, []) for name in algos.names()}
-    return {**table, **SETTINGS}
 
 
 def run_name(spec: dict) -> str:
-    """The run's folder name, ``experiments.mujoco.run_name``."""
-    from experiments.mujoco import run_name as name
+    """The run's folder name (``runs.run_name``, by its method)."""
+    return runs.run_name(spec["env"], spec["algo"], spec["noise"], spec["seed"], spec.get("observe", "all"))
 
-    return name(spec["env"], spec["algo"], spec["noise"], spec["seed"], spec.get("observe", "all"))
+
+def _critic_kwargs(algo: str, settings: dict, spec: dict) -> dict:
+    """The critic's arguments of a run: the algorithm's defaults, its method's settings, the sweep's
+    --backprop-steps where the critic has that argument (as experiments.mujoco fills them)."""
+    kw = {**algos.critic_defaults(algo), **settings}
+    if "backprop_steps" in kw:
+        kw["backprop_steps"] = int(spec["backprop_steps"])
+    return kw
 
 
 def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
-    """The ``experiments.mujoco`` command line of one run (``--resume`` or ``--restart``)."""
-    from rvf_tabular.deep import algos
-
+    """The ``experiments.mujoco`` command line of one run (``--resume`` or ``--restart``): what the
+    run's results.json records and what reruns it alone. The spec's plugins must be loaded."""
     argv = [a for p in spec.get("plugins", ()) for a in ("--plugin", p)]
-    for p in spec.get("plugins", ()):
-        algos.load_plugin(p)
-    algo, extra = variants()[spec["algo"]]
+    algo, settings = algos.method_settings(spec["algo"])
     argv += ["--env", spec["env"], "--algo", algo, "--steps", str(spec["steps"]),
              "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
-             "--eval-episodes", str(spec["eval_episodes"])] + extra
+             "--eval-episodes", str(spec["eval_episodes"])]
+    argv += [a for k, v in settings.items() for a in (f"--{k.replace('_', '-')}", str(v))]
     if spec.get("observe", "all") != "all":
         argv += ["--observe", spec["observe"]]
     if "backprop_steps" in algos.critic_defaults(algo):
@@ -83,11 +75,22 @@ def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
     return argv + (["--resume"] if resume else ["--restart"])
 
 
+def train_spec(spec: dict, out: str, resume: bool) -> dict:
+    """Train one run of the sweep into ``out`` (``runs.run_experiment``, as experiments.mujoco does),
+    after loading the spec's plugins; returns its record. Raises what the run raises."""
+    for p in spec.get("plugins", ()):
+        algos.load_plugin(p)
+    algo, settings = algos.method_settings(spec["algo"])
+    observe = spec.get("observe", "all")
+    cfg = algos.make_config(algo, total_steps=int(spec["steps"]), noise=float(spec["noise"]),
+                            **({} if observe == "all" else {"observe": observe}))
+    return runs.run_experiment(spec["env"], algo, cfg, int(spec["seed"]), out,
+                               critic_kwargs=_critic_kwargs(algo, settings, spec), resume=resume,
+                               eval_episodes=int(spec["eval_episodes"]), argv=run_argv(spec, out, resume))
+
+
 def _checkpoint_usable(path: Path, log) -> bool:
     """True if ``path`` is a readable checkpoint; a damaged one is set aside (and logged)."""
-    from rvf_tabular.deep.checkpoint import CheckpointError, load_checkpoint
-    from rvf_tabular.deep.resume import set_aside
-
     if not path.exists():
         return False
     try:
@@ -153,7 +156,6 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
     (``queue_name``) and returns its output files as bytes. Never raises: failures come back as a
     status with the message.
     """
-    from experiments import mujoco
 
     t0 = time.time()
     tmp = None
@@ -170,11 +172,9 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
     ship = _CheckpointShipper(queue_name, run_name(spec), out) if (workdir is None and queue_name) else contextlib.nullcontext()
     try:
         with ship:
-            code = mujoco.main(run_argv(spec, out, resume))
-        if code != 0:
-            status, message = "failed", f"experiments.mujoco exited with status {code}"
-    except SystemExit as exc:  # a one-line error (printed by experiments.mujoco), e.g. a locked folder
-        status, message = "failed", f"experiments.mujoco refused the run (exit status {exc.code}; see its error line)"
+            train_spec(spec, out, resume)
+    except DivergenceError as exc:
+        status, message = "failed", f"diverged: {exc}"
     except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
         status, message = "failed", f"{type(exc).__name__}: {exc}"
     files = {}
@@ -298,15 +298,14 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
 
 
 # ------------------------------------------------------------------------------------ summary
-def summarise(specs: list[dict], records: list[dict], out: Path) -> dict:
-    """Per-run status plus the report of the sweep's finished runs (``experiments.mujoco_report``)."""
-    from . import mujoco_report as R
-
-    runs = [dict(spec, name=run_name(spec), status=rec["status"], message=rec.get("message", ""))
-            for spec, rec in zip(specs, records)]
-    found = R.find_runs([out / "runs" / run_name(s) for s in specs if (out / "runs" / run_name(s)).is_dir()])
-    groups = R.pool(found)
-    return {"runs": runs, **R.report(groups)}, groups
+def summarise(specs: list[dict], records: list[dict], out: Path) -> tuple[dict, dict]:
+    """(per-run status plus the report of the sweep's finished runs, ``report.report``; their pooled
+    groups, ``runs.pool``)."""
+    status = [dict(spec, name=run_name(spec), status=rec["status"], message=rec.get("message", ""))
+              for spec, rec in zip(specs, records)]
+    found = runs.find_runs([out / "runs" / run_name(s) for s in specs if (out / "runs" / run_name(s)).is_dir()])
+    groups = runs.pool(found)
+    return {"runs": status, **report(groups)}, groups
 
 
 def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes, observe="all",
@@ -350,21 +349,37 @@ def build_parser() -> OneLineParser:
     return p
 
 
-def main(argv=None) -> int:
-    p = build_parser()
-    args = p.parse_args(argv)
+def _check_envs(p, envs, observe: str) -> None:
+    """Each env id is registered, has the ``observe`` setting and is continuous control (built once
+    here, as every run will build it)."""
+    for env in envs:
+        try:
+            check_env_id(env)
+        except EnvError as e:
+            p.error(f"--envs: {e}")
+        try:
+            check_observe(observe, env)
+        except ValueError as e:
+            p.error(f"--{e}")
+        try:
+            make_env(env, observe).close()
+        except EnvError as exc:
+            p.error(f"--envs: {exc}")
+
+
+def check_args(p, args) -> list:
+    """Every check of the command line before any run (p.error: one line, exit 2); returns the
+    plugins, .py files as absolute paths (every run imports them)."""
     for name in ("seeds", "workers", "backprop_steps"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     if args.first_seed < 0:
         p.error(f"--first-seed must be >= 0, got {args.first_seed}")
-    from rvf_tabular.deep import algos
-
     plugins = [str(Path(x).resolve()) if x.endswith(".py") else x for x in args.plugin]
     load_plugins(p, plugins, algos.load_plugin)
-    bad = [a for a in args.algos if a not in variants()]
+    bad = [a for a in args.algos if a not in algos.methods()]
     if bad:
-        p.error(f"--algos must be among {', '.join(variants())}, got {bad[0]!r}")
+        p.error(f"--algos must be among {', '.join(algos.methods())}, got {bad[0]!r}")
     if args.eval_episodes < 0:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.steps < 2048:
@@ -372,9 +387,6 @@ def main(argv=None) -> int:
     bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
     if bad:
         p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
-
-    from rvf_tabular.deep.envs import make_env
-
     if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
         p.error(f"--scheduler must be a Dask scheduler address such as tcp://HOST:8786, got {args.scheduler!r}")
     if args.out.exists() and not args.out.is_dir():
@@ -384,19 +396,28 @@ def main(argv=None) -> int:
         dup = sorted({v for v in vals if vals.count(v) > 1}, key=str)
         if dup:
             p.error(f"--{name} lists {dup[0]!r} more than once")
-    for env in args.envs:
-        try:
-            check_env_id(env)
-        except EnvError as e:
-            p.error(f"--envs: {e}")
-        try:
-            check_observe(args.observe, env)
-        except ValueError as e:
-            p.error(f"--{e}")
-        try:                                    # continuous control, as every run will need: built once here
-            make_env(env, args.observe).close()
-        except EnvError as exc:
-            p.error(f"--envs: {exc}")
+    _check_envs(p, args.envs, args.observe)
+    return plugins
+
+
+def write_summary(specs, records, out: Path, argv, wall: float) -> list:
+    """OUT/results.json (``summarise``, after ``run_header``), sweep.png and beta.png of the finished
+    runs; prints their tables; returns the files written."""
+    summary, groups = summarise(specs, records, out)
+    summary = {**run_header("experiments.mujoco_sweep", argv), "wall_time_s": wall, **summary}
+    files = [str(write_json_atomic(out / "results.json", summary))]
+    if groups:
+        files.append(str(plot_table(groups, out / "sweep.png")))
+        beta = plot_beta(groups, out / "beta.png")
+        files += [str(beta)] if beta else []
+        print(markdown({k: summary[k] for k in ("rows", "welch_tests", "beta")}))
+    return files
+
+
+def main(argv=None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    plugins = check_args(p, args)
     specs = build_specs(args.envs, args.algos, args.noises,
                         range(args.first_seed, args.first_seed + args.seeds), args.steps,
                         args.backprop_steps, args.eval_episodes, args.observe, plugins)
@@ -405,20 +426,8 @@ def main(argv=None) -> int:
         records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
     except (ValueError, OSError) as exc:
         p.error(str(exc))
-    from . import mujoco_report as R
-
-    summary, groups = summarise(specs, records, args.out)
-    summary = {**run_header("experiments.mujoco_sweep", argv), "wall_time_s": time.time() - t0, **summary}
-    js = write_json_atomic(args.out / "results.json", summary)
-    files = [str(js)]
-    if groups:
-        files.append(str(R.plot_table(groups, args.out / "sweep.png")))
-        beta = R.plot_beta(groups, args.out / "beta.png")
-        files += [str(beta)] if beta else []
-        print(R.markdown({k: summary[k] for k in ("rows", "welch_tests", "beta")}))
-    print("wrote " + ", ".join(files))
-    failed = [r for r in summary["runs"] if r["status"] != "finished"]
-    return 1 if failed else 0
+    print("wrote " + ", ".join(write_summary(specs, records, args.out, argv, time.time() - t0)))
+    return 1 if any(r["status"] != "finished" for r in records) else 0
 
 
 if __name__ == "__main__":

@@ -154,7 +154,7 @@ def test_a_plugin_loads_once_and_its_algorithm_is_a_sweep_entry_whose_runs_impor
     path = os.path.join(ROOT, "tests", "plugin_critic.py")
     assert algos.load_plugin(path) == ("ppo_unclipped_v",)
     assert algos.load_plugin(path) == ("ppo_unclipped_v",)           # again: not imported twice
-    assert sweep.variants()["ppo_unclipped_v"] == ("ppo_unclipped_v", [])
+    assert "ppo_unclipped_v" in algos.methods() and algos.method_settings("ppo_unclipped_v") == ("ppo_unclipped_v", {})
     spec, = sweep.build_specs(["Pendulum-v1"], ["ppo_unclipped_v"], [0.0], [0], 2048, 5, 0, plugins=[path])
     argv = sweep.run_argv(spec, "OUT", resume=False)
     assert argv[:2] == ["--plugin", path] and argv[argv.index("--algo") + 1] == "ppo_unclipped_v"

@@ -92,8 +92,10 @@ def test_ppo_trains_on_positions_with_noise_and_records_it():
 def test_cli_and_sweep_name_and_check_the_setting(tmp_path, capsys):
     from experiments import mujoco, mujoco_sweep
 
-    assert mujoco.run_name("Hopper-v4", "rppo", 0.0, 2, "positions") == "Hopper-v4_rppo_positions_noise0_seed2"
-    assert mujoco.run_name("Hopper-v4", "rppo", 0.1, 2) == "Hopper-v4_rppo_noise0.1_seed2"
+    from rvf_tabular.deep.runs import run_name
+
+    assert run_name("Hopper-v4", "rppo", 0.0, 2, "positions") == "Hopper-v4_rppo_positions_noise0_seed2"
+    assert run_name("Hopper-v4", "rppo", 0.1, 2) == "Hopper-v4_rppo_noise0.1_seed2"
     spec = mujoco_sweep.build_specs(["Hopper-v4"], ["ppo"], [0.0], [0], 2048, 5, 0, "positions")[0]
     assert mujoco_sweep.run_name(spec) == "Hopper-v4_ppo_positions_noise0_seed0"
     assert mujoco_sweep.run_argv(spec, "x", False)[-3:-1] == ["--observe", "positions"]

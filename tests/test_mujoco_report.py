@@ -10,6 +10,7 @@ import pytest
 from scipy import stats as st
 
 from experiments import mujoco_report as R
+from rvf_tabular.deep import algos, report, runs
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -39,9 +40,9 @@ def fake_run(folder, env, algo, noise, seed, score, clip="joint", hidden=(64, 64
 
 
 def test_method_labels_distinguish_the_clip_and_the_network_width(tmp_path):
-    assert R.method_of({"algo": "ppo", "signature": {"config": {"hidden": [64, 64]}}}) == "ppo"
-    assert R.method_of({"algo": "rppo", "signature": {"critic": {"clip": "separate"}}}) == "rppo-separate"
-    assert R.method_of({"algo": "ppo", "signature": {"config": {"hidden": [90, 90]}}}) == "ppo-90x90"
+    assert runs.method_of({"algo": "ppo", "signature": {"config": {"hidden": [64, 64]}}}) == "ppo"
+    assert runs.method_of({"algo": "rppo", "signature": {"critic": {"clip": "separate"}}}) == "rppo-separate"
+    assert runs.method_of({"algo": "ppo", "signature": {"config": {"hidden": [90, 90]}}}) == "ppo-90x90"
 
 
 def test_report_pools_seeds_and_welch_matches_scipy(tmp_path):
@@ -51,8 +52,8 @@ def test_report_pools_seeds_and_welch_matches_scipy(tmp_path):
     for s, v in enumerate(rppo):
         fake_run(tmp_path, "Hopper-v4", "rppo", 0.1, s, v, beta=0.3 + 0.01 * s)
     fake_run(tmp_path, "Hopper-v4", "rppo", 0.1, 0, 100.0, clip="separate")
-    groups = R.pool(R.find_runs([tmp_path]))
-    rep = R.report(groups)
+    groups = runs.pool(runs.find_runs([tmp_path]))
+    rep = report.report(groups)
     row = {r["method"]: r for r in rep["rows"]}
     assert row["ppo"]["n"] == 3 and row["ppo"]["mean"] == pytest.approx(np.mean(ppo), abs=1e-9)
     assert row["ppo"]["se"] == pytest.approx(np.std(ppo, ddof=1) / np.sqrt(3), rel=1e-12)
@@ -63,7 +64,7 @@ def test_report_pools_seeds_and_welch_matches_scipy(tmp_path):
     assert t["diff"] == pytest.approx(np.mean(rppo) - np.mean(ppo), abs=1e-9)
     beta = next(b for b in rep["beta"] if b["method"] == "rppo")
     assert beta["beta_mean"]["mean"] == pytest.approx(0.315) and beta["n"] == 4
-    md = R.markdown(rep)
+    md = report.markdown(rep)
     assert "| Hopper-v4 | 0.1 | 1033 ± 88 (n=3) |" in md and "rppo − ppo" in md
 
 
@@ -74,14 +75,14 @@ def test_beta_of_the_two_clips_is_compared_with_welch(tmp_path):
         fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, s, 1000.0 + s, beta=b, beta_std=joint_std[s])
     for s, b in enumerate(separate):
         fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, s, 900.0 + s, clip="separate", beta=b, beta_std=separate_std[s])
-    rep = R.report(R.pool(R.find_runs([tmp_path])))
+    rep = report.report(runs.pool(runs.find_runs([tmp_path])))
     t = next(t for t in rep["beta_welch_tests"] if t["statistic"] == "beta_mean")
     ref = st.ttest_ind(joint, separate, equal_var=False)
     assert (t["a"], t["b"], t["n_a"], t["n_b"]) == ("rppo", "rppo-separate", 3, 4)
     assert t["p"] == pytest.approx(ref.pvalue, rel=1e-12) and t["diff"] == pytest.approx(np.mean(joint) - np.mean(separate))
     std_test = next(t for t in rep["beta_welch_tests"] if t["statistic"] == "beta_std")
     assert std_test["p"] == pytest.approx(st.ttest_ind(joint_std, separate_std, equal_var=False).pvalue, rel=1e-12)
-    assert "beta_mean | rppo − rppo-separate (n=3, 4)" in R.markdown(rep)
+    assert "beta_mean | rppo − rppo-separate (n=3, 4)" in report.markdown(rep)
     assert all("per_seed" not in b for b in rep["beta"])
 
 
@@ -89,7 +90,7 @@ def test_the_same_run_twice_is_an_error_not_counted_twice(tmp_path):
     fake_run(tmp_path / "a", "Hopper-v4", "ppo", 0.0, 0, 10.0)
     fake_run(tmp_path / "b", "Hopper-v4", "ppo", 0.0, 0, 10.0)
     with pytest.raises(ValueError, match="two runs of Hopper-v4 noise 0 ppo seed 0"):
-        R.pool(R.find_runs([tmp_path]))
+        runs.pool(runs.find_runs([tmp_path]))
 
 
 def test_cli_writes_table_figure_and_json_with_relative_paths_and_collects(tmp_path):
@@ -117,11 +118,11 @@ def test_a2c_runs_get_their_own_figure_and_stay_out_of_the_main_one(tmp_path):
     for s in range(2):
         fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, s, 100.0 + s)
         fake_run(tmp_path / "runs", "Hopper-v4", "a2c", 0.0, s, 50.0 + s)
-    groups = R.pool(R.find_runs([tmp_path / "runs"]))
+    groups = runs.pool(runs.find_runs([tmp_path / "runs"]))
     seen = []
-    assert R.plot_table(groups, tmp_path / "none.png", keep=lambda m: False) is None
-    main = R.plot_table(groups, tmp_path / "main.png", keep=lambda m: seen.append(m) or m not in R.A2C_METHODS)
-    a2c = R.plot_table(groups, tmp_path / "a2c.png", keep=lambda m: m in R.A2C_METHODS)
+    assert report.plot_table(groups, tmp_path / "none.png", keep=lambda m: False) is None
+    main = report.plot_table(groups, tmp_path / "main.png", keep=lambda m: seen.append(m) or m not in R.A2C_METHODS)
+    a2c = report.plot_table(groups, tmp_path / "a2c.png", keep=lambda m: m in R.A2C_METHODS)
     assert sorted(seen) == ["a2c", "ppo"] and main.stat().st_size > 0 and a2c.stat().st_size > 0
     assert not (tmp_path / "none.png").exists()
 
@@ -137,17 +138,17 @@ def test_bad_input_is_one_line_with_exit_2(tmp_path, args, needle):
 def test_more_seeds_flags_differences_within_one_se_of_significance():
     dof = 6.0
     t_crit = st.t.ppf(0.975, dof)
-    assert R.more_seeds({"t": t_crit - 0.99, "dof": dof}) is True        # one s.e. short of significance
-    assert R.more_seeds({"t": -(t_crit - 0.5), "dof": dof}) is True      # the sign does not matter
-    assert R.more_seeds({"t": t_crit - 1.01, "dof": dof}) is False       # further than one s.e.
-    assert R.more_seeds({"t": t_crit + 0.01, "dof": dof}) is False       # already significant
-    assert R.more_seeds({"t": None, "dof": None}) is None
+    assert report.more_seeds({"t": t_crit - 0.99, "dof": dof}) is True        # one s.e. short of significance
+    assert report.more_seeds({"t": -(t_crit - 0.5), "dof": dof}) is True      # the sign does not matter
+    assert report.more_seeds({"t": t_crit - 1.01, "dof": dof}) is False       # further than one s.e.
+    assert report.more_seeds({"t": t_crit + 0.01, "dof": dof}) is False       # already significant
+    assert report.more_seeds({"t": None, "dof": None}) is None
     # in the report: 3 and 3 seeds whose difference is 2.3 s.e. (t_crit = 2.78 at dof 4)
     groups = {("Hopper-v4", "all", 0.1, "ppo"): [(s, v, "p", {}) for s, v in enumerate([0.0, 1.0, 2.0])],
               ("Hopper-v4", "all", 0.1, "rppo"): [(s, v, "p", {}) for s, v in enumerate([1.9, 2.9, 3.9])]}
-    t = R.report(groups)["welch_tests"][0]
+    t = report.report(groups)["welch_tests"][0]
     assert t["t"] == pytest.approx(1.9 / np.sqrt(2 / 3)) and t["more_seeds"] is True
-    assert "| yes |" in R.markdown(R.report(groups))
+    assert "| yes |" in report.markdown(report.report(groups))
 
 
 def test_the_late_score_is_tested_alongside_and_skipped_where_a_run_lacks_it(tmp_path):
@@ -160,24 +161,24 @@ def test_the_late_score_is_tested_alongside_and_skipped_where_a_run_lacks_it(tmp
     fake_run(tmp_path, "Walker2d-v4", "ppo", 0.1, 1, 3.0, late=4.0)
     fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, 0, 2.0, late=None)      # no late score: no late test
     fake_run(tmp_path, "Walker2d-v4", "rppo", 0.1, 1, 5.0, late=1.0)
-    rep = R.report(R.pool(R.find_runs([tmp_path])))
+    rep = report.report(runs.pool(runs.find_runs([tmp_path])))
     assert [(t["env"], t["a"], t["b"]) for t in rep["late_welch_tests"]] == [("Hopper-v4", "rppo", "ppo")]
     t = rep["late_welch_tests"][0]
     ref = st.ttest_ind(late_rppo, late_ppo, equal_var=False)
     assert t["p"] == pytest.approx(ref.pvalue, rel=1e-12) and t["mean_b"] == pytest.approx(1000.0)
     assert len(rep["welch_tests"]) == 2                      # the paper's score is tested on both tasks
-    assert "| Hopper-v4 | 0.1 | rppo − ppo (n=3, 3) | 1183 vs 1000 |" in R.markdown(rep)
+    assert "| Hopper-v4 | 0.1 | rppo − ppo (n=3, 3) | 1183 vs 1000 |" in report.markdown(rep)
 
 
 def test_the_tables_in_the_docs_are_what_the_report_computes_from_the_committed_run_summaries():
     # docs/mujoco.md's tables, the aggregate over tasks included, must be recomputable on a clean checkout
     # from the summaries and the random-policy scores under docs/
-    scan = R.scan_runs([os.path.join(ROOT, "docs", "mujoco", "runs")])
-    runs = scan["runs"]
-    assert len(runs) >= 100, "the run summaries under docs/mujoco/runs are missing"
-    assert not scan["unreadable"] and not scan["unfinished"] and not R.unscored(runs)
-    rep = R.report(R.pool(runs), R.load_random_scores(R.RANDOM_SCORES))
-    md = R.markdown(rep)
+    scan = runs.scan_runs([os.path.join(ROOT, "docs", "mujoco", "runs")])
+    found = scan["runs"]
+    assert len(found) >= 100, "the run summaries under docs/mujoco/runs are missing"
+    assert not scan["unreadable"] and not scan["unfinished"] and not runs.unscored(found)
+    rep = report.report(runs.pool(found), R.load_random_scores(R.RANDOM_SCORES))
+    md = report.markdown(rep)
     with open(os.path.join(ROOT, "docs", "mujoco.md")) as f:
         doc = f.read()
     missing = [line for line in md.splitlines() if line.strip() and line not in doc]
@@ -200,7 +201,7 @@ def test_collected_summaries_carry_no_absolute_out_path(tmp_path):
     res["notes"] = ["kept"]
     (d / "results.json").write_text(json.dumps(res))
     fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.0, 1, 100.0)      # no command: copied as it is
-    assert R.collect(R.find_runs([tmp_path / "sweep"]), tmp_path / "col") == 2
+    assert R.collect(runs.find_runs([tmp_path / "sweep"]), tmp_path / "col") == 2
     got = json.loads((tmp_path / "col" / "Hopper-v4_ppo_noise0_seed0" / "results.json").read_text())
     assert got["command"] == f"python -m experiments.mujoco --env Hopper-v4 --out {d.name} --seed 0"
     assert got["notes"][0] == "kept" and "--out" in got["notes"][1]
@@ -220,11 +221,10 @@ def write_random_scores(path, scores):
 
 
 def test_known_algos_and_observation_settings_are_the_trainers(tmp_path):
-    from experiments import mujoco as M
     from rvf_tabular.deep.observe import OBSERVATIONS
-    assert set(R.known_algos()) >= {"ppo", "rppo", "ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c"}
-    assert R.OBSERVE == tuple(OBSERVATIONS)
-    assert M.run_name("Hopper-v4", "ppo", 0.1, 2, "positions") == "Hopper-v4_ppo_positions_noise0.1_seed2"
+    assert set(algos.names()) >= {"ppo", "rppo", "ppo_large", "gru_ppo_episode", "gru_ppo_window", "a2c", "ra2c"}
+    assert runs.OBSERVE == tuple(OBSERVATIONS)
+    assert runs.run_name("Hopper-v4", "ppo", 0.1, 2, "positions") == "Hopper-v4_ppo_positions_noise0.1_seed2"
 
 
 def test_observation_settings_get_their_own_tables_and_leave_the_full_observation_tables_alone(tmp_path):
@@ -234,16 +234,16 @@ def test_observation_settings_get_their_own_tables_and_leave_the_full_observatio
         fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.0, s, full_ppo0[s])                     # records nothing
         fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.1, s, full_ppo[s], observe="all")
         fake_run(tmp_path / "runs", "Hopper-v4", "rppo", 0.1, s, full_rppo[s])
-    full_only = R.markdown(R.report(R.pool(R.find_runs([tmp_path / "runs"])), {"Hopper-v4": 10.0}))
+    full_only = report.markdown(report.report(runs.pool(runs.find_runs([tmp_path / "runs"])), {"Hopper-v4": 10.0}))
     for s in range(3):
         fake_run(tmp_path / "runs", "Hopper-v4", "ppo", 0.1, s, pos_ppo[s], observe="positions")
         fake_run(tmp_path / "runs", "Hopper-v4", "rppo", 0.1, s, pos_rppo[s], observe="positions")
-    groups = R.pool(R.find_runs([tmp_path / "runs"]))
+    groups = runs.pool(runs.find_runs([tmp_path / "runs"]))
     assert sorted(groups) == [("Hopper-v4", "all", 0.0, "ppo"), ("Hopper-v4", "all", 0.1, "ppo"),
                               ("Hopper-v4", "all", 0.1, "rppo"), ("Hopper-v4", "positions", 0.1, "ppo"),
                               ("Hopper-v4", "positions", 0.1, "rppo")]
-    rep = R.report(groups, {"Hopper-v4": 10.0})
-    md = R.markdown(rep)
+    rep = report.report(groups, {"Hopper-v4": 10.0})
+    md = report.markdown(rep)
     assert md.startswith(full_only.rstrip("\n"))                     # the full-observation tables unchanged
     assert "Final return (mean of the last 10 training episodes; mean ± s.e. over seeds, n seeds) — observations: " \
            "positions only (joint velocities removed)" in md
@@ -262,19 +262,19 @@ def test_observation_settings_get_their_own_tables_and_leave_the_full_observatio
     assert pos["improvement"][0]["p"] == pytest.approx(st.mannwhitneyu(pos_rppo, pos_ppo).statistic / 9)
     assert "P(a > b)" in md and md.count("Aggregate over tasks") == 2
     # figures: one per observation setting, or every setting in one (labelled) as a sweep draws it
-    assert R.plot_table(groups, tmp_path / "pos.png", observe="positions").stat().st_size > 0
-    assert R.plot_table(groups, tmp_path / "vel.png", observe="velocities") is None
-    assert R.plot_table(groups, tmp_path / "every.png").stat().st_size > 0
+    assert report.plot_table(groups, tmp_path / "pos.png", observe="positions").stat().st_size > 0
+    assert report.plot_table(groups, tmp_path / "vel.png", observe="velocities") is None
+    assert report.plot_table(groups, tmp_path / "every.png").stat().st_size > 0
 
 
 def test_the_observation_setting_is_read_from_the_config_or_the_top_level_and_checked(tmp_path):
-    assert R.observe_of({"signature": {"config": {}}}) == "all"
-    assert R.observe_of({"observe": "positions", "signature": {"config": {}}}) == "positions"
-    assert R.observe_of({"signature": {"config": {"observe": "velocities"}}}) == "velocities"
+    assert runs.observe_of({"signature": {"config": {}}}) == "all"
+    assert runs.observe_of({"observe": "positions", "signature": {"config": {}}}) == "positions"
+    assert runs.observe_of({"signature": {"config": {"observe": "velocities"}}}) == "velocities"
     with pytest.raises(ValueError, match="disagree|but 'velocities'"):
-        R.observe_of({"observe": "velocities", "signature": {"config": {"observe": "positions"}}})
+        runs.observe_of({"observe": "velocities", "signature": {"config": {"observe": "positions"}}})
     d = fake_run(tmp_path, "Hopper-v4", "ppo", 0.0, 0, 1.0, observe="pixels")
-    assert R.read_run(d / "results.json") == ("unreadable", "has an unknown observation setting 'pixels' "
+    assert runs.read_run(d / "results.json") == ("unreadable", "has an unknown observation setting 'pixels' "
                                                             "(known: all, positions, velocities)")
 
 
@@ -285,18 +285,18 @@ def test_the_observation_setting_is_read_from_the_config_or_the_top_level_and_ch
                                            (lambda r: r["signature"].update(critic=[1]), "not shaped like")])
 def test_a_summary_missing_what_the_report_reads_is_unreadable(tmp_path, change, needle):
     d = fake_run(tmp_path, "Hopper-v4", "rppo", 0.0, 0, 1.0, beta=0.3)
-    assert R.read_run(d / "results.json")[0] == "run"
+    assert runs.read_run(d / "results.json")[0] == "run"
     res = json.loads((d / "results.json").read_text())
     change(res)
     (d / "results.json").write_text(json.dumps(res))
-    kind, why = R.read_run(d / "results.json")
+    kind, why = runs.read_run(d / "results.json")
     assert kind == "unreadable" and needle in why
 
 
 def test_collect_names_a_run_of_another_observation_setting_after_it(tmp_path):
     fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.1, 2, 1.0, observe="positions")
     fake_run(tmp_path / "sweep", "Hopper-v4", "ppo", 0.1, 2, 1.0)
-    R.collect(R.find_runs([tmp_path / "sweep"]), tmp_path / "col")
+    R.collect(runs.find_runs([tmp_path / "sweep"]), tmp_path / "col")
     assert sorted(p.name for p in (tmp_path / "col").iterdir()) == ["Hopper-v4_ppo_noise0.1_seed2",
                                                                    "Hopper-v4_ppo_positions_noise0.1_seed2"]
 
@@ -341,8 +341,8 @@ def test_a_diverged_run_is_listed_not_silently_dropped(tmp_path):
     res = json.loads((d / "results.json").read_text())
     res["summary"]["return_last10"] = None
     (d / "results.json").write_text(json.dumps(res))
-    runs = R.find_runs([tmp_path / "runs"])
-    assert len(runs) == 2 and [p for p, _ in R.unscored(runs)] == [d / "results.json"]
+    found = runs.find_runs([tmp_path / "runs"])
+    assert len(found) == 2 and [p for p, _ in runs.unscored(found)] == [d / "results.json"]
     proc = run_cli(["runs", "--out", "rep"], tmp_path)
     assert proc.returncode == 0 and "no finite score" in proc.stderr
     assert "no finite score" in (tmp_path / "rep" / "table.md").read_text()
@@ -434,7 +434,7 @@ def test_a_comparison_with_a_method_run_on_fewer_tasks_is_made_over_the_tasks_bo
         for t, xs in per_task.items():
             for s, x in enumerate(xs):
                 fake_run(tmp_path, t, m, 0.0, s, x)
-    rep = R.report(R.pool(R.find_runs([tmp_path])), random, n_resamples=500)
+    rep = report.report(runs.pool(runs.find_runs([tmp_path])), random, n_resamples=500)
     (agg,) = rep["aggregate"]["sets"]
     assert [m["method"] for m in agg["methods"]] == ["ppo", "rppo"]
     assert [(c["a"], c["b"]) for c in agg["improvement"]] == [("rppo", "ppo")]
@@ -448,4 +448,4 @@ def test_a_comparison_with_a_method_run_on_fewer_tasks_is_made_over_the_tasks_bo
     gru_norm = sorted(x for t in shared for x in norm(t, scores["gru_ppo_window"][t]))   # 4 runs: IQM = middle two
     assert c["iqm_b"]["iqm"] == pytest.approx(np.mean(gru_norm[1:3]), rel=1e-12) and c["iqm_b"]["n"] == 4
     assert c["iqm_a"]["n"] == 6 and c["ci"][0] <= c["p"] <= c["ci"][1]
-    assert "| 0 | rppo > gru_ppo_window (n=6, 4) | HalfCheetah, Walker2d |" in R.markdown(rep)
+    assert "| 0 | rppo > gru_ppo_window (n=6, 4) | HalfCheetah, Walker2d |" in report.markdown(rep)

@@ -14,7 +14,7 @@ from rvf_tabular.deep import algos
 
 pytest.importorskip("mujoco")
 
-from experiments import mujoco as M
+from rvf_tabular.deep import runs
 from experiments import mujoco_reproduce as R
 from rvf_tabular.deep.common import signature_config
 
@@ -26,7 +26,7 @@ def short_run(tmp_path_factory):
     """An R-PPO run of two iterations on InvertedPendulum, trained through experiments.mujoco."""
     out = str(tmp_path_factory.mktemp("runs") / "rppo")
     from rvf_tabular.deep.ppo import PPOConfig
-    M.run_experiment("InvertedPendulum-v4", "rppo", PPOConfig(total_steps=4096, noise=0.1), 3, out,
+    runs.run_experiment("InvertedPendulum-v4", "rppo", PPOConfig(total_steps=4096, noise=0.1), 3, out,
                      critic_kwargs={"backprop_steps": 3, "clip": "separate"}, eval_episodes=0)
     return out
 

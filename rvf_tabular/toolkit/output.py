@@ -300,6 +300,22 @@ def machine_info() -> dict:
     return info
 
 
+def library_versions(packages=("numpy", "gymnasium", "mujoco")) -> dict:
+    """{"rvf": this project's version, then each package's ``__version__`` as imported now (None if it
+    is not installed)}: what a deep run's results.json records as its ``versions``."""
+    import importlib
+
+    from .._version import __version__
+
+    out = {"rvf": __version__}
+    for name in packages:
+        try:
+            out[name] = importlib.import_module(name).__version__   # lazily: mujoco is optional and slow to import
+        except ImportError:
+            out[name] = None
+    return out
+
+
 def run_header(experiment: str, argv=None, seed=None) -> dict:
     """The header every results.json starts with: what ran, with which code, when, and where.
 

@@ -7,7 +7,8 @@ steps/s and the ratio to PPO's in the same run:
     python -m benchmarks.bench_baselines [--env Hopper-v4] [--iterations 2] [--algos ppo,gru_ppo_window,...]
 
 Algorithms: the names of the algorithm table ``rvf_tabular.deep.algos`` (ppo, rppo, ppo_large,
-gru_ppo_episode, gru_ppo_window, a2c, ra2c), each trained with ``algos.train``. BLAS runs single-threaded (``rvf_tabular.deep.blas``), as experiments.mujoco.
+gru_ppo_window, gru_ppo_episode, a2c, ra2c), each trained with ``algos.train``. BLAS runs
+single-threaded (``rvf_tabular.deep.blas``), as experiments.mujoco.
 Short runs on a shared machine: the absolute rates depend on its load; the ratios are more stable.
 
 A few iterations from scratch see only the short episodes of an untrained policy. ``--episode-length L``

@@ -58,6 +58,7 @@ CRITIC_FLAGS = ("backprop_steps", "beta_lr", "clip", "beta_max_grad_norm", "beta
 
 # ------------------------------------------------------------------------------------ the CLI
 def build_parser() -> OneLineParser:
+    """The command line (module docstring): the run's arguments, then R-PPO's (``_add_rppo_arguments``)."""
     p = OneLineParser(
         prog="python -m experiments.mujoco",
         description="Train PPO (CleanRL's ppo_continuous_action, in NumPy), R-PPO or a baseline on a "
@@ -96,6 +97,12 @@ def build_parser() -> OneLineParser:
     p.add_argument("--truncation", choices=TRUNCATIONS, default=None,
                    help="time-limit truncation in GAE: cut the recursion, advantage 0 (default, the "
                         "authors'), bootstrap from V(final obs), or treat as termination (CleanRL)")
+    _add_rppo_arguments(p)
+    return p
+
+
+def _add_rppo_arguments(p: OneLineParser) -> None:
+    """R-PPO's critic settings (``rppo.RecurrentCritic``'s keyword arguments; None: its default)."""
     r = p.add_argument_group("R-PPO (only with --algo rppo)")
     r.add_argument("--backprop-steps", type=int, default=None, metavar="N",
                    help=f"truncation window N of the V^beta recursion in the update (default 5; "
@@ -110,7 +117,6 @@ def build_parser() -> OneLineParser:
     r.add_argument("--beta-lr-schedule", choices=SCHEDULES, default=None,
                    help="what the lr decay does to beta's rate: follow the main schedule (default, the "
                         "authors'), decay beta-lr itself (own), or keep it constant")
-    return p
 
 
 def check_args(p: OneLineParser, args) -> None:
@@ -137,6 +143,13 @@ def check_args(p: OneLineParser, args) -> None:
         p.error(f"--eval-episodes must be in [0, 10000], got {args.eval_episodes}")
     if args.checkpoint_every < 1:
         p.error(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
+    _check_options(p, args)
+    _check_out(p, args)
+
+
+def _check_options(p: OneLineParser, args) -> None:
+    """The config options and critic flags apply to the algorithm and are in range; the critic flags
+    not given take the critic's defaults."""
     options = algos.entry(args.algo).options
     for k in algos.OPTIONS:
         if getattr(args, k) is not None and k not in options:
@@ -158,6 +171,11 @@ def check_args(p: OneLineParser, args) -> None:
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and 0 < v <= 1e3):
             p.error(f"--{name.replace('_', '-')} must be a finite number in (0, 1000], got {v}")
+
+
+def _check_out(p: OneLineParser, args) -> None:
+    """--out (default ``runs.default_out``) is a writable folder, holding a checkpoint only with
+    --resume or --restart."""
     args.out = args.out or default_out(args.env, args.algo, args.noise, args.seed, args.observe)
     out = Path(args.out)
     if out.exists() and not out.is_dir():

@@ -84,14 +84,9 @@ def near_events(n: int, events: np.ndarray, radius: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------- rollout
-def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000) -> dict:
-    """One deterministic episode of a trained R-PPO agent, with beta, V, V^beta and the gait per step.
-
-    Works on any legged MuJoCo task whose model has a geom named "floor" and geoms whose names
-    contain "foot" (Hopper, Walker2d, HalfCheetah); ValueError (one line) for another task. The
-    episode is ``rollout.PolicyEpisode`` (noise as in training); V^beta follows Eq. (value) from
-    V^beta_0 = V_0.
-    """
+def _legged_env(run_dir: str):
+    """(checkpoint path, its signature, the run's env, floor geom id, foot geom ids, geom names) of an
+    R-PPO run on a legged MuJoCo task; ValueError (one line) otherwise."""
     ckpt = os.path.join(run_dir, "checkpoint.npz")
     if not os.path.isfile(ckpt):
         raise ValueError(f"--run must be an experiments.mujoco output folder with checkpoint.npz, got {run_dir!r}")
@@ -106,14 +101,26 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
         raise ValueError(f"--run must be on a MuJoCo task, got {env_id!r}")
     import mujoco      # lazily: an optional package, slow to import (the run's env needed it already)
 
-    model, data = env.unwrapped.model, env.unwrapped.data
+    model = env.unwrapped.model
     geoms = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) or f"geom{i}" for i in range(model.ngeom)]
     feet = [i for i, g in enumerate(geoms) if "foot" in g]
     if "floor" not in geoms or not feet:
         env.close()
         raise ValueError(f"--run must be on a legged task with a floor and feet (Hopper, Walker2d, "
                          f"HalfCheetah), got {env_id!r}")
-    floor_id = geoms.index("floor")
+    return ckpt, sig, env, geoms.index("floor"), feet, geoms
+
+
+def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000) -> dict:
+    """One deterministic episode of a trained R-PPO agent, with beta, V, V^beta and the gait per step.
+
+    Works on any legged MuJoCo task whose model has a geom named "floor" and geoms whose names
+    contain "foot" (Hopper, Walker2d, HalfCheetah); ValueError (one line) for another task. The
+    episode is ``rollout.PolicyEpisode`` (noise as in training); V^beta follows Eq. (value) from
+    V^beta_0 = V_0.
+    """
+    ckpt, sig, env, floor_id, feet, geoms = _legged_env(run_dir)
+    model, data = env.unwrapped.model, env.unwrapped.data
     agent, norm, meta = restore_agent(ckpt)
     sigma = float(sig["config"]["noise"]) if noise is None else float(noise)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7]))
@@ -121,10 +128,9 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
                            "torso_angle", "contact_geoms")}
     ep = PolicyEpisode(env, agent, norm, seed, sigma, rng, max_steps=max_steps)
     for t, _z, _mu, heads in ep:                      # heads: V, then beta's logit
-        v, beta = float(heads[0]), float(sigmoid(np.float64(heads[1])))
         touching = floor_contacts(model, data, floor_id)
-        rec["beta"].append(beta)
-        rec["v"].append(v)
+        rec["beta"].append(float(sigmoid(np.float64(heads[1]))))
+        rec["v"].append(float(heads[0]))
         rec["contact"].append(bool(touching & set(feet)))
         rec["contact_geoms"].append(sorted(geoms[i] for i in touching))
         rec["foot_height"].append(float(min(data.geom_xpos[i, 2] - model.geom_size[i, 0] for i in feet)))
@@ -134,7 +140,7 @@ def play_episode(run_dir: str, seed: int = 0, noise=None, max_steps: int = 1000)
     starts = np.arange(len(rec["v"])) == 0
     rec["vbeta"] = rvf_online(rec["v"], rec["beta"], starts, 0.0).tolist()     # Eq. (value), V^beta_0 = V_0
     env.close()
-    rec.update(env_id=env_id, noise=sigma, seed=int(seed), episode_return=float(ep.total),
+    rec.update(env_id=sig["env_id"], noise=sigma, seed=int(seed), episode_return=float(ep.total),
                length=ep.length, terminated=ep.terminated, geoms=geoms,
                feet=[geoms[i] for i in feet], checkpoint_iteration=int(meta["iteration"]),
                checkpoint_step=int(meta["global_step"]))
@@ -178,12 +184,53 @@ def analyse(rec: dict, radius: int, aligned_radius: int = 30) -> dict:
     }
 
 
-def plot(rec: dict, summary: dict, path: str, window: int) -> str:
-    plt = plotting.pyplot()
+def _shade(ax, contact: np.ndarray, summary: dict, w: int) -> None:
+    """Stance shaded, take-offs (green dashed) and landings (red dotted) marked, over the first w steps."""
+    sw = np.flatnonzero(np.diff(np.r_[0, contact[:w].astype(int), 0]))
+    for a, b in zip(sw[::2], sw[1::2]):
+        ax.axvspan(a - 0.5, b - 0.5, color="tab:brown", alpha=0.18, lw=0)
+    for s in summary["take_off_steps"]:
+        if s < w:
+            ax.axvline(s - 0.5, color="tab:green", lw=0.8, ls="--")
+    for s in summary["landing_steps"]:
+        if s < w:
+            ax.axvline(s - 0.5, color="tab:red", lw=0.8, ls=":")
 
-    beta = np.asarray(rec["beta"])
-    contact = np.asarray(rec["contact"], dtype=bool)
-    T = beta.size
+
+def _beta_panel(ax, rec: dict, summary: dict, w: int) -> None:
+    """beta against time over the first w steps, the gait shaded, the summary in the title."""
+    beta, T = np.asarray(rec["beta"]), len(rec["beta"])
+    _shade(ax, np.asarray(rec["contact"], dtype=bool), summary, w)
+    ax.plot(np.arange(w), beta[:w], color="k", lw=1.2, label="beta(s_t)")
+    ax.set_ylabel("beta")
+    ax.set_ylim(-0.02, 1.02)
+    st, fl = summary["stance"]["mean"], summary["flight"]["mean"]
+    fmt = lambda x: "n/a" if x is None else f"{x:.3f}"          # noqa: E731
+    ax.set_title(f"{rec['env_id']}: beta along one deterministic episode (noise {rec['noise']:g}, return "
+                 f"{rec['episode_return']:.0f}, {T} steps; first {w} shown). Shaded: foot on the ground; "
+                 f"green dashed: take-off, red dotted: landing.\nmean beta stance {fmt(st)}, flight {fmt(fl)}; "
+                 f"within +-{summary['event_radius']} steps of an event {fmt(summary['near_events']['mean'])}, "
+                 f"elsewhere {fmt(summary['away_from_events']['mean'])}", fontsize=9)
+
+
+def _aligned_panel(ax, summary: dict) -> None:
+    """The event-aligned mean of beta around take-offs and landings, and the episode's mean."""
+    for key, col, lab in (("take_off_aligned", "tab:green", "take-off"), ("landing_aligned", "tab:red", "landing")):
+        d = summary[key]
+        ax.plot(d["offset"], d["beta_mean"], color=col, marker=".", label=f"around {lab} (n={max(d['n'], default=0)})")
+    ax.axvline(0, color="gray", lw=0.8)
+    ax.axhline(summary["beta_mean"], color="k", lw=0.8, ls="--", label="episode mean")
+    ax.set_xlabel("steps relative to the event")
+    ax.set_ylabel("mean beta")
+    ax.legend(fontsize=8)
+    ax.set_title("event-aligned mean of beta", fontsize=9)
+
+
+def plot(rec: dict, summary: dict, path: str, window: int) -> str:
+    """beta_trajectory.png: beta against time (gait shaded), foot and torso heights, V and V^beta over
+    the first ``window`` steps (0: all), and the event-aligned means; returns its path."""
+    plt = plotting.pyplot()
+    T = len(rec["beta"])
     w = min(window, T) if window > 0 else T
     t = np.arange(T)
     fig = plt.figure(figsize=(14, 10))
@@ -192,30 +239,8 @@ def plot(rec: dict, summary: dict, path: str, window: int) -> str:
     ax_h = fig.add_subplot(gs[1, :], sharex=ax_b)
     ax_v = fig.add_subplot(gs[2, 0])
     ax_e = fig.add_subplot(gs[2, 1])
-
-    def shade(ax):
-        sw = np.flatnonzero(np.diff(np.r_[0, contact[:w].astype(int), 0]))
-        for a, b in zip(sw[::2], sw[1::2]):
-            ax.axvspan(a - 0.5, b - 0.5, color="tab:brown", alpha=0.18, lw=0)
-        for s in summary["take_off_steps"]:
-            if s < w:
-                ax.axvline(s - 0.5, color="tab:green", lw=0.8, ls="--")
-        for s in summary["landing_steps"]:
-            if s < w:
-                ax.axvline(s - 0.5, color="tab:red", lw=0.8, ls=":")
-
-    shade(ax_b)
-    ax_b.plot(t[:w], beta[:w], color="k", lw=1.2, label="beta(s_t)")
-    ax_b.set_ylabel("beta")
-    ax_b.set_ylim(-0.02, 1.02)
-    st, fl = summary["stance"]["mean"], summary["flight"]["mean"]
-    fmt = lambda x: "n/a" if x is None else f"{x:.3f}"
-    ax_b.set_title(f"{rec['env_id']}: beta along one deterministic episode (noise {rec['noise']:g}, return "
-                   f"{rec['episode_return']:.0f}, {T} steps; first {w} shown). Shaded: foot on the ground; "
-                   f"green dashed: take-off, red dotted: landing.\nmean beta stance {fmt(st)}, flight {fmt(fl)}; "
-                   f"within +-{summary['event_radius']} steps of an event {fmt(summary['near_events']['mean'])}, "
-                   f"elsewhere {fmt(summary['away_from_events']['mean'])}", fontsize=9)
-    shade(ax_h)
+    _beta_panel(ax_b, rec, summary, w)
+    _shade(ax_h, np.asarray(rec["contact"], dtype=bool), summary, w)
     ax_h.plot(t[:w], np.asarray(rec["foot_height"])[:w], label="foot height (m)")
     ax_h.plot(t[:w], np.asarray(rec["torso_height"])[:w], label="torso height (m)")
     ax_h.plot(t[:w], np.asarray(rec["torso_angle"])[:w], label="torso angle (rad)", alpha=0.7)
@@ -226,15 +251,7 @@ def plot(rec: dict, summary: dict, path: str, window: int) -> str:
     ax_v.legend(fontsize=8)
     ax_v.set_xlabel("time step")
     ax_v.set_title("value (normalised-reward units)", fontsize=9)
-    for key, col, lab in (("take_off_aligned", "tab:green", "take-off"), ("landing_aligned", "tab:red", "landing")):
-        d = summary[key]
-        ax_e.plot(d["offset"], d["beta_mean"], color=col, marker=".", label=f"around {lab} (n={max(d['n'], default=0)})")
-    ax_e.axvline(0, color="gray", lw=0.8)
-    ax_e.axhline(summary["beta_mean"], color="k", lw=0.8, ls="--", label="episode mean")
-    ax_e.set_xlabel("steps relative to the event")
-    ax_e.set_ylabel("mean beta")
-    ax_e.legend(fontsize=8)
-    ax_e.set_title("event-aligned mean of beta", fontsize=9)
+    _aligned_panel(ax_e, summary)
     fig.tight_layout()
     out = save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
@@ -242,6 +259,7 @@ def plot(rec: dict, summary: dict, path: str, window: int) -> str:
 
 
 def build_parser() -> OneLineParser:
+    """The command line (module docstring)."""
     p = OneLineParser(prog="python -m experiments.mujoco_beta", description=__doc__)
     p.add_argument("--run", required=True, help="output folder of an experiments.mujoco --algo rppo run")
     p.add_argument("--out", default=None, help="output folder (default RUN/beta_trajectory)")

@@ -156,6 +156,7 @@ def collect(runs, dest: Path) -> int:
 
 
 def build_parser() -> OneLineParser:
+    """The command line (module docstring)."""
     p = OneLineParser(prog="python -m experiments.mujoco_report", description=__doc__)
     p.add_argument("run_dirs", nargs="*", metavar="RUN_DIR", help="folders holding experiments.mujoco runs")
     p.add_argument("--out", type=Path, default=Path("runs/mujoco_report"), help="output folder")

@@ -5,7 +5,8 @@
     python -m experiments.mujoco_sweep ... --scheduler tcp://HOST:8786     # on a Dask cluster
 
 Every run is one ``experiments.mujoco`` run (the same library path, ``runs.run_experiment``, the
-same output files; its results.json records that command line), in ``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes, or, with
+same output files; its results.json records that command line), in
+``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes, or, with
 ``--scheduler``, to a Dask distributed cluster through its ``concurrent.futures`` executor (install
 the ``dask`` extra). The sweep is resumable: a run whose ``results.json`` says it finished is not
 redone, and a local run that was killed continues from its checkpoint. A remote run trains in a
@@ -189,6 +190,7 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
 
 
 def run_finished(run_dir: Path) -> bool:
+    """True if RUN_DIR/results.json says the run finished."""
     path = run_dir / "results.json"
     if not path.exists():
         return False
@@ -321,6 +323,7 @@ def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes
 
 
 def build_parser() -> OneLineParser:
+    """The command line (module docstring)."""
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
     p.add_argument("--envs", nargs="+", default=["Hopper-v4"],
                    help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")

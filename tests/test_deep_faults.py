@@ -174,10 +174,11 @@ def test_a_run_folder_is_locked_while_a_process_trains_it(tmp_path):
     with RunLock(tmp_path):
         with pytest.raises(RunLocked, match=str(os.getpid())):
             algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0,
-                    run_dir=tmp_path, log=None)
+                        run_dir=tmp_path, log=None)
         proc = run_cli("--env", ENV, "--steps", "2048", "--out", str(tmp_path), "--eval-episodes", "0")
         assert proc.returncode == 2 and "being trained by another process" in proc.stderr, proc.stderr
-    algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
+    algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path,
+                log=None)
 
 
 @pytest.mark.parametrize("algo", ["a2c", "gru_ppo_window"])
@@ -215,7 +216,8 @@ def test_a_training_run_without_a_folder_reads_and_writes_nothing(tmp_path, monk
 def test_a_stale_temporary_checkpoint_is_removed_at_the_next_save(tmp_path):
     stale = tmp_path / ".checkpoint.npz.12345.tmp"
     stale.write_bytes(b"left by a killed writer")
-    algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path, log=None)
+    algos.train("ppo", ENV, P.PPOConfig(total_steps=256, num_steps=256, num_minibatches=4), 0, run_dir=tmp_path,
+                log=None)
     assert not stale.exists() and (tmp_path / "checkpoint.npz").exists()
     assert oct((tmp_path / "checkpoint.npz").stat().st_mode & 0o777) == oct(0o666 & ~_umask())
 

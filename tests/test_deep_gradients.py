@@ -6,13 +6,28 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from rvf_tabular.deep.distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
-from rvf_tabular.deep.nn import MLP, FusedMLPs, ParamLayout, dense_backward, dense_forward, tanh_backward
+from rvf_tabular.deep.nn import MLP, FusedMLPs, ParamLayout
 from rvf_tabular.deep.losses import clipped_surrogate_loss, clipped_value_loss
 from rvf_tabular.deep.ppo import PPOConfig, make_agent, ppo_loss_and_grad
 from rvf_tabular.deep.rollout import Rollout
 
 from gradcheck import rel_err, num_grad
 H = 1e-6
+
+
+def dense_forward(x, W, b):
+    """A dense layer, y = x W + b: the reference the MLP's backward is checked against."""
+    return x @ W + b
+
+
+def dense_backward(x, W, dy):
+    """Its backward: (dx = dy W^T, dW = x^T dy, db = sum_batch dy)."""
+    return dy @ W.T, x.T @ dy, dy.sum(axis=0)
+
+
+def tanh_backward(y, dy):
+    """Backward of y = tanh(z): dz = dy (1 - y^2)."""
+    return dy * (1.0 - y * y)
 
 
 def test_dense_layer_gradients_match_finite_differences():

@@ -233,7 +233,7 @@ def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
     if "with_beta_test" not in names():
         register_critic("with_beta_test", _CriticWithBeta)
     res = algos.train("with_beta_test", "InvertedPendulum-v4", cfg, 0, critic_kwargs={"beta_lr": 1e-3},
-                run_dir=tmp_path, log=None)
+                      run_dir=tmp_path, log=None)
     np.testing.assert_array_equal(res["agent"].critic.beta.W[0], before)   # zero grads: untouched
     agent2, norm, meta = algos.restore_agent(str(tmp_path / "checkpoint.npz"))
     np.testing.assert_array_equal(agent2.params.data, res["agent"].params.data)

@@ -216,7 +216,8 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
 
     cfg = RecurrentPPOConfig(total_steps=4 * 128, num_steps=128, num_minibatches=4, update_epochs=2,
                              hidden=(8, 8), gru_hidden=8, variant=variant, noise=0.1)
-    full = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 7, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    full = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 7, run_dir=tmp_path / "a", log=None,
+                       eval_episodes=2)
     run = tmp_path / "b"
     ck = str(run / "checkpoint.npz")
     part = algos.train(f"gru_ppo_{variant}", "InvertedPendulum-v4", cfg, 7, run_dir=run, log=None, stop_after=2)

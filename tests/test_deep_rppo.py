@@ -209,14 +209,14 @@ def test_training_logs_beta_and_checkpoints_the_carried_vbeta(tmp_path):
     cfg = P.PPOConfig(total_steps=2 * 256, num_steps=256, num_minibatches=4, update_epochs=1)
     ck = str(tmp_path / "c" / "checkpoint.npz")
     full = algos.train("rppo", "InvertedPendulum-v4", cfg, 3, critic_kwargs={"backprop_steps": 3},
-                   run_dir=tmp_path / "c", log=None)
+                       run_dir=tmp_path / "c", log=None)
     rows = full["curve"]
     assert [r["iteration"] for r in rows] == [1, 2] and rows[0]["beta_mean"] != rows[1]["beta_mean"]
     assert all(0.3 < r["beta_mean"] < 0.7 for r in rows)                 # beta starts near sigmoid(0)
     half = algos.train("rppo", "InvertedPendulum-v4", cfg, 3, critic_kwargs={"backprop_steps": 3},
-                   run_dir=tmp_path / "h", log=None, stop_after=1)
+                       run_dir=tmp_path / "h", log=None, stop_after=1)
     resumed = algos.train("rppo", "InvertedPendulum-v4", cfg, 3, critic_kwargs={"backprop_steps": 3},
-                      run_dir=tmp_path / "h", log=None, resume=True)
+                          run_dir=tmp_path / "h", log=None, resume=True)
     assert half["agent"].critic.vb_last != 0.0
     assert np.array_equal(resumed["agent"].params.data, full["agent"].params.data)
     agent, _, meta = algos.restore_agent(ck)

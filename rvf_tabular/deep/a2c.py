@@ -29,8 +29,8 @@ Eq. (grad_rvf), truncated. Both critics are used through the ``critics.Critic`` 
 computes the window (``rppo.RecurrentCritic.window_loss``, Eq. (value) from ``rvf_tabular.core.rvf``).
 With beta = 1 the R-A2C update is A2C's exactly (tested).
 
-Pieces: ``a2c_batch`` (the targets: ``returns.n_step_returns`` over the rollout), ``optim.RMSprop`` (the optimiser, ``make_rmsprop``),
-``a2c_loss_and_grad`` (the loss, with either critic), ``A2C`` (what ``loop.train_loop`` trains;
+Pieces: ``a2c_batch`` (the targets: ``returns.n_step_returns`` over the rollout), ``optim.RMSprop``
+(the optimiser, ``make_rmsprop``), ``a2c_loss_and_grad`` (the loss, with either critic), ``A2C`` (what ``loop.train_loop`` trains;
 ``algos.train("a2c" | "ra2c", ...)``).
 """
 from __future__ import annotations
@@ -235,11 +235,14 @@ class A2C:
         return row
 
     def log_text(self, row: dict) -> str:
+        """The end of an update line: losses, and beta for R-A2C."""
         return (f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f}"
                 + (f" beta {row['beta_mean']:.3f}+-{row['beta_std']:.3f}" if self.recurrent else ""))
 
     def state(self) -> dict:
+        """R-A2C's last V^beta per env (checkpoint entry vb_prev)."""
         return {"vb_prev": self.vb_prev}
 
     def load(self, d: dict) -> None:
+        """Restore ``state()`` (zeros if absent)."""
         self.vb_prev = np.array(d.get("vb_prev", np.zeros(self.cfg.num_envs)), dtype=np.float64)

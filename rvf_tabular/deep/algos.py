@@ -145,7 +145,8 @@ _TABLE: dict[str, Entry] = {e.name: e for e in (
           style=Style("PPO", "tab:blue", "o")),
     Entry("rppo", "PPO with the recurrent value function critic V^beta", PPOConfig, build_ppo,
           critic=RecurrentCritic, style=Style("R-PPO", "tab:red", "s"),
-          variants=(Variant("rppo-separate", {"clip": "separate"}, Style("R-PPO (separate clip)", "tab:orange", "D")),)),
+          variants=(Variant("rppo-separate", {"clip": "separate"},
+                            Style("R-PPO (separate clip)", "tab:orange", "D")),)),
     Entry("ppo_large", "PPO with about R-PPO's parameter count", PPOConfig, build_ppo_large, critic=MLPCritic,
           style=Style("PPO (larger net)", "tab:cyan", "^")),
     Entry("gru_ppo_window", "GRU-policy PPO with a 5-step truncated gradient", RecurrentPPOConfig,
@@ -237,8 +238,9 @@ def critic_defaults(algo: str) -> dict:
     e = entry(algo)
     if e.critic is None:
         return {}
-    params = list(inspect.signature(_load(e.critic).__init__).parameters.values())[4:]   # after self, layout, obs_dim, cfg
-    return {p.name: p.default for p in params if p.default is not inspect.Parameter.empty}
+    params = list(inspect.signature(_load(e.critic).__init__).parameters.values())
+    return {p.name: p.default for p in params[4:]                      # after self, layout, obs_dim, cfg
+            if p.default is not inspect.Parameter.empty}
 
 
 def make_config(algo: str, **fields):

@@ -61,6 +61,75 @@ class Algorithm(Protocol):
     def load(self, d: dict) -> None: ...
 
 
+class _Clock:
+    """Wall-clock time of a run: its total (a resumed run continues its own), this session's start,
+    and the current curve row's environment steps, rollout / update seconds and start."""
+
+    def __init__(self, wall_time: float):
+        self.last = time.perf_counter()
+        self.start, self.session = self.last - wall_time, self.last
+        self._new_row()
+
+    def _new_row(self) -> None:
+        self.steps, self.times, self.row_start = 0, {"rollout_s": 0.0, "update_s": 0.0}, None
+
+    def begin(self) -> None:
+        """An update starts (the row's rate counts from the start of its first)."""
+        self.last = time.perf_counter()
+        if self.row_start is None:
+            self.row_start = self.last
+
+    def lap(self, key: str) -> None:
+        """Add the time since the last mark to ``key`` ("rollout_s" or "update_s")."""
+        now = time.perf_counter()
+        self.times[key] += now - self.last
+        self.last = now
+
+    def take_row(self) -> dict:
+        """The finished row's {"sps", "rollout_s", "update_s"}; the next row starts."""
+        timing = {"sps": self.steps / (self.last - self.row_start), **self.times}
+        self._new_row()
+        return timing
+
+    def wall_time(self) -> float:
+        """The run's wall time so far."""
+        return time.perf_counter() - self.start
+
+
+def _start(run: TrainingRun, algo, resume: bool, log, tag: str) -> dict:
+    """``run.start(resume)``, with the algorithm's carried state loaded and the resume logged."""
+    st = run.start(resume)
+    if st["resumed"]:
+        algo.load(st["state"])
+        if log:
+            log(f"{tag} resumed at {algo.unit} {st[algo.unit]} (step {st['global_step']})"
+                + ("" if st["env_exact"] else "; the env episode restarts (not MuJoCo)"))
+    return st
+
+
+def _divergence(algo, episodes: list, what: str) -> DivergenceError:
+    """The error of a run that diverged: ``what`` went non-finite, where (``what``) in which env."""
+    return DivergenceError(algo.name, algo.seed, len(episodes), f"{what} of {algo.env_id}")
+
+
+def _curve_row(algo, i: int, global_step: int, episodes: list, timing: dict, wall_time: float) -> dict:
+    """A curve row: the loop's counters, the algorithm's timing columns, the learning rate, the
+    episodes so far and the mean of the last 10, then the algorithm's own statistics."""
+    return {"iteration": i, "global_step": global_step, "wall_time": wall_time,
+            **{k: timing[k] for k in algo.time_columns}, "lr": algo.opt.groups[0].lr,
+            "episodes": len(episodes), "return_recent": recent_return(episodes), **algo.row_stats()}
+
+
+def _evaluate(algo, episodes: int, log, tag: str) -> tuple:
+    """(returns, lengths) of the deterministic policy on the runner's first env (``evaluate_policy``),
+    its reset seed and sensor noise from the algorithm's evaluation stream."""
+    if log:
+        log(f"{tag} {evaluating_text(episodes)}")
+    rng = algo.eval_rng
+    return evaluate_policy(algo.runner.env, algo.agent, algo.runner.obs_norm, episodes,
+                           int(rng.integers(2**31 - 1)), algo.cfg.noise, rng)
+
+
 @single_blas_thread
 def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: int = 1, eval_episodes: int = 0,
                log: Optional[Callable[[str], None]] = stderr_log, stop_after: Optional[int] = None) -> dict:
@@ -69,57 +138,42 @@ def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: in
     With ``run_dir`` the run checkpoints into RUN_DIR/checkpoint.npz every ``checkpoint_every`` curve
     rows and at the end, keeps RUN_DIR/curve.csv and episodes.csv current and holds the folder's lock
     (``resume.TrainingRun``); ``resume`` continues from the checkpoint bit for bit. ``stop_after``
-    ends after that many updates, as if killed (updates after the last checkpoint are lost).
+    ends after that many updates, as if killed (updates after the last checkpoint are lost); only a
+    finished run is evaluated (``eval_episodes``).
     """
     unit, n = algo.unit, algo.num_updates
-    tag = f"[{algo.name} {algo.env_id} seed {algo.seed}]"
-    word = "iter" if unit == "iteration" else unit
+    tag, word = f"[{algo.name} {algo.env_id} seed {algo.seed}]", "iter" if unit == "iteration" else unit
     with contextlib.ExitStack() as cleanup:
         cleanup.callback(algo.runner.close)
         run = cleanup.enter_context(TrainingRun(run_dir, signature=algo.signature, opt=algo.opt,
                                                 params=algo.agent.params.data, rngs=algo.rngs, runner=algo.runner,
                                                 counters=(unit, "global_step", "wall_time")))
-        st = run.start(resume)
-        if st["resumed"]:
-            algo.load(st["state"])
-            if log:
-                log(f"{tag} resumed at {unit} {st[unit]} (step {st['global_step']})"
-                    + ("" if st["env_exact"] else "; the env episode restarts (not MuJoCo)"))
+        st = _start(run, algo, resume, log, tag)                        # start or resume
         curve, episodes, first, global_step = st["curve"], st["episodes"], st[unit], st["global_step"]
-        t_start = time.perf_counter() - st["wall_time"]
-        t_session = time.perf_counter()
-        times, steps_row = {"rollout_s": 0.0, "update_s": 0.0}, 0
+        clock = _Clock(st["wall_time"])
         for i in range(first + 1, n + 1):
-            t0 = time.perf_counter()
-            if steps_row == 0:
-                t_row = t0
+            clock.begin()
             if algo.cfg.anneal_lr:
                 algo.opt.set_lr_fraction(1.0 - (i - 1.0) / n)
             batch = algo.collect(global_step)                           # collect
             global_step += algo.steps_per_update
-            steps_row += algo.steps_per_update
+            clock.steps += algo.steps_per_update
             episodes.extend(batch.episodes)
-            t1 = time.perf_counter()
+            clock.lap("rollout_s")
             if not np.isfinite(batch.rewards).all():
-                raise DivergenceError(algo.name, algo.seed, len(episodes), f"non-finite reward in the rollout "
-                                      f"of {unit} {i} (step {global_step}) of {algo.env_id}")
+                raise _divergence(algo, episodes, f"non-finite reward in the rollout of {unit} {i} "
+                                                  f"(step {global_step})")
             loss = algo.update(batch)                                   # update
-            t2 = time.perf_counter()
-            times["rollout_s"] += t1 - t0
-            times["update_s"] += t2 - t1
+            clock.lap("update_s")
             if not (np.isfinite(algo.agent.params.data).all() and math.isfinite(loss)):   # divergence
-                raise DivergenceError(algo.name, algo.seed, len(episodes), f"non-finite parameters or loss "
-                                      f"at {unit} {i} (step {global_step}) of {algo.env_id}")
+                raise _divergence(algo, episodes, f"non-finite parameters or loss at {unit} {i} "
+                                                  f"(step {global_step})")
             if i % algo.rows_every == 0 or i == n:                      # record the row
-                timing = {"sps": steps_row / (t2 - t_row), **times}
-                row = {"iteration": i, "global_step": global_step, "wall_time": time.perf_counter() - t_start,
-                       **{k: timing[k] for k in algo.time_columns}, "lr": algo.opt.groups[0].lr,
-                       "episodes": len(episodes), "return_recent": recent_return(episodes), **algo.row_stats()}
+                row = _curve_row(algo, i, global_step, episodes, clock.take_row(), clock.wall_time())
                 curve.append(row)
-                times, steps_row = {"rollout_s": 0.0, "update_s": 0.0}, 0
                 if log:
                     log(f"{tag} {word} {i}/{n} step {global_step} sps {row['sps']:.0f} "
-                        f"{progress_text(row['wall_time'], t_session, i - first, n - i)} "
+                        f"{progress_text(row['wall_time'], clock.session, i - first, n - i)} "
                         f"return(last10) {return_text(row['return_recent'])} {algo.log_text(row)}")
                 if len(curve) % checkpoint_every == 0 or i == n:          # checkpoint
                     run.save({unit: i, "global_step": global_step, "wall_time": row["wall_time"]},
@@ -127,12 +181,6 @@ def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: in
             if stop_after is not None and i >= stop_after:              # stop
                 break
         finished = bool(curve) and curve[-1]["iteration"] == n
-        evaluation = [], []
-        if eval_episodes > 0 and finished:                              # evaluate
-            if log:
-                log(f"{tag} {evaluating_text(eval_episodes)}")
-            rng = algo.eval_rng
-            evaluation = evaluate_policy(algo.runner.env, algo.agent, algo.runner.obs_norm, eval_episodes,
-                                         int(rng.integers(2**31 - 1)), algo.cfg.noise, rng)
+        evaluation = _evaluate(algo, eval_episodes, log, tag) if eval_episodes > 0 and finished else ([], [])
     return training_result(algo.signature, curve, episodes, finished, evaluation, algo.agent,
                            algo.runner.obs_norm)

@@ -19,10 +19,7 @@ import numpy as np
 
 SQRT2 = math.sqrt(2.0)          # orthogonal-init gain of tanh hidden layers
 
-__all__ = [
-    "orthogonal_init", "dense_forward", "dense_backward", "tanh_backward",
-    "ParamLayout", "FlatParams", "MLP", "FusedMLPs",
-]
+__all__ = ["orthogonal_init", "ParamLayout", "FlatParams", "MLP", "FusedMLPs"]
 
 
 # ----------------------------------------------------------------------------------------- init
@@ -42,22 +39,6 @@ def orthogonal_init(rng: np.random.Generator, n_in: int, n_out: int, gain: float
     if rows < cols:
         q = q.T
     return (gain * q).T.astype(dtype)
-
-
-# ------------------------------------------------------------------------------- pure functions
-def dense_forward(x: np.ndarray, W: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Dense layer: y = x W + b."""
-    return x @ W + b
-
-
-def dense_backward(x: np.ndarray, W: np.ndarray, dy: np.ndarray, need_dx: bool = True):
-    """Backward of y = x W + b: dW = x^T dy, db = sum_batch dy, dx = dy W^T (None if not needed)."""
-    return (dy @ W.T if need_dx else None), x.T @ dy, dy.sum(axis=0)
-
-
-def tanh_backward(y: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """Backward of y = tanh(z): dz = dy (1 - y^2)."""
-    return dy * (1.0 - y * y)
 
 
 # ------------------------------------------------------------------------------ flat parameters
@@ -133,8 +114,8 @@ class MLP:
     """Tanh MLP ``sizes[0] -> ... -> sizes[-1]``, linear output, weights as views into FlatParams.
 
     Forward: h_0 = x, h_{l+1} = tanh(h_l W_l + b_l) for hidden layers, y = h_L W_L + b_L.
-    Backward by the chain rule through ``dense_backward`` and ``tanh_backward``; gradients are
-    *written* (not accumulated) into the grad views.
+    Backward by the chain rule (a dense layer: dW = h^T dy, db = sum dy, dh = dy W^T; tanh:
+    dz = dh (1 - h^2)); gradients are *written* (not accumulated) into the grad views.
     """
 
     def __init__(self, layout: ParamLayout, prefix: str, sizes: Sequence[int], group: str = "main"):

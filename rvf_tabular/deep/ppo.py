@@ -162,6 +162,7 @@ class Agent:
 
     @property
     def log_std(self) -> np.ndarray:
+        """log sigma of the policy (a view of the actor's parameter)."""
         return self.actor.log_std
 
     def begin(self) -> None:
@@ -169,7 +170,8 @@ class Agent:
         self.fused.refresh()
 
     def initial_state(self, n: int) -> None:
-        return None                       # feed-forward: no state
+        """None: a feed-forward policy has no state."""
+        return None
 
     def act(self, obs: np.ndarray, start: np.ndarray, state=None):
         """(mu [n, A], heads [n, H], state) at obs [n, D]: one fused forward."""
@@ -327,6 +329,7 @@ class PPO:
         return self.runner.collect(self.agent, self.cfg.num_steps, self.rngs["act"], step0).env(0)
 
     def update(self, ro: Rollout) -> float:
+        """The critic's targets, then ``ppo_update``; keeps the row's statistics, returns the mean loss."""
         adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
         stats = ppo_update(self.agent, self.opt, ro, adv, ret, pred_old, self.cfg, self.rngs["shuffle"])
         self._row = {"explained_variance": explained_variance(pred_old, ret), **stats,
@@ -334,14 +337,18 @@ class PPO:
         return stats["loss"]
 
     def row_stats(self) -> dict:
+        """The last update's statistics (a row per iteration)."""
         return self._row
 
     def log_text(self, row: dict) -> str:
+        """The end of an iteration line: losses, KL, clip fraction."""
         return (f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f} kl {row['approx_kl']:.4f} "
                 f"clip {row['clipfrac']:.3f}")
 
     def state(self) -> dict:
+        """The critic's carried state (R-PPO's last V^beta)."""
         return self.agent.critic.state()
 
     def load(self, d: dict) -> None:
+        """Restore ``state()``."""
         self.agent.critic.load(d)

@@ -233,10 +233,11 @@ class RecurrentAgent:
 
     @property
     def log_std(self) -> np.ndarray:
+        """log sigma of the policy (a view of the actor's parameter)."""
         return self.actor.log_std
 
     def begin(self) -> None:
-        pass                              # nothing is packed: the GRU runs on the parameters
+        """Nothing to prepare: the GRU runs on the parameters themselves."""
 
     def initial_state(self, n: int) -> np.ndarray:
         """h = 0 for n fresh envs."""
@@ -417,6 +418,7 @@ class RecurrentPPO:
         return ro.env(0)
 
     def update(self, ro: Rollout) -> float:
+        """The critic's targets, then ``recurrent_ppo_update`` from the states the rollout recorded."""
         adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
         stats = recurrent_ppo_update(self.agent, self.opt, ro, ro.states, adv, ret, pred_old, self.cfg,
                                      self.rngs["shuffle"])
@@ -424,13 +426,17 @@ class RecurrentPPO:
         return stats["loss"]
 
     def row_stats(self) -> dict:
+        """The last update's statistics (a row per iteration)."""
         return self._row
 
     def log_text(self, row: dict) -> str:
+        """The end of an iteration line: losses and KL."""
         return f"pl {row['policy_loss']:+.4f} vl {row['value_loss']:.4f} kl {row['approx_kl']:.4f}"
 
     def state(self) -> dict:
+        """The GRU state carried into the next rollout (checkpoint entry gru_h)."""
         return {"gru_h": self.h}
 
     def load(self, d: dict) -> None:
+        """Restore ``state()``."""
         self.h = np.array(d["gru_h"], dtype=self.agent.params.dtype).reshape(1, self.cfg.gru_hidden)

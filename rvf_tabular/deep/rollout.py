@@ -73,7 +73,6 @@ class Rollout:
     heads: np.ndarray          # [T, n, H] critic outputs at s_t
     next_heads: np.ndarray     # [T, n, H] critic outputs at the true next observation s'_t
     episodes: list = field(default_factory=list)   # (global step, raw return, length) finished here
-    next_obs: Optional[np.ndarray] = None   # [T, n, D] s'_t: obs t+1, or the final obs where an episode ended
     states: Optional[np.ndarray] = None     # [T, n, S] a recurrent policy's state entering step t (before
                                             # the reset at an episode start); None for a feed-forward one
     final_state: Optional[np.ndarray] = None   # [n, S] its state after the last step (the next rollout's)
@@ -273,7 +272,7 @@ class EnvRunner:
         self.obs, self.episode_start = steps.obs[T].copy(), steps.starts[T].copy()
         logp = gaussian_log_prob(actions.reshape(T * n, A), means.reshape(T * n, A), log_std)[0].reshape(T, n)
         return Rollout(steps.obs[:T], actions, means, logp, steps.rewards, steps.terminated, steps.truncated,
-                       steps.starts[:T], heads, next_heads, steps.episodes, steps.next_obs(), states, state)
+                       steps.starts[:T], heads, next_heads, steps.episodes, states, state)
 
     @staticmethod
     def _next_heads(policy: Policy, steps: _Steps, heads: np.ndarray, next_heads: np.ndarray,
@@ -298,6 +297,7 @@ class EnvRunner:
             next_heads[done] = policy.heads(steps.final_obs[done])
 
     def close(self) -> None:
+        """Close every env."""
         for env in self.envs:
             env.close()
 

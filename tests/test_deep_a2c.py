@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from rvf_tabular.deep import ppo as P
-from rvf_tabular.deep.a2c import (A2CBatch, A2CConfig, a2c_loss_and_grad, make_rmsprop, nstep_returns, train_a2c,
-                                  train_ra2c)
+from rvf_tabular.deep import algos
+from rvf_tabular.deep.a2c import A2CBatch, A2CConfig, a2c_batch, a2c_loss_and_grad, make_rmsprop
 from rvf_tabular.deep.optim import RMSprop
 from rvf_tabular.deep.optim import ParamGroup
 from rvf_tabular.deep.rppo import RecurrentCritic, rvf_online
@@ -19,24 +19,21 @@ pytestmark = pytest.mark.usefixtures("single_threaded_blas")
 
 
 # ------------------------------------------------------------------------------ pure functions
-def test_nstep_returns_match_hand_computation_with_termination_and_truncation():
-    g = 0.5
+def test_a2c_targets_are_the_rollouts_returns_bootstrapped_after_its_last_step():
+    """a2c_batch: returns.n_step_returns over a [T, N] rollout (time first), V(s_t) and V(s'_t) from
+    the critic's first head; the hand computation is test_returns' (gamma 0.5)."""
     r = np.array([[1.0], [2.0], [3.0], [4.0]])
     v = np.array([[10.0], [20.0], [30.0], [40.0]])
+    vn = np.array([[0.0], [0.0], [6.0], [8.0]])              # V(s'_2) = 6 (final obs), V(s_4) = 8
     term = np.array([[False], [True], [False], [False]])
-    trunc = np.array([[False], [False], [False], [False]])
-    R = nstep_returns(r, v, np.array([8.0]), term, trunc, g)
-    # R3 = 4 + .5*8 = 8; R2 = 3 + .5*8 = 7; R1 = 2 (terminal); R0 = 1 + .5*2 = 2
-    np.testing.assert_array_equal(R[:, 0], [2.0, 2.0, 7.0, 8.0])
-    trunc[2, 0] = True
-    fv = np.zeros((4, 1))
-    fv[2, 0] = 6.0
-    np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "cut")[:, 0], [2, 2, 30, 8])
-    np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "bootstrap", fv)[:, 0],
-                                  [2, 2, 3 + 0.5 * 6, 8])
-    np.testing.assert_array_equal(nstep_returns(r, v, np.array([8.0]), term, trunc, g, "terminate")[:, 0], [2, 2, 3, 8])
-    with pytest.raises(ValueError, match="truncation"):
-        nstep_returns(r, v, np.array([8.0]), term, trunc, g, "clip")
+    trunc = np.array([[False], [False], [True], [False]])
+    z = np.zeros((4, 1, OBS))
+    ro = P.Rollout(z, np.zeros((4, 1, ACT)), None, None, r, term, trunc, np.zeros((4, 1), bool), v[..., None],
+                   vn[..., None])
+    for truncation, want in (("cut", [2, 2, 30, 8]), ("bootstrap", [2, 2, 6, 8]), ("terminate", [2, 2, 3, 8])):
+        batch = a2c_batch(ro, A2CConfig(gamma=0.5, truncation=truncation))
+        np.testing.assert_array_equal(batch.returns[:, 0], want)
+        assert batch.obs is ro.obs and batch.vb_prev is None
 
 
 def test_rmsprop_two_steps_match_hand_computation_and_torch_semantics():
@@ -201,7 +198,7 @@ def test_stepping_one_env_matches_ppo_collect_bit_for_bit():
     streams = EnvRunner("Hopper-v4", 1, gamma=cfg.gamma, obs_clip=10.0, reward_clip=10.0, noise=0.1,
                         dtype="float32", env_rng=np.random.default_rng(5), noise_rng=np.random.default_rng(9))
     agent = P.make_agent(11, 3, cfg, np.random.default_rng(0))
-    ro = runner.collect(agent, 200, np.random.default_rng(1))
+    ro = runner.collect(agent, 200, np.random.default_rng(1)).env(0)
     obs, rew, starts = [], [], []
     for t in range(200):
         obs.append(streams.obs[0].copy())
@@ -219,20 +216,20 @@ def _strip(curve):
 
 
 @pytest.mark.bitwise
-@pytest.mark.parametrize("train", [train_a2c, train_ra2c])
-def test_training_is_bit_identical_for_a_seed_and_differs_for_another(train):
+@pytest.mark.parametrize("algo", ["a2c", "ra2c"])
+def test_training_is_bit_identical_for_a_seed_and_differs_for_another(algo):
     """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
     one process, and NumPy and BLAS use one kernel per shape and thread count."""
     pytest.importorskip("mujoco")
     cfg = A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10, noise=0.1)
-    a = train("InvertedPendulum-v4", cfg, 3, log=None)
-    b = train("InvertedPendulum-v4", cfg, 3, log=None)
-    c = train("InvertedPendulum-v4", cfg, 4, log=None)
+    a = algos.train(algo, "InvertedPendulum-v4", cfg, 3, log=None)
+    b = algos.train(algo, "InvertedPendulum-v4", cfg, 3, log=None)
+    c = algos.train(algo, "InvertedPendulum-v4", cfg, 4, log=None)
     np.testing.assert_array_equal(a["agent"].params.data, b["agent"].params.data)
     assert _strip(a["curve"]) == _strip(b["curve"]) and a["episodes"] == b["episodes"]
     assert not np.array_equal(a["agent"].params.data, c["agent"].params.data)
     assert a["finished"] and [r["global_step"] for r in a["curve"]] == [800, 1600, 2400, 3200]
-    if train is train_ra2c:
+    if algo == "ra2c":
         assert all(0.0 < r["beta_mean"] < 1.0 and r["beta_std"] > 0 for r in a["curve"])
     # the episodes' global steps are increasing and within the run
     steps = [e[0] for e in a["episodes"]]
@@ -262,12 +259,12 @@ def _random_return(env_id, episodes=20, seed=0):
     return float(np.mean(rets))
 
 
-@pytest.mark.parametrize("train", [train_a2c, train_ra2c])
-def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(train):
+@pytest.mark.parametrize("algo", ["a2c", "ra2c"])
+def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(algo):
     # the paper's defaults (lr 1e-4, 16 envs x 5 steps), 500 updates = 40000 steps: a few seconds
     pytest.importorskip("mujoco")
     random_ret = _random_return("InvertedPendulum-v4")
-    res = train("InvertedPendulum-v4", A2CConfig(total_steps=40_000), 0, log=None, eval_episodes=5)
+    res = algos.train(algo, "InvertedPendulum-v4", A2CConfig(total_steps=40_000), 0, log=None, eval_episodes=5)
     first10 = np.mean([e[1] for e in res["episodes"][:10]])
     last10 = np.mean([e[1] for e in res["episodes"][-10:]])
     assert first10 < 3 * random_ret
@@ -276,8 +273,8 @@ def test_a2c_and_ra2c_learn_inverted_pendulum_above_the_random_policy(train):
 
 
 @pytest.mark.bitwise
-@pytest.mark.parametrize("train", [train_a2c, train_ra2c])
-def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(train, tmp_path):
+@pytest.mark.parametrize("algo", ["a2c", "ra2c"])
+def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupted_run(algo, tmp_path):
     """Bit-identical on any machine: both runs do the same operations on arrays of the same shapes in
     one process, and NumPy and BLAS use one kernel per shape and thread count. The checkpoint
     stores every array exactly."""
@@ -285,19 +282,19 @@ def test_resume_from_a_mid_episode_checkpoint_is_bit_identical_to_an_uninterrupt
     from rvf_tabular.deep.checkpoint import CheckpointMismatch, load_checkpoint
 
     cfg = A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10, noise=0.1)
-    full = train("InvertedPendulum-v4", cfg, 5, run_dir=tmp_path / "a", log=None, eval_episodes=2)
+    full = algos.train(algo, "InvertedPendulum-v4", cfg, 5, run_dir=tmp_path / "a", log=None, eval_episodes=2)
     run = tmp_path / "b"
     ck = str(run / "checkpoint.npz")
-    part = train("InvertedPendulum-v4", cfg, 5, run_dir=run, log=None, stop_after_updates=20)
+    part = algos.train(algo, "InvertedPendulum-v4", cfg, 5, run_dir=run, log=None, stop_after=20)
     assert not part["finished"] and len(part["curve"]) == 2
     meta, _ = load_checkpoint(ck)
     assert meta["update"] == 20 and meta["runner"]["env_exact"] and max(meta["runner"]["ep_length"]) > 0
-    resumed = train("InvertedPendulum-v4", cfg, 5, run_dir=run, resume=True, log=None, eval_episodes=2)
+    resumed = algos.train(algo, "InvertedPendulum-v4", cfg, 5, run_dir=run, resume=True, log=None, eval_episodes=2)
     assert resumed["finished"]
     np.testing.assert_array_equal(resumed["agent"].params.data, full["agent"].params.data)
     assert resumed["episodes"] == full["episodes"]
     assert _strip(resumed["curve"]) == _strip(full["curve"])
     assert resumed["eval_returns"] == full["eval_returns"]
     with pytest.raises(CheckpointMismatch, match="noise"):
-        train("InvertedPendulum-v4", A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10), 5,
-              run_dir=run, resume=True, log=None)
+        algos.train(algo, "InvertedPendulum-v4", A2CConfig(total_steps=40 * 80, hidden=(8, 8), log_every=10), 5,
+                    run_dir=run, resume=True, log=None)

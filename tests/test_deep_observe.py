@@ -75,11 +75,12 @@ def test_unknown_task_or_setting_is_one_line():
 
 def test_ppo_trains_on_positions_with_noise_and_records_it():
     from rvf_tabular.deep.common import run_signature
-    from rvf_tabular.deep.ppo import PPOConfig, train
+    from rvf_tabular.deep import algos
+    from rvf_tabular.deep.ppo import PPOConfig
 
     cfg = PPOConfig(total_steps=2 * 256, num_steps=256, num_minibatches=4, update_epochs=1,
                     observe="positions", noise=0.1)
-    res = train("Hopper-v4", cfg, seed=0, log=None)
+    res = algos.train("ppo", "Hopper-v4", cfg, 0, log=None)
     assert res["agent"].params.data.size > 0 and res["obs_norm"].rms.mean.shape == (5,)
     assert res["signature"]["config"]["observe"] == "positions"
     # "all" is left out of the signature, so checkpoints made before the option existed still match
@@ -91,8 +92,10 @@ def test_ppo_trains_on_positions_with_noise_and_records_it():
 def test_cli_and_sweep_name_and_check_the_setting(tmp_path, capsys):
     from experiments import mujoco, mujoco_sweep
 
-    assert mujoco.run_name("Hopper-v4", "rppo", 0.0, 2, "positions") == "Hopper-v4_rppo_positions_noise0_seed2"
-    assert mujoco.run_name("Hopper-v4", "rppo", 0.1, 2) == "Hopper-v4_rppo_noise0.1_seed2"
+    from rvf_tabular.deep.runs import run_name
+
+    assert run_name("Hopper-v4", "rppo", 0.0, 2, "positions") == "Hopper-v4_rppo_positions_noise0_seed2"
+    assert run_name("Hopper-v4", "rppo", 0.1, 2) == "Hopper-v4_rppo_noise0.1_seed2"
     spec = mujoco_sweep.build_specs(["Hopper-v4"], ["ppo"], [0.0], [0], 2048, 5, 0, "positions")[0]
     assert mujoco_sweep.run_name(spec) == "Hopper-v4_ppo_positions_noise0_seed0"
     assert mujoco_sweep.run_argv(spec, "x", False)[-3:-1] == ["--observe", "positions"]

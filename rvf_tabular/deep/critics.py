@@ -2,8 +2,8 @@
 
 A PPO-family algorithm is a name plus a critic class: ``ppo`` -> ``MLPCritic``, ``rppo`` ->
 ``rppo.RecurrentCritic`` (the table ``algos``). A run's checkpoint records the name, and
-``algos.critic_class`` gives the class back from it, so ``ppo.restore_agent(checkpoint)`` needs
-nothing else. ``algos.register_critic`` adds an algorithm of your own; ``ppo.train(..., algo=NAME)``
+``algos.critic_class`` gives the class back from it, so ``algos.restore_agent(checkpoint)`` needs
+nothing else. ``algos.register_critic`` adds an algorithm of your own; ``algos.train(NAME, ...)``
 and ``experiments.mujoco --algo NAME`` then train it.
 """
 from __future__ import annotations
@@ -12,7 +12,8 @@ from typing import Protocol
 
 import numpy as np
 
-from .losses import clipped_value_loss, gae_advantages
+from ..core.returns import gae
+from .losses import clipped_value_loss
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 
 __all__ = ["Critic", "MLPCritic"]
@@ -85,8 +86,8 @@ class MLPCritic:
     def targets(self, ro, cfg):
         """A = GAE over V; R = A + V; the value loss is clipped around the rollout's V."""
         v = ro.heads[:, 0].astype(np.float64)
-        adv = gae_advantages(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
-                             cfg.gamma, cfg.gae_lambda, cfg.truncation)
+        adv = gae(ro.rewards, v, ro.next_heads[:, 0], ro.terminated, ro.truncated,
+                  cfg.gamma, cfg.gae_lambda, cfg.truncation)
         return adv, adv + v, v
 
     def loss_and_grad(self, obs, loss_fn, scale: float):

@@ -5,58 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pyplot", "STYLE", "COLORS", "MARKERS", "band", "steps_in_millions", "legend_outside",
-           "robust_ylim", "label_for", "mathify", "legend_below", "color_for", "marker_for"]
+__all__ = ["pyplot", "STYLE", "band", "steps_in_millions", "legend_outside", "robust_ylim", "mathify",
+           "legend_below"]
 
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 8,
          "axes.spines.top": False, "axes.spines.right": False, "axes.grid": True, "grid.alpha": 0.25,
          "axes.formatter.useoffset": False, "figure.dpi": 100, "savefig.bbox": "tight"}
-
-# one colour and marker per method, everywhere
-COLORS = {"true_online_td_lambda": "tab:olive", "lambda_return": "tab:orange", "ppo": "tab:blue", "rppo": "tab:red", "rppo-separate": "tab:orange", "td0": "tab:blue",
-          "td_lambda": "tab:green", "true_online": "tab:olive", "rtd": "tab:red", "ortd": "tab:purple",
-          "gru": "tab:brown", "ptd": "tab:cyan", "etd": "tab:pink", "lstd": "tab:gray",
-          "ppo_large": "tab:cyan", "gru_ppo_window": "tab:brown", "gru_ppo_episode": "tab:pink",
-          "a2c": "tab:gray", "ra2c": "tab:purple", "td_lambda_sd": "seagreen", "lstd_lambda": "tab:gray",
-          "etd:interest=variable": "tab:pink", "etd:interest=fixed": "goldenrod",
-          "rtd:beta_features=observation_type": "darkred", "rtd:lam=0.9:view=offline": "salmon",
-          "ortd:lam=0.9:view=offline": "orchid", "mc": "black",
-          "rtd_vbeta": "darkred"}
-MARKERS = {"true_online_td_lambda": "v", "lambda_return": "<", "ppo": "o", "rppo": "s", "rppo-separate": "D", "td0": "o", "td_lambda": "^", "true_online": "v",
-           "rtd": "s", "ortd": "D", "gru": "x", "ptd": "P", "etd": "*", "lstd": ".", "ppo_large": "^",
-           "gru_ppo_window": "x", "gru_ppo_episode": "+", "a2c": "v", "ra2c": "P", "td_lambda_sd": "^",
-           "lstd_lambda": ".", "etd:interest=variable": "*", "etd:interest=fixed": "X",
-           "rtd:beta_features=observation_type": "s", "rtd:lam=0.9:view=offline": "d",
-           "ortd:lam=0.9:view=offline": "d", "mc": "o"}
-_LABELS = {"ppo": "PPO", "rppo": "R-PPO", "rppo-separate": "R-PPO (separate clip)", "td0": "TD(0)",
-           "td_lambda": r"TD($\lambda$)", "true_online": r"true online TD($\lambda$)",
-           "true_online_td_lambda": r"true online TD($\lambda$)", "lambda_return": r"offline $\lambda$-return", "rtd": "RTD",
-           "ortd": "O-RTD", "gru": "GRU", "ptd": "PTD", "etd": r"ETD($\lambda$)", "lstd": r"LSTD($\lambda$)",
-           "ppo_large": "PPO (larger net)", "gru_ppo_window": "GRU-policy PPO (5-step BPTT)",
-           "gru_ppo_episode": "GRU-policy PPO (whole episodes)", "a2c": "A2C", "ra2c": "R-A2C"}
-
-
-def color_for(method: str, index: int = 0) -> str:
-    """The colour of a method or method spec (``name:key=value``): its own, its learner's, or the
-    ``index``-th of matplotlib's tab10 cycle for a method without one (a user's learner)."""
-    if method in COLORS:
-        return COLORS[method]
-    base = method.split(":")[0]
-    if ":" not in method and base in COLORS:
-        return COLORS[base]
-    cycle = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
-             "tab:gray", "tab:olive", "tab:cyan")
-    return cycle[index % len(cycle)]
-
-
-def marker_for(method: str) -> str | None:
-    """The marker of a method or method spec (its own, else its learner's, else None)."""
-    return MARKERS.get(method, MARKERS.get(method.split(":")[0]))
-
-
-def label_for(method: str) -> str:
-    """The figure label of a method name (the name itself if unknown)."""
-    return _LABELS.get(method, method)
 
 
 def pyplot():
@@ -80,17 +34,17 @@ def plain_log_labels(ax, axis: str = "y") -> None:
     a.set_minor_formatter(ticker.NullFormatter())
 
 
-def band(ax, x, mean, se=None, *, method: str = "", label=None, style=None, color=None, marker=None,
-         n_markers: int = 8):
+def band(ax, x, mean, se=None, *, label=None, style=None, color=None, marker=None, n_markers: int = 8):
     """Plot mean(x) with a +-1 s.e. band; markers every len(x)/n_markers points (for print in grey).
-    ``style``: a ``learners.Style`` (colour, marker, line style); ``color`` / ``marker`` override it."""
+    ``style``: the method's ``learners.Style`` (colour, marker, line style; a method's style and label
+    come from its registration, never from a table here); ``color`` / ``marker`` override it."""
     x, mean = np.asarray(x, float), np.asarray(mean, float)
     linestyle = "-" if style is None else style.linestyle
-    color = color or (style.color if style is not None else COLORS.get(method))
-    marker = marker or (style.marker if style is not None else MARKERS.get(method))
+    color = color or (None if style is None else style.color)
+    marker = marker or (None if style is None else style.marker)
     every = max(1, len(x) // n_markers)
     line, = ax.plot(x, mean, color=color, marker=marker, markevery=every, ms=4, lw=1.3, linestyle=linestyle,
-                    label=label if label is not None else label_for(method))
+                    label=label)
     if se is not None:
         se = np.nan_to_num(np.asarray(se, float), nan=0.0)
         ax.fill_between(x, mean - se, mean + se, color=line.get_color(), alpha=0.2, lw=0)

@@ -6,6 +6,7 @@ import pytest
 from rvf_tabular import evaluate
 from rvf_tabular.processes.envs import y_chain
 from rvf_tabular.learners.rtd import RTDConfig, rtd
+from rvf_tabular.learners.settings import Real
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 from tests.learner_calls import td_lambda
 
@@ -296,6 +297,8 @@ def _steps(hyper, B, gamma):
      r"learner 'x2b': task_params names \['lam'\], which are not in defaults"),
     (lambda L: L("x2c", "x", _steps, defaults={"alpha": 0.1}, per_state=("beta",)), ValueError,
      r"learner 'x2c': per_state names \['beta'\], which are not in defaults"),
+    (lambda L: L("x2d", "x", _steps, defaults={"alpha": -0.1}, allowed={"alpha": Real(0.0, None)}), ValueError,
+     r"method x2d: alpha must be a number >= 0, got -0.1"),
     (lambda L: L("x3", None, _steps), ValueError, "label must be a non-empty string, got None"),
     (lambda L: L("x4", "x", _steps, stream_hyper="alpha"), TypeError, "stream_hyper must be a tuple of setting names"),
     (lambda L: L("x5", "x", _fn_no_policy), TypeError, "must be a step factory"),

@@ -45,7 +45,7 @@ import inspect
 from dataclasses import dataclass, field, replace as _replace
 from typing import Callable
 
-from .settings import Setting
+from .settings import Setting, check_settings
 
 __all__ = ["Style", "Protocol", "Variant", "Kernel", "episode_kernel", "Learner", "LEARNERS", "EARLIER_NAMES", "register_learner",
            "get_learner", "learner_names", "is_builtin", "mark_builtins", "style_of", "PREDICTS", "DEFAULT_GRID",
@@ -237,6 +237,7 @@ class Learner:
         names("allowed", self.allowed)
         if not all(isinstance(v, Setting) for v in self.allowed.values()):
             raise TypeError(f"allowed must map setting names to settings.Setting kinds, got {self.allowed!r:.80}")
+        check_settings(self.name, self.allowed, self.defaults)          # the defaults are allowed values
         _check_grid(self.name, "search", self.search, known)
         for suffix, v in self.variants.items():
             if not isinstance(v, Variant):

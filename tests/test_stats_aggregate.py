@@ -1,9 +1,12 @@
 """rvf_tabular.core.stats aggregates (Agarwal et al. 2021): IQM, stratified bootstrap intervals, probability of
 improvement, performance profiles, each checked against cases worked out by hand; Welch's dof against scipy."""
 import itertools
+import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as hs
 from scipy import stats as st
 
 from rvf_tabular.core import stats
@@ -151,3 +154,126 @@ def test_welch_degrees_of_freedom_match_scipy(a, b):
     w = stats.welch_test(a, b)
     assert w["dof"] == pytest.approx(float(ref.df), rel=1e-12)
     assert w["t"] == pytest.approx(ref.statistic, rel=1e-12) and w["p"] == pytest.approx(ref.pvalue, rel=1e-12)
+
+
+# ---- balanced_iqm computed directly, against the algorithm it replaced ---------------------------------
+def reference_balanced_iqm(tasks):
+    """The earlier ``balanced_iqm``: every task's runs repeated up to the least common multiple L of the
+    counts (as int64 counts), the IQM of the T L values as an exact weighted trim of the sorted runs.
+    It overflows int64 once L T does (nine tasks of 101-139 runs)."""
+    sizes = [x.shape[-1] for x in tasks]
+    values = np.concatenate(tasks, axis=-1)
+    if len(set(sizes)) == 1:
+        n = values.shape[-1]
+        k = n // 4
+        return np.sort(values, axis=-1)[..., k:n - k].mean(axis=-1)
+    lcm = math.lcm(*sizes)
+    m = lcm * len(sizes)
+    k = m // 4
+    counts = np.concatenate([np.full(n, lcm // n, dtype=np.int64) for n in sizes])
+    order = np.argsort(values, axis=-1, kind="stable")
+    v, c = np.take_along_axis(values, order, axis=-1), counts[order]
+    upper = np.cumsum(c, axis=-1)
+    kept = np.clip(np.minimum(upper, m - k) - np.maximum(upper - c, k), 0, None)
+    return (v * kept).sum(axis=-1) / (m - 2 * k)
+
+
+def exact_balanced_iqm(tasks) -> Fraction:
+    """The weighted trim in rational arithmetic: run weight 1/n_t, floor(L T / 4) / L cut off each end."""
+    sizes = [len(x) for x in tasks]
+    L, T = math.lcm(*sizes), len(sizes)
+    cut = Fraction((L * T) // 4, L)
+    runs = sorted((Fraction(float(v)), Fraction(1, n)) for x, n in zip(tasks, sizes) for v in x)
+    total, below, acc = Fraction(T), Fraction(0), Fraction(0)
+    for v, w in runs:
+        kept = max(min(below + w, total - cut) - max(below, cut), Fraction(0))
+        acc += v * kept
+        below += w
+    return acc / (total - 2 * cut)
+
+
+# values from a small set, so that ties (also across tasks and at the quarter boundaries) are common
+_VALUE = hs.one_of(hs.integers(-3, 3).map(float), hs.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False))
+
+
+@pytest.mark.bitwise
+@settings(max_examples=400)
+@given(sizes=hs.lists(hs.integers(1, 24), min_size=1, max_size=6), data=hs.data())
+def test_balanced_iqm_is_the_earlier_algorithm_to_the_bit_for_any_counts(sizes, data):
+    """Equal counts (the pooled IQM) and unequal ones: the same floats as the repeated-runs algorithm,
+    which does the same operations on the same arrays (one product per run, one sum in sorted order,
+    one division), so equality holds on any machine."""
+    tasks = [np.array(data.draw(hs.lists(_VALUE, min_size=n, max_size=n))) for n in sizes]
+    got, ref = stats.balanced_iqm(tasks), float(reference_balanced_iqm(tasks))
+    assert got == ref or (got != got and ref != ref), (sizes, got, ref)
+    assert np.signbit(got) == np.signbit(ref)
+
+
+@pytest.mark.bitwise
+@settings(max_examples=60)
+@given(sizes=hs.lists(hs.integers(1, 12), min_size=2, max_size=5), seed=hs.integers(0, 2**16))
+def test_balanced_iqm_of_bootstrap_resamples_is_the_earlier_algorithm_to_the_bit(sizes, seed):
+    rng = np.random.default_rng(seed)
+    tasks = [rng.integers(-2, 3, size=n).astype(float) + rng.choice([0.0, 0.5], size=n) for n in sizes]
+    ix = stats.stratified_bootstrap_indices(sizes, 300, seed)
+    resamples = [x[i] for x, i in zip(tasks, ix)]
+    np.testing.assert_array_equal(stats._balanced_iqm_last_axis(resamples), reference_balanced_iqm(resamples))
+    r = stats.iqm_ci(tasks, n_resamples=300, seed=seed)
+    assert r["iqm"] == float(reference_balanced_iqm(tasks))
+
+
+def test_balanced_iqm_takes_counts_whose_least_common_multiple_passes_int64():
+    rng = np.random.default_rng(11)
+    tasks = [rng.normal(size=n) for n in (101, 103, 107, 109, 113, 127, 131, 137, 139)]
+    assert math.lcm(*[x.size for x in tasks]) * len(tasks) > np.iinfo(np.int64).max
+    with pytest.raises(OverflowError):
+        reference_balanced_iqm(tasks)                    # what the repeated-runs algorithm did
+    got = stats.balanced_iqm(tasks)
+    assert got == pytest.approx(float(exact_balanced_iqm(tasks)), rel=1e-13, abs=1e-15)
+    r = stats.iqm_ci(tasks, n_resamples=200, seed=0)
+    assert r["iqm"] == got and r["ci"][0] <= got <= r["ci"][1]
+
+
+@settings(max_examples=100)
+@given(sizes=hs.lists(hs.integers(1, 9), min_size=2, max_size=4), seed=hs.integers(0, 2**16))
+def test_balanced_iqm_is_the_weighted_trim_in_exact_arithmetic(sizes, seed):
+    rng = np.random.default_rng(seed)
+    tasks = [rng.integers(-3, 4, size=n).astype(float) for n in sizes]
+    assert stats.balanced_iqm(tasks) == pytest.approx(float(exact_balanced_iqm(tasks)), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: stats.iqm_ci([[1.0, 2.0]], n_resamples=True), "n_resamples must be an integer >= 1, got True"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], n_resamples=0), "n_resamples must be an integer >= 1, got 0"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], n_resamples=2.5), "n_resamples must be an integer >= 1, got 2.5"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], seed=-1), "seed must be an integer >= 0, got -1"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], level=1.5), r"level must be a number in \(0, 1\), got 1.5"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], level="0.9"), "level must be a number"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], indices=[np.array([[0.0, 1.0]])]), r"indices\[0\] must be .* integer"),
+    (lambda: stats.iqm_ci([[1.0, 2.0]], indices=np.array([[[0, 1]]])), "indices must be a list"),
+    (lambda: stats.probability_of_improvement_ci([[1.0]], [[2.0]], n_resamples=False), "n_resamples"),
+    (lambda: stats.probability_of_improvement_ci([[1.0]], [[2.0]], indices=[1]), "indices must be a pair"),
+    (lambda: stats.performance_profile_band([[1.0]], [0.5], n_resamples=True), "n_resamples"),
+    (lambda: stats.stratified_bootstrap_indices([2, 2.5], 3, 0), r"sizes\[1\] must be an integer >= 1, got 2.5"),
+    (lambda: stats.stratified_bootstrap_indices([2, True], 3, 0), r"sizes\[1\] must be an integer >= 1"),
+    (lambda: stats.stratified_bootstrap_indices([], 3, 0), "sizes must be a non-empty list"),
+    (lambda: stats.balanced_iqm(np.ones((3, 4))), "samples must be a non-empty list of per-task samples"),
+    (lambda: stats.balanced_iqm([[1.0], []]), r"samples\[1\] must hold at least one run"),
+    (lambda: stats.balanced_iqm([[1.0], [[2.0]]]), r"samples\[1\] must be a 1-d sample"),
+    (lambda: stats.balanced_iqm([[1.0], [np.inf]]), r"samples\[1\] must hold finite numbers"),
+    (lambda: stats.iqm(["1", "2"]), "x must be a number or an array of numbers"),
+    (lambda: stats.iqm([True, False]), "x must be a number or an array of numbers"),
+    (lambda: stats.summary([1.0, 1j]), "x must be a number or an array of numbers"),
+    (lambda: stats.mean_and_se(np.ones((2, 3)), axis=2), r"axis must be an integer in \[-2, 1\], got 2"),
+    (lambda: stats.mean_and_se(np.ones((2, 3)), axis=True), "axis must be an integer"),
+    (lambda: stats.confidence_interval([1.0, 2.0], level=0), r"level must be a number in \(0, 1\)"),
+    (lambda: stats.t_critical(0.0), "dof must be a number > 0, got 0.0"),
+    (lambda: stats.t_critical(3.0, level=float("nan")), "level must be a number"),
+    (lambda: stats.performance_profile([[1.0]], [np.nan]), "taus must be a non-empty 1-d array"),
+    (lambda: stats.welch_test([1.0, np.nan], [1.0, 2.0]), "a must hold finite numbers"),
+    (lambda: stats.paired_difference([1.0, 2.0], [1.0]), "paired samples of the same length"),
+])
+def test_statistics_refuse_bad_inputs_in_one_line(call, message):
+    with pytest.raises(ValueError, match=message) as exc:
+        call()
+    assert "\n" not in str(exc.value)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["numbers", "check_scalar", "check_rate", "check_features", "state_table", "PER_STATE_UPPER"]
+__all__ = ["numbers", "check_scalar", "check_int", "check_rate", "check_features", "state_table", "PER_STATE_UPPER"]
 
 #: the largest value each per-state parameter may take (None: no upper limit)
 PER_STATE_UPPER = {"beta": 1.0, "lam": 1.0, "interest": None}
@@ -25,13 +25,31 @@ def numbers(name: str, value) -> np.ndarray:
     return arr.astype(np.float64)
 
 
-def check_scalar(name: str, value, lo: float, hi: float | None = None) -> float:
-    """A finite number in ``[lo, hi]``; one ``ValueError`` naming ``name`` otherwise."""
+def check_scalar(name: str, value, lo: float, hi: float | None = None, *, open_interval: bool = False) -> float:
+    """A finite number in ``[lo, hi]`` (``open_interval``: in ``(lo, hi)``); one ``ValueError`` naming
+    ``name`` otherwise."""
     arr = numbers(name, value)
-    if arr.ndim != 0 or not np.isfinite(arr) or arr < lo or (hi is not None and arr > hi):
-        allowed = f"[{lo:g}, {hi:g}]" if hi is not None else f">= {lo:g}"
-        raise ValueError(f"{name} must be a number in {allowed}, got {value!r:.60}")
+    if arr.ndim != 0 or not np.isfinite(arr) or (arr <= lo if open_interval else arr < lo) \
+            or (hi is not None and (arr >= hi if open_interval else arr > hi)):
+        if hi is None:
+            allowed = f"> {lo:g}" if open_interval else f">= {lo:g}"
+        else:
+            allowed = f"in ({lo:g}, {hi:g})" if open_interval else f"in [{lo:g}, {hi:g}]"
+        raise ValueError(f"{name} must be a number {allowed}, got {value!r:.60}")
     return float(arr)
+
+
+def check_int(name: str, value, lo: int | None = None, hi: int | None = None) -> int:
+    """An integer (a Python or NumPy integer, not a bool) in ``[lo, hi]`` (either bound may be None);
+    one ``ValueError`` naming ``name`` and what is allowed otherwise."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not ok or (lo is not None and value < lo) or (hi is not None and value > hi):
+        if lo is not None and hi is not None:
+            allowed = f"in [{lo}, {hi}]"
+        else:
+            allowed = f">= {lo}" if lo is not None else (f"<= {hi}" if hi is not None else "")
+        raise ValueError(f"{name} must be an integer {allowed}".rstrip() + f", got {value!r:.60}")
+    return int(value)
 
 
 def check_rate(name: str, value, batch: int, upper: float | None = None) -> np.ndarray:

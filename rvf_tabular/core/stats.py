@@ -23,19 +23,31 @@ import math
 
 import numpy as np
 
+from .checks import check_int, check_scalar, numbers
+
 __all__ = ["summary", "standard_error", "confidence_interval", "paired_difference", "welch_test", "t_critical",
            "mean_and_se", "iqm", "balanced_iqm", "stratified_bootstrap_indices", "percentile_interval", "iqm_ci",
            "probability_of_improvement", "probability_of_improvement_ci", "performance_profile",
            "performance_profile_band"]
 
 
-def _sample(x, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim != 1:
-        raise ValueError(f"{name} must be a 1-d sample, got shape {a.shape}")
+def _level(level) -> float:
+    """The level of an interval: a number in (0, 1)."""
+    return check_scalar("level", level, 0.0, 1.0, open_interval=True)
+
+
+def _finite(a: np.ndarray, name: str) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must hold finite numbers (exclude diverged runs first), got {a[~np.isfinite(a)][:3]}")
     return a
+
+
+def _sample(x, name: str) -> np.ndarray:
+    """A 1-d sample of finite real numbers (strings, booleans and complex numbers refused)."""
+    a = numbers(name, x)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be a 1-d sample, got shape {a.shape}")
+    return _finite(a, name)
 
 
 def mean_and_se(x, axis: int = 0):
@@ -44,11 +56,11 @@ def mean_and_se(x, axis: int = 0):
     se = s / sqrt(n) with the Bessel-corrected s (``scipy.stats.sem``'s formula); ``se`` is None for n < 2 and
     both are None for n = 0. Every entry must be finite (diverged runs are left out by the caller).
     """
-    a = np.asarray(x, dtype=np.float64)
+    a = numbers("x", x)
     if a.ndim == 0:
         raise ValueError(f"x must have an axis of samples, got a scalar {float(a)!r}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("x must hold finite numbers (exclude diverged runs first)")
+    axis = check_int("axis", axis, -a.ndim, a.ndim - 1)
+    _finite(a, "x")
     n = a.shape[axis]
     if n == 0:
         return None, None
@@ -91,8 +103,7 @@ def summary(x) -> dict:
 
 def confidence_interval(x, level: float = 0.95) -> tuple[float, float] | None:
     """Student-t interval mean -+ t_{(1+level)/2, n-1} se; None below two values."""
-    if not 0 < level < 1:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    level = _level(level)
     a = _sample(x, "x")
     if a.size < 2:
         return None
@@ -113,7 +124,8 @@ def paired_difference(a, b) -> dict:
 
 def t_critical(dof: float, level: float = 0.05) -> float:
     """The two-sided critical value of Student's t at ``dof`` degrees of freedom and significance ``level``."""
-    return _t_quantile(1.0 - level / 2.0, dof)
+    dof = check_scalar("dof", dof, 0.0, open_interval=True)
+    return _t_quantile(1.0 - _level(level) / 2.0, dof)
 
 
 def welch_test(a, b) -> dict:
@@ -163,24 +175,97 @@ def _balanced_iqm_last_axis(tasks: list[np.ndarray]) -> np.ndarray:
     values = np.concatenate(tasks, axis=-1)
     if len(set(sizes)) == 1:              # equal counts: the pooled IQM's own operations, so the same bits
         return _iqm_last_axis(values)
-    lcm = math.lcm(*sizes)
-    m = lcm * len(sizes)                                       # the T*L repeated values
+    return _weighted_iqm(values, sizes)
+
+
+def _weighted_iqm(values: np.ndarray, sizes: list[int]) -> np.ndarray:
+    """The interquartile mean of ``values (..., N)`` (the tasks' runs side by side, ``sizes`` runs each)
+    in which every task weighs the same: a run of task t weighs 1/n_t, the T tasks weigh T in all, and
+    a quarter of that weight (rounded down to a multiple of 1/L, L the least common multiple of the
+    counts: the floor(m/4) of ``iqm`` over the m = T L values of the runs each repeated L/n_t times)
+    is cut off each end of the sorted runs, a boundary run keeping the part of its weight inside.
+
+    Computed directly, for any counts: in units of 1/L a run weighs c_t = L/n_t, the runs up to sorted
+    position i weigh U_i, and with k = floor(m/4) run i keeps ``clip(min(U_i, m - k) - max(U_i - c_i,
+    k), 0)``: nothing before the first position p with U_p > k (4 U_p > m), c_i strictly between p and
+    the first position q with U_q >= m - k (4 U_q >= 3 m), and at p and q the parts inside. Only p, q
+    and the two boundary weights need exact arithmetic; they are found from the float cumulative weights
+    of the runs and, where a float is too close to call, the exact integer weight (Python integers, so
+    L may be any size). The floats summed are those of the runs repeated L/n_t times (each kept weight
+    as a float, in the sorted order, one sum and one division), so the result is that IQM to the bit."""
+    T, N = len(sizes), values.shape[-1]
+    L = math.lcm(*sizes)                      # Python integers: exact for any counts
+    m = L * T
     k = m // 4
-    counts = np.concatenate([np.full(n, lcm // n, dtype=np.int64) for n in sizes])
+    per_task = [L // n for n in sizes]        # a run's weight, in units of 1/L
+    task = np.repeat(np.arange(T), sizes)
     order = np.argsort(values, axis=-1, kind="stable")
-    v, c = np.take_along_axis(values, order, axis=-1), counts[order]
-    upper = np.cumsum(c, axis=-1)                              # copies of value i fill [upper - c, upper)
-    kept = np.clip(np.minimum(upper, m - k) - np.maximum(upper - c, k), 0, None)
-    return (v * kept).sum(axis=-1) / (m - 2 * k)
+    v = np.take_along_axis(values, order, axis=-1)
+    tk = task[order].reshape(-1, N)           # the task of each sorted run, one row per sample
+    # Q: the cumulative weight in task units (float); |4 Q - 4 Q_exact| <= tol (a bound on the rounding)
+    Q = np.cumsum((1.0 / np.asarray(sizes, dtype=np.float64))[tk], axis=-1)
+    tol = 16.0 * (N + 2) * np.finfo(np.float64).eps * T
+    exact = _ExactWeights(tk, per_task)
+    p = exact.first(4.0 * Q - T, tol, lambda U: 4 * U > m)             # U_p > k
+    q = exact.first(4.0 * Q - 3 * T, tol, lambda U: 4 * U >= 3 * m)    # U_q >= m - k
+    kept = np.zeros(tk.shape)
+    col = np.arange(N)
+    inside = (col > p[:, None]) & (col < q[:, None])
+    kept[inside] = np.array([float(c) for c in per_task])[tk][inside]
+    rows = np.arange(tk.shape[0])
+    same = p == q
+    at_p = exact.weight(rows, p)
+    kept[rows, p] = [float(m - 2 * k) if s_ else float(u - k) for s_, u in zip(same, at_p)]
+    r = rows[~same]
+    if r.size:
+        kept[r, q[r]] = [float(m - k - u) for u in exact.weight(r, q[r] - 1)]
+    return (v * kept.reshape(v.shape)).sum(axis=-1) / float(m - 2 * k)
+
+
+class _ExactWeights:
+    """Exact cumulative weights ``U`` (Python integers, units of 1/L) of sorted runs, ``tk (R, N)`` their
+    tasks and ``per_task`` a run's weight per task."""
+
+    def __init__(self, tk: np.ndarray, per_task: list[int]):
+        self.tk, self.per_task = tk, np.array(per_task, dtype=object)
+
+    def weight(self, rows: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """``U`` at ``pos`` of each of ``rows``: the weight of the runs up to and including it."""
+        sub = self.tk[rows]
+        upto = np.arange(sub.shape[1]) <= pos[:, None]
+        counts = np.stack([((sub == t) & upto).sum(axis=1) for t in range(self.per_task.size)], axis=1)
+        return (counts.astype(object) * self.per_task).sum(axis=1)
+
+    def first(self, d: np.ndarray, tol: float, holds) -> np.ndarray:
+        """Per row, the first position where ``holds(U)`` (monotone in the position, true at the end),
+        given its float estimate ``d`` (> 0 where it holds, < 0 where not, off by at most ``tol``): the
+        first position whose ``d`` is beyond ``-tol``, or the first where the exact weight says so."""
+        lo = np.argmax(d >= -tol, axis=1)
+        hi = np.argmax(d > tol, axis=1)               # holds for certain at hi
+        pos = hi.copy()
+        open_ = lo < hi
+        step = 0
+        while open_.any():
+            r = np.flatnonzero(open_)
+            at = lo[r] + step
+            yes = np.array([bool(holds(u)) for u in self.weight(r, at)], dtype=bool)
+            pos[r[yes]] = at[yes]
+            open_[r[yes]] = False
+            step += 1
+            open_ &= lo + step < hi
+        return pos
 
 
 def balanced_iqm(samples) -> float:
-    """IQM over tasks with every task weighing the same: each task's runs are repeated up to the least
-    common multiple L of the run counts (a run of task t counts L/n_t times) and ``iqm`` is taken of
-    the T*L values. With the same number of runs on every task (Agarwal et al.'s setting, a runs x
-    tasks score matrix) it is ``iqm`` of the pooled runs; without it, a pooled IQM would weigh a task
-    by its number of runs, and two methods with other run counts per task would be scored on other
-    mixtures of tasks. ``samples``: a list of per-task 1-d score arrays."""
+    """IQM over tasks with every task weighing the same: a weighted interquartile mean in which a run
+    of task t weighs 1/n_t, with a quarter of the total weight cut off each end of the sorted runs
+    (fractional weights at the boundaries). It is ``iqm`` of the runs repeated up to the least common
+    multiple L of the run counts (a run of task t counted L/n_t times, T*L values), computed without
+    repeating them, so any run counts work (``_weighted_iqm``). With the same number of runs on every
+    task (Agarwal et al.'s setting, a runs x tasks score matrix) it is ``iqm`` of the pooled runs, to
+    the bit; without it, a pooled IQM would weigh a task by its number of runs, and two methods with
+    other run counts per task would be scored on other mixtures of tasks. ``samples``: a list of
+    per-task 1-d score arrays."""
     return float(_balanced_iqm_last_axis(_tasks(samples, "samples")))
 
 
@@ -189,21 +274,19 @@ def stratified_bootstrap_indices(sizes, n_resamples: int, seed: int) -> list[np.
     run indices drawn uniformly with replacement from 0..n_t-1, independently per task (each resample
     keeps every task's number of runs; runs are never moved between tasks). One Generator,
     ``numpy.random.default_rng(seed)``, draws the tasks in order, so a rerun is bit-identical."""
-    sizes = [int(n) for n in sizes]
-    if not sizes or min(sizes) < 1:
-        raise ValueError(f"sizes must be a non-empty list of run counts >= 1, got {sizes}")
-    if not isinstance(n_resamples, (int, np.integer)) or n_resamples < 1:
-        raise ValueError(f"n_resamples must be an integer >= 1, got {n_resamples!r}")
-    rng = np.random.default_rng(seed)
-    return [rng.integers(0, n, size=(int(n_resamples), n)) for n in sizes]
+    if isinstance(sizes, (str, bytes)) or not hasattr(sizes, "__len__") or len(sizes) == 0:
+        raise ValueError(f"sizes must be a non-empty list of run counts >= 1, got {sizes!r:.60}")
+    sizes = [check_int(f"sizes[{i}]", n, 1) for i, n in enumerate(sizes)]
+    n_resamples = check_int("n_resamples", n_resamples, 1)
+    rng = np.random.default_rng(check_int("seed", seed, 0))
+    return [rng.integers(0, n, size=(n_resamples, n)) for n in sizes]
 
 
 def percentile_interval(distribution, level: float = 0.95) -> tuple[float, float]:
     """The percentile bootstrap interval: the (1 - level)/2 and (1 + level)/2 quantiles of the bootstrap
     distribution, with linear interpolation between order statistics (``numpy.quantile``'s default:
     the q-quantile of sorted d_1..d_B is d_(j) + f (d_(j+1) - d_(j)) with j + f = 1 + q (B - 1))."""
-    if not 0 < level < 1:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    level = _level(level)
     d = _sample(distribution, "distribution")
     if d.size == 0:
         raise ValueError("distribution must hold at least one value")
@@ -212,14 +295,16 @@ def percentile_interval(distribution, level: float = 0.95) -> tuple[float, float
 
 
 def _check_indices(indices, tasks, name: str) -> list[np.ndarray]:
-    if len(indices) != len(tasks):
-        raise ValueError(f"{name} must hold one index array per task ({len(tasks)}), got {len(indices)}")
+    if isinstance(indices, np.ndarray) or not isinstance(indices, (list, tuple)) or len(indices) != len(tasks):
+        got = len(indices) if isinstance(indices, (list, tuple)) else type(indices).__name__
+        raise ValueError(f"{name} must be a list of one index array per task ({len(tasks)}), got {got}")
     out = []
     for t, (ix, x) in enumerate(zip(indices, tasks)):
         ix = np.asarray(ix)
-        if ix.ndim != 2 or ix.shape[1] != x.size or (ix.size and (ix.min() < 0 or ix.max() >= x.size)):
-            raise ValueError(f"{name}[{t}] must be a (n_resamples, {x.size}) array of run indices in "
-                             f"[0, {x.size}), got shape {ix.shape}")
+        if ix.ndim != 2 or ix.shape[0] < 1 or ix.shape[1] != x.size or not np.issubdtype(ix.dtype, np.integer) \
+                or ix.min() < 0 or ix.max() >= x.size:
+            raise ValueError(f"{name}[{t}] must be a (n_resamples, {x.size}) integer array of run indices in "
+                             f"[0, {x.size}), n_resamples >= 1, got {ix.dtype} of shape {ix.shape}")
         out.append(ix)
     if len({ix.shape[0] for ix in out}) != 1:
         raise ValueError(f"{name} must have the same number of resamples for every task")
@@ -238,6 +323,7 @@ def iqm_ci(samples, level: float = 0.95, n_resamples: int = 10000, seed: int = 0
     "n_resamples", "level"}.
     """
     tasks = _tasks(samples, "samples")
+    level, n_resamples, seed = _level(level), check_int("n_resamples", n_resamples, 1), check_int("seed", seed, 0)
     if indices is None:
         indices = stratified_bootstrap_indices([x.size for x in tasks], n_resamples, seed)
     indices = _check_indices(indices, tasks, "indices")
@@ -275,6 +361,9 @@ def probability_of_improvement_ci(x_samples, y_samples, level: float = 0.95, n_r
     xs, ys = _tasks(x_samples, "x_samples"), _tasks(y_samples, "y_samples")
     if len(xs) != len(ys):
         raise ValueError(f"x_samples and y_samples must cover the same tasks, got {len(xs)} and {len(ys)}")
+    level, n_resamples, seed = _level(level), check_int("n_resamples", n_resamples, 1), check_int("seed", seed, 0)
+    if indices is not None and (not isinstance(indices, (list, tuple)) or len(indices) != 2):
+        raise ValueError("indices must be a pair (X's per-task index arrays, Y's)")
     if indices is None:
         both = stratified_bootstrap_indices([x.size for x in xs] + [y.size for y in ys], n_resamples, seed)
         indices = (both[:len(xs)], both[len(xs):])
@@ -292,7 +381,7 @@ def _profile(tasks: list[np.ndarray], taus: np.ndarray) -> np.ndarray:
 
 
 def _taus(taus) -> np.ndarray:
-    t = np.asarray(taus, dtype=np.float64)
+    t = numbers("taus", taus)
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
         raise ValueError("taus must be a non-empty 1-d array of finite thresholds")
     return t
@@ -309,8 +398,7 @@ def performance_profile_band(samples, taus, level: float = 0.95, n_resamples: in
                              seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Pointwise stratified bootstrap percentile band of ``performance_profile``: (lower, upper) arrays,
     one value per tau (runs redrawn within every task as in ``iqm_ci``)."""
-    if not 0 < level < 1:
-        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    level = _level(level)
     tasks, t = _tasks(samples, "samples"), _taus(taus)
     indices = stratified_bootstrap_indices([x.size for x in tasks], n_resamples, seed)
     dist = _profile([x[ix] for x, ix in zip(tasks, indices)], t)        # (n_resamples, len(taus))

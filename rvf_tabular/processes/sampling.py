@@ -19,6 +19,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..core.checks import check_int, check_scalar
 from .mdp import TabularMDP
 
 __all__ = ["UNIFORM_BLOCK", "Episodes", "TransitionStream", "Paths", "seed_streams", "evaluation_stream",
@@ -132,6 +133,12 @@ class TransitionStream:
     The last episode of a stream may be cut at ``T`` without terminating. Tabular ``Episodes`` give
     one stream per seed (``Episodes.as_streams``), padded at the end only, so a lock-step loop runs
     ``max_b sum_e L[b, e]`` iterations instead of ``sum_e max_b L[b, e]``.
+
+    The arrays are checked when the stream is built (``check_stream``; one ``ValueError`` naming the
+    field and what it allows): every ``(B, T)`` array of that shape (``T >= 1``), flags boolean,
+    rewards, discounts and features real and finite, discounts in [0, 1], state indices in
+    ``[0, n_states]`` with ``n_states`` exactly on the transitions into the terminal state, padding
+    at the end only, and an episode start on each row's first transition and after each terminated one.
     """
 
     states: np.ndarray
@@ -145,6 +152,18 @@ class TransitionStream:
     x_next: np.ndarray | None = None
     n_states: int | None = None
     gamma: float | None = None
+
+    def __post_init__(self):
+        check_stream(self)
+
+    @classmethod
+    def _derived(cls, *fields) -> "TransitionStream":
+        """A stream made from checked streams' arrays by an operation that keeps every property
+        ``check_stream`` checks (a selection of rows, a copy): built without checking it again."""
+        out = object.__new__(cls)
+        for f, value in zip(cls.__dataclass_fields__, fields):
+            object.__setattr__(out, f, value)
+        return out
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -164,10 +183,14 @@ class TransitionStream:
     def select(self, rows) -> "TransitionStream":
         """The streams of the given rows (e.g. ``np.tile(arange(S), H)``: S seeds for H settings)."""
         idx = np.atleast_1d(np.asarray(rows, dtype=np.int64))
+        B = self.shape[0]
+        if idx.size == 0 or idx.min() < -B or idx.max() >= B:
+            raise ValueError(f"rows must be a non-empty list of rows in [0, {B}), got {np.asarray(rows).tolist()!r:.60}")
         take = lambda a: None if a is None else a[idx]  # noqa: E731
-        return TransitionStream(take(self.states), take(self.next_states), take(self.rewards),
-                                take(self.terminated), take(self.starts), take(self.valid), take(self.discounts),
-                                take(self.x), take(self.x_next), self.n_states, self.gamma)
+        return TransitionStream._derived(take(self.states), take(self.next_states), take(self.rewards),
+                                         take(self.terminated), take(self.starts), take(self.valid),
+                                         take(self.discounts), take(self.x), take(self.x_next), self.n_states,
+                                         self.gamma)
 
     @cached_property
     def last(self) -> np.ndarray:
@@ -204,6 +227,111 @@ class TransitionStream:
                    rewards=lay(ep.rewards, 0.0, np.float64), terminated=valid & (next_states == ep.n_states),
                    starts=lay(np.broadcast_to(np.arange(T) == 0, (B, E, T)), False, bool), valid=valid,
                    discounts=lay(ep.discounts, 0.0, np.float64), n_states=ep.n_states)
+
+
+def _field(name: str, value, shape: tuple, kinds: str, what: str) -> np.ndarray:
+    """``value`` if it is a NumPy array of ``shape`` whose dtype kind is one of ``kinds``."""
+    if not isinstance(value, np.ndarray):
+        raise ValueError(f"TransitionStream: {name} must be a NumPy array {what}, got {type(value).__name__}")
+    if value.shape != shape:
+        raise ValueError(f"TransitionStream: {name} must have shape {shape} (rows, transitions{', ...' if len(shape) > 2 else ''}) "
+                         f"like states, got {value.shape}")
+    if value.dtype.kind not in kinds:
+        raise ValueError(f"TransitionStream: {name} must be {what}, got dtype {value.dtype}")
+    return value
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of a real array is finite: one sum (no temporary array) unless it overflows."""
+    if a.dtype.kind != "f":
+        return True
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.add.reduce(a, axis=None)
+    return bool(np.isfinite(total)) or bool(np.isfinite(a).all())
+
+
+def _first_bad_row(mask: np.ndarray) -> str:
+    b, t = np.unravel_index(int(np.argmax(mask)), mask.shape)[:2]
+    return f"row {b}, transition {t}"
+
+
+def check_stream(s: "TransitionStream") -> None:
+    """The checks of a ``TransitionStream``'s arrays (its docstring), vectorised: one ``ValueError`` naming
+    the field and what it allows, with the first offending row and transition."""
+    if s.n_states is not None:
+        check_int("TransitionStream: n_states", s.n_states, 1)
+    if s.gamma is not None:
+        check_scalar("TransitionStream: gamma", s.gamma, 0.0, 1.0)
+    if not isinstance(s.states, np.ndarray):
+        raise ValueError(f"TransitionStream: states must be a NumPy array, got {type(s.states).__name__}")
+    tabular = s.n_states is not None
+    if tabular and (s.states.ndim != 2 or s.states.dtype.kind not in "iu"):
+        raise ValueError(f"TransitionStream: states must be a (rows, transitions) integer array of state indices "
+                         f"(n_states is {s.n_states}), got {s.states.dtype} of shape {s.states.shape}")
+    if not tabular and (s.states.ndim not in (2, 3) or s.states.dtype.kind not in "iuf"
+                        or (s.states.ndim == 3 and s.states.shape[2] < 1)):
+        raise ValueError(f"TransitionStream: states must be a (rows, transitions) or (rows, transitions, d) array "
+                         f"of real numbers (n_states None: continuous states), got {s.states.dtype} of shape "
+                         f"{s.states.shape}")
+    B, T = s.states.shape[:2]
+    if B < 1 or T < 1:
+        raise ValueError(f"TransitionStream: a stream needs at least one row and one transition (T > 0), "
+                         f"got states of shape {s.states.shape}")
+    bt = (B, T)
+    kinds = "iu" if tabular else "iuf"
+    _field("next_states", s.next_states, s.states.shape, kinds, "like states")
+    _field("rewards", s.rewards, bt, "iuf", "of real numbers")
+    for name in ("terminated", "starts", "valid"):
+        _field(name, getattr(s, name), bt, "b", "of booleans")
+    if s.discounts is not None:
+        _field("discounts", s.discounts, bt, "iuf", "of real numbers")
+    if (s.x is None) != (s.x_next is None):
+        raise ValueError("TransitionStream: x and x_next go together: give both per-visit features or neither")
+    if s.x is not None:
+        if not isinstance(s.x, np.ndarray) or s.x.ndim != 3 or s.x.shape[:2] != bt or s.x.shape[2] < 1:
+            raise ValueError(f"TransitionStream: x must be a (rows, transitions, F) array with F >= 1 and "
+                             f"(rows, transitions) = {bt}, got {getattr(s.x, 'shape', type(s.x).__name__)}")
+        _field("x", s.x, s.x.shape, "iuf", "of real numbers")
+        _field("x_next", s.x_next, s.x.shape, "iuf", "of real numbers, shaped like x")
+    for name in ("rewards", "discounts", "x", "x_next") + (() if tabular else ("states", "next_states")):
+        a = getattr(s, name)
+        if a is not None and not _all_finite(a):
+            raise ValueError(f"TransitionStream: {name} must be finite, got NaN or inf at "
+                             f"{_first_bad_row(~np.isfinite(a))}")
+    if s.discounts is not None and (s.discounts.min() < 0 or s.discounts.max() > 1):
+        raise ValueError(f"TransitionStream: discounts must be in [0, 1], got a discount of "
+                         f"{float(s.discounts.min() if s.discounts.min() < 0 else s.discounts.max())!r} at "
+                         f"{_first_bad_row((s.discounts < 0) | (s.discounts > 1))}")
+    v = s.valid
+    if T > 1 and np.any(v[:, 1:] & ~v[:, :-1]):
+        raise ValueError(f"TransitionStream: valid must mark a prefix of each row (padding at the end only), got "
+                         f"a valid transition after padding at {_first_bad_row(np.c_[v[:, :1] & False, v[:, 1:] & ~v[:, :-1]])}")
+    if np.any(s.starts & ~v):
+        raise ValueError(f"TransitionStream: starts must be False on padding (valid False), got a start at "
+                         f"{_first_bad_row(s.starts & ~v)}")
+    if np.any(v[:, 0] & ~s.starts[:, 0]):
+        raise ValueError(f"TransitionStream: starts must be True on each row's first transition, got False in row "
+                         f"{int(np.argmax(v[:, 0] & ~s.starts[:, 0]))}")
+    after_end = (s.terminated[:, :-1] & v[:, :-1]) & v[:, 1:] & ~s.starts[:, 1:]
+    if after_end.any():
+        b, t = np.unravel_index(int(np.argmax(after_end)), after_end.shape)
+        raise ValueError(f"TransitionStream: starts must be True after a terminated transition, got False at row {b}, "
+                         f"transition {t + 1}")
+    if tabular:
+        n = s.n_states
+        for name in ("states", "next_states"):
+            a = getattr(s, name)
+            if a.min() < 0 or a.max() > n:
+                bad = (a < 0) | (a > n)
+                raise ValueError(f"TransitionStream: {name} must be state indices in [0, {n}] ({n}: terminal), got "
+                                 f"{int(a[np.unravel_index(int(np.argmax(bad)), bad.shape)])} at {_first_bad_row(bad)}")
+        if np.any(v & (s.states == n)):
+            raise ValueError(f"TransitionStream: states must be below {n} on valid transitions (a transition leaves a "
+                             f"non-terminal state), got {n} at {_first_bad_row(v & (s.states == n))}")
+        wrong = v & (s.terminated != (s.next_states == n))
+        if wrong.any():
+            raise ValueError(f"TransitionStream: terminated must be True exactly where next_states is the terminal "
+                             f"state {n} (on valid transitions), got otherwise at {_first_bad_row(wrong)}")
 
 
 def episodes_of(streams):

@@ -178,8 +178,8 @@ _RECENT_MAX = 4
 def _copy_streams(s: TransitionStream) -> TransitionStream:
     """A copy of ``s`` that shares no array with it."""
     c = lambda a: None if a is None else a.copy(order="K")  # noqa: E731  (keeps the features time first)
-    return TransitionStream(c(s.states), c(s.next_states), c(s.rewards), c(s.terminated), c(s.starts), c(s.valid),
-                            c(s.discounts), x=c(s.x), x_next=c(s.x_next), n_states=s.n_states, gamma=s.gamma)
+    return TransitionStream._derived(c(s.states), c(s.next_states), c(s.rewards), c(s.terminated), c(s.starts),
+                                     c(s.valid), c(s.discounts), c(s.x), c(s.x_next), s.n_states, s.gamma)
 
 
 def sample_feature_streams(task: NoisyTask, *, seed: int, seeds: int, episodes: int | None = None) -> TransitionStream:

@@ -12,7 +12,7 @@ from rvf_tabular import LEARNERS, evaluate
 from rvf_tabular.processes.envs import random_walk
 from rvf_tabular.learners import Learner, episode_kernel, learner_names, register_learner
 from rvf_tabular.processes.tasks import make_task
-from rvf_tabular.learners import LearnerOutput
+from rvf_tabular.learners import LearnerError, LearnerOutput
 
 ROOT = Path(__file__).resolve().parents[1]
 MC = str(ROOT / "examples" / "every_visit_mc.py")
@@ -195,7 +195,8 @@ def test_nan_weights_are_flagged_and_a_wrong_shape_is_one_line(clean_registry):
     register_learner(Learner("wide_td", "wide", kernels=(episode_kernel(_wrong_shape),), defaults={"alpha": 0.1}))
     res = evaluate(random_walk(5), "nan_td", episodes=3, seeds=2, on_divergence="mark")
     assert np.all(res.diverged_at >= 0)
-    with pytest.raises(ValueError, match=r"learner 'wide_td' returned weights of shape \(2, 4, 7\); expected \(2, K, 5\)"):
+    with pytest.raises(LearnerError, match=r"learner 'wide_td' \(registered by [\w.]*test_one_stack\): returned "
+                                           r"float64 weights of shape \(2, 4, 7\); expected \(2, K, 5\)"):
         evaluate(random_walk(5), "wide_td", episodes=3, seeds=2)
 
 
@@ -278,6 +279,30 @@ def test_stacked_linear_trace_learners_give_every_row_its_own_run():
         run_stacked([("ptd", specs[0][1], 4), ("td0", dict(alpha=0.1), 4)], st, rows=np.tile(np.arange(4), 2))
     with pytest.raises(ValueError, match="sum to the 8 learner rows"):
         run_stacked([("ptd", specs[0][1], 4), ("ptd", specs[0][1], 3)], st, rows=np.tile(np.arange(4), 2))
+
+
+def test_stacked_parts_on_streams_with_other_episode_boundaries_keep_their_own_emphasis():
+    """Each part of a stacked batch reads its own rows' episode starts: ETD's follow-on trace restarts
+    where its own episodes begin, not where another part's do (the parts here run on different stream
+    rows, whose episodes end at different steps; with ETD first and last, so neither part's rows are
+    the first ones of the batch)."""
+    from rvf_tabular.learners import run_stacked, run
+    from rvf_tabular.processes.tasks import sample_feature_streams
+    task = make_task("random_walk", 7)                                    # episodes of random lengths
+    st = sample_feature_streams(task, seed=2, seeds=6, episodes=10)
+    assert not np.array_equal(st.starts[:3], st.starts[3:])              # other boundaries in each half
+    etd = dict(alpha=0.2, lam=task.params["lam_etd"], interest=task.params["interest_variable"])
+    ptd = dict(alpha=0.2, beta=task.params["beta"])
+    for parts, rows in [([("ptd", ptd, 3), ("etd", etd, 3)], [0, 1, 2, 3, 4, 5]),
+                        ([("etd", etd, 3), ("ptd", ptd, 3)], [3, 4, 5, 0, 1, 2])]:
+        both = run_stacked(parts, st, rows=np.array(rows), records=True)
+        lo = 0
+        for (m, h, n) in parts:
+            alone = run(m, st.select(rows[lo: lo + n]), **h)
+            np.testing.assert_array_equal(both.weights[lo: lo + n], alone.weights, err_msg=m)
+            if m == "etd":
+                np.testing.assert_array_equal(both.extras["emphasis"][lo: lo + n], alone.extras["emphasis"])
+            lo += n
 
 
 def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run():

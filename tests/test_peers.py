@@ -66,6 +66,24 @@ def test_etd_matches_hand_computed_follow_on_emphasis_and_trace():
     np.testing.assert_allclose(Ms, [0.5, 0.0, 0.5 * 2.0 + 0.5 * (0.9 * 0.45 + 2.0)], atol=1e-15)
 
 
+@pytest.mark.parametrize("gamma", [0.9, 0.5])
+def test_td_lambda_sd_matches_a_hand_computed_discounted_trace(gamma):
+    """Below gamma = 1 the trace decays by gamma lambda(s_t), not lambda(s_t) alone: e_t = gamma
+    lambda_t e_{t-1} + x_t (every other test of td_lambda_sd runs at gamma = 1, where the two agree)."""
+    s, a = tiny_stream(gamma), 0.4
+    lam = np.array([0.3, 1.0, 0.6])
+    w, e = np.array([0.5, -0.2]), np.zeros(2)
+    for t in range(3):
+        x, xn = s.x[0, t], s.x_next[0, t]
+        e = gamma * lam[t] * e + x
+        delta = s.rewards[0, t] + s.discounts[0, t] * w @ xn - w @ x
+        w = w + a * delta * e
+    out = run("td_lambda_sd", s, alpha=a, lam=lam, w0=np.array([0.5, -0.2]))
+    np.testing.assert_allclose(out.weights[0, -1], w, rtol=0, atol=1e-14)
+    # the trace after the second step, written out: e_1 = gamma * 1.0 * x_0 + x_1
+    np.testing.assert_allclose(gamma * lam[1] * s.x[0, 0] + s.x[0, 1], [gamma + 0.5, 0.5], atol=1e-15)
+
+
 @pytest.fixture(scope="module")
 def walk():
     task = random_walk_task(9)

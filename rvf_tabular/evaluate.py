@@ -203,8 +203,6 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
     bound = current_bound()
     with divergence_bound(mdp_bound(mdp, batch, v0) if np.isinf(bound) else bound):
         out = run(name, batch, phi, w0, mdp=mdp, probe=paths, on_divergence=on_divergence, **hyper)
-    if learner.predicts == "paths" and paths is not None and "probe_predictions" not in out.extras:
-        raise ValueError(f"learner {name!r} predicts along paths but returned no extras['probe_predictions']")
     values = out.weights @ phi[: mdp.n_states].T
     unvisited = []
     if paths is None or "probe_predictions" not in out.extras:

@@ -8,8 +8,8 @@ from .driver import run, run_stacked
 from .inputs import LearnerInput
 from .output import LearnerOutput
 from .plugins import PluginError, load_plugin
-from .registry import (DEFAULT_GRID, EARLIER_NAMES, LEARNERS, PREDICTS, Kernel, Learner, Protocol, Style, Variant,
-                       episode_kernel, get_learner, is_builtin, learner_names, register_learner, style_of)
+from .registry import (DEFAULT_GRID, EARLIER_NAMES, LEARNERS, PREDICTS, Kernel, Learner, LearnerError, Protocol, Style,
+                       Variant, episode_kernel, get_learner, is_builtin, learner_names, register_learner, style_of)
 from .specs import Method, method, method_key, method_label, parse_method, resolve_alias
 
 register_builtins()
@@ -17,4 +17,4 @@ register_builtins()
 __all__ = ["Learner", "Style", "Protocol", "Variant", "Kernel", "episode_kernel", "LearnerInput", "LearnerOutput", "LEARNERS",
            "EARLIER_NAMES", "register_learner", "get_learner", "learner_names", "is_builtin", "style_of", "run",
            "run_stacked", "PREDICTS", "DEFAULT_GRID", "parse_method", "method", "Method", "method_key",
-           "method_label", "load_plugin", "PluginError", "resolve_alias"]
+           "method_label", "load_plugin", "PluginError", "LearnerError", "resolve_alias"]

@@ -13,6 +13,12 @@ checkpoints and the one divergence rule (``core.errors``) owned here::
 
 Kernels never call back into the registry; a kernel that cannot take the input says why, and a
 learner with no step factory and no kernel that accepts it is one ``ValueError`` with the reasons.
+
+What a learner's own code does is held to its contract here: a plugin's step factory, ``init``, step
+or kernel that raises, or returns something other than the protocol asks (``(init, step)``, a carry
+with ``theta (B, F)``, a ``LearnerOutput`` with weights ``(B, K, F)``), is a ``LearnerError`` naming
+the learner, where it was registered and what was expected (the built-in learners' own errors pass
+unchanged). A divergence is not a fault: ``DivergenceError`` passes through.
 """
 from __future__ import annotations
 
@@ -26,7 +32,7 @@ from ..core.errors import DEFAULT_POLICY, DivergenceError, DivergenceMonitor, ch
 from ..processes.sampling import Episodes, Paths, TransitionStream
 from .inputs import LearnerInput
 from .output import LearnerOutput, checked_output
-from .registry import LEARNERS, Learner, get_learner
+from .registry import LEARNERS, Learner, fault, get_learner, learner_fault
 from .settings import check_settings
 from .specs import parse_method
 from .traces import stacked_trace
@@ -72,13 +78,16 @@ def run(method: str, data, features=None, w0=0.0, *, gamma: float | None = None,
                  mdp, seed, row_seeds, evaluation, {**fixed, **hyper})
     kernel, reasons = pick_kernel(learner, inp) if kernels else (None, ["kernels=False"])
     if kernel is not None:
-        out = kernel.run(inp if kernel.rows else inp.selected())
+        try:
+            out = kernel.run(inp if kernel.rows else inp.selected())
+        except Exception as exc:  # noqa: BLE001  (a plugin's failure is named, below)
+            raise fault(learner.name, f"its kernel {kernel.name!r} raised", exc) from exc
     elif learner.stream is not None:
         out = drive_steps(learner, inp)
     else:
         raise ValueError(f"method {name!r} cannot run on this input: " + "; ".join(reasons))
     F = _n_features(inp)
-    return checked_output(name, learner.predicts, out, inp.n_rows, F)
+    return checked_output(name, learner.predicts, out, inp.n_rows, F, inp.probe)
 
 
 def pick_kernel(learner: Learner, inp: LearnerInput):
@@ -87,9 +96,15 @@ def pick_kernel(learner: Learner, inp: LearnerInput):
     layout = "episodes" if inp.episodes is not None else "stream"
     reasons = []
     for k in learner.kernels:
-        why = f"it takes {' or '.join(k.layouts)}" if layout not in k.layouts else k.accepts(inp)
+        try:
+            why = f"it takes {' or '.join(k.layouts)}" if layout not in k.layouts else k.accepts(inp)
+        except Exception as exc:  # noqa: BLE001
+            raise fault(learner.name, f"its kernel {k.name!r} accepts() raised", exc) from exc
         if why is None:
             return k, reasons
+        if not isinstance(why, str):
+            raise learner_fault(learner.name, f"its kernel {k.name!r} accepts() returned {type(why).__name__}; "
+                                              "expected None (it runs the input) or a string (why not)")
         reasons.append(f"{k.name}: {why}")
     return None, reasons
 
@@ -224,12 +239,37 @@ def _factory(learner: Learner, inp: LearnerInput):
     stream, rows, B = inp.stream, inp.rows, inp.n_rows
     want = set(inspect.signature(learner.stream).parameters) & {"states", "starts", "valid"}
     ahead = {k: getattr(stream, k) if rows is None else getattr(stream, k)[rows] for k in want}
-    made = learner.stream(step_hyper(learner, inp.hyper, B, stream.n_states), B, inp.gamma, **ahead)
+    settings = step_hyper(learner, inp.hyper, B, stream.n_states)
+    try:
+        made = learner.stream(settings, B, inp.gamma, **ahead)
+    except Exception as exc:  # noqa: BLE001
+        raise fault(learner.name, "its step factory raised", exc) from exc
     if not (isinstance(made, tuple) and len(made) == 2 and all(callable(f) for f in made)):
-        raise TypeError(f"the step factory of learner {learner.name!r} must return (init, step), two functions; "
-                        f"got {type(made).__name__}")
+        got = type(made).__name__ + (f" of {len(made)}" if isinstance(made, tuple) else "")
+        raise learner_fault(learner.name, f"its step factory returned {got}; expected (init, step), two functions")
     init, step = made
-    return init, step, set(inspect.signature(step).parameters) & {"s", "s_next", "end", "t"}
+    try:
+        asks = set(inspect.signature(step).parameters)
+    except (TypeError, ValueError):
+        asks = set()
+    return init, step, asks & {"s", "s_next", "end", "t"}
+
+
+def _check_carry(learner: Learner, carry, B: int, F: int, what: str):
+    """``carry`` if it has ``theta``, a ``(B, F)`` float array (and ``omega``, if any, ``(B, F_omega)``);
+    else a ``LearnerError`` saying what ``what`` (``init``, the step) returned."""
+    theta = getattr(carry, "theta", None)
+    if not isinstance(theta, np.ndarray) or theta.shape != (B, F) or theta.dtype.kind != "f":
+        got = "None" if carry is None else (f"a carry without theta ({type(carry).__name__})" if theta is None else
+                                            f"theta {getattr(theta, 'dtype', type(theta).__name__)} of shape "
+                                            f"{getattr(theta, 'shape', '?')}")
+        raise learner_fault(learner.name, f"{what} returned {got}; expected the carry: an object whose theta is a "
+                                          f"({B}, {F}) float array (rows, features)")
+    omega = getattr(carry, "omega", None)
+    if omega is not None and (not isinstance(omega, np.ndarray) or omega.ndim != 2 or omega.shape[0] != B):
+        raise learner_fault(learner.name, f"{what} returned a carry whose omega has shape {getattr(omega, 'shape', '?')}; "
+                                          f"expected ({B}, F_omega)")
+    return carry
 
 
 class _Snapshots:
@@ -337,7 +377,11 @@ def drive_steps(learner: Learner, inp: LearnerInput) -> LearnerOutput:
     by_episode = inp.checkpoints is None
     ck = np.arange(E + 1) if by_episode else inp.checkpoints
     theta0 = _initial("w0", inp.w0, B, F)
-    carry = init(theta0.copy(), np.zeros((B, F)))
+    try:
+        carry = init(theta0.copy(), np.zeros((B, F)))
+    except Exception as exc:  # noqa: BLE001
+        raise fault(learner.name, "its init raised", exc) from exc
+    _check_carry(learner, carry, B, F, "its init")
     snaps = _Snapshots(learner, inp, carry, theta0, ck.size)
     snaps.take(carry, 0)
     k_ck = 0
@@ -355,9 +399,14 @@ def drive_steps(learner: Learner, inp: LearnerInput) -> LearnerOutput:
             c = _chunk(stream, D, chunk_of, t0, min(T, t0 + chunk), rows, wanted)
             for j in range(c.R.shape[0]):
                 t = t0 + j
-                carry = step(carry, c.X[j], c.R[j], c.D[j], c.Xn[j], c.start[j], c.valid[j] & alive,
-                             **_step_keywords(c, j, t, wanted))
-                _record(records, carry, c.valid[j], t, T, B)
+                try:
+                    carry = step(carry, c.X[j], c.R[j], c.D[j], c.Xn[j], c.start[j], c.valid[j] & alive,
+                                 **_step_keywords(c, j, t, wanted))
+                except Exception as exc:  # noqa: BLE001
+                    raise fault(learner.name, "its step raised", exc, f" at transition {t}") from exc
+                if t == 0 or carry is None:
+                    _check_carry(learner, carry, B, F, f"its step (transition {t})")
+                _record(records, carry, c.valid[j], t, T, B, learner.name)
                 if by_episode:
                     _episode_checkpoints(snaps, carry, c, j, done)
                     if (t + 1) % inp.check_every == 0 or t + 1 == T:
@@ -370,12 +419,18 @@ def drive_steps(learner: Learner, inp: LearnerInput) -> LearnerOutput:
                          unit="episodes" if by_episode else "transitions")
 
 
-def _record(records, carry, valid, t, T, B):
-    """Keep the step's ``carry.record`` values (0 on padding)."""
+def _record(records, carry, valid, t, T, B, learner):
+    """Keep the step's ``carry.record`` values (0 on padding): a dict of ``(B,)`` numbers."""
     rec = getattr(carry, "record", None)
     if rec:
+        if not isinstance(rec, dict):
+            raise learner_fault(learner, f"its step's carry.record is a {type(rec).__name__}; expected a dict of "
+                                         f"({B},) arrays")
         for name, v in rec.items():
             if name not in records:
+                if np.shape(v) not in ((B,), ()) or np.asarray(v).dtype.kind not in "biuf":
+                    raise learner_fault(learner, f"its step's carry.record[{name!r}] has shape {np.shape(v)}; "
+                                                 f"expected ({B},) numbers")
                 records[name] = np.zeros((T, B))
             records[name][t] = np.where(valid, v, 0.0)
 

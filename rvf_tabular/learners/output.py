@@ -5,6 +5,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .registry import learner_fault
+
 __all__ = ["LearnerOutput", "checked_output"]
 
 
@@ -45,18 +47,33 @@ class LearnerOutput:
                              self.unit)
 
 
-def checked_output(name: str, predicts: str, out, B: int, F: int) -> LearnerOutput:
-    """A learner's output, checked: a ``LearnerOutput`` whose weights are ``(B, K, F)``; a row that is
-    all NaN while the learner predicts from values and did not mark it is marked (episode 0)."""
+def checked_output(name: str, predicts: str, out, B: int, F: int, probe=None) -> LearnerOutput:
+    """A learner's output, checked: a ``LearnerOutput`` whose weights are a ``(B, K, F)`` array of real
+    numbers, ``diverged_at`` ``(B,)`` integers and ``extras`` a dict (else a ``registry.LearnerError``
+    naming the learner, where it was registered and what was expected); a row that is all NaN while
+    the learner predicts from values and did not mark it is marked (episode 0). A path learner given
+    ``probe`` paths (``sampling.Paths``) returns ``extras["probe_predictions"] (B, K, P, L)``."""
     if not isinstance(out, LearnerOutput):
-        raise TypeError(f"learner {name!r} must return a LearnerOutput, got {type(out).__name__}")
-    W = np.asarray(out.weights)
-    if W.ndim != 3 or W.shape[0] != B or W.shape[2] != F:
-        raise ValueError(f"learner {name!r} returned weights of shape {W.shape}; expected ({B}, K, {F}) "
-                         f"(rows, checkpoints, features)")
-    d = np.asarray(out.diverged_at)
-    if d.shape != (B,):
-        raise ValueError(f"learner {name!r} returned diverged_at of shape {d.shape}; expected ({B},)")
+        raise learner_fault(name, f"returned {type(out).__name__}; expected a LearnerOutput "
+                                  f"(weights ({B}, K, {F}), diverged_at ({B},), extras)")
+    W = out.weights
+    if not isinstance(W, np.ndarray) or W.dtype.kind not in "iuf" or W.ndim != 3 or W.shape[0] != B \
+            or W.shape[2] != F or W.shape[1] < 1:
+        got = f"{W.dtype} weights of shape {W.shape}" if isinstance(W, np.ndarray) else f"weights of type {type(W).__name__}"
+        raise learner_fault(name, f"returned {got}; expected ({B}, K, {F}) real numbers (rows, checkpoints, features)")
+    d = out.diverged_at
+    if not isinstance(d, np.ndarray) or d.shape != (B,) or d.dtype.kind not in "iu":
+        got = f"{d.dtype} of shape {d.shape}" if isinstance(d, np.ndarray) else type(d).__name__
+        raise learner_fault(name, f"returned diverged_at {got}; expected ({B},) integers (-1: never diverged)")
+    if not isinstance(out.extras, dict):
+        raise learner_fault(name, f"returned extras of type {type(out.extras).__name__}; expected a dict")
+    if predicts == "paths" and probe is not None:
+        want = (B, W.shape[1]) + probe.states.shape
+        got = np.shape(out.extras.get("probe_predictions"))
+        if "probe_predictions" not in out.extras or got != want:
+            raise learner_fault(name, "predicts along paths and returned " + (
+                f"extras['probe_predictions'] of shape {got}" if "probe_predictions" in out.extras else
+                "no extras['probe_predictions']") + f"; expected {want} (rows, checkpoints, paths, steps)")
     if predicts == "values":
         with np.errstate(invalid="ignore"):
             bad = ~np.isfinite(W).all(axis=(1, 2)) & (d < 0)

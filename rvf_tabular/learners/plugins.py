@@ -12,7 +12,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from .registry import LEARNERS, is_builtin
+from .registry import _ORIGINS, LEARNERS, is_builtin
 
 __all__ = ["PluginError", "import_plugin", "is_file_plugin", "load_plugin"]
 
@@ -48,6 +48,7 @@ def import_plugin(source: str):
             if spec is None or spec.loader is None:
                 raise PluginError(f"plugin {source!r}: not a Python file")
             module = importlib.util.module_from_spec(spec)
+            module._rvf_source = source        # how it was given, for messages naming it
             sys.modules[name] = module
             try:
                 spec.loader.exec_module(module)
@@ -70,26 +71,28 @@ def import_plugin(source: str):
 def load_plugin(source: str) -> list[str]:
     """Import a module (``pkg.mod``) or a ``.py`` file that calls ``register_learner``; return the names
     it registered. ``PluginError`` (one line) if it fails to import, registers nothing, or registers a
-    name that is built in. A plugin imported before returns the names it registered then."""
+    name that is built in. A plugin imported before (by ``load_plugin`` or a plain import) gives the
+    learners it registered that are still registered; a module and a file are held to the same rule:
+    a plugin with none is refused."""
     before = dict(LEARNERS)
     try:
         module, fresh = import_plugin(source)
     except PluginError:
         _restore(before)
         raise
-    if not fresh:
-        names = list(getattr(module, "_rvf_registered", []))
-        if not names:
-            raise PluginError(f"plugin {source!r} registers no learner (call rvf_tabular.learners.register_learner)")
-        return names
-    new = [k for k in LEARNERS if k not in before or LEARNERS[k] is not before[k]]
-    clash = [k for k in new if is_builtin(k)]
-    if clash:
-        _restore(before)
-        raise PluginError(f"plugin {source!r} registers {clash}, the name of a built-in method; choose another name")
+    if fresh:
+        new = [k for k in LEARNERS if k not in before or LEARNERS[k] is not before[k]]
+        clash = [k for k in new if is_builtin(k)]
+        if clash:
+            _restore(before)
+            raise PluginError(f"plugin {source!r} registers {clash}, the name of a built-in method; choose another name")
+    else:
+        mine = [k for k, m in _ORIGINS.items() if m == module.__name__]
+        new = [k for k in dict.fromkeys(list(getattr(module, "_rvf_registered", [])) + mine) if k in LEARNERS]
     if not new:
-        raise PluginError(f"plugin {source!r} registers no learner (call rvf_tabular.learners.register_learner)")
-    module.__dict__.setdefault("_rvf_registered", new)
+        again = "" if fresh else " (it was imported before, and no learner it registered is registered now)"
+        raise PluginError(f"plugin {source!r} registers no learner{again}; call rvf_tabular.learners.register_learner")
+    module.__dict__["_rvf_registered"] = new
     return new
 
 

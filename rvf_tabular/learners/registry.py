@@ -42,14 +42,17 @@ Example::
 from __future__ import annotations
 
 import inspect
+import math
+import sys
 from dataclasses import dataclass, field, replace as _replace
 from typing import Callable
 
+from ..core.errors import DivergenceError
 from .settings import Setting, check_settings
 
 __all__ = ["Style", "Protocol", "Variant", "Kernel", "episode_kernel", "Learner", "LEARNERS", "EARLIER_NAMES", "register_learner",
            "get_learner", "learner_names", "is_builtin", "mark_builtins", "style_of", "PREDICTS", "DEFAULT_GRID",
-           "STYLE_CYCLE"]
+           "STYLE_CYCLE", "LearnerError", "learner_fault", "fault", "origin"]
 
 PREDICTS = ("values", "paths")
 #: the search grid of a learner that declares none but takes a step size ``alpha``
@@ -57,6 +60,42 @@ DEFAULT_GRID = {"alpha": (0.01, 0.03, 0.1, 0.3, 1.0)}
 #: colours of learners that declare no style, by order of registration
 STYLE_CYCLE = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
                "tab:gray", "tab:olive", "tab:cyan", "black", "navy", "darkgoldenrod", "teal")
+
+
+class LearnerError(Exception):
+    """A learner broke its contract while it ran: its step factory, ``init``, step or kernel raised, or
+    returned something other than what the protocol asks (module docstring). The message is one line
+    naming the learner, where it was registered (a plugin's file or module) and what was expected; the
+    experiments print it and exit with status 1 (``toolkit.cli.one_line_errors``; ``--debug`` shows the
+    traceback)."""
+
+
+def origin(name: str) -> str:
+    """Where learner ``name`` was registered: a plugin file's path, else the module that called
+    ``register_learner``."""
+    module = _ORIGINS.get(name)
+    mod = sys.modules.get(module) if module else None
+    path = getattr(mod, "_rvf_source", None) or getattr(mod, "__file__", None)   # a file plugin as it was given
+    if module and module.startswith("rvf_plugin_") and path:
+        return str(path)
+    return module or "unknown module"
+
+
+def learner_fault(name: str, what: str) -> LearnerError:
+    """The ``LearnerError`` ``learner NAME (registered by ORIGIN): WHAT``, on one line."""
+    text = " ".join(str(what).split())
+    return LearnerError(f"learner {name!r} (registered by {origin(name)}): {text}")
+
+
+def fault(name: str, what: str, exc: BaseException, at: str = "") -> BaseException:
+    """What to raise when learner ``name``'s own code raised ``exc`` doing ``what``: ``exc`` itself for a
+    divergence, a ``LearnerError`` already made, or a built-in learner (``name`` may join several with
+    '+'; their errors are the library's own, e.g. a ``ValueError`` for settings they refuse); else a
+    ``LearnerError`` naming the plugin: ``raise fault(name, "its step raised", exc, " at transition 3") from exc``."""
+    if isinstance(exc, (DivergenceError, LearnerError)) or all(is_builtin(n) for n in name.split("+")):
+        return exc
+    detail = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return learner_fault(name, f"{what} {type(exc).__name__}{at}" + (f": {detail}" if detail else ""))
 
 
 @dataclass(frozen=True)
@@ -237,25 +276,37 @@ class Learner:
         names("allowed", self.allowed)
         if not all(isinstance(v, Setting) for v in self.allowed.values()):
             raise TypeError(f"allowed must map setting names to settings.Setting kinds, got {self.allowed!r:.80}")
+        if not isinstance(self.description, str):
+            raise TypeError(f"description must be a string, got {type(self.description).__name__}")
         check_settings(self.name, self.allowed, self.defaults)          # the defaults are allowed values
-        _check_grid(self.name, "search", self.search, known)
+        _check_grid(self.name, "search", self.search, known, self.allowed)
         for suffix, v in self.variants.items():
             if not isinstance(v, Variant):
                 raise TypeError(f"variants must map a spec suffix to a Variant, got {v!r:.80}")
+            if not isinstance(v.settings, dict):
+                raise TypeError(f"variant {suffix!r} settings must be a dict, got {v.settings!r:.80}")
             names(f"variant {suffix!r}", v.settings)
+            check_settings(f"{self.name}:{suffix}", self.allowed, v.settings)
         for where in [self.protocols] + [v.protocols for v in self.variants.values()]:
             for pname, p in where.items():
                 if not isinstance(p, Protocol):
                     raise TypeError(f"protocols must map an experiment to a Protocol, got {p!r:.80}")
-                _check_grid(self.name, f"protocol {pname!r} grid", p.grid, known)
+                _check_grid(self.name, f"protocol {pname!r} grid", p.grid, known, self.allowed)
                 names(f"protocol {pname!r} fixed", p.fixed)
+                check_settings(f"{self.name} (protocol {pname!r} fixed)", self.allowed, p.fixed)
+        for key, value in self.defaults.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"learner {self.name!r}: default {key}={value!r} must be a finite number")
         if self.stream is not None:
-            params = list(inspect.signature(self.stream).parameters.values())
-            extra = {p.name for p in params[3:]} - {"states", "starts", "valid"}
-            if len(params) < 3 or extra:
-                raise TypeError(f"stream of learner {self.name!r} must be a step factory (hyper, B, gamma) -> "
-                                "(init, step), optionally asking for states / starts / valid"
-                                + (f"; it also asks for {sorted(extra)}" if extra else ""))
+            _check_factory(self.name, self.stream)
+        for key, n in (("check", 1), ("path_values", 3)):
+            if getattr(self, key) is not None:
+                _check_arity(self.name, key, getattr(self, key), n)
+        for k in self.kernels:
+            for part in ("accepts", "run"):
+                if not callable(getattr(k, part)):
+                    raise TypeError(f"learner {self.name!r}: kernel {k.name!r} {part} must be callable")
+                _check_arity(self.name, f"kernel {k.name!r} {part}", getattr(k, part), 1)
 
     @property
     def grid(self) -> dict:
@@ -272,7 +323,43 @@ class Learner:
         return None
 
 
-def _check_grid(name, what, grid, known) -> None:
+def _positional(fn) -> tuple[int, int | None]:
+    """How many positional arguments ``fn`` needs and takes (None: any number); (0, None) if unknown."""
+    try:
+        params = list(inspect.signature(fn).parameters.values())
+    except (TypeError, ValueError):        # a builtin without a signature: cannot tell
+        return 0, None
+    pos = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    need = sum(p.default is p.empty for p in pos)
+    return need, None if any(p.kind == p.VAR_POSITIONAL for p in params) else len(pos)
+
+
+def _check_arity(name: str, what: str, fn, n: int) -> None:
+    """``fn`` can be called with ``n`` positional arguments (checked from its signature)."""
+    need, most = _positional(fn)
+    if need > n or (most is not None and most < n):
+        raise TypeError(f"learner {name!r}: {what} must take {n} positional argument{'s' * (n != 1)}, "
+                        f"its signature is {inspect.signature(fn)}")
+
+
+def _check_factory(name: str, stream) -> None:
+    """A step factory's signature: ``(hyper, B, gamma)`` positional, then only the keywords it may ask
+    for (states / starts / valid). Its return, ``(init, step)``, is checked by the driver at its first
+    call (a factory needs settings and data to run)."""
+    try:
+        params = list(inspect.signature(stream).parameters.values())
+    except (TypeError, ValueError):        # no signature to read
+        return
+    extra = {p.name for p in params[3:]} - {"states", "starts", "valid"}
+    positional = all(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) for p in params[:3])
+    if len(params) < 3 or extra or not positional:
+        raise TypeError(f"stream of learner {name!r} must be a step factory (hyper, B, gamma) -> "
+                        "(init, step), optionally asking for states / starts / valid"
+                        + (f"; it also asks for {sorted(extra)}" if extra else ""))
+
+
+def _check_grid(name, what, grid, known, allowed=None) -> None:
+    """A grid ``{name: non-empty tuple}`` over known settings, each value one the setting allows."""
     if grid is None:
         return
     if not isinstance(grid, dict) or not all(isinstance(k, str) and isinstance(v, (tuple, list)) and len(v) > 0
@@ -282,10 +369,14 @@ def _check_grid(name, what, grid, known) -> None:
     unknown = sorted(set(grid) - known)
     if unknown:
         raise ValueError(f"learner {name!r}: {what} names {unknown}, which are not in defaults {sorted(known)}")
+    for key, values in grid.items():
+        for value in values:
+            check_settings(f"{name} ({what})", allowed or {}, {key: value})
 
 
 LEARNERS: dict[str, Learner] = {}
 _BUILTIN: set = set()
+_ORIGINS: dict[str, str] = {}     # learner name -> the module that registered it
 
 
 #: names of earlier versions -> (the spec they now stand for, what it means); ``specs.resolve_alias``
@@ -319,6 +410,8 @@ def register_learner(learner: Learner, *, replace: bool = False) -> Learner:
         nxt = 1 + max((lr.order for lr in LEARNERS.values()), default=-1)
         learner = _replace(learner, order=old.order if old is not None else nxt)
     LEARNERS[learner.name] = learner
+    caller = sys._getframe(1).f_globals.get("__name__")   # the module that registers it: named in errors
+    _ORIGINS[learner.name] = caller if caller else "unknown module"
     return learner
 
 

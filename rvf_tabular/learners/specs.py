@@ -12,7 +12,7 @@ import sys
 import zlib
 from dataclasses import dataclass
 
-from .registry import (EARLIER_NAMES, STYLE_CYCLE, Learner, Protocol, Style, Variant, get_learner, style_of)
+from .registry import (EARLIER_NAMES, STYLE_CYCLE, Learner, Protocol, Style, Variant, fault, get_learner, style_of)
 from .settings import check_settings
 
 __all__ = ["Method", "method", "parse_method", "method_key", "method_label", "resolve_alias", "spec_value"]
@@ -72,8 +72,10 @@ def parse_method(text: str) -> tuple[str, dict]:
     if learner.check is not None and fixed:
         try:
             learner.check({**learner.defaults, **fixed})
-        except ValueError as exc:
+        except ValueError as exc:                    # the settings refused: a bad argument
             raise ValueError(f"method {text}: {exc}") from None
+        except Exception as exc:  # noqa: BLE001      # the check itself broke: the learner's fault
+            raise fault(name, "its check of the settings raised", exc) from exc
     return name, fixed
 
 

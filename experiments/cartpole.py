@@ -45,7 +45,8 @@ from rvf_tabular.linear.policy_eval import (PROTOCOL, GroundTruth, best_config, 
 from rvf_tabular.linear.protocol import fit_network_features, ground_truth, mlp_training_data, step_scale
 from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.cartpole import DEFAULT_METHODS, add_common_arguments, validate_common
-from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_float, positive_int, unit_float
+from rvf_tabular.toolkit.cli import (EXIT_STATUS, OneLineParser, nonnegative_float, note_aliases, one_line_errors,
+                                     positive_int, unit_float)
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.toolkit.progress import Progress
 from rvf_tabular.toolkit.search import grid_points
@@ -84,7 +85,7 @@ def log(msg: str) -> None:
 
 def parse_args(argv=None):
     p = OneLineParser(prog="python -m experiments.cartpole", description=__doc__,
-                      formatter_class=argparse.RawDescriptionHelpFormatter)
+                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXIT_STATUS + ".")
     add_common_arguments(p, "runs/cartpole")
     p.add_argument("--features", choices=FEATURE_KINDS, default="mlp",
                    help="feature kind: mlp (pretrained network, default), fourier or tiles")
@@ -120,6 +121,7 @@ def parse_args(argv=None):
         features_probe(args)
     except ValueError as exc:
         p.error(str(exc))
+    note_aliases(args.methods_text, context="")
     return args
 
 
@@ -461,6 +463,7 @@ def run(a, argv=None):
     return results
 
 
+@one_line_errors
 def main(argv=None) -> int:
     a = parse_args(argv)
     out_dir = Path(a.out)

@@ -38,7 +38,7 @@ from rvf_tabular.linear.policy_eval import (PROTOCOL, GroundTruth, best_config, 
 from rvf_tabular.linear.protocol import fit_network_features, ground_truth, mlp_training_data, step_scale
 from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.cartpole import add_common_arguments, validate_common
-from rvf_tabular.toolkit.cli import OneLineParser, finite_float, nonnegative_float
+from rvf_tabular.toolkit.cli import EXIT_STATUS, OneLineParser, finite_float, nonnegative_float, note_aliases, one_line_errors
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic, write_text_atomic
 from rvf_tabular.toolkit.progress import Progress
 from rvf_tabular.toolkit.search import grid_points
@@ -70,7 +70,7 @@ def log(msg: str) -> None:
 
 
 def parse_args(argv=None):
-    p = OneLineParser(prog="python -m experiments.cartpole_po", description=__doc__)
+    p = OneLineParser(prog="python -m experiments.cartpole_po", description=__doc__, epilog=EXIT_STATUS + ".")
     add_common_arguments(p, "runs/cartpole_po")
     p.add_argument("--noises", type=finite_float, nargs="+", default=list(DEFAULT_NOISES),
                    help=f"sensor noise sigmas on the normalised state, each in (0, {MAX_NOISE:g}] and given once "
@@ -96,6 +96,7 @@ def parse_args(argv=None):
             raise ValueError(f"--noises lists {dup:g} more than once: each sigma is one observation case")
     except ValueError as exc:
         p.error(str(exc))
+    note_aliases(a.methods_text, context="")
     return a
 
 
@@ -303,6 +304,7 @@ def run(a, argv=None) -> dict:
     }
 
 
+@one_line_errors
 def main(argv=None) -> int:
     a = parse_args(argv)
     out = Path(a.out)

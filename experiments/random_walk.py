@@ -10,7 +10,11 @@ each lambda, alpha and seed, goes through the learner as one batch on the same s
 learner whose grid has settings other than alpha and lambda is tuned on them first, on ``--runs``
 runs spawned from ``--search-seed``, by the smallest point of its sweep (``search`` in results.json). A run whose values become non-finite or leave +-10 (ten times the largest
 return, ``rvf_tabular.core.errors.value_bound``) is reported as diverged and left out of the averages; a
-point with any diverged run is not drawn.
+point with any diverged run is not drawn, and a lambda at which every alpha diverged has no best
+alpha (null, named on stderr); a method with no point left makes the exit status 1.
+
+Methods are names or specs ``name:key=value`` (``true_online_td_lambda``, ``rtd:bootstrap=v``); a spec
+may not fix alpha or lambda, which the sweep varies.
 
     python -m experiments.random_walk                 # -> runs/random_walk/{results.json, random_walk.png}
 """
@@ -26,8 +30,9 @@ import numpy as np
 from rvf_tabular.core import stats
 from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.search import best_point, grid_points, lock_step_batches
-from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_distinct, check_names, check_out_dir,
-                                     int_in, load_plugins, nonnegative_int, positive_int, unit_float)
+from rvf_tabular.toolkit.cli import (EXIT_STATUS, OneLineParser, add_plugin_argument, check_distinct, check_out_dir,
+                                     int_in, load_plugins, nonnegative_int, note_aliases, one_line_errors,
+                                     parse_methods, positive_int, unit_float)
 from rvf_tabular.processes.envs import random_walk
 from rvf_tabular.learners import LEARNERS, LearnerOutput, method, run
 from rvf_tabular.core.errors import beyond_bound, divergence_bound, value_bound
@@ -137,7 +142,7 @@ def plot(results, alphas, path):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog="python -m experiments.random_walk", description=__doc__)
+    p = OneLineParser(prog="python -m experiments.random_walk", description=__doc__, epilog=EXIT_STATUS + ".")
     p.add_argument("--runs", type=positive_int, default=100, help="independent runs (seeds) per point (default 100)")
     p.add_argument("--episodes", type=positive_int, default=10, help="episodes per run (default 10)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="integer seed from which all runs are spawned")
@@ -148,32 +153,58 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alphas", type=int_in(2, 1001), default=21,
                    help="number of alphas on a grid over [0, 1] (default 21)")
     p.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
-                   help=f"registered learners taking alpha and lam, each once (default {' '.join(DEFAULT_METHODS)})")
+                   help=f"registered learners taking alpha and lam, or specs name:key=value fixing neither, each once "
+                        f"(default {' '.join(DEFAULT_METHODS)})")
     add_plugin_argument(p)
     p.add_argument("--out", type=Path, default=Path("runs/random_walk"),
                    help="output folder, checked before the run (default runs/random_walk)")
     return p
 
 
-def main(argv=None) -> int:
+def best_alphas(curves, alphas) -> list[dict]:
+    """Per lambda, the alpha with the smallest mean error among the points with no diverged run (alpha
+    and error None where every point diverged)."""
+    out = []
+    for c in curves:
+        mean = np.where(np.asarray(c["diverged_runs"]) > 0, np.nan, np.asarray(c["mean"], dtype=float))
+        ok = np.isfinite(mean)
+        i = int(np.nanargmin(mean)) if ok.any() else None
+        out.append(dict(lam=c["lam"], alpha=None if i is None else float(alphas[i]),
+                        error=None if i is None else float(mean[i])))
+    return out
+
+
+def parse_args(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = argv
     load_plugins(parser, args.plugin)
     usable = [k for k, v in LEARNERS.items() if set(SWEPT) <= set(v.defaults)]
     for m in args.methods:
-        if m in LEARNERS and m not in usable:
-            parser.error(f"argument --methods: {m} does not take {' and '.join(k for k in SWEPT if k not in LEARNERS[m].defaults)}"
+        name = m.split(":")[0]
+        if name in LEARNERS and name not in usable:
+            parser.error(f"argument --methods: {name} does not take "
+                         f"{' and '.join(k for k in SWEPT if k not in LEARNERS[name].defaults)}"
                          f", which this sweep varies; methods here: {' '.join(usable)}")
-    try:
-        args.methods = check_names(args.methods, usable, "registered learners taking alpha and lam", sep=" ")
-    except argparse.ArgumentTypeError as exc:
-        parser.error(f"argument --methods: {exc}")
+    text = list(args.methods)
+    args.methods = parse_methods(parser, text, allowed=usable, what="registered learners taking alpha and lam")
+    for m in args.methods:
+        swept = [k for k in SWEPT if k in method(m).fixed]
+        if swept:
+            parser.error(f"argument --methods: {m} fixes {' and '.join(swept)}, which this sweep varies")
     if args.search_seed is None:
         args.search_seed = args.seed + 1000
     if args.search_seed == args.seed:
         parser.error("--search-seed must differ from --seed (the tuning runs on separate seeds)")
     args.lambdas = check_distinct(parser, "--lambdas", args.lambdas)
     check_out_dir(parser, args.out)
+    note_aliases(",".join(text), context="")
+    return args
+
+
+@one_line_errors
+def main(argv=None) -> int:
+    args = parse_args(argv)
     alphas = np.linspace(0.0, 1.0, args.alphas)
     t0 = time.time()
     results, tuned = {}, {}
@@ -186,19 +217,27 @@ def main(argv=None) -> int:
         results[m] = sweep(m, args.lambdas, alphas, args.runs, args.episodes, args.seed, batch=batch,
                            settings=settings)
         print(f"[random_walk] {m} done ({time.time() - t0:.1f}s)", file=sys.stderr)
-    best = {m: [dict(lam=c["lam"], alpha=float(alphas[np.nanargmin(np.where(c["diverged_runs"] > 0, np.nan, c["mean"]))]),
-                     error=float(np.nanmin(np.where(c["diverged_runs"] > 0, np.nan, c["mean"]))))
-                for c in curves] for m, curves in results.items()}
+    best = {m: best_alphas(curves, alphas) for m, curves in results.items()}
     png = args.out / "random_walk.png"
     plot(results, alphas, png)
-    summary = dict(**run_header("experiments.random_walk", argv, args.seed), config=dict(runs=args.runs, episodes=args.episodes, seed=args.seed, n_states=19,
+    summary = dict(**run_header("experiments.random_walk", args.argv, args.seed), config=dict(runs=args.runs, episodes=args.episodes, seed=args.seed, n_states=19,
                                gamma=1.0, lambdas=args.lambdas, alphas=alphas, methods=args.methods),
                    wall_time_s=time.time() - t0, curves=results, best=best)
     if tuned:
         summary["search"] = tuned
     js = write_json_atomic(args.out / "results.json", summary)
     print(f"wrote {js} and {png}")
-    return 0
+    failed = []
+    for m, rows in best.items():
+        lost = [f"{b['lam']:g}" for b in rows if b["alpha"] is None]
+        if lost:
+            print(f"[random_walk] {m}: every alpha diverged at lambda {', '.join(lost)}", file=sys.stderr)
+        if len(lost) == len(rows):
+            failed.append(m)
+    for m in failed:
+        print(f"python -m experiments.random_walk: error: {m} diverged at every point of the sweep: no curve",
+              file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -43,8 +43,9 @@ from rvf_tabular.learners import run as run_method_on
 from rvf_tabular.processes.envs import Y_CHAIN_ALIASED, y_chain
 from rvf_tabular.processes.sampling import as_paths, check_paths, path_from_start, sample_episodes, seed_streams
 from rvf_tabular.toolkit import plotting
-from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, load_plugins, nonnegative_int,
-                                     note_aliases, parse_methods, positive_int, setting_flag)
+from rvf_tabular.toolkit.cli import (EXIT_STATUS, OneLineParser, add_plugin_argument, check_out_dir, load_plugins,
+                                     nonnegative_int, note_aliases, one_line_errors, parse_methods, positive_int,
+                                     setting_flag)
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
 from rvf_tabular.toolkit.search import best_point, grid_points, lock_step_batches, row_settings
 
@@ -309,7 +310,12 @@ def build_parser() -> argparse.ArgumentParser:  # a OneLineParser
     p = OneLineParser(prog="python -m experiments.ychain", description=__doc__.split("\n\n")[0],
                       formatter_class=argparse.RawDescriptionHelpFormatter,
                       epilog="Defaults follow the paper's appendix "
-                             "(RTD: lr 0.5, beta lr 1.0, lambda 0.9; GRU: 10 units, lr 0.5, lambda 0.9).")
+                             "(RTD: lr 0.5, beta lr 1.0, lambda 0.9; GRU: 10 units, lr 0.5, lambda 0.9). "
+                             "Step sizes are not bounded above: a seed whose values leave ten times the "
+                             "largest true value (or become non-finite) is reported as diverged and left out "
+                             "of the mean; a method that diverges on every seed has no curve, is named on "
+                             "stderr and makes the exit status 1 (results.json is still written). "
+                             + EXIT_STATUS + ".")
     p.add_argument("--seeds", type=positive_int, default=20, help="number of seeds (default 20)")
     p.add_argument("--episodes", type=positive_int, default=500, help="episodes per seed (default 500)")
     p.add_argument("--methods", default=",".join(ALL_METHODS),
@@ -358,6 +364,21 @@ def parse_args(argv=None):
     return args
 
 
+def failed_methods(results: dict) -> list[str]:
+    """One line per method without a curve: it failed (``error``) or diverged on every seed."""
+    lines = []
+    for key, r in results["methods"].items():
+        if "error" in r:
+            lines.append(f"{key}: {r['error']}")
+        elif r["n_seeds_used"] == 0:
+            eps = sorted(set(r["diverged"]["episodes"]))
+            lines.append(f"{key} ({r['target']}) diverged on every seed ({len(r['diverged']['seeds'])}), in episode"
+                         f"{'s' * (len(eps) > 1)} {', '.join(map(str, eps[:5]))}{', ...' if len(eps) > 5 else ''}: "
+                         "no curve; try a smaller step size")
+    return lines
+
+
+@one_line_errors
 def main(argv=None) -> int:
     args = parse_args(argv)
     t0 = time.perf_counter()
@@ -376,7 +397,10 @@ def main(argv=None) -> int:
         written.append(out / "ychain.png")
     print(f"[ychain] total {time.perf_counter() - t0:.2f}s", file=sys.stderr)
     print("wrote " + " and ".join(str(p) for p in written))
-    return 0
+    failed = failed_methods(results)
+    for line in failed:
+        print(f"python -m experiments.ychain: error: {line}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

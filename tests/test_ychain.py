@@ -78,8 +78,16 @@ def test_same_seed_gives_bit_identical_curves(tmp_path):
     assert c["methods"]["rtd"]["mean"] != a["methods"]["rtd"]["mean"]
 
 
-def test_diverging_method_is_reported_and_the_others_are_still_written(tmp_path):
-    res = _run(tmp_path, "--seeds", "2", "--episodes", "20", "--td0-alpha", "1e100", "--methods", "td0,rtd0")
+@pytest.mark.parametrize("alpha", ["1e100", "1e300"])
+def test_diverging_method_is_reported_and_the_others_are_still_written(alpha, tmp_path, capsys):
+    """An absurd step size is not refused (no bound above is right for every learner and process): the
+    run goes, the method that diverged on every seed is named on stderr, and the exit status is 1."""
+    assert ychain.main(["--out", str(tmp_path), "--seeds", "2", "--episodes", "20", "--td0-alpha", alpha,
+                        "--methods", "td0,rtd0"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("python -m experiments.ychain: error: td0 (") and "diverged on every seed (2)" in err[-1]
+    assert f"alpha={float(alpha):g}" in err[-1] and "try a smaller step size" in err[-1]
+    res = json.loads((tmp_path / "results.json").read_text())
     td0 = res["methods"]["td0"]
     assert td0["diverged"]["seeds"] == [0, 1] and all(e >= 0 for e in td0["diverged"]["episodes"])
     assert td0["mean"] is None and td0["n_seeds_used"] == 0

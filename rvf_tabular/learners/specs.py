@@ -8,6 +8,7 @@ specs; ``resolve_alias`` says so once.
 """
 from __future__ import annotations
 
+import math
 import sys
 import zlib
 from dataclasses import dataclass
@@ -68,6 +69,11 @@ def parse_method(text: str) -> tuple[str, dict]:
         if key in fixed:
             raise ValueError(f"method {text!r}: {key!r} is given twice; give each setting once")
         fixed[key] = spec_value(val)
+        if isinstance(fixed[key], float) and not math.isfinite(fixed[key]) and key in learner.allowed:
+            try:                                         # 1e400 reads as inf: say what was written
+                check_settings(text, learner.allowed, {key: fixed[key]})
+            except ValueError as exc:
+                raise ValueError(f"{exc} (written {val!r})") from None
     check_settings(text, learner.allowed, fixed)
     if learner.check is not None and fixed:
         try:

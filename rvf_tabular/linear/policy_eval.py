@@ -80,7 +80,8 @@ def score_configs(spec: str, stream, features, configs: list, truth: GroundTruth
 
     Row ``c n + i`` is config ``c`` on sample ``i`` (all configs share the streams); the settings the
     method's ``cartpole`` protocol fixes apply to every row (RTD: ``lam = 0``, RTD(0), as in the
-    paper's appendix), and ``bootstrap`` to a learner that has that setting. Step sizes are used as
+    paper's appendix), and ``bootstrap`` to a learner that has that setting, unless the spec fixes them
+    (``rtd:bootstrap=vbeta``: its value). Step sizes are used as
     ``alpha * step_scale`` (and ``alpha_beta * step_scale``). A row is diverged at the first
     checkpoint where the learner found its weights non-finite or huge, where ``|V|`` on a ground-truth
     state exceeds ``bound``, or (a path learner) where its RMSVE along paths exceeds ``bound`` or is
@@ -99,6 +100,7 @@ def score_configs(spec: str, stream, features, configs: list, truth: GroundTruth
     fixed = dict(m.protocol(PROTOCOL).fixed)
     if "bootstrap" in m.learner.defaults:
         fixed["bootstrap"] = bootstrap
+    fixed = {k: v for k, v in fixed.items() if k not in m.fixed}   # a spec's own settings win
     with divergence_bound(WEIGHT_BOUND):
         out = run(spec, stream, features, gamma=gamma, checkpoints=ck, rows=rows, on_divergence="mark",
                   **{**fixed, **per_row})

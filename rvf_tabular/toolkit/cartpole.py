@@ -6,7 +6,7 @@ import argparse
 
 from ..learners import LEARNERS, PluginError, load_plugin
 from ..linear.cartpole import GAMMA
-from .cli import finite_float, name_list, out_dir_problem, positive_int
+from .cli import add_plugin_argument, check_methods, finite_float, out_dir_problem, positive_int
 
 __all__ = ["DEFAULT_METHODS", "MAX_MC_TAIL", "add_common_arguments", "validate_common", "select_methods"]
 
@@ -38,11 +38,10 @@ def add_common_arguments(p, default_out):
     p.add_argument("--search-samples", type=positive_int, default=None,
                    help="separate samples for the grid search, >= 1 (default: --samples)")
     p.add_argument("--methods", default=",".join(DEFAULT_METHODS),
-                   help="comma-separated registered learners with a step driver over continuous states "
+                   help="comma-separated registered learners with a step driver over continuous states, or specs "
+                        "name:key=value (a spec's settings win over the protocol's and --rtd-bootstrap) "
                         f"(default {','.join(DEFAULT_METHODS)}); the paired comparisons cover the paper's four")
-    p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
-                   help="import a Python module or .py file that registers learners "
-                        "(rvf_tabular.learners.register_learner); their names then work in --methods (repeatable)")
+    add_plugin_argument(p)
 
 
 def validate_common(a):
@@ -56,15 +55,16 @@ def validate_common(a):
     if not 0.0 < a.mc_tail <= MAX_MC_TAIL:
         raise ValueError(f"--mc-tail must be in (0, {MAX_MC_TAIL}] (the bias a cut rollout may add to a true "
                          f"value of at least 1), got {a.mc_tail:g}")
-    a.methods = select_methods(a)
+    a.methods_text, a.methods = a.methods, select_methods(a)   # note_aliases(a.methods_text) once all is checked
     problem = out_dir_problem(a.out)
     if problem:
         raise ValueError(problem)
 
 
 def select_methods(a) -> list[str]:
-    """Load ``--plugin`` modules, then the methods of ``--methods`` (ValueError naming the flag): specs
-    of learners with a step factory and no per-state setting (CartPole's states are continuous)."""
+    """Load ``--plugin`` modules, then the methods of ``--methods`` (ValueError naming the flag): names or
+    specs ``name:key=value`` of learners with a step factory and no per-state setting (CartPole's states
+    are continuous), each checked against the learner's allowed values (``cli.check_methods``)."""
     for source in a.plugin:
         try:
             load_plugin(source)
@@ -72,7 +72,8 @@ def select_methods(a) -> list[str]:
             raise ValueError(f"--plugin: {exc}") from None
     usable = [k for k, v in LEARNERS.items() if v.stream is not None and not v.per_state]
     try:
-        names = name_list(usable, what="learners with a step factory over continuous states")(a.methods)
+        names = check_methods(str(a.methods).split(","), usable, what="learners with a step factory over continuous "
+                              "states", why="it needs a step factory and no per-state setting: the states are continuous")
     except argparse.ArgumentTypeError as exc:
         raise ValueError(f"argument --methods: {exc}") from None
     return names

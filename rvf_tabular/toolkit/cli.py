@@ -1,22 +1,31 @@
 """Shared command-line plumbing: an argparse parser whose errors are one line and exit status 2,
-argparse types for the usual ranges, and checks of name and value lists (no empty name, none twice)."""
+argparse types for the usual ranges, checks of name and value lists (no empty name, none twice), and
+``one_line_errors``: a learner or plugin that breaks its contract while an experiment runs is one line
+and exit status 1 (``--debug``: the traceback)."""
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
 import tempfile
 from pathlib import Path
 
-from ..learners import EARLIER_NAMES, LEARNERS, learner_names, method_key, parse_method, resolve_alias
+from ..learners import EARLIER_NAMES, LEARNERS, LearnerError, learner_names, method_key, parse_method, resolve_alias
 from ..learners import settings as st
 from ..learners.plugins import PluginError, load_plugin
 
 __all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
            "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem", "parse_methods",
-           "note_aliases", "setting_flag"]
+           "check_methods", "note_aliases", "setting_flag", "one_line_errors", "run_main", "EXIT_STATUS", "DEBUG_HELP"]
+
+#: the exit statuses of every experiment, for its --help
+EXIT_STATUS = ("exit status: 0 when the run is done; 1 when a learner or plugin broke its contract while it "
+               "ran (one line naming it; --debug shows the traceback); 2 for a bad argument")
+DEBUG_HELP = ("show the traceback of an error raised by a learner or a plugin while the run goes, instead of "
+              "one line naming it")
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -24,6 +33,7 @@ class OneLineParser(argparse.ArgumentParser):
 
     The stock ``error`` prints the multi-line usage first; here the usage stays on ``--help``, so a bad
     argument gives exactly ``prog: error: message (see --help)`` and no traceback.
+    ``add_debug_argument`` adds ``--debug``, which ``one_line_errors`` reads.
     """
 
     def __init__(self, *args, **kwargs):
@@ -34,6 +44,51 @@ class OneLineParser(argparse.ArgumentParser):
         message = " ".join(str(message).split())
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
         sys.exit(2)
+
+    def add_debug_argument(self) -> None:
+        """``--debug`` (once): a learner's or plugin's error shows its traceback (``one_line_errors``)."""
+        if not any("--debug" in a.option_strings for a in self._actions):
+            self.add_argument("--debug", action="store_true", help=DEBUG_HELP)
+
+
+def _debug_asked(argv) -> bool:
+    """Whether ``argv`` asks for ``--debug`` (or an abbreviation argparse accepts for it)."""
+    return any(a == "--debug" or (len(a) >= 5 and "--debug".startswith(a)) for a in argv
+               if isinstance(a, str) and a.startswith("--"))
+
+
+def _prog(main) -> str:
+    module = main.__module__
+    if module == "__main__":
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        module = spec.name if spec is not None else os.path.basename(sys.argv[0])
+    return f"python -m {module}"
+
+
+def one_line_errors(main):
+    """Decorate an experiment's ``main(argv=None) -> int``: a ``LearnerError`` (a learner that broke its
+    contract: it raised, or returned something other than the protocol asks) or a ``PluginError``
+    raised while it runs becomes one stderr line ``prog: error: message`` and exit status 1, unless
+    ``argv`` holds ``--debug`` (``OneLineParser.add_debug_argument``; ``add_plugin_argument`` adds
+    it), which lets the exception through with its traceback. Bad arguments stay exit status 2 (the
+    parser's)."""
+    @functools.wraps(main)
+    def wrapped(argv=None):
+        args = list(sys.argv[1:] if argv is None else argv)
+        try:
+            return main(argv)
+        except (LearnerError, PluginError) as exc:
+            if _debug_asked(args):
+                raise
+            message = " ".join(str(exc).split())
+            sys.stderr.write(f"{_prog(main)}: error: {message} (--debug shows the traceback)\n")
+            return 1
+    return wrapped
+
+
+def run_main(main, argv=None) -> int:
+    """``one_line_errors(main)(argv)``: ``sys.exit(run_main(main))`` under ``if __name__ == "__main__"``."""
+    return one_line_errors(main)(argv)
 
 
 def clock_text(seconds: float, hours: bool = False) -> str:
@@ -189,11 +244,14 @@ def check_out_dir(parser, out, flag: str = "--out") -> Path:
 
 
 def add_plugin_argument(parser) -> None:
-    """``--plugin MODULE_OR_FILE`` (repeatable), the same in every experiment."""
+    """``--plugin MODULE_OR_FILE`` (repeatable), the same in every experiment, and ``--debug`` (a
+    plugin's error with its traceback; ``OneLineParser.add_debug_argument``)."""
     parser.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
                         help="import a Python module or .py file that registers learners "
                              "(rvf_tabular.learners.register_learner); their names then work in --methods "
                              "(repeatable)")
+    if isinstance(parser, OneLineParser):
+        parser.add_debug_argument()
 
 
 def load_plugins(parser, plugins, load=None) -> list:
@@ -210,42 +268,53 @@ def load_plugins(parser, plugins, load=None) -> list:
     return names
 
 
-def parse_methods(parser, text: str, *, driver: str = "task") -> list[str]:
-    """``--methods``: comma-separated specs ``name[:key=value...]`` of learners that run on the
-    experiment's data (``learner_names(driver)``; call it after ``load_plugins``, so a plugin's names
-    are allowed), each checked against its learner's settings and allowed values. Returns the
-    canonical specs (``learners.method_key``) in the given order; ``note_aliases`` then says what
-    earlier names now mean.
-
-    An empty name (``td0,,rtd``), an unknown name, a name that cannot run on the data, a bad
-    setting, or a method given twice is ``parser.error`` (one line, exit 2) before anything runs.
-    Twice means the same canonical spec: an earlier name and its current spec (``etd_fixed`` and
-    ``etd:interest=fixed``), or the same settings in another order or spelling (``rtd:lam=0.9:view=offline``
-    and ``rtd:view=offline:lam=0.90``).
-    """
-    allowed = learner_names(driver)
-    items = [t.strip() for t in str(text).split(",")]
+def check_methods(items, allowed, *, what: str = "methods", sep: str = ",",
+                  why: str = "it has no step factory or kernel for it") -> list[str]:
+    """Method specs ``name[:key=value...]`` (``items``: a list of strings) of learners in ``allowed``,
+    each checked against its learner's settings and allowed values (``learners.parse_method``).
+    Returns the canonical specs (``learners.method_key``) in the given order, or raises
+    ``argparse.ArgumentTypeError`` with one line (the caller names the flag). An empty name, an
+    unknown name, a learner not in ``allowed`` (``why`` it cannot run here), a bad setting, or a method
+    given twice is refused;
+    twice means the same canonical spec: an earlier name and its current spec (``etd_fixed`` and
+    ``etd:interest=fixed``), or the same settings in another order or spelling
+    (``rtd:lam=0.9:view=offline`` and ``rtd:view=offline:lam=0.90``)."""
+    allowed = list(allowed)
+    items = [str(t).strip() for t in items]
     canonical, by_content = {}, {}
     for t in items:
         if not t or t in canonical:
-            continue                                   # empty or repeated: parse_names says so below
+            continue                                   # empty or repeated: check_names says so below
         spec = EARLIER_NAMES[t][0] if t in EARLIER_NAMES else t    # the note waits until the list is good
         name = spec.split(":")[0]
         if name not in allowed:
             if name in LEARNERS:
-                parser.error(f"argument --methods: {name!r} cannot run on this experiment's data (it has no "
-                             f"step factory or kernel for it); methods here: {','.join(allowed)}")
-            parser.error(f"argument --methods: expected methods from {','.join(allowed)} (optionally "
-                         f"name:key=value), got {t!r}")
+                raise argparse.ArgumentTypeError(
+                    f"{name!r} cannot run on this experiment's data ({why}); {what} here: {sep.join(allowed)}")
+            raise argparse.ArgumentTypeError(f"expected {what} from {sep.join(allowed)} (optionally name:key=value), "
+                                             f"got {t!r}")
         try:
             name, fixed = parse_method(spec)
         except ValueError as exc:
-            parser.error(f"argument --methods: {exc}")
+            raise argparse.ArgumentTypeError(str(exc)) from None
         key = method_key(name, fixed)
         # the same settings in another order are the same method: map both to the first one's spec
         content = method_key(name, dict(sorted(fixed.items())))
         canonical[t] = by_content.setdefault(content, key)
-    return parse_names(parser, "--methods", text, list(allowed) + list(canonical.values()), canonical, "methods")
+    return check_names([canonical.get(t, t) for t in items], tuple(allowed) + tuple(canonical.values()), what, sep)
+
+
+def parse_methods(parser, text, *, driver: str = "task", allowed=None, what: str = "methods") -> list[str]:
+    """``--methods``: comma-separated specs ``name[:key=value...]`` (or a list of them, an ``nargs``
+    flag) of learners that run on the experiment's data (``learner_names(driver)``, or ``allowed``;
+    call it after ``load_plugins``, so a plugin's names are allowed), checked by ``check_methods``.
+    Returns the canonical specs in the given order; ``note_aliases`` then says what earlier names now
+    mean. A bad list is ``parser.error`` (one line, exit 2) before anything runs."""
+    items, sep = (str(text).split(","), ",") if isinstance(text, str) else (list(text), " ")
+    try:
+        return check_methods(items, learner_names(driver) if allowed is None else allowed, what=what, sep=sep)
+    except argparse.ArgumentTypeError as exc:
+        parser.error(f"argument --methods: {exc}")
 
 
 def note_aliases(text: str, *, context: str = "tasks") -> None:

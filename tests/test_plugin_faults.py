@@ -121,6 +121,8 @@ def _steps(hyper, B, gamma):
     (lambda: Learner("r11", "x", kernels=(__import__("rvf_tabular").learners.Kernel("k", lambda: None, lambda i: i),)),
      TypeError, "kernel 'k' accepts must take 1 positional argument"),
     (lambda: Learner("r12", "x", _steps, {"alpha": 0.1}, description=3), TypeError, "description must be a string"),
+    (lambda: Learner("r13", "x", _steps, {"trace": "accumulating"}, stream_hyper=("trace",)), ValueError,
+     "trace is in stream_hyper .* its default must be a number or None, got 'accumulating'"),
 ])
 def test_register_learner_checks_every_field_against_the_learner(make, error, message):
     with pytest.raises(error, match=message):

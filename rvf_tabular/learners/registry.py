@@ -297,6 +297,11 @@ class Learner:
         for key, value in self.defaults.items():
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"learner {self.name!r}: default {key}={value!r} must be a finite number")
+        for key in self.stream_hyper:            # rates given per row: numbers (None: the caller must give it)
+            v = self.defaults[key]
+            if key not in self.per_state and v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise ValueError(f"learner {self.name!r}: {key} is in stream_hyper (a rate given per row), so its "
+                                 f"default must be a number or None, got {v!r:.40}")
         if self.stream is not None:
             _check_factory(self.name, self.stream)
         for key, n in (("check", 1), ("path_values", 3)):

@@ -12,7 +12,7 @@ observation (O-RTD). The equations live in ``rvf_tabular.core.rvf`` (re-exported
 * ``rtd_exact_update`` one episode with Eq. (grad_rvf) by backpropagation (``grad="exact"``);
 * ``rtd`` / ``ortd`` the episode drivers over an ``Episodes`` batch; ``rtd_stream`` the same over a
   ``TransitionStream`` of per-visit features (every option, the forward view included); the one step
-  driver ``learners.run_stream`` runs ``rtd_step`` (online view) over any stream.
+  driver ``learners.run`` runs ``rtd_step`` (online view) over any stream.
 
 Bootstrapping. ``bootstrap="vbeta"`` (default) bootstraps the targets on ``V^beta(s_{t+1})``;
 ``bootstrap="v"`` on the plain ``V(s_{t+1})`` as in the convergence section. The aliased Y-chain needs

@@ -3,7 +3,10 @@
 every experiment's command line one stderr line naming the learner, its file and what was expected,
 exit status 1 (``--debug``: the traceback). Bad arguments stay exit status 2."""
 import importlib
+import json
+import os
 import pickle
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +15,9 @@ import numpy as np
 import pytest
 
 from rvf_tabular import evaluate
-from rvf_tabular.learners import LEARNERS, Learner, LearnerError, PluginError, load_plugin, register_learner, run
+from rvf_tabular.learners import (LEARNERS, Kernel, Learner, LearnerError, PluginError, load_plugin, parse_method,
+                                  register_learner, run)
+from rvf_tabular.learners.settings import Real
 from rvf_tabular.processes.envs import y_chain
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 from rvf_tabular.processes.tasks import make_task, sample_feature_streams
@@ -78,8 +83,6 @@ def test_a_divergence_and_the_built_ins_own_errors_are_not_faults(clean_registry
 
 
 def test_a_check_that_breaks_is_named_and_one_that_refuses_is_a_bad_setting(clean_registry):
-    from rvf_tabular.learners import parse_method
-
     def broken(settings):
         raise AttributeError("no attribute 'x'")
 
@@ -110,7 +113,7 @@ def _steps(hyper, B, gamma):
     (lambda: Learner("r4", "x", _steps, {"alpha": 0.1}, stream_hyper=("lam",)), ValueError, r"stream_hyper names \['lam'\]"),
     (lambda: Learner("r5", "x", _steps, {"alpha": 0.1}, allowed={"lam": None}), ValueError, r"allowed names \['lam'\]"),
     (lambda: Learner("r6", "x", _steps, {"alpha": 0.1}, search={"alpha": (0.1, -1.0)},
-                     allowed={"alpha": __import__("rvf_tabular").learners.settings.Real(0.0)}), ValueError,
+                     allowed={"alpha": Real(0.0)}), ValueError,
      r"method r6 \(search\): alpha must be a number >= 0, got -1.0"),
     (lambda: Learner("r7", "x", _steps, {"lam": float("nan")}), ValueError, r"default lam=nan must be a finite number"),
     (lambda: Learner("r8", "x", lambda hyper, B: None, {"alpha": 0.1}), TypeError, "must be a step factory"),
@@ -118,7 +121,7 @@ def _steps(hyper, B, gamma):
      r"it also asks for \['extra'\]"),
     (lambda: Learner("r10", "x", _steps, {"alpha": 0.1}, check=lambda: None), TypeError,
      "check must take 1 positional argument"),
-    (lambda: Learner("r11", "x", kernels=(__import__("rvf_tabular").learners.Kernel("k", lambda: None, lambda i: i),)),
+    (lambda: Learner("r11", "x", kernels=(Kernel("k", lambda: None, lambda i: i),)),
      TypeError, "kernel 'k' accepts must take 1 positional argument"),
     (lambda: Learner("r12", "x", _steps, {"alpha": 0.1}, description=3), TypeError, "description must be a string"),
     (lambda: Learner("r13", "x", _steps, {"trace": "accumulating"}, stream_hyper=("trace",)), ValueError,
@@ -171,9 +174,7 @@ ARGS = {
 
 
 def _methods(module, name):
-    if module == "random_walk":
-        return ["--methods", name]
-    return ["--methods", ("td0," if module != "random_walk" else "") + name]
+    return ["--methods", name] if module == "random_walk" else ["--methods", "td0," + name]
 
 
 def _cli(module, *argv):
@@ -199,7 +200,7 @@ def test_every_experiment_names_a_faulty_plugin_in_one_line_and_exits_1(module, 
         assert line.endswith("(--debug shows the traceback)")
     else:                          # without one_line_errors on its main: the traceback ends with the same line
         assert line.startswith("rvf_tabular.learners.registry.LearnerError: ")
-    assert __import__("re").search(expected, line), line
+    assert re.search(expected, line), line
 
 
 @pytest.mark.parametrize("module", [m for m in ARGS if _one_line(m)])
@@ -218,7 +219,7 @@ def test_a_plugin_module_or_file_that_registers_nothing_is_one_line_and_exit_2(m
     for source in (str(tmp_path / "empty_plugin.py"), "empty_plugin"):
         proc = subprocess.run([sys.executable, "-m", f"experiments.{module}", "--plugin", source, *ARGS[module],
                                "--out", str(tmp_path / "o")], cwd=ROOT, capture_output=True, text=True, timeout=300,
-                              env={**__import__("os").environ, "PYTHONPATH": f"{tmp_path}"})
+                              env={**os.environ, "PYTHONPATH": f"{tmp_path}"})
         lines = proc.stderr.strip().splitlines()
         assert proc.returncode == 2 and len(lines) == 1, proc.stderr[-2000:]
         assert "--plugin: plugin" in lines[0] and "registers no learner" in lines[0]
@@ -252,3 +253,27 @@ def test_the_help_says_what_the_exit_statuses_and_divergence_mean(capsys):
     assert "diverges on every seed has no curve, is named on stderr and makes the exit status 1" in text
     assert "exit status: 0 when the run is done; 1 when a learner or plugin broke its contract" in text
     assert "--debug" in text
+
+
+def test_one_line_errors_turns_a_learner_or_plugin_error_into_one_line_and_exit_1(capsys):
+    from rvf_tabular.toolkit.cli import one_line_errors, run_main
+
+    def main(argv=None):
+        if "--plugin-fails" in argv:
+            raise PluginError("plugin 'x.py' failed to import: ImportError: no")
+        if "--exit" in argv:
+            raise SystemExit(2)
+        raise LearnerError("learner 'x' (registered by x.py): its step raised\nRuntimeError")
+    wrapped = one_line_errors(main)
+    assert wrapped([]) == 1 and run_main(main, ["--plugin-fails"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"python -m {__name__}: error: learner 'x' (registered by x.py): its step raised RuntimeError "
+                   "(--debug shows the traceback)",
+                   f"python -m {__name__}: error: plugin 'x.py' failed to import: ImportError: no "
+                   "(--debug shows the traceback)"]
+    with pytest.raises(LearnerError):
+        wrapped(["--debug"])
+    with pytest.raises(SystemExit):
+        wrapped(["--exit"])
+    with pytest.raises(ValueError):                  # anything else is not a plugin's fault: its traceback
+        one_line_errors(lambda argv=None: int("x"))([])

@@ -167,7 +167,8 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
         episodes, seeds, seed: episodes per seed (default 100, or the task's); number of seeds; the
             one integer seed from which every seed's stream is spawned (``seed_streams``). Seed ``i``
             gives the same result whatever ``seeds`` is.
-        v0: initial value (scalar or per observation for one-hot features; see ``initial_weights``).
+        v0: initial value (scalar or per observation for one-hot features; see ``initial_weights``; on
+            a task, the initial weights on its features, a scalar or ``(F,)``).
         features: ``(n_states + 1, F)`` feature table with a zero last row; default one-hot of the
             observation.
         probe: state paths along which a path-dependent method is measured instead of the
@@ -184,10 +185,13 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
     if not isinstance(method, str):
         raise TypeError(f"method must be a string (a learner name), got {type(method).__name__}")
     name, fixed = parse_method(method)
+    if "w0" in hyper and "w0" not in get_learner(name).defaults:
+        raise ValueError("evaluate takes the initial value as v0= (a scalar, or one value per observation for "
+                         "one-hot features), not w0=")
     hyper = {**fixed, **hyper}
     seeds, seed = _count("seeds", seeds), _count("seed", seed, 0)
     if isinstance(mdp, NoisyTask):
-        return _evaluate_task(mdp, name, episodes, seeds, seed, on_divergence, hyper, features, probe)
+        return _evaluate_task(mdp, name, episodes, seeds, seed, on_divergence, hyper, features, probe, v0)
     if not isinstance(mdp, TabularMDP):
         raise TypeError(f"mdp must be a TabularMDP or a NoisyTask, got {type(mdp).__name__}")
     episodes = 100 if episodes is None else _count("episodes", episodes)
@@ -396,12 +400,13 @@ def _stack_streams(streams, N: int, K: int) -> TransitionStream:
                             cat(lambda s: s.x_next, 0.0, np.float64), N, streams[0].gamma)
 
 
-def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe):
+def _evaluate_task(task, name, episodes, seeds, seed, on_divergence, hyper, features, probe, v0):
     if features is not None or probe is not None:
         raise ValueError("features and probe do not apply to a task (its streams carry their features)")
     episodes = task.episodes if episodes is None else _count("episodes", episodes)
     streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
-    out, err = run_task(task, name, streams, hyper, on_divergence=on_divergence)
+    # v0: the initial weights on the task's features (a scalar or (F,)), as the driver's w0
+    out, err = run_task(task, name, streams, {**hyper, "w0": v0}, on_divergence=on_divergence)
     n = task.n_states
     B, K = err.shape
     v = task.true_values()

@@ -277,3 +277,13 @@ def test_one_line_errors_turns_a_learner_or_plugin_error_into_one_line_and_exit_
         wrapped(["--exit"])
     with pytest.raises(ValueError):                  # anything else is not a plugin's fault: its traceback
         one_line_errors(lambda argv=None: int("x"))([])
+
+
+def test_evaluate_says_the_initial_value_is_v0():
+    with pytest.raises(ValueError, match=r"evaluate takes the initial value as v0= .*, not w0="):
+        evaluate(y_chain(), "td0", episodes=2, w0=0.5)
+    assert evaluate(y_chain(), "td0", episodes=2, v0=0.5, alpha=0.0).values[0, -1, 0] == 0.5
+    task = make_task("ychain", 3)
+    w = np.arange(1.0, task.n_features + 1)
+    res = evaluate(task, "td0", episodes=2, seeds=1, v0=w, alpha=0.0)
+    np.testing.assert_array_equal(res.weights[0, -1], w)          # on a task v0 is the initial weights, not ignored

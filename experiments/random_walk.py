@@ -25,7 +25,7 @@ import numpy as np
 
 from rvf_tabular.core import stats
 from rvf_tabular.toolkit import plotting
-from rvf_tabular.toolkit.search import best_point, grid_points, lock_step_batches
+from rvf_tabular.toolkit.search import best_point, grid_points
 from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_distinct, check_names, check_out_dir,
                                      int_in, load_plugins, nonnegative_int, positive_int, unit_float)
 from rvf_tabular.processes.envs import random_walk

@@ -76,7 +76,7 @@ def parse_task(text: str) -> tuple[str, int | None]:
 @functools.lru_cache(maxsize=None)
 def _task(task_text: str):
     """One task object per task text in a process, so that every job of a task shares its sampled
-    streams (``ptd_tasks.sample_feature_streams`` keeps the last few per task object)."""
+    streams (``processes.tasks.sample_feature_streams`` keeps the last few per task object)."""
     return make_task(*parse_task(task_text))
 
 

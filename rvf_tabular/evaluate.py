@@ -161,7 +161,7 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
 
     Args:
         mdp: the process to evaluate: a ``TabularMDP``, or a task with noisy observations
-            (``ptd_tasks.NoisyTask``: its streams of per-visit features, its per-state parameters,
+            (``processes.tasks.NoisyTask``: its streams of per-visit features, its per-state parameters,
             its divergence bound; ``rms_error(states=task.observed)`` is then the task's error).
         method: a registered learner name (``rvf_tabular.learners``), or a spec ``name:key=value``.
         episodes, seeds, seed: episodes per seed (default 100, or the task's); number of seeds; the

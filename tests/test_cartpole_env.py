@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from rvf_tabular.linear.cartpole import (GAMMA, NO_TIME_LIMIT, START_HALF_WIDTH, LinearPolicy, VectorCartPole,
-                                         discounted_return_single_env, mc_horizon, monte_carlo_values,
-                                         sample_on_policy_states, sample_streams)
+                                         mc_horizon, monte_carlo_values, sample_on_policy_states, sample_streams)
 
 X_LIMIT, THETA_LIMIT = 2.4, 12 * 2 * np.pi / 360
 
@@ -16,6 +15,27 @@ def single_env_step(state, action):
     env.unwrapped.state = np.asarray(state, dtype=np.float64).copy()
     _, r, terminated, truncated, _ = env.step(int(action))
     return np.asarray(env.unwrapped.state, dtype=np.float64), terminated, r
+
+
+def discounted_return_single_env(state, policy, u: np.ndarray, gamma: float,
+                                 horizon: int) -> float:
+    """One rollout with ``gymnasium.make("CartPole-v1")``, one env stepped at a time (the reference of
+    the vectorised Monte Carlo): start at ``state``, decision ``t`` uses uniform ``u[t]``."""
+    env = gym.make("CartPole-v1", max_episode_steps=NO_TIME_LIMIT)
+    env.reset(seed=0)
+    env.unwrapped.state = np.asarray(state, dtype=np.float64).copy()
+    G, disc = 0.0, 1.0
+    s = np.asarray(state, dtype=np.float64)
+    for t in range(horizon):
+        a = int(policy.actions(s[None, :], np.asarray([u[t]]))[0])
+        _, r, terminated, truncated, _ = env.step(a)
+        G += disc * r
+        disc *= gamma
+        s = np.asarray(env.unwrapped.state, dtype=np.float64)
+        if terminated:
+            break
+    env.close()
+    return G
 
 
 def random_states(rng, n):

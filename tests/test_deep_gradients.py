@@ -107,8 +107,9 @@ def test_fused_forward_equals_the_separate_networks():
     fused = FusedMLPs(nets)
     x = rng.normal(size=5)
     out = fused.forward1(x)
-    for m, sl in zip(nets, fused.splits):
-        np.testing.assert_allclose(out[sl], m.forward(x[None])[0][0], rtol=1e-13, atol=1e-13)
+    ends = np.cumsum([0] + [m.sizes[-1] for m in nets])   # the networks' outputs, in order
+    for m, a, b in zip(nets, ends[:-1], ends[1:]):
+        np.testing.assert_allclose(out[a:b], m.forward(x[None])[0][0], rtol=1e-13, atol=1e-13)
 
 
 def test_gaussian_log_prob_and_its_gradients_match_finite_differences():

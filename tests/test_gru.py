@@ -6,8 +6,16 @@ from hypothesis import strategies as st
 
 from rvf_tabular import evaluate
 from rvf_tabular.processes.envs import y_chain
-from rvf_tabular.learners.gru import PARAM_NAMES, gru, gru_init, gru_loss_and_grad
+from rvf_tabular.learners.gru import PARAM_NAMES, gru, gru_backward, gru_forward, gru_init
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
+
+
+def gru_loss_and_grad(params: dict, obs: np.ndarray, targets: np.ndarray, mask: np.ndarray):
+    """``L_b = 1/2 sum_{n,t} mask (G - v)^2`` per row, with fixed ``targets``; returns ``(L (B,), grads, values)``."""
+    values, cache = gru_forward(params, obs)
+    err = np.where(mask, targets - values, 0.0)
+    grads = gru_backward(params, cache, -err)
+    return 0.5 * (err ** 2).sum(axis=(1, 2)), grads, values
 
 
 @settings(max_examples=8)

@@ -5,8 +5,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rvf_tabular.linear import mlp
-from rvf_tabular.linear.features import (MAX_FEATURES, STATE_BOUNDS, FourierBasis, TileCoding, make_features,
-                                         normalise_state, train_mlp_features)
+from rvf_tabular.linear.features import (MAX_FEATURES, STATE_BOUNDS, FourierBasis, TileCoding, normalise_state,
+                                         train_mlp_features)
 
 B = np.asarray(STATE_BOUNDS)
 
@@ -73,12 +73,6 @@ def test_tile_coding_too_many_features_is_rejected():
         TileCoding(8, 20)
     with pytest.raises(ValueError, match="tilings"):
         TileCoding(0, 4)
-
-
-def test_make_features_rejects_unknown_kinds():
-    with pytest.raises(ValueError, match="features kind must be one of fourier, tiles, mlp, got 'rbf'"):
-        make_features("rbf")
-    assert make_features("fourier", order=2).n_features == 81
 
 
 def test_mlp_gradients_match_central_finite_differences():

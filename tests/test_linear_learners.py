@@ -1,8 +1,9 @@
 """Stream learners: reduction to the tabular drivers, RTD(0)'s step and traces, convergence, errors.
 
-They run through the one step driver ``learners.run_stream`` (formerly ``linear.learners.run_stream_learner``);
-RTD on streams takes its target's ``lam`` (RTD(0): ``lam=0``) like every other caller, and divergence
+They run through the one driver ``learners.run``; RTD on streams takes its target's ``lam`` (RTD(0): ``lam=0``) like every other caller, and divergence
 reports name the method by its registry name."""
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -14,7 +15,6 @@ from rvf_tabular.core.errors import DivergenceError, divergence_bound
 from rvf_tabular.processes.mdp import TabularMDP
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 from tests.learner_calls import td0, td_lambda, true_online_td_lambda
-from rvf_tabular.linear.features import OneHotFeatures
 from rvf_tabular.learners import run as run_stream_learner
 from rvf_tabular.learners import LearnerOutput
 from rvf_tabular.learners.rtd import window_values
@@ -22,6 +22,22 @@ from rvf_tabular.linear.metrics import mean_and_stderr, rmsve, rmsve_along_paths
 from tests.learner_calls import rtd0_linear_step
 from rvf_tabular.core.rvf import rvf_window_recursion as rvf_recursion
 from rvf_tabular.processes.sampling import TransitionStream
+
+
+@dataclass(frozen=True, eq=False)
+class OneHotFeatures:
+    """Rows of a feature table indexed by an integer state stored as a float (``(..., 1)`` states):
+    the tabular case as a feature function of continuous states, e.g. ``TabularMDP.one_hot_features()``
+    whose last row (terminal) is zero."""
+
+    table: np.ndarray
+
+    @property
+    def n_features(self) -> int:
+        return self.table.shape[1]
+
+    def __call__(self, states):
+        return np.asarray(self.table, dtype=np.float64)[np.asarray(states)[..., 0].astype(np.int64)]
 
 
 def stream_from_episodes(ep):

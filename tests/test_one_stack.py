@@ -305,7 +305,7 @@ def test_a_task_batch_of_several_methods_and_lengths_gives_each_item_its_own_run
 
 def test_stacked_trace_learners_on_a_tabular_stream_with_a_feature_table():
     """``run_stacked`` with a feature table indexed by state (a ``TabularMDP``'s episodes laid end
-    to end): each part's rows are ``run_stream``'s."""
+    to end): each part's rows are ``run``'s."""
     from rvf_tabular.learners import run_stacked, run
     from rvf_tabular.processes.sampling import sample_episodes, seed_streams
     mdp = random_walk(7)

@@ -1,7 +1,6 @@
 """The peers' learners against their equations: hand-computed steps and the special cases.
 
-Every learner runs through the one registry and step driver (``learners.run_stream``) on the one
-stream type; the names are the registry's: ``true_online`` is ``true_online_td_lambda``, ``lstd`` is
+Every learner runs through the one registry and driver (``learners.run``) on the one stream type; the names are the registry's: ``true_online`` is ``true_online_td_lambda``, ``lstd`` is
 ``lstd_lambda``, and the former stream-only RTD(0) / O-RTD(0) are ``rtd`` / ``ortd`` with ``lam=0``
 (RTD(0)'s former default target ``bootstrap="v"`` is passed explicitly).
 """
@@ -262,7 +261,13 @@ def test_etd_emphasis_ahead_is_the_step_by_step_recursion_bit_for_bit(seed, B, T
     within the episode gives the floats of ``etd_emphasis`` applied step by step. Bit-identical on any
     machine: both sides are the same elementwise IEEE operations on the same operands (no sum over
     an axis, so no kernel decides an order)."""
-    from rvf_tabular.learners.traces import etd_emphasis, etd_emphasis_ahead
+    from rvf_tabular.learners.traces import etd_emphasis_ahead
+
+    def etd_emphasis(F, lam, interest, gamma):
+        """One step of ETD(lambda)'s follow-on trace and emphasis (Sutton, Mahmood & White 2016, rho = 1):
+        ``F_t = gamma F_{t-1} + i(S_t)``, ``M_t = lambda_t i(S_t) + (1 - lambda_t) F_t``; ``(F, M)``."""
+        F = gamma * F + interest
+        return F, lam * interest + (1.0 - lam) * F
     rng = np.random.default_rng(seed)
     lam, interest = rng.random((T, B)), rng.random((T, B)) * 2
     restart = rng.random((T, B)) < 0.2

@@ -9,7 +9,17 @@ import pytest
 
 from rvf_tabular.processes.envs import random_episodic_chain
 from rvf_tabular.processes.tasks import ptd_y_chain, sample_feature_streams
-from theory.expected_update import expected_update, expected_update_task, min_real_eig, solve_fixed_point, visits
+from theory.expected_update import expected_update, expected_update_task, visits
+
+
+def min_real_eig(A) -> float:
+    """The smallest real part of the eigenvalues of ``A`` (the expected update is stable iff > 0)."""
+    return float(np.min(np.linalg.eigvals(np.asarray(A, dtype=np.float64)).real))
+
+
+def solve_fixed_point(A, b) -> np.ndarray:
+    """``w* = A^{-1} b``, where the expected update is zero (least squares if ``A`` is singular)."""
+    return np.linalg.lstsq(np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64), rcond=None)[0]
 from theory.verify_peers import COUNTEREXAMPLE_TOL, decode, main as verify_main, run, score
 
 

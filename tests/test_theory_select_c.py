@@ -1,5 +1,6 @@
 """theory.select_c: closed-form thresholds C, their tightness, the paper's example, the CLI."""
 import json
+import math
 import subprocess
 import sys
 
@@ -9,6 +10,16 @@ from hypothesis import given, settings, strategies as st
 from theory import select_c as sc
 
 EPS = 1e-6
+
+
+def printed_lhs_literal(C: float, gamma: float, D: float) -> float:
+    """The printed left side with its unclosed parentheses closed at the end (the reading whose
+    threshold ``sc.c_min_printed_literal`` gives in closed form):
+    D (1-C)(1-(gamma-(1-D))) / (1 - (gamma+(1-D)) ((1-D)+(1-C))). nan where the denominator is 0."""
+    gamma, D = sc.validate_assumptions(gamma, D)
+    num = D * (1.0 - C) * (1.0 - (gamma - (1.0 - D)))
+    den = 1.0 - (gamma + (1.0 - D)) * ((1.0 - D) + (1.0 - C))
+    return num / den if den != 0 else math.nan
 
 
 @st.composite
@@ -51,9 +62,9 @@ def test_literal_reading_closed_form_is_tight(gd):
     gamma, D = gd
     c = sc.c_min_printed_literal(gamma, D)
     if c > EPS:
-        assert sc.printed_lhs_literal(c, gamma, D) == pytest.approx(1.0, rel=1e-9)
-        assert sc.printed_lhs_literal(c - EPS, gamma, D) > 1.0
-    assert 0.0 <= sc.printed_lhs_literal(min(1.0, c + EPS), gamma, D) < 1.0
+        assert printed_lhs_literal(c, gamma, D) == pytest.approx(1.0, rel=1e-9)
+        assert printed_lhs_literal(c - EPS, gamma, D) > 1.0
+    assert 0.0 <= printed_lhs_literal(min(1.0, c + EPS), gamma, D) < 1.0
 
 
 @settings(max_examples=40)

@@ -38,8 +38,8 @@ from rvf_tabular.core.checks import PER_STATE_UPPER
 from rvf_tabular.learners import LEARNERS, get_learner
 from rvf_tabular.processes.mdp import TabularMDP
 
-__all__ = ["visits", "trace_decay_and_weight", "a_matrix", "expected_update", "expected_update_task", "min_real_eig",
-           "solve_fixed_point", "trace_methods"]
+__all__ = ["visits", "trace_decay_and_weight", "a_matrix", "expected_update", "expected_update_task",
+           "trace_methods"]
 
 
 def trace_methods() -> list[str]:
@@ -113,17 +113,8 @@ def a_matrix(P, gamma, Mf, c, kappa, feature_cov=None, rbar=None):
 
 
 def expected_update_task(method: str, task, **params) -> tuple[np.ndarray, np.ndarray]:
-    """``expected_update`` for a ``ptd_tasks.NoisyTask`` (its mean features and noise covariance)."""
+    """``expected_update`` for a ``processes.tasks.NoisyTask`` (its mean features and noise covariance)."""
     cov = task.feature_second_moment() - np.einsum("sf,sg->sfg", task.expected_features()[:-1],
                                                    task.expected_features()[:-1])
     return expected_update(method, task.mdp, task.expected_features(), feature_cov=cov, **params)
 
-
-def min_real_eig(A) -> float:
-    """The smallest real part of the eigenvalues of ``A`` (stable iff > 0)."""
-    return float(np.min(np.linalg.eigvals(np.asarray(A, dtype=np.float64)).real))
-
-
-def solve_fixed_point(A, b) -> np.ndarray:
-    """``w* = A^{-1} b``, where the expected update is zero (least squares if ``A`` is singular)."""
-    return np.linalg.lstsq(np.asarray(A, dtype=np.float64), np.asarray(b, dtype=np.float64), rcond=None)[0]

@@ -77,7 +77,6 @@ from __future__ import annotations
 import math
 import sys
 
-import numpy as np
 from scipy.optimize import brentq
 
 from ._cli import OneLineParser, dumps, finite_float
@@ -85,7 +84,7 @@ from .markov import as_real
 
 __all__ = [
     "validate_assumptions", "contraction_modulus", "v_min", "v_max", "printed_lhs",
-    "printed_lhs_literal", "c_min_printed", "c_min_printed_literal", "theorem_gap", "c_min_theorem",
+    "c_min_printed", "c_min_printed_literal", "theorem_gap", "c_min_theorem",
     "c_min_worst_case", "c_min_modulus", "numeric_c_min", "report", "PAPER_EXAMPLE_C", "main",
 ]
 
@@ -158,16 +157,6 @@ def printed_lhs(C: float, gamma: float, D: float) -> float:
     num = D * (1.0 - C) * (1.0 - (gamma - (1.0 - D)))
     den = (1.0 - (gamma + (1.0 - D))) * ((1.0 - D) + (1.0 - C))
     return num / den if den > 0 else math.nan
-
-
-def printed_lhs_literal(C: float, gamma: float, D: float) -> float:
-    """The printed left side with its unclosed parentheses closed at the end:
-    D (1-C)(1-(gamma-(1-D))) / (1 - (gamma+(1-D)) ((1-D)+(1-C))). nan where the denominator is 0."""
-    gamma, D = validate_assumptions(gamma, D)
-    C = _check_c(C)
-    num = D * (1.0 - C) * (1.0 - (gamma - (1.0 - D)))
-    den = 1.0 - (gamma + (1.0 - D)) * ((1.0 - D) + (1.0 - C))
-    return num / den if den != 0 else math.nan
 
 
 def c_min_printed(gamma: float, D: float) -> float:

@@ -6,8 +6,8 @@ a *bound*. The bound comes from the rewards: no value of a policy can exceed
 estimates go ``DIVERGENCE_FACTOR`` times beyond it is blowing up, even while its numbers are still
 finite (``value_bound``). Without a bound only non-finite numbers count.
 
-This is the one rule of every driver (the step driver ``learners.run_stream``, the episode drivers
-of ``td``, ``rtd``, ``gru``, and whatever a user registers through them). A driver builds its
+This is the one rule of every driver (the step path of ``learners.run``, the kernels of ``index``,
+``td``, ``rtd``, ``gru``, and whatever a user registers through them). A driver builds its
 ``DivergenceMonitor`` itself; the front end, which knows the rewards, sets the one bound for every
 monitor built inside ``with divergence_bound(b): ...`` (a context variable, so nested or concurrent
 runs do not see each other's bound): ``evaluate`` uses ``value_bound`` of the MDP (the longest

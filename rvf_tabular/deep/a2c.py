@@ -36,7 +36,7 @@ Pieces: ``a2c_batch`` (the targets: ``returns.n_step_returns`` over the rollout)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np

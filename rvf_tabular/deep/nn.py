@@ -186,7 +186,7 @@ class FusedMLPs:
     During a rollout the parameters are fixed, so the actor and the critic's networks are packed
     once per iteration into block matrices (first layer side by side, deeper layers block-diagonal):
     one matmul chain per environment step instead of one per network. ``forward1`` returns the
-    concatenated outputs; ``splits`` gives each network's output slice.
+    concatenated outputs, the networks' in the given order.
     """
 
     def __init__(self, mlps: Sequence[MLP]):
@@ -196,8 +196,6 @@ class FusedMLPs:
             raise ValueError(f"mlps must share depth and input size, got sizes {[m.sizes for m in mlps]}")
         self.mlps = list(mlps)
         self.n_layers = depth.pop()
-        outs = np.cumsum([0] + [m.sizes[-1] for m in mlps])
-        self.splits = [slice(int(a), int(b)) for a, b in zip(outs[:-1], outs[1:])]
         self.refresh()
 
     def refresh(self) -> None:

@@ -35,7 +35,7 @@ from ..processes.sampling import Episodes, TransitionStream, as_paths, check_pat
 from .output import LearnerOutput
 from .registry import Kernel
 
-__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru_loss_and_grad", "gru",
+__all__ = ["PARAM_NAMES", "gru_init", "gru_forward", "gru_predict", "gru_backward", "gru",
            "gru_stream", "GRU_KERNEL"]
 
 PARAM_NAMES = ("W_z", "W_r", "W_n", "U_z", "U_r", "U_n", "b_z", "b_r", "b_n", "w", "c")
@@ -206,14 +206,6 @@ def gru_backward(params: dict, cache: dict, g_values: np.ndarray) -> dict:
         grads["U_n"] += np.einsum("bnh,bnk->bhk", da_n, r * hp)
         dh_next = dhp
     return grads
-
-
-def gru_loss_and_grad(params: dict, obs: np.ndarray, targets: np.ndarray, mask: np.ndarray):
-    """``L_b = 1/2 sum_{n,t} mask (G - v)^2`` per row, with fixed ``targets``; returns ``(L (B,), grads, values)``."""
-    values, cache = gru_forward(params, obs)
-    err = np.where(mask, targets - values, 0.0)
-    grads = gru_backward(params, cache, -err)
-    return 0.5 * (err ** 2).sum(axis=(1, 2)), grads, values
 
 
 def _pack(params):

@@ -11,8 +11,9 @@ observation (O-RTD). The equations live in ``rvf_tabular.core.rvf`` (re-exported
 * ``rtd_step``       one step of Algorithm 1 for every batch row (online or forward-view target);
 * ``rtd_exact_update`` one episode with Eq. (grad_rvf) by backpropagation (``grad="exact"``);
 * ``rtd`` / ``ortd`` the episode drivers over an ``Episodes`` batch; ``rtd_stream`` the same over a
-  ``TransitionStream`` of per-visit features (every option, the forward view included); the one step
-  driver ``learners.run_stream`` runs ``rtd_step`` (online view) over any stream.
+  ``TransitionStream`` of per-visit features (every option, the forward view included); ``rtd_steps``
+  is the step factory (``rtd_step``, online view) that the one driver ``learners.run`` runs over any
+  stream, and ``rtd_kernel`` the whole-episode kernel it picks for the other options.
 
 Bootstrapping. ``bootstrap="vbeta"`` (default) bootstraps the targets on ``V^beta(s_{t+1})``;
 ``bootstrap="v"`` on the plain ``V(s_{t+1})`` as in the convergence section. The aliased Y-chain needs

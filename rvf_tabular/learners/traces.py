@@ -28,20 +28,13 @@ import numpy as np
 
 from .td import trace_td_step
 
-__all__ = ["td_expected", "ptd_expected", "etd_expected", "ptd_coefficients", "etd_emphasis", "etd_emphasis_ahead", "TraceRule", "TraceCarry", "ptd_trace",
+__all__ = ["td_expected", "ptd_expected", "etd_expected", "ptd_coefficients", "etd_emphasis_ahead", "TraceRule", "TraceCarry", "ptd_trace",
            "etd_trace", "td_lambda_sd_trace", "trace_stream", "stacked_trace"]
 
 
 def ptd_coefficients(beta, gamma):
     """PTD's trace coefficients: the decay ``gamma (1 - beta_t)`` and the emphasis ``beta_t``."""
     return gamma * (1.0 - beta), beta
-
-
-def etd_emphasis(F, lam, interest, gamma):
-    """ETD(lambda)'s follow-on trace and emphasis (Sutton, Mahmood & White 2016, rho = 1):
-    ``F_t = gamma F_{t-1} + i(S_t)``, ``M_t = lambda_t i(S_t) + (1 - lambda_t) F_t``. Returns ``(F, M)``."""
-    F = gamma * F + interest
-    return F, lam * interest + (1.0 - lam) * F
 
 
 @dataclass
@@ -77,7 +70,8 @@ def ptd_trace(hyper, B, gamma) -> TraceRule:
 
 
 def etd_trace(hyper, B, gamma) -> TraceRule:
-    """ETD(lambda)'s trace rule: the decay ``gamma lambda(S_t)``; the emphasis by ``etd_emphasis``
+    """ETD(lambda)'s trace rule: the decay ``gamma lambda(S_t)``; the emphasis (Sutton, Mahmood & White
+    2016, rho = 1: ``F_t = gamma F_{t-1} + i(S_t)``, ``M_t = lambda_t i(S_t) + (1 - lambda_t) F_t``)
     for every step ahead (``etd_emphasis_ahead``: the follow-on trace restarts at 0 with each
     episode); per-state ``lam`` and ``interest``; records the emphasis ``M_t``."""
     lam, interest, g = hyper["lam"], hyper["interest"], np.full(B, gamma)
@@ -91,11 +85,12 @@ etd_trace.records = ("emphasis",)
 
 
 def etd_emphasis_ahead(lam_s, int_s, restart, gamma):
-    """``etd_emphasis`` at every step at once: ``lam_s``, ``int_s``, ``restart`` ``(T, B)`` (time
-    first), ``gamma`` ``(B,)``; the follow-on trace starts at 0 where ``restart``. The recursion runs
-    over the position within an episode, each of its steps over every episode of every row, so it
-    takes as many vector steps as the longest episode has, with the floats of the step-by-step
-    ``F_t = gamma F_{t-1} + i_t``. Returns the emphasis ``M`` ``(T, B)``."""
+    """ETD(lambda)'s emphasis ``M_t = lambda_t i_t + (1 - lambda_t) F_t`` at every step at once:
+    ``lam_s``, ``int_s``, ``restart`` ``(T, B)`` (time first), ``gamma`` ``(B,)``; the follow-on trace
+    starts at 0 where ``restart``. The recursion runs over the position within an episode, each of its
+    steps over every episode of every row, so it takes as many vector steps as the longest episode
+    has, with the floats of the step-by-step ``F_t = gamma F_{t-1} + i_t``. Returns the emphasis ``M``
+    ``(T, B)``."""
     T, B = lam_s.shape
     t = np.arange(T)[:, None]
     pos = (t - np.maximum.accumulate(np.where(restart, t, 0), axis=0)).reshape(-1)

@@ -7,8 +7,7 @@ Modules:
   Monte Carlo ground truth;
 * ``features``: Fourier basis (default), tile coding and frozen-MLP ("pretrained network") features;
 * ``mlp``: the small NumPy MLP with manual backprop and Adam behind the frozen-MLP features;
-* ``rtd_linear``: RTD(0) with linear V and beta (Algorithm 1, Eq. (trace)) and the RVF recursion;
 * ``policy_eval``: the paper's grids, scoring by RMSVE and the paired comparisons; the learners run
-  through the one step driver ``rvf_tabular.learners.run_stream`` over a ``sampling.TransitionStream``;
+  through the one driver ``rvf_tabular.learners.run`` over a ``sampling.TransitionStream``;
 * ``metrics``: RMSVE of V on the ground-truth states and of V^beta along their trajectories.
 """

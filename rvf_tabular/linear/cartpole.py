@@ -41,7 +41,7 @@ from ..processes.sampling import TransitionStream
 __all__ = ["GAMMA", "POLICY_GAINS", "POLICY_EPSILON", "START_HALF_WIDTH", "NO_TIME_LIMIT",
            "LinearPolicy", "VectorCartPole", "make_vector_cartpole", "sample_streams",
            "OnPolicyStates", "sample_on_policy_states", "mc_horizon", "MonteCarloValues",
-           "monte_carlo_values", "discounted_return_single_env"]
+           "monte_carlo_values"]
 
 GAMMA = 0.95
 POLICY_GAINS = (0.0, 0.0, 1.0, 0.5)   # push right iff theta + 0.5 theta_dot > 0
@@ -342,25 +342,4 @@ def _rollout_chunk(policy, starts, gamma, H, rng, env_seed):
             base = env.unwrapped
             base.state = np.ascontiguousarray(state)
     G[idx] += G_rows
-    return G
-
-
-def discounted_return_single_env(state, policy: LinearPolicy, u: np.ndarray, gamma: float,
-                                 horizon: int) -> float:
-    """One rollout with ``gymnasium.make("CartPole-v1")``, one env stepped at a time (the reference
-    for tests and the benchmark): start at ``state``, decision ``t`` uses uniform ``u[t]``."""
-    env = gym.make("CartPole-v1", max_episode_steps=NO_TIME_LIMIT)
-    env.reset(seed=0)
-    env.unwrapped.state = np.asarray(state, dtype=np.float64).copy()
-    G, disc = 0.0, 1.0
-    s = np.asarray(state, dtype=np.float64)
-    for t in range(horizon):
-        a = int(policy.actions(s[None, :], np.asarray([u[t]]))[0])
-        _, r, terminated, truncated, _ = env.step(a)
-        G += disc * r
-        disc *= gamma
-        s = np.asarray(env.unwrapped.state, dtype=np.float64)
-        if terminated:
-            break
-    env.close()
     return G

@@ -41,7 +41,7 @@ from . import mlp as mlp_lib
 from ..processes.sampling import TransitionStream
 
 __all__ = ["STATE_BOUNDS", "MAX_FEATURES", "FEATURE_KINDS", "normalise_state", "FourierBasis",
-           "TileCoding", "MLPFeatures", "OneHotFeatures", "train_mlp_features", "make_features",
+           "TileCoding", "MLPFeatures", "train_mlp_features",
            "Observation", "observe_stream", "mean_squared_norm", "REFERENCE_SQUARED_NORM"]
 
 STATE_BOUNDS = (2.4, 2.5, 12 * 2 * np.pi / 360, 2.0)  # half-widths for x, x_dot, theta, theta_dot
@@ -167,24 +167,6 @@ class MLPFeatures:
                 "training": dict(self.training)}
 
 
-@dataclass(frozen=True, eq=False)
-class OneHotFeatures:
-    """Rows of a feature table indexed by an integer state stored as a float (``(..., 1)`` states):
-    the tabular case, e.g. ``TabularMDP.one_hot_features()`` whose last row (terminal) is zero."""
-
-    table: np.ndarray
-
-    @property
-    def n_features(self) -> int:
-        return self.table.shape[1]
-
-    def __call__(self, states):
-        return np.asarray(self.table, dtype=np.float64)[np.asarray(states)[..., 0].astype(np.int64)]
-
-    def config(self) -> dict:
-        return {"kind": "one_hot", "n_features": self.n_features}
-
-
 def train_mlp_features(states: np.ndarray, targets: np.ndarray, rng: np.random.Generator, *,
                        hidden: int = 32, steps: int = 3000, batch: int = 256, lr: float = 3e-3) -> MLPFeatures:
     """Fit a 4 -> hidden -> hidden -> 1 tanh MLP to ``targets`` (Monte Carlo returns) by minibatch
@@ -203,18 +185,6 @@ def train_mlp_features(states: np.ndarray, targets: np.ndarray, rng: np.random.G
                 "initial_loss": float(losses[0]), "final_loss": float(losses[-1]),
                 "loss": "mean squared error on standardised Monte Carlo returns (fraction of variance)"}
     return MLPFeatures(params, training)
-
-
-def make_features(kind: str, **kw):
-    """``"fourier"`` (``order``), ``"tiles"`` (``tilings``, ``tiles``); ``"mlp"`` needs training data
-    and is built with ``train_mlp_features``."""
-    if kind == "fourier":
-        return FourierBasis(kw.get("order", 3))
-    if kind == "tiles":
-        return TileCoding(kw.get("tilings", 8), kw.get("tiles", 4))
-    if kind == "mlp":
-        raise ValueError("kind 'mlp' needs training data: use train_mlp_features(states, targets, rng)")
-    raise ValueError(f"features kind must be one of {', '.join(FEATURE_KINDS)}, got {kind!r}")
 
 
 @dataclass(frozen=True)

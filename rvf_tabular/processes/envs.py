@@ -120,7 +120,7 @@ class TabularMDPEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, mdp: TabularMDP, max_episode_steps: int | None = None):
+    def __init__(self, mdp: TabularMDP):
         if not isinstance(mdp, TabularMDP):
             raise TypeError(f"mdp must be a TabularMDP, got {type(mdp).__name__}")
         self.mdp = mdp

@@ -28,7 +28,6 @@ from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import expit
 
 from ..core.errors import DivergenceMonitor
 from ..core.returns import lambda_returns
@@ -639,6 +638,8 @@ def window_values(out: LearnerOutput, X, valid):
     """RTD's V^beta at the end of feature windows (Eq. (value) restarted at each window's first valid
     step, ``rvf_window_recursion``) with ``V = theta . x`` and ``beta = sigmoid(omega . x)`` of every
     checkpoint of ``out``: ``X (P, L, F)``, ``valid (P, L)``; returns ``(V^beta (B K, P), weight (B K, P))``."""
+    from scipy.special import expit   # scipy.special takes 0.2 s to import: only CartPole's scoring needs it
+
     B, K, F = out.weights.shape
     P, L = valid.shape
     Xh = X.reshape(P * L, F)

@@ -29,7 +29,7 @@ import numpy as np
 
 from rvf_tabular.core import stats
 from rvf_tabular.toolkit import plotting
-from rvf_tabular.toolkit.search import best_point, grid_points, lock_step_batches
+from rvf_tabular.toolkit.search import best_point, grid_points
 from rvf_tabular.toolkit.cli import (EXIT_STATUS, OneLineParser, add_plugin_argument, check_distinct, check_out_dir,
                                      int_in, load_plugins, nonnegative_int, note_aliases, one_line_errors,
                                      parse_methods, positive_int, unit_float)

@@ -11,8 +11,9 @@ observation (O-RTD). The equations live in ``rvf_tabular.core.rvf`` (re-exported
 * ``rtd_step``       one step of Algorithm 1 for every batch row (online or forward-view target);
 * ``rtd_exact_update`` one episode with Eq. (grad_rvf) by backpropagation (``grad="exact"``);
 * ``rtd`` / ``ortd`` the episode drivers over an ``Episodes`` batch; ``rtd_stream`` the same over a
-  ``TransitionStream`` of per-visit features (every option, the forward view included); the one step
-  driver ``learners.run`` runs ``rtd_step`` (online view) over any stream.
+  ``TransitionStream`` of per-visit features (every option, the forward view included); ``rtd_steps``
+  is the step factory (``rtd_step``, online view) that the one driver ``learners.run`` runs over any
+  stream, and ``rtd_kernel`` the whole-episode kernel it picks for the other options.
 
 Bootstrapping. ``bootstrap="vbeta"`` (default) bootstraps the targets on ``V^beta(s_{t+1})``;
 ``bootstrap="v"`` on the plain ``V(s_{t+1})`` as in the convergence section. The aliased Y-chain needs
@@ -27,7 +28,6 @@ from dataclasses import dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import expit
 
 from ..core.errors import DivergenceMonitor
 from ..core.returns import lambda_returns
@@ -638,6 +638,8 @@ def window_values(out: LearnerOutput, X, valid):
     """RTD's V^beta at the end of feature windows (Eq. (value) restarted at each window's first valid
     step, ``rvf_window_recursion``) with ``V = theta . x`` and ``beta = sigmoid(omega . x)`` of every
     checkpoint of ``out``: ``X (P, L, F)``, ``valid (P, L)``; returns ``(V^beta (B K, P), weight (B K, P))``."""
+    from scipy.special import expit   # scipy.special takes 0.2 s to import: only CartPole's scoring needs it
+
     B, K, F = out.weights.shape
     P, L = valid.shape
     Xh = X.reshape(P * L, F)

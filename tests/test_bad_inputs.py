@@ -323,3 +323,12 @@ def test_rms_error_rejects_a_state_listed_twice():
         res.rms_error(states=[0, 0, 1])
     np.testing.assert_allclose(res.rms_error(states=[0, 1]) ** 2,
                                ((res.predictions[..., [0, 1]] - res.true_values[[0, 1]]) ** 2).mean(axis=-1))
+
+
+def test_a_divergence_error_survives_pickling_for_worker_processes():
+    import pickle
+    from rvf_tabular.core.errors import DivergenceError
+    for err in (DivergenceError("rtd", 3, 7), DivergenceError("gru", 1, 2, "non-finite beta")):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is DivergenceError and str(back) == str(err)
+        assert (back.method, back.seed, back.episode, back.detail) == (err.method, err.seed, err.episode, err.detail)

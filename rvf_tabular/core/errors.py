@@ -50,6 +50,11 @@ class DivergenceError(RuntimeError):
         self.method, self.seed, self.episode = method, int(seed), int(episode)
         msg = f"{method} diverged (non-finite values) for seed {self.seed} in episode {self.episode}"
         super().__init__(msg + (f": {detail}" if detail else "; try a smaller learning rate"))
+        self.detail = detail
+
+    def __reduce__(self):
+        """Pickled by its constructor's arguments, so a worker process can send it back."""
+        return (type(self), (self.method, self.seed, self.episode, self.detail))
 
 
 def value_bound(r_max: float, gamma: float, *, horizon: int | None = None,

@@ -6,8 +6,14 @@ with sensor noise, resume and fault handling.
         [--observe all|positions|velocities] [--plugin MODULE_OR_FILE ...]
 
 ``--algo`` names an algorithm of the table ``rvf_tabular.deep.algos``; ``--plugin`` imports a module
-or .py file first, which may register more (``algos.register_critic``). ``--env MODULE:ID`` imports
-MODULE, which registers the gymnasium task ID.
+or .py file first, which may register more (``algos.register_critic``). ``--env MODULE:ID`` or
+``--env FILE.py:ID`` imports MODULE or FILE.py first (the importer of ``--plugin``), which registers
+the gymnasium task ID.
+
+Bad arguments are one line and exit status 2, before anything runs. A run that fails on its way, an
+env whose step or reset raises or returns another observation shape than its space's, a plugin's
+algorithm or critic returning what training cannot use, a divergence, is one line naming it, the
+method and what was expected, and exit status 1; ``--debug`` shows the traceback instead.
 
 ``--observe positions`` hides the joint velocities from the agent (the partially observable "-P"
 tasks), ``--observe velocities`` shows only them (indices per task: ``rvf_tabular.deep.observe``);
@@ -41,7 +47,8 @@ from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos
 from rvf_tabular.deep.blas import set_blas_threads
 from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
-from rvf_tabular.deep.envs import EnvError, check_env_id
+from rvf_tabular.deep.common import ProtocolError
+from rvf_tabular.deep.envs import EnvError, EnvFault, check_env_id
 from rvf_tabular.deep.losses import TRUNCATIONS
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.optim import SCHEDULES
@@ -65,8 +72,8 @@ def build_parser() -> OneLineParser:
                     "continuous-control gymnasium task.")
     p.add_argument("--env", default="Hopper-v4",
                    help="gymnasium id of a continuous-action task, e.g. a MuJoCo task (v4 or v5), "
-                        "Pendulum-v1, or MODULE:ID for a task your own module registers (imported "
-                        "first; default Hopper-v4)")
+                        "Pendulum-v1, or MODULE:ID / FILE.py:ID for a task your own module or file "
+                        "registers (imported first, as --plugin; default Hopper-v4)")
     p.add_argument("--algo", default="ppo", metavar="ALGO",
                    help="; ".join(f"{e.name}: {e.summary}" for e in map(algos.entry, algos.BUILT_IN))
                         + "; or a name a --plugin registers (default ppo)")
@@ -97,6 +104,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--truncation", choices=TRUNCATIONS, default=None,
                    help="time-limit truncation in GAE: cut the recursion, advantage 0 (default, the "
                         "authors'), bootstrap from V(final obs), or treat as termination (CleanRL)")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback of a run that fails (an env or a plugin that breaks, a "
+                        "divergence) instead of its one-line error")
     _add_rppo_arguments(p)
     return p
 
@@ -225,7 +235,9 @@ def main(argv=None) -> int:
                              checkpoint_every=args.checkpoint_every, argv=argv)
     except CheckpointError as e:
         p.error(f"{e}; rerun with --restart to start the run over (the file is kept aside)")
-    except DivergenceError as e:
+    except (DivergenceError, EnvFault, ProtocolError) as e:    # the run failed: the env's, a plugin's, or diverged
+        if args.debug:
+            raise
         print(f"error: {e}", file=sys.stderr)
         return 1
     except (CheckpointMismatch, RunLocked, EnvError) as e:

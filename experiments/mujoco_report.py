@@ -3,7 +3,7 @@ differences, and aggregate over tasks.
 
     python -m experiments.mujoco_report RUN_DIRS... [--out runs/mujoco_report] [--collect DIR]
                                         [--random-scores FILE] [--skip-unreadable]
-    python -m experiments.mujoco_report --measure-random ENV... [--episodes 100] [--seed 0]
+    python -m experiments.mujoco_report --measure-random ENV,ENV... [--episodes 100] [--seed 0]
                                         [--random-scores FILE]
 
 Each RUN_DIR is searched recursively for the ``results.json`` of finished ``experiments.mujoco``
@@ -14,12 +14,14 @@ algorithm, refined by its settings: ``rppo-separate`` for R-PPO with separately 
 velocities removed; ``velocities``): each setting has tables of its own. Its score is the paper's:
 the mean raw return of its last 10 training episodes.
 
-A ``results.json`` that cannot be read (not JSON, truncated, not an object, fields missing), or a run
-of an unknown algorithm or observation setting, is an error: every such file is named on one stderr
-line and the exit status is 2, unless ``--skip-unreadable`` is given, which leaves them out, lists
-each on stderr and in table.md / results.json. Unfinished runs and other tools' results.json files are
-skipped (unfinished ones are counted on stderr); a finished run whose score is not finite (diverged)
-is left out of the statistics and listed.
+A ``results.json`` that cannot be read (not JSON, truncated, not an object, fields missing, the
+``experiment`` field among them), or a run of an unknown algorithm or observation setting, is an
+error: every such file is named on one stderr line and the exit status is 2, unless
+``--skip-unreadable`` is given, which leaves them out. Every run folder the report does not use is
+listed with why, on stderr and in table.md / results.json (``left_out``): unreadable (with
+--skip-unreadable), a finished run whose score is not finite (diverged), an unfinished run (its
+results.json says so, or a checkpoint without a results.json). Other tools' results.json files
+(another ``experiment``, e.g. a sweep's own) are not runs and are passed over.
 
 Writes into OUT (checked, with --collect, before anything is computed):
   results.json   per (task, observe, noise, method): mean, standard error, std, n, the seeds and each
@@ -51,7 +53,7 @@ seed 0; the normalisers are held fixed). A comparison that this leaves out, beca
 was run on fewer tasks (e.g. the GRU-policy PPO on three), is made over the tasks both methods were
 run on, if there are at least two: the IQM of each and P(X > Y), in a table of its own.
 
-``--measure-random ENV...`` measures those random-policy scores instead: ``--episodes`` episodes per
+``--measure-random ENV,ENV...`` (comma-separated) measures those random-policy scores instead: ``--episodes`` episodes per
 task (default 100) of actions drawn uniformly in the action space's bounds, from one seed (default
 0), written to FILE (replacing it) with the command and versions.
 
@@ -72,7 +74,8 @@ import numpy as np
 from rvf_tabular.core import stats
 from rvf_tabular.deep.envs import make_env
 from rvf_tabular.deep.report import markdown, plot_beta, plot_profiles, plot_table, report
-from rvf_tabular.deep.runs import OBSERVE, method_of, observe_of, pool, run_name, scan_runs, unscored
+from rvf_tabular.deep.runs import (OBSERVE, check_comma_lists, comma_list, method_of, observe_of, pool, run_name,
+                                   scan_runs, unscored)
 from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir, int_in, nonnegative_int
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
@@ -168,7 +171,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--skip-unreadable", action="store_true",
                    help="leave out (and list) run summaries that cannot be read or are of an unknown algo or "
                         "observation setting, instead of stopping with exit status 2")
-    p.add_argument("--measure-random", nargs="+", metavar="ENV", default=None,
+    p.add_argument("--measure-random", metavar="ENVS", default=None,
                    help="measure the random policy's score on these gymnasium ids and write --random-scores")
     p.add_argument("--episodes", type=int_in(1, 100000), default=None,
                    help="episodes per task for --measure-random (default 100)")
@@ -242,8 +245,9 @@ def _read_random_scores(p, scores_file: Path) -> dict:
 
 
 def _read_runs(p, args) -> tuple[list, list]:
-    """(the finished runs to report, what is left out and why), each left-out one said on stderr;
-    unreadable summaries are an error unless --skip-unreadable."""
+    """(the finished runs to report, what is left out and why), each left-out one said on stderr:
+    unreadable summaries (an error unless --skip-unreadable), runs without a finite score and
+    unfinished runs (a results.json that says so, or a checkpoint without one)."""
     scan = scan_runs(args.run_dirs)
     runs = scan["runs"]
     bad = [(str(path), why) for path, why in scan["unreadable"]]
@@ -252,10 +256,9 @@ def _read_runs(p, args) -> tuple[list, list]:
                 f"(--skip-unreadable leaves them out): " + "; ".join(f"{path} {why}" for path, why in bad))
     left_out = [{"run": _relative(Path(path)), "reason": why} for path, why in bad]
     left_out += [{"run": _relative(path), "reason": why} for path, why in unscored(runs)]
+    left_out += [{"run": _relative(path), "reason": why} for path, why in scan["unfinished"]]
     for x in left_out:
         print(f"WARNING: left out {x['run']}: {x['reason']}", file=sys.stderr)
-    if scan["unfinished"]:
-        print(f"note: {len(scan['unfinished'])} unfinished run(s) not reported", file=sys.stderr)
     if not runs:
         p.error(f"RUN_DIRS hold no finished experiments.mujoco run: {' '.join(args.run_dirs)}")
     return runs, left_out
@@ -276,9 +279,11 @@ def _figures(groups: dict, rep: dict, out: Path) -> list:
 
 def main(argv=None) -> int:
     p = build_parser()
+    check_comma_lists(p, argv, ("--measure-random",))
     args = p.parse_args(argv)
     scores_file = args.random_scores if args.random_scores is not None else RANDOM_SCORES
     if args.measure_random is not None:
+        args.measure_random = comma_list(p, "--measure-random", args.measure_random)
         args.episodes = 100 if args.episodes is None else args.episodes
         args.seed = 0 if args.seed is None else args.seed
         return _main_measure(p, args, argv, scores_file)

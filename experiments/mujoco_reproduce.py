@@ -33,8 +33,15 @@ differ). For example --iterations 1 --tolerance 1e-4 accepts rounding difference
 above except HalfCheetah; a change of the computation smaller than R passes too, hence the default
 0 (only identical values pass).
 
-Exit status: 0 every run identical; 3 none differs but at least one is only within tolerance;
-1 at least one differs (or diverged); 2 bad input (one line, nothing trained).
+A run whose summary is not usable is refused before anything trains: an unknown algorithm or env, a
+signature that makes no config of this version, recorded settings that are invalid (an unknown
+observation setting, a noise that is not a finite sigma >= 0, no summary numbers: the report's
+``runs.check_run``) or that disagree with the signature's (env, seed, noise, observation setting).
+A summary's curve may be its columns (as experiments.mujoco writes it) or its rows.
+
+Exit status: 0 every run identical; 3 none differs but at least one is only within tolerance (a
+largest relative difference equal to R is within it); 1 at least one differs (or diverged); 2 bad
+input (one line, nothing trained).
 """
 from __future__ import annotations
 
@@ -51,6 +58,7 @@ from rvf_tabular.deep import algos
 from rvf_tabular.deep.blas import set_blas_threads
 from rvf_tabular.deep.common import stderr_log
 from rvf_tabular.deep.envs import EnvError, check_env_id
+from rvf_tabular.deep.runs import check_run, observe_of
 from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_float
 from rvf_tabular.toolkit.output import library_versions, run_header, to_jsonable
 
@@ -251,8 +259,21 @@ def verdict(recorded: dict, curve: list, rows: int, tolerance: float = 0.0) -> t
     return "differs", f"differs at row {row}, column {col}: recorded {old!r}, now {new!r}; {detail}"
 
 
+def settings_mismatch(d: dict, cfg) -> str | None:
+    """Why a summary's recorded settings (env, seed, noise, observation setting at the top level)
+    disagree with the configuration its signature rebuilds (``cfg``), or None."""
+    sig = d["signature"]
+    for what, top, inner in (("env", d["env_id"], sig.get("env_id")), ("seed", d["seed"], sig.get("seed")),
+                             ("noise", float(d["noise"]), float(cfg.noise)), ("observe", observe_of(d), cfg.observe)):
+        if top != inner:
+            return f"records {what} {top!r} but its signature {inner!r}"
+    return None
+
+
 def prepare(run_dir: str, iterations: int) -> dict:
-    """Load and check one run before any training: its summary, algorithm, env id, config and rows.
+    """Load and check one run before any training: its summary, algorithm, env id, config, recorded
+    settings (``runs.check_run``: a usable summary, a noise, an observation setting; the same
+    settings as its signature's) and rows.
 
     Returns {"run_dir", "summary", "config"}; ValueError (one line, naming the folder) otherwise.
     """
@@ -268,6 +289,9 @@ def prepare(run_dir: str, iterations: int) -> dict:
         cfg = algos.config_from_signature(algo, sig)
     except ValueError as e:
         raise ValueError(f"RUN_DIR {run_dir}: {e}") from None
+    why = check_run(d) or settings_mismatch(d, cfg)
+    if why:
+        raise ValueError(f"RUN_DIR {run_dir}: results.json {why}; it is not retrained")
     n_rows = len(d["curve"].get("iteration", []))
     if iterations > n_rows:
         raise ValueError(f"--iterations must be <= the {n_rows} rows recorded in {run_dir}, got {iterations}")

@@ -1,6 +1,6 @@
 """The paper's MuJoCo comparison: {ppo, rppo} x {noise 0, 0.1} x environments x seeds.
 
-    python -m experiments.mujoco_sweep --envs Hopper-v4 Walker2d-v4 --seeds 3 --steps 1000000 \\
+    python -m experiments.mujoco_sweep --envs Hopper-v4,Walker2d-v4 --seeds 3 --steps 1000000 \\
         --workers 2 --out runs/sweep
     python -m experiments.mujoco_sweep ... --scheduler tcp://HOST:8786     # on a Dask cluster
 
@@ -32,6 +32,7 @@ import re
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 from rvf_tabular.core.errors import DivergenceError
@@ -41,7 +42,7 @@ from rvf_tabular.deep.envs import EnvError, check_env_id, make_env
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.report import markdown, plot_beta, plot_table, report
 from rvf_tabular.deep.resume import set_aside
-from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES
+from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES, check_comma_lists, comma_list
 from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
@@ -148,16 +149,15 @@ class _CheckpointShipper:
 
 
 def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None = None,
-                queue_name: str | None = None) -> dict:
+                queue_name: str | None = None, debug: bool = False) -> dict:
     """Run one configuration; the function a worker (local process or Dask worker) executes.
 
     With ``workdir`` (a local sweep) the run writes there directly and resumes a checkpoint it finds.
     Without it (a remote worker) it trains in a temporary folder, starting from ``checkpoint``
     (bytes of the sweep folder's checkpoint, if any), ships its checkpoint back while it trains
     (``queue_name``) and returns its output files as bytes. Never raises: failures come back as a
-    status with the message.
+    status with the message (``debug``: and their traceback goes to stderr).
     """
-
     t0 = time.time()
     tmp = None
     if workdir is None:
@@ -174,10 +174,11 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
     try:
         with ship:
             train_spec(spec, out, resume)
-    except DivergenceError as exc:
-        status, message = "failed", f"diverged: {exc}"
     except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
-        status, message = "failed", f"{type(exc).__name__}: {exc}"
+        status = "failed"
+        message = f"diverged: {exc}" if isinstance(exc, DivergenceError) else f"{type(exc).__name__}: {exc}"
+        if debug:
+            log(traceback.format_exc().rstrip())
     files = {}
     if workdir is None:
         for name in RUN_FILES:
@@ -247,8 +248,9 @@ def sweep_progress(elapsed: float, done: int, total: int) -> str:
 
 
 def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,
-              log=lambda msg: print(msg, file=sys.stderr, flush=True)) -> list[dict]:
-    """Run every spec not yet finished; returns one status record per spec."""
+              log=lambda msg: print(msg, file=sys.stderr, flush=True), debug: bool = False) -> list[dict]:
+    """Run every spec not yet finished; returns one status record per spec (``debug``: a failed local
+    run's traceback goes to stderr)."""
     records, todo = {}, []
     for spec in specs:
         run_dir = out / "runs" / run_name(spec)
@@ -272,7 +274,7 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
             run_dir = out / "runs" / run_name(spec)
             run_dir.mkdir(parents=True, exist_ok=True)
             if client is None:
-                futures[executor.submit(execute_run, spec, str(run_dir))] = spec
+                futures[executor.submit(execute_run, spec, str(run_dir), debug=debug)] = spec
             else:
                 ck = run_dir / "checkpoint.npz"
                 data = ck.read_bytes() if _checkpoint_usable(ck, log) else None
@@ -325,18 +327,19 @@ def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes
 def build_parser() -> OneLineParser:
     """The command line (module docstring)."""
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
-    p.add_argument("--envs", nargs="+", default=["Hopper-v4"],
-                   help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")
-    p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], metavar="ALGO",
-                   help="ppo, rppo (the authors' R-PPO: one joint gradient clip), rppo-separate "
-                        "(beta's gradient clipped on its own), the other algorithms of experiments.mujoco "
-                        "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) and any a --plugin "
-                        "registers (default ppo rppo)")
+    p.add_argument("--envs", default="Hopper-v4",
+                   help="comma-separated gymnasium ids of continuous-control tasks (Box actions), e.g. "
+                        "MuJoCo's, or MODULE:ID / FILE.py:ID as experiments.mujoco --env (default Hopper-v4)")
+    p.add_argument("--algos", default="ppo,rppo", metavar="ALGOS",
+                   help="comma-separated methods: ppo, rppo (the authors' R-PPO: one joint gradient clip), "
+                        "rppo-separate (beta's gradient clipped on its own), the other algorithms of "
+                        "experiments.mujoco (ppo_large, gru_ppo_window, gru_ppo_episode, a2c, ra2c) and any a "
+                        "--plugin registers (default ppo,rppo)")
     p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
                    help="import this module (or FILE.py), which registers algorithms "
                         "(experiments.mujoco --plugin), here and in every run (repeatable)")
-    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1],
-                   help=f"sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0 0.1)")
+    p.add_argument("--noises", default="0,0.1",
+                   help=f"comma-separated sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0,0.1)")
     p.add_argument("--observe", choices=OBSERVATIONS, default="all",
                    help="what every run's agent observes (experiments.mujoco --observe; default all): "
                         "positions hides the joint velocities")
@@ -349,6 +352,8 @@ def build_parser() -> OneLineParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (e.g. tcp://host:8786): run on that cluster instead")
     p.add_argument("--out", type=Path, default=Path("runs/mujoco_sweep"), help="sweep folder")
+    p.add_argument("--debug", action="store_true",
+                   help="a failed run's traceback on stderr besides its one-line record (local workers)")
     return p
 
 
@@ -370,9 +375,15 @@ def _check_envs(p, envs, observe: str) -> None:
             p.error(f"--envs: {exc}")
 
 
+LIST_FLAGS = ("--envs", "--algos", "--noises")
+
+
 def check_args(p, args) -> list:
-    """Every check of the command line before any run (p.error: one line, exit 2); returns the
-    plugins, .py files as absolute paths (every run imports them)."""
+    """Every check of the command line before any run (p.error: one line, exit 2); the list flags
+    become lists; returns the plugins, .py files as absolute paths (every run imports them)."""
+    args.envs = comma_list(p, "--envs", args.envs)
+    args.algos = comma_list(p, "--algos", args.algos)
+    args.noises = comma_list(p, "--noises", args.noises, float)
     for name in ("seeds", "workers", "backprop_steps"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
@@ -419,6 +430,7 @@ def write_summary(specs, records, out: Path, argv, wall: float) -> list:
 
 def main(argv=None) -> int:
     p = build_parser()
+    check_comma_lists(p, argv, LIST_FLAGS)
     args = p.parse_args(argv)
     plugins = check_args(p, args)
     specs = build_specs(args.envs, args.algos, args.noises,
@@ -426,7 +438,7 @@ def main(argv=None) -> int:
                         args.backprop_steps, args.eval_episodes, args.observe, plugins)
     t0 = time.time()
     try:
-        records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
+        records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler, debug=args.debug)
     except (ValueError, OSError) as exc:
         p.error(str(exc))
     print("wrote " + ", ".join(write_summary(specs, records, args.out, argv, time.time() - t0)))

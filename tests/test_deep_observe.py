@@ -18,6 +18,13 @@ from rvf_tabular.deep.observe import observation_indices
 TASKS = {"Hopper-v4": 1, "Walker2d-v4": 1, "HalfCheetah-v4": 1, "Swimmer-v4": 2, "Hopper-v5": 1}
 
 
+@pytest.fixture(autouse=True)
+def in_a_temporary_folder(tmp_path, monkeypatch):
+    """MuJoCo writes its model compiler's warnings (HalfCheetah's XML has a deprecated attribute) to
+    MUJOCO_LOG.TXT in the working folder: these tests run in a temporary one, not in the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 def _state(env, seed=0):
     u = env.unwrapped
     rng = np.random.default_rng(seed)

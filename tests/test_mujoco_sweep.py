@@ -78,8 +78,9 @@ def test_a_failing_run_is_recorded_and_does_not_stop_the_others(tmp_path):
 
 
 @pytest.mark.parametrize("args", [["--seeds", "0"], ["--noises", "-1"], ["--envs", "Nope-v9"],
-                                  ["--backprop-steps", "0"], ["--envs", "Hopper-v4", "Hopper-v4"],
-                                  ["--scheduler", "notaurl"]])
+                                  ["--backprop-steps", "0"], ["--envs", "Hopper-v4,Hopper-v4"],
+                                  ["--scheduler", "notaurl"], ["--envs", "Hopper-v4", "Walker2d-v4"],
+                                  ["--noises", "0,,0.1"], ["--noises", "0,x"]])
 def test_bad_arguments_give_one_line_and_status_2(args):
     proc = subprocess.run([sys.executable, "-m", "experiments.mujoco_sweep", *args], capture_output=True, text=True)
     assert proc.returncode == 2
@@ -88,7 +89,10 @@ def test_bad_arguments_give_one_line_and_status_2(args):
 
 @pytest.mark.parametrize("args, fragment", [
     (["--noises", "1e300"], "--noises must be finite sigmas in [0, 10] (as in experiments.mujoco), got [1e+300]"),
-    (["--noises", "0", "10.5"], "--noises must be finite sigmas in [0, 10]"),
+    (["--noises", "0,10.5"], "--noises must be finite sigmas in [0, 10]"),
+    (["--noises", "0", "0.1"], "--noises takes one comma-separated list: --noises 0,0.1 (use commas, not spaces)"),
+    (["--algos", "ppo", "rppo", "--seeds", "1"], "--algos takes one comma-separated list: --algos ppo,rppo"),
+    (["--envs=Hopper-v4", "Swimmer-v4"], "--envs takes one comma-separated list: --envs Hopper-v4,Swimmer-v4"),
     (["--envs", "CartPole-v1"], "--envs: env must have a bounded 1-D Box action space (continuous control), "
                                 "got 'CartPole-v1' with Discrete(2)"),
 ])

@@ -39,7 +39,7 @@ from ..learners.plugins import PluginError, import_plugin
 from .capacity import large_ppo_config
 from .a2c import A2C, A2CConfig
 from .checkpoint import CheckpointError, join_arrays, load_checkpoint
-from .common import frozen_normalizer, stderr_log
+from .common import ProtocolError, frozen_normalizer, stderr_log
 from .critics import MLPCritic
 from .envs import make_env
 from .loop import train_loop
@@ -298,9 +298,13 @@ def train(algo: str, env_id: str, cfg, seed: int, *, critic_kwargs: Optional[dic
     ``stop_after`` ends after that many of the loop's updates (rollouts; for A2C, updates of 80 steps),
     as if killed (updates after the last checkpoint are lost).
     """
-    return train_loop(build(algo, env_id, cfg, seed, critic_kwargs), run_dir=run_dir, resume=resume,
-                      checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
-                      stop_after=stop_after)
+    try:
+        return train_loop(build(algo, env_id, cfg, seed, critic_kwargs), run_dir=run_dir, resume=resume,
+                          checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
+                          stop_after=stop_after)
+    except ProtocolError as e:                          # name the algorithm, and the plugin it came from
+        plugin = _PLUGIN_OF.get(algo)
+        raise ProtocolError(f"algo {algo!r}" + (f" of plugin {plugin!r}" if plugin else "") + f": {e}") from e
 
 
 def restore_agent(checkpoint_path: str):
@@ -332,6 +336,7 @@ def restore_agent(checkpoint_path: str):
 
 # ------------------------------------------------------------------------------------ plugins
 _PLUGINS: dict[int, tuple] = {}     # id(module) -> the names it registered
+_PLUGIN_OF: dict[str, str] = {}     # name -> the plugin that registered it
 
 
 def load_plugin(spec: str) -> tuple:
@@ -351,4 +356,5 @@ def load_plugin(spec: str) -> tuple:
         raise PluginError(f"plugin {spec!r} registers no algorithm (call algos.register_critic or "
                           f"algos.register_algorithm in it)")
     _PLUGINS[id(module)] = added
+    _PLUGIN_OF.update(dict.fromkeys(added, spec))
     return added

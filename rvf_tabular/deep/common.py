@@ -16,11 +16,17 @@ import numpy as np
 from ..toolkit.cli import clock_text
 from .normalize import ObservationNormalizer
 
-__all__ = ["STREAMS", "training_streams", "LATER_FIELDS", "signature_config", "run_signature", "recent_return",
+__all__ = ["ProtocolError", "STREAMS", "training_streams", "LATER_FIELDS", "signature_config", "run_signature", "recent_return",
            "return_text", "stderr_log", "evaluating_text", "progress_text", "training_result",
            "frozen_normalizer", "frozen_copy"]
 
 STREAMS = ("init", "act", "noise", "shuffle", "env", "eval")
+
+
+class ProtocolError(RuntimeError):
+    """What an algorithm's or a critic's code (a plugin's, usually) returned is not what training asks
+    of it (``loop.Algorithm``, ``critics.Critic``): one line naming it, the method and what was
+    expected, instead of an IndexError deep in an update."""
 
 
 def training_streams(seed: int) -> dict:

@@ -11,7 +11,6 @@ therefore a trusted file, like a ``torch.save`` file.
 """
 from __future__ import annotations
 
-import importlib
 import pickle
 import warnings
 from typing import Optional
@@ -20,36 +19,68 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import TimeLimit
 
+from ..learners.plugins import PluginError, import_plugin, is_file_plugin
 from .observe import check_observe, select_observation
 
-__all__ = ["make_env", "check_env_id", "env_state", "set_env_state", "is_mujoco_env", "EnvError"]
+__all__ = ["make_env", "check_env_id", "env_state", "set_env_state", "is_mujoco_env", "EnvError", "EnvFault",
+           "env_fault", "checked_observation"]
 
 
 class EnvError(ValueError):
     """An environment id that cannot be made, or an env that is not continuous control."""
 
 
+class EnvFault(RuntimeError):
+    """An env that failed while a run used it: its ``step`` or ``reset`` raised, or returned an
+    observation of another shape than its observation space's (one line naming the env, the method
+    and what was expected; the env's fault, not the command line's)."""
+
+
+def env_fault(env_id: str, method: str, exc: BaseException) -> EnvFault:
+    """The EnvFault of ``env_id``'s ``method`` raising ``exc`` (its first line)."""
+    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return EnvFault(f"env {env_id!r}: {method} raised {type(exc).__name__}" + (f": {msg}" if msg else ""))
+
+
+def checked_observation(env_id: str, method: str, obs, shape: tuple) -> np.ndarray:
+    """``obs`` as an array of ``shape`` (the observation space's); EnvFault naming the env and
+    ``method`` otherwise (a wrong size would otherwise broadcast, or fail deep in the normaliser)."""
+    arr = np.asarray(obs)
+    if arr.shape != tuple(shape) or arr.dtype.kind not in "biuf":
+        raise EnvFault(f"env {env_id!r}: {method} returned an observation of shape {arr.shape} and dtype "
+                       f"{arr.dtype}, expected real numbers of shape {tuple(shape)} (its observation_space)")
+    return arr
+
+
+def _import_prefix(env_id: str, module: str) -> None:
+    """Import the MODULE or FILE.py of a MODULE:ID / FILE.py:ID env id (``plugins.import_plugin``, as
+    ``--plugin``); EnvError (one line) if it cannot be imported."""
+    try:
+        import_plugin(module)
+    except PluginError as e:
+        msg, prefix = str(e), f"plugin {module!r}"
+        reason = msg[len(prefix):].lstrip(": ") if msg.startswith(prefix) else msg
+        raise EnvError(f"env {env_id!r}: module {module!r} cannot be imported ({reason})") from None
+
+
 def check_env_id(env_id: str) -> None:
-    """EnvError (one line) unless ``env_id`` is a registered gymnasium id, or MODULE:ID whose MODULE
-    imports and registers ID (gymnasium's own "module:Env-v0" form; ``gymnasium.make`` imports
-    MODULE the same way). Does not build the env (``make_env`` checks its spaces)."""
+    """EnvError (one line) unless ``env_id`` is a registered gymnasium id, or MODULE:ID or FILE.py:ID
+    whose module or file imports (the importer of ``--plugin``, ``plugins.import_plugin``) and
+    registers ID. Does not build the env (``make_env`` checks its spaces)."""
     if not isinstance(env_id, str) or not env_id:
         raise EnvError(f"env must be a gymnasium environment id such as 'Hopper-v4', got {env_id!r}")
     module, _, name = env_id.rpartition(":")
     if module:
-        try:
-            importlib.import_module(module)
-        except Exception as e:
-            msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise EnvError(f"env {env_id!r}: module {module!r} cannot be imported ({msg})") from None
+        _import_prefix(env_id, module)
     if name not in gym.registry:
-        where = f" (module {module} registers no {name})" if module else ""
-        raise EnvError(f"env must be a registered gymnasium id such as Hopper-v4 or MODULE:ID{where}, "
+        where = f" ({module} registers no {name})" if module else ""
+        raise EnvError(f"env must be a registered gymnasium id such as Hopper-v4, MODULE:ID or FILE.py:ID{where}, "
                        f"got {env_id!r}")
 
 
 def make_env(env_id: str, observe: str = "all"):
-    """gymnasium.make(env_id) with its default wrappers; ValueError (one line) if it cannot be used.
+    """gymnasium.make(env_id) with its default wrappers (FILE.py:ID: the file imported, then ID made);
+    ValueError (one line) if it cannot be used.
 
     Requires a Box observation space of rank 1 and a bounded Box action space (continuous control).
     ``observe`` other than "all" wraps the env to observe only its joint positions or velocities
@@ -61,10 +92,16 @@ def make_env(env_id: str, observe: str = "all"):
         check_observe(observe, env_id)
     except ValueError as e:
         raise EnvError(str(e)) from None
+    module, _, name = env_id.rpartition(":")
+    if module and is_file_plugin(module):             # FILE.py:ID: gymnasium imports modules only
+        _import_prefix(env_id, module)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")           # "Hopper-v4 is out of date": v4 is deliberate
-            env = gym.make(env_id)
+            # without gymnasium's passive checker: the runner checks every observation's shape itself
+            # and stops on a wrong one (the checker only warns, then the normaliser fails); the
+            # checker passes every value through unchanged, so the numbers are the same
+            env = gym.make(name if module and is_file_plugin(module) else env_id, disable_env_checker=True)
     except Exception as e:                           # NameNotFound, VersionNotFound, missing mujoco...
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise EnvError(f"env must be a registered gymnasium environment id, got {env_id!r} ({msg})") from None

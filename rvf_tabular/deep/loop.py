@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import numbers
 import time
 from typing import Callable, Optional, Protocol
 
@@ -17,7 +18,8 @@ import numpy as np
 
 from ..core.errors import DivergenceError
 from .blas import single_blas_thread
-from .common import evaluating_text, progress_text, recent_return, return_text, stderr_log, training_result
+from .common import (ProtocolError, evaluating_text, progress_text, recent_return, return_text, stderr_log,
+                     training_result)
 from .resume import TrainingRun
 from .rollout import evaluate_policy
 
@@ -107,6 +109,23 @@ def _start(run: TrainingRun, algo, resume: bool, log, tag: str) -> dict:
     return st
 
 
+def _checked_batch(algo, batch):
+    """``algo.collect``'s batch, if it has what the loop reads (rewards, a list of episodes);
+    ProtocolError naming the algorithm otherwise."""
+    if not (hasattr(batch, "rewards") and isinstance(getattr(batch, "episodes", None), list)):
+        raise ProtocolError(f"{type(algo).__name__}.collect returned {type(batch).__name__}, expected a batch "
+                            f"with rewards (an array) and episodes (a list of (step, return, length))")
+    return batch
+
+
+def _checked_loss(algo, loss):
+    """``algo.update``'s loss, if it is a number; ProtocolError naming the algorithm otherwise."""
+    if not isinstance(loss, numbers.Real):
+        raise ProtocolError(f"{type(algo).__name__}.update returned {type(loss).__name__}, expected a number "
+                            f"(the update's loss)")
+    return loss
+
+
 def _divergence(algo, episodes: list, what: str) -> DivergenceError:
     """The error of a run that diverged: ``what`` went non-finite, where (``what``) in which env."""
     return DivergenceError(algo.name, algo.seed, len(episodes), f"{what} of {algo.env_id}")
@@ -155,7 +174,7 @@ def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: in
             clock.begin()
             if algo.cfg.anneal_lr:
                 algo.opt.set_lr_fraction(1.0 - (i - 1.0) / n)
-            batch = algo.collect(global_step)                           # collect
+            batch = _checked_batch(algo, algo.collect(global_step))    # collect
             global_step += algo.steps_per_update
             clock.steps += algo.steps_per_update
             episodes.extend(batch.episodes)
@@ -163,7 +182,7 @@ def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: in
             if not np.isfinite(batch.rewards).all():
                 raise _divergence(algo, episodes, f"non-finite reward in the rollout of {unit} {i} "
                                                   f"(step {global_step})")
-            loss = algo.update(batch)                                   # update
+            loss = _checked_loss(algo, algo.update(batch))              # update
             clock.lap("update_s")
             if not (np.isfinite(algo.agent.params.data).all() and math.isfinite(loss)):   # divergence
                 raise _divergence(algo, episodes, f"non-finite parameters or loss at {unit} {i} "

@@ -21,12 +21,13 @@ the PPO-family algorithms by their critics and trains them (``algos.train``).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 
-from .common import run_signature, training_streams
+from .common import ProtocolError, run_signature, training_streams
 from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .observe import OBSERVATIONS
@@ -36,7 +37,7 @@ from .optim import Adam, ParamGroup
 from .rollout import EnvRunner, Rollout
 
 __all__ = ["PPOConfig", "ADV_NORMS", "GaussianActor", "Agent", "make_agent", "make_optimizer",
-           "ppo_loss_and_grad", "ppo_update", "PPO"]
+           "ppo_loss_and_grad", "ppo_update", "checked_targets", "PPO"]
 
 MAX_TOTAL_STEPS = 10**9
 
@@ -249,6 +250,9 @@ def ppo_loss_and_grad(agent: Agent, ro: Rollout, idx: np.ndarray, adv_mb: np.nda
     actor.g_log_std[...] = dlog_std - cfg.ent_coef              # dH/dlog_sigma = 1
     entropy = gaussian_entropy(log_std)
     v_loss = agent.critic.value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, cfg.vf_coef)
+    if not isinstance(v_loss, numbers.Real):
+        raise ProtocolError(f"critic {type(agent.critic).__name__}.value_loss_and_grad returned "
+                            f"{type(v_loss).__name__}, expected a number (the minibatch's value loss)")
     loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
     sum_logratio = float(np.add.reduce(logratio))
     return {"loss": loss, "policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy,
@@ -293,6 +297,20 @@ def ppo_update(agent: Agent, opt: Adam, ro: Rollout, adv: np.ndarray, ret: np.nd
     return {k: v / n for k, v in sums.items()}
 
 
+def checked_targets(critic, out, T: int) -> tuple:
+    """``critic.targets``'s (advantages, returns, predictions), each of shape (T,); ProtocolError
+    naming the critic and what was expected otherwise."""
+    name = type(critic).__name__
+    if not (isinstance(out, (tuple, list)) and len(out) == 3):
+        raise ProtocolError(f"critic {name}.targets returned {type(out).__name__}, expected "
+                            f"(advantages, returns, predictions)")
+    for what, x in zip(("advantages", "returns", "predictions"), out):
+        if np.shape(x) != (T,):
+            raise ProtocolError(f"critic {name}.targets returned {what} of shape {np.shape(x)}, expected "
+                                f"({T},): one per step of the rollout")
+    return tuple(out)
+
+
 # ------------------------------------------------------------------------------ the algorithm
 class PPO:
     """PPO with critic ``critic_cls`` (``critics.Critic``), as a ``loop.Algorithm``, named ``name``.
@@ -330,7 +348,8 @@ class PPO:
 
     def update(self, ro: Rollout) -> float:
         """The critic's targets, then ``ppo_update``; keeps the row's statistics, returns the mean loss."""
-        adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
+        adv, ret, pred_old = checked_targets(self.agent.critic, self.agent.critic.targets(ro, self.cfg),
+                                             ro.rewards.shape[0])
         stats = ppo_update(self.agent, self.opt, ro, adv, ret, pred_old, self.cfg, self.rngs["shuffle"])
         self._row = {"explained_variance": explained_variance(pred_old, ret), **stats,
                      **self.agent.critic.iteration_stats()}

@@ -51,7 +51,7 @@ from .critics import MLPCritic
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .losses import clipped_surrogate_loss, explained_variance, normalize_advantages
 from .nn import MLP, FlatParams, ParamLayout, orthogonal_init
-from .ppo import PPOConfig, make_optimizer
+from .ppo import PPOConfig, checked_targets, make_optimizer
 from .rollout import EnvRunner, Rollout
 from .rppo import sigmoid, window_indices
 
@@ -419,7 +419,8 @@ class RecurrentPPO:
 
     def update(self, ro: Rollout) -> float:
         """The critic's targets, then ``recurrent_ppo_update`` from the states the rollout recorded."""
-        adv, ret, pred_old = self.agent.critic.targets(ro, self.cfg)
+        adv, ret, pred_old = checked_targets(self.agent.critic, self.agent.critic.targets(ro, self.cfg),
+                                             ro.rewards.shape[0])
         stats = recurrent_ppo_update(self.agent, self.opt, ro, ro.states, adv, ret, pred_old, self.cfg,
                                      self.rngs["shuffle"])
         self._row = {"explained_variance": explained_variance(pred_old, ret), **stats}

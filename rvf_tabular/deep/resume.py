@@ -22,7 +22,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..toolkit.output import write_bytes_atomic
+from ..toolkit.output import remove_stale_temporaries, write_bytes_atomic
 from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch, describe_mismatch, join_arrays,
                          load_checkpoint, save_checkpoint, split_arrays)
 
@@ -133,6 +133,9 @@ def _csv_bytes(header: list, rows: list) -> bytes:
     return buf.getvalue().encode()
 
 
+PROGRESS_FILES = ("checkpoint.npz", "curve.csv", "episodes.csv")     # what a training run keeps in its folder
+
+
 def write_progress(run_dir, curve: list, episodes: list) -> None:
     """RUN_DIR/curve.csv (one row per iteration) and RUN_DIR/episodes.csv, written atomically."""
     run_dir = Path(run_dir)
@@ -234,7 +237,11 @@ class TrainingRun:
     def start(self, resume: bool) -> dict:
         """Restore from the checkpoint if ``resume`` and it exists; else the fresh state. A fresh start
         replaces the folder's checkpoint: it is removed now, under the lock, so a run stopped before
-        its first checkpoint cannot later be resumed as the old run."""
+        its first checkpoint cannot later be resumed as the old run. Either way the temporary files a
+        killed writer of the folder's files left behind are removed first."""
+        if self.run_dir is not None:
+            for name in PROGRESS_FILES:
+                remove_stale_temporaries(self.run_dir, name)
         if resume and self.checkpoint is not None and self.checkpoint.exists():
             st = restore_training_state(self.checkpoint, signature=self.signature, counters=self.counters,
                                         opt=self.opt, params=self.params, rngs=self.rngs, runner=self.runner)

@@ -22,7 +22,7 @@ import numpy as np
 
 from .distributions import gaussian_log_prob
 from .common import frozen_copy
-from .envs import env_state, make_env, set_env_state
+from .envs import checked_observation, env_fault, env_state, make_env, set_env_state
 from .normalize import ObservationNormalizer, RewardScaler
 
 __all__ = ["Policy", "Rollout", "StepResult", "EnvRunner", "PolicyEpisode", "evaluate_policy"]
@@ -157,7 +157,7 @@ class EnvRunner:
         except ValueError:
             self.close()
             raise
-        self.n = int(n_envs)
+        self.n, self.env_id = int(n_envs), env_id
         sp = self.envs[0]
         self.obs_dim = sp.observation_space.shape[0]
         self.act_dim = sp.action_space.shape[0]
@@ -170,9 +170,8 @@ class EnvRunner:
         self.returns = [0.0] * self.n                          # each env's discounted return G
         seeds = env_rng.integers(2**31 - 1, size=self.n)
         self.obs = np.empty((self.n, self.obs_dim), self.dtype)
-        for i, env in enumerate(self.envs):
-            raw, _ = env.reset(seed=int(seeds[i]))
-            self.obs[i] = self.obs_norm(raw)                   # an episode's first obs: no noise
+        for i in range(self.n):
+            self.obs[i] = self.obs_norm(self._reset(i, seed=int(seeds[i])))   # an episode's first obs: no noise
         self.episode_start = np.ones(self.n, bool)
         self.ep_return = [0.0] * self.n
         self.ep_length = [0] * self.n
@@ -203,15 +202,30 @@ class EnvRunner:
         return StepResult(steps.obs[1].copy(), steps.rewards[0], steps.terminated[0], steps.truncated[0],
                           steps.next_obs()[0], steps.episodes)
 
+    def _reset(self, i: int, seed=None) -> np.ndarray:
+        """Reset env i (with ``seed`` if given); its first observation, checked (``EnvFault`` if the
+        env raises or returns another shape)."""
+        try:
+            raw, _ = self.envs[i].reset() if seed is None else self.envs[i].reset(seed=seed)
+        except Exception as e:                                 # the env's own failure: one line naming it
+            raise env_fault(self.env_id, "reset", e) from e
+        return checked_observation(self.env_id, "reset", raw, (self.obs_dim,))
+
     def _advance(self, steps: _Steps, t: int, acts: np.ndarray, step0: int) -> list:
         """Step env i with the clipped action acts[i], each in turn: step t of ``steps`` (its obs row
         t + 1 is written); an ended episode is recorded and its env reset at once. Env i's step is
-        global step step0 + n t + i + 1. Returns the envs whose episode ended, in order."""
+        global step step0 + n t + i + 1. Returns the envs whose episode ended, in order. An env that
+        raises, or returns an observation of another shape, is an ``EnvFault``."""
         nxt, rewards, scaler, norm, ended = steps.obs[t + 1], steps.rewards[t], self.rew_scale, self.obs_norm, []
         noise = None if steps.noise is None else steps.noise[t]
-        ep_return, ep_length, returns = self.ep_return, self.ep_length, self.returns
+        ep_return, ep_length, returns, shape = self.ep_return, self.ep_length, self.returns, (self.obs_dim,)
         for i, env in enumerate(self.envs):
-            raw, r, te, tr, _ = env.step(acts[i])
+            try:
+                raw, r, te, tr, _ = env.step(acts[i])
+            except Exception as e:                             # the env's own failure: one line naming it
+                raise env_fault(self.env_id, "step", e) from e
+            if raw.__class__ is not np.ndarray or raw.shape != shape:
+                raw = checked_observation(self.env_id, "step", raw, shape)
             ep_return[i] += r
             ep_length[i] += 1
             scaler.ret = returns[i]
@@ -226,8 +240,7 @@ class EnvRunner:
                 steps.terminated[t, i], steps.truncated[t, i] = te, tr
                 steps.episodes.append((int(step0) + self.n * t + i + 1, float(ep_return[i]), ep_length[i]))
                 ep_return[i], ep_length[i] = 0.0, 0
-                raw, _ = env.reset()
-                nxt[i] = norm(raw)                             # an episode's first obs: no noise
+                nxt[i] = norm(self._reset(i))                  # an episode's first obs: no noise
                 steps.starts[t + 1, i] = True
             else:
                 nxt[i] = z
@@ -340,9 +353,8 @@ class EnvRunner:
             self.ep_return = [float(x) for x in meta["ep_return"]]
             self.ep_length = [int(x) for x in meta["ep_length"]]
         else:
-            for i, env in enumerate(self.envs):
-                raw, _ = env.reset()
-                self.obs[i] = self.obs_norm(raw)
+            for i in range(self.n):
+                self.obs[i] = self.obs_norm(self._reset(i))
             self.episode_start = np.ones(self.n, bool)
             self.ep_return, self.ep_length = [0.0] * self.n, [0] * self.n
 
@@ -371,9 +383,10 @@ class PolicyEpisode:
         env, policy, norm = self.env, self.policy, self.norm
         dt = policy.params.dtype
         low, high = env.action_space.low, env.action_space.high
+        env_id, shape = getattr(env.spec, "id", type(env).__name__), env.observation_space.shape
         policy.begin()
         state = policy.initial_state(1)
-        raw, _ = env.reset(seed=self.seed)
+        raw = self._call(env_id, "reset", shape, env.reset, seed=self.seed)[0]
         done = False
         while not done and (self.max_steps is None or self.length < self.max_steps):
             z = norm(raw)
@@ -381,12 +394,22 @@ class PolicyEpisode:
                 z += self.noise * self.rng.standard_normal(z.shape)
             mu, heads, state = policy.act(z.astype(dt)[None], np.array([self.length == 0]), state)
             yield self.length, z, mu[0], None if heads is None else heads[0]
-            raw, r, term, trunc, _ = env.step(np.clip(mu[0], low, high))
+            raw, r, term, trunc, _ = self._call(env_id, "step", shape, env.step, np.clip(mu[0], low, high))
             self.rewards.append(float(r))
             self.total += r
             self.length += 1
             self.terminated = bool(term)
             done = term or trunc
+
+    @staticmethod
+    def _call(env_id: str, method: str, shape: tuple, fn, *args, **kwargs):
+        """``fn(*args, **kwargs)`` (the env's step or reset), its observation checked; ``EnvFault`` if
+        it raises or returns another shape."""
+        try:
+            out = fn(*args, **kwargs)
+        except Exception as e:                                 # the env's own failure: one line naming it
+            raise env_fault(env_id, method, e) from e
+        return (checked_observation(env_id, method, out[0], shape), *out[1:])
 
 
 def evaluate_policy(env, policy: Policy, obs_norm: ObservationNormalizer, episodes: int, seed: int,

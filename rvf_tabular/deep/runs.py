@@ -6,6 +6,8 @@ finished runs back for a report.
   checkpoints and resumes there), evaluates, and writes results.json (``run_header`` first, then the
   signature, versions, summary numbers, curve, episodes and evaluation) and learning_curve.png.
   ``experiments.mujoco`` and the sweep's workers both run it.
+* Command lines: ``check_comma_lists`` / ``comma_list``, the list flags of the deep CLIs (commas,
+  never spaces).
 * Reading: ``read_run`` classifies one results.json, ``scan_runs`` every one under some folders,
   saying why each one that cannot be used is left out; ``method_of`` (the algorithm, or a variant of
   it, ``-HxH`` for other widths), ``observe_of``, ``score_of`` (the paper's score: the mean raw return
@@ -16,19 +18,22 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from ..learners.plugins import is_file_plugin
 from ..toolkit import plotting
-from ..toolkit.output import library_versions, run_header, save_figure_atomic, write_json_atomic
+from ..toolkit.output import (library_versions, remove_stale_temporaries, run_header, save_figure_atomic,
+                              write_json_atomic)
 from . import algos
 from .observe import OBSERVATIONS
 
 __all__ = ["MAX_NOISE", "RUN_FILES", "OBSERVE", "OBSERVE_TEXT", "run_name", "default_out", "summarize",
            "plot_learning_curve", "run_record", "run_experiment", "method_of", "observe_of", "check_run", "read_run",
            "scan_runs", "find_runs", "run_key", "score_of", "unscored", "pool", "final_beta", "late_score",
-           "return_curve"]
+           "return_curve", "check_comma_lists", "comma_list"]
 
 MAX_NOISE = 10.0          # the largest sensor noise sigma (on the normalised observation) a run may have
 RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")   # a finished run's outputs
@@ -41,9 +46,11 @@ OBSERVE_TEXT = {"all": "full observations", "positions": "positions only (joint 
 # ------------------------------------------------------------------------------------- naming
 def run_name(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
     """ENV_ALGO_noiseSIGMA_seedS, with _OBSERVE after ALGO when the run does not observe everything
-    (a MODULE:ID env is named MODULE_ID)."""
+    (a MODULE:ID env is named MODULE_ID, a FILE.py:ID env by the file's name: STEM_ID)."""
     obs = "" if observe == "all" else f"_{observe}"
-    return f"{env_id.replace(':', '_')}_{algo}{obs}_noise{noise:g}_seed{seed}"
+    module, _, name = env_id.rpartition(":")
+    env = f"{Path(module).stem}_{name}" if module and is_file_plugin(module) else env_id.replace(":", "_")
+    return f"{env}_{algo}{obs}_noise{noise:g}_seed{seed}"
 
 
 def default_out(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
@@ -144,12 +151,47 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
                       checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, stop_after=stop_after,
                       **kwargs)
     results = run_record(res, env_id, algo, cfg, seed, argv)
+    for name in ("results.json", "learning_curve.png"):        # a killed writer's temporaries go
+        remove_stale_temporaries(out, name)
     write_json_atomic(os.path.join(out, "results.json"), results)
     seen = "" if cfg.observe == "all" else f", observing {cfg.observe} only"
     title = f"{algos.style(algo).label} on {env_id}, seed {seed}, noise {cfg.noise:g}{seen}"
     results["png"] = plot_learning_curve(out, res, title)
     results["out"] = out
     return results
+
+
+# ------------------------------------------------------------------------------ command lines
+def check_comma_lists(parser, argv, flags) -> None:
+    """The deep command lines' list flags (``flags``) take one comma-separated word: a space-separated
+    list is ``parser.error``, one line saying to use commas (argparse would only call the rest of it
+    unrecognised)."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    for i, w in enumerate(words):
+        flag = w.split("=", 1)[0]
+        if flag not in flags:
+            continue
+        j = i + (1 if "=" in w else 2)
+        rest = []
+        while j < len(words) and not words[j].startswith("--"):
+            rest.append(words[j])
+            j += 1
+        if rest:
+            given = [w.split("=", 1)[1]] if "=" in w else words[i + 1:i + 2]
+            parser.error(f"{flag} takes one comma-separated list: {flag} {','.join(given + rest)} "
+                         f"(use commas, not spaces)")
+
+
+def comma_list(parser, flag: str, text: str, kind=str) -> list:
+    """The items of a comma-separated list flag, each converted by ``kind``; ``parser.error`` (one
+    line) for an empty item or one ``kind`` refuses."""
+    items = [x.strip() for x in str(text).split(",")]
+    if any(not x for x in items):
+        parser.error(f"{flag} takes items separated by single commas, got an empty item in {text!r}")
+    try:
+        return [kind(x) for x in items]
+    except ValueError:
+        parser.error(f"{flag} takes comma-separated {kind.__name__}s, got {text!r}")
 
 
 # ------------------------------------------------------------------------------------- reading
@@ -223,9 +265,9 @@ def check_run(res: dict) -> str | None:
 
 def read_run(path: Path) -> tuple[str, object]:
     """Classify one results.json: ("run", results) for a finished experiments.mujoco run that can be
-    reported, ("unfinished", None), ("other", None) for another tool's results.json, or
-    ("unreadable", reason) for one that cannot be used (not JSON, truncated, not an object, fields
-    missing, an unknown algo or observation setting)."""
+    reported, ("unfinished", reason), ("other", None) for another tool's results.json (its
+    ``experiment`` another), or ("unreadable", reason) for one that cannot be used (not JSON,
+    truncated, not an object, fields missing, an unknown algo or observation setting)."""
     try:
         text = Path(path).read_text()
     except (OSError, UnicodeDecodeError) as e:
@@ -236,17 +278,21 @@ def read_run(path: Path) -> tuple[str, object]:
         return "unreadable", f"is not valid JSON ({e.msg} at line {e.lineno} column {e.colno}; truncated?)"
     if not isinstance(res, dict):
         return "unreadable", f"holds a JSON {type(res).__name__}, not a run summary (a JSON object)"
+    if "experiment" not in res:
+        return "unreadable", "has no 'experiment' field (every results.json starts with one)"
     if res.get("experiment") != EXPERIMENT:
         return "other", None
     if not res.get("finished"):
-        return "unfinished", None
+        return "unfinished", "unfinished (its results.json says finished: false)"
     why = check_run(res)
     return ("unreadable", why) if why else ("run", res)
 
 
 def scan_runs(dirs) -> dict:
-    """Every results.json under the given folders, classified by ``read_run``: {"runs": [(path, results)]
-    sorted by path, "unreadable": [(path, reason)], "unfinished": [path]} (a file reached twice counted once)."""
+    """Every run under the given folders: each results.json classified by ``read_run``, and each run
+    folder with a checkpoint but no results.json (a run that never finished). {"runs": [(path,
+    results)] sorted by path, "unreadable": [(path, reason)], "unfinished": [(path, reason)]}; a file
+    reached twice is counted once."""
     found, bad, unfinished = {}, {}, {}
     for d in dirs:
         for path in sorted(Path(d).rglob("results.json")):
@@ -257,7 +303,10 @@ def scan_runs(dirs) -> dict:
             elif kind == "unreadable":
                 bad[key] = (path, what)
             elif kind == "unfinished":
-                unfinished[key] = path
+                unfinished[key] = (path, what)
+        for ck in sorted(Path(d).rglob("checkpoint.npz")):
+            if not (ck.parent / "results.json").exists():
+                unfinished[ck.resolve()] = (ck, "unfinished: a checkpoint but no results.json")
     return {"runs": [found[k] for k in sorted(found)], "unreadable": [bad[k] for k in sorted(bad)],
             "unfinished": [unfinished[k] for k in sorted(unfinished)]}
 

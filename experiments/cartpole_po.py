@@ -38,7 +38,7 @@ from rvf_tabular.linear.policy_eval import (PROTOCOL, GroundTruth, best_config, 
 from rvf_tabular.linear.protocol import fit_network_features, ground_truth, mlp_training_data, step_scale
 from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.cartpole import add_common_arguments, validate_common
-from rvf_tabular.toolkit.cli import OneLineParser, finite_float, nonnegative_float
+from rvf_tabular.toolkit.cli import CommaList, OneLineParser, finite_float, nonnegative_float
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic, write_text_atomic
 from rvf_tabular.toolkit.progress import Progress
 from rvf_tabular.toolkit.search import grid_points
@@ -72,12 +72,14 @@ def log(msg: str) -> None:
 def parse_args(argv=None):
     p = OneLineParser(prog="python -m experiments.cartpole_po", description=__doc__)
     add_common_arguments(p, "runs/cartpole_po")
-    p.add_argument("--noises", type=finite_float, nargs="+", default=list(DEFAULT_NOISES),
-                   help=f"sensor noise sigmas on the normalised state, each in (0, {MAX_NOISE:g}] and given once "
-                        f"(0.05 0.1 0.3); the state is scaled to [0, 1], so beyond sigma {MAX_NOISE:g} the clipped "
-                        "observation is mostly noise")
-    p.add_argument("--beta-rates", type=nonnegative_float, nargs="+", default=list(CARTPOLE_GRID["alpha_beta"]),
-                   help="RVF's beta step sizes to search (the paper's grid); 0 alone holds beta at 0.5, a control")
+    p.add_argument("--noises", action=CommaList, item=finite_float, default=list(DEFAULT_NOISES), metavar="SIGMAS",
+                   help=f"comma-separated sensor noise sigmas on the normalised state, each in (0, {MAX_NOISE:g}] "
+                        f"and given once ({','.join(map(str, DEFAULT_NOISES))}); the state is scaled to [0, 1], so "
+                        f"beyond sigma {MAX_NOISE:g} the clipped observation is mostly noise")
+    p.add_argument("--beta-rates", action=CommaList, item=nonnegative_float, default=list(CARTPOLE_GRID["alpha_beta"]),
+                   metavar="RATES",
+                   help="comma-separated beta step sizes of RVF to search (default the paper's grid, "
+                        f"{','.join(map(str, CARTPOLE_GRID['alpha_beta']))}); 0 alone holds beta at 0.5, a control")
     p.add_argument("--features", choices=("mlp", "fourier"), default="mlp",
                    help="mlp: the pretrained network, fitted per observation case (default); fourier: order-3 basis "
                         "with rates x min(1, 32 / E||x||^2)")

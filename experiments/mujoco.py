@@ -10,10 +10,12 @@ or .py file first, which may register more (``algos.register_critic``). ``--env 
 ``--env FILE.py:ID`` imports MODULE or FILE.py first (the importer of ``--plugin``), which registers
 the gymnasium task ID.
 
-Bad arguments are one line and exit status 2, before anything runs. A run that fails on its way, an
-env whose step or reset raises or returns another observation shape than its space's, a plugin's
-algorithm or critic returning what training cannot use, a divergence, is one line naming it, the
-method and what was expected, and exit status 1; ``--debug`` shows the traceback instead.
+Bad arguments are one line and exit status 2, before anything runs. A run that fails on its way is
+one line and exit status 1: an env whose step or reset raises or returns what gymnasium's API does
+not (another observation shape than its space's, None, a reward that is not a number, non-finite
+numbers for a finite action), a plugin's algorithm or critic that raises or returns what training
+cannot use (another shape or type, None, non-finite numbers from finite inputs), each named with the
+method and what was expected; or a divergence. ``--debug`` shows the traceback before that line.
 
 ``--observe positions`` hides the joint velocities from the agent (the partially observable "-P"
 tasks), ``--observe velocities`` shows only them (indices per task: ``rvf_tabular.deep.observe``);
@@ -38,7 +40,6 @@ CleanRL's ppo_continuous_action exactly.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 from pathlib import Path
@@ -47,16 +48,16 @@ from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos
 from rvf_tabular.deep.blas import set_blas_threads
 from rvf_tabular.deep.checkpoint import CheckpointError, CheckpointMismatch
-from rvf_tabular.deep.common import ProtocolError
+from rvf_tabular.deep.common import ProtocolError, SettingError
 from rvf_tabular.deep.envs import EnvError, EnvFault, check_env_id
 from rvf_tabular.deep.losses import TRUNCATIONS
-from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
+from rvf_tabular.deep.observe import OBSERVATIONS
 from rvf_tabular.deep.optim import SCHEDULES
 from rvf_tabular.deep.ppo import ADV_NORMS, MAX_TOTAL_STEPS
 from rvf_tabular.deep.resume import RunLocked, set_aside_if_damaged
 from rvf_tabular.deep.rppo import CLIPS, MAX_BACKPROP_STEPS
-from rvf_tabular.deep.runs import MAX_NOISE, default_out, run_experiment
-from rvf_tabular.toolkit.cli import OneLineParser, load_plugins
+from rvf_tabular.deep.runs import check_settings, default_out, run_experiment
+from rvf_tabular.toolkit.cli import OneLineParser, add_debug_argument, load_plugins, report_failure
 
 ROLLOUT = 2048
 MAX_STEPS = MAX_TOTAL_STEPS
@@ -104,9 +105,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--truncation", choices=TRUNCATIONS, default=None,
                    help="time-limit truncation in GAE: cut the recursion, advantage 0 (default, the "
                         "authors'), bootstrap from V(final obs), or treat as termination (CleanRL)")
-    p.add_argument("--debug", action="store_true",
-                   help="show the traceback of a run that fails (an env or a plugin that breaks, a "
-                        "divergence) instead of its one-line error")
+    add_debug_argument(p)
     _add_rppo_arguments(p)
     return p
 
@@ -139,27 +138,21 @@ def check_args(p: OneLineParser, args) -> None:
         check_env_id(args.env)
     except EnvError as e:
         p.error(f"--{e}")
-    if not math.isfinite(args.noise) or not 0 <= args.noise <= MAX_NOISE:
-        p.error(f"--noise must be a finite sigma in [0, {MAX_NOISE:g}], got {args.noise}")
-    if not 1 <= args.steps <= MAX_STEPS:
-        p.error(f"--steps must be in [1, {MAX_STEPS}], got {args.steps}")
-    if args.seed < 0:
-        p.error(f"--seed must be >= 0, got {args.seed}")
-    try:
-        check_observe(args.observe, args.env)
-    except ValueError as e:
-        p.error(f"--{e}")
     if not 0 <= args.eval_episodes <= 10_000:
         p.error(f"--eval-episodes must be in [0, 10000], got {args.eval_episodes}")
     if args.checkpoint_every < 1:
         p.error(f"--checkpoint-every must be >= 1, got {args.checkpoint_every}")
     _check_options(p, args)
+    try:                                # the run's settings: the one check, which mujoco_reproduce makes too
+        check_settings(args.algo, args.env, args.seed, args.noise, args.observe, args.steps, critic_kwargs(args))
+    except SettingError as e:
+        p.error(e.flag())
     _check_out(p, args)
 
 
 def _check_options(p: OneLineParser, args) -> None:
-    """The config options and critic flags apply to the algorithm and are in range; the critic flags
-    not given take the critic's defaults."""
+    """The config options and critic flags apply to the algorithm; the critic flags not given take the
+    critic's defaults (their ranges are ``runs.check_settings``'s to check)."""
     options = algos.entry(args.algo).options
     for k in algos.OPTIONS:
         if getattr(args, k) is not None and k not in options:
@@ -175,12 +168,6 @@ def _check_options(p: OneLineParser, args) -> None:
     for k in CRITIC_FLAGS:
         if getattr(args, k) is None and k in defaults:
             setattr(args, k, defaults[k])
-    if args.backprop_steps is not None and not 1 <= args.backprop_steps <= MAX_BACKPROP_STEPS:
-        p.error(f"--backprop-steps must be an integer in [1, {MAX_BACKPROP_STEPS}], got {args.backprop_steps}")
-    for name in ("beta_lr", "beta_max_grad_norm"):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and 0 < v <= 1e3):
-            p.error(f"--{name.replace('_', '-')} must be a finite number in (0, 1000], got {v}")
 
 
 def _check_out(p: OneLineParser, args) -> None:
@@ -236,10 +223,7 @@ def main(argv=None) -> int:
     except CheckpointError as e:
         p.error(f"{e}; rerun with --restart to start the run over (the file is kept aside)")
     except (DivergenceError, EnvFault, ProtocolError) as e:    # the run failed: the env's, a plugin's, or diverged
-        if args.debug:
-            raise
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+        return report_failure(e, args.debug)
     except (CheckpointMismatch, RunLocked, EnvError) as e:
         p.error(str(e))
     s = res["summary"]

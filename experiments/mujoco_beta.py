@@ -23,7 +23,6 @@ and the event-aligned averages).
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 
@@ -35,7 +34,7 @@ from rvf_tabular.deep.blas import set_blas_threads
 from rvf_tabular.deep.checkpoint import load_checkpoint
 from rvf_tabular.deep.envs import is_mujoco_env, make_env
 from rvf_tabular.deep.rollout import PolicyEpisode
-from rvf_tabular.deep.runs import MAX_NOISE
+from rvf_tabular.deep.runs import MAX_NOISE, check_noise
 from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic
@@ -274,12 +273,21 @@ def build_parser() -> OneLineParser:
     return p
 
 
+def _valid_noise(noise: float) -> bool:
+    """True if a run may have this sensor noise (``runs.check_noise``, experiments.mujoco's check)."""
+    try:
+        check_noise(noise)
+    except ValueError:
+        return False
+    return True
+
+
 def main(argv=None) -> int:
     p = build_parser()
     args = p.parse_args(argv)
     if args.seed < 0:
         p.error(f"--seed must be >= 0, got {args.seed}")
-    if args.noise is not None and not (math.isfinite(args.noise) and 0 <= args.noise <= MAX_NOISE):
+    if args.noise is not None and not _valid_noise(args.noise):
         p.error(f"--noise must be a finite sigma in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {args.noise}")
     for name in ("window", "event_radius", "aligned_radius"):
         if getattr(args, name) < 0:

@@ -20,8 +20,9 @@ error: every such file is named on one stderr line and the exit status is 2, unl
 ``--skip-unreadable`` is given, which leaves them out. Every run folder the report does not use is
 listed with why, on stderr and in table.md / results.json (``left_out``): unreadable (with
 --skip-unreadable), a finished run whose score is not finite (diverged), an unfinished run (its
-results.json says so, or a checkpoint without a results.json). Other tools' results.json files
-(another ``experiment``, e.g. a sweep's own) are not runs and are passed over.
+results.json says so, or a folder with a checkpoint or another of a run's files but no
+results.json: killed, or still training). Other tools' results.json files (another ``experiment``,
+e.g. a sweep's own) are not runs and are passed over.
 
 Writes into OUT (checked, with --collect, before anything is computed):
   results.json   per (task, observe, noise, method): mean, standard error, std, n, the seeds and each
@@ -53,9 +54,10 @@ seed 0; the normalisers are held fixed). A comparison that this leaves out, beca
 was run on fewer tasks (e.g. the GRU-policy PPO on three), is made over the tasks both methods were
 run on, if there are at least two: the IQM of each and P(X > Y), in a table of its own.
 
-``--measure-random ENV,ENV...`` (comma-separated) measures those random-policy scores instead: ``--episodes`` episodes per
-task (default 100) of actions drawn uniformly in the action space's bounds, from one seed (default
-0), written to FILE (replacing it) with the command and versions.
+``--measure-random ENV,ENV...`` (one comma-separated list) measures those random-policy scores
+instead: ``--episodes`` episodes per task (default 100) of actions drawn uniformly in the action
+space's bounds, from one seed (default 0), written to FILE (replacing it) with the command and
+versions.
 
 ``--collect DIR`` also copies each finished run's results.json to DIR/RUN_NAME/results.json
 (compact JSON, an absolute ``--out`` in its command replaced by the run folder's name), e.g. to
@@ -74,9 +76,8 @@ import numpy as np
 from rvf_tabular.core import stats
 from rvf_tabular.deep.envs import make_env
 from rvf_tabular.deep.report import markdown, plot_beta, plot_profiles, plot_table, report
-from rvf_tabular.deep.runs import (OBSERVE, check_comma_lists, comma_list, method_of, observe_of, pool, run_name,
-                                   scan_runs, unscored)
-from rvf_tabular.toolkit.cli import OneLineParser, check_out_dir, int_in, nonnegative_int
+from rvf_tabular.deep.runs import OBSERVE, method_of, observe_of, pool, run_name, scan_runs, unscored
+from rvf_tabular.toolkit.cli import CommaList, OneLineParser, check_out_dir, int_in, nonnegative_int
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
 A2C_METHODS = ("a2c", "ra2c")                         # plotted in a figure of their own (another budget)
@@ -171,8 +172,9 @@ def build_parser() -> OneLineParser:
     p.add_argument("--skip-unreadable", action="store_true",
                    help="leave out (and list) run summaries that cannot be read or are of an unknown algo or "
                         "observation setting, instead of stopping with exit status 2")
-    p.add_argument("--measure-random", metavar="ENVS", default=None,
-                   help="measure the random policy's score on these gymnasium ids and write --random-scores")
+    p.add_argument("--measure-random", action=CommaList, metavar="ENV,ENV...", default=None,
+                   help="measure the random policy's score on these comma-separated gymnasium ids and write "
+                        "--random-scores")
     p.add_argument("--episodes", type=int_in(1, 100000), default=None,
                    help="episodes per task for --measure-random (default 100)")
     p.add_argument("--seed", type=nonnegative_int, default=None, help="seed for --measure-random (default 0)")
@@ -223,7 +225,7 @@ def _check_report_args(p, args) -> None:
         if getattr(args, flag) is not None:
             p.error(f"--{flag} is an option of --measure-random, which was not given")
     if not args.run_dirs:
-        p.error("give at least one RUN_DIR (or --measure-random ENV...)")
+        p.error("give at least one RUN_DIR (or --measure-random ENV,ENV...)")
     for d in args.run_dirs:
         if not Path(d).is_dir():
             p.error(f"RUN_DIR {d} is not a folder")
@@ -238,7 +240,7 @@ def _read_random_scores(p, scores_file: Path) -> dict:
         return load_random_scores(scores_file)
     except FileNotFoundError:
         print(f"WARNING: no random-policy scores at {scores_file}: no task can be normalised, so there is no "
-              f"aggregate (measure them with --measure-random ENV...)", file=sys.stderr)
+              f"aggregate (measure them with --measure-random ENV,ENV...)", file=sys.stderr)
         return {}
     except (ValueError, OSError) as e:
         p.error(str(e) if isinstance(e, ValueError) else f"--random-scores {scores_file}: {e.strerror or e}")
@@ -279,11 +281,9 @@ def _figures(groups: dict, rep: dict, out: Path) -> list:
 
 def main(argv=None) -> int:
     p = build_parser()
-    check_comma_lists(p, argv, ("--measure-random",))
     args = p.parse_args(argv)
     scores_file = args.random_scores if args.random_scores is not None else RANDOM_SCORES
     if args.measure_random is not None:
-        args.measure_random = comma_list(p, "--measure-random", args.measure_random)
         args.episodes = 100 if args.episodes is None else args.episodes
         args.seed = 0 if args.seed is None else args.seed
         return _main_measure(p, args, argv, scores_file)

@@ -33,10 +33,12 @@ differ). For example --iterations 1 --tolerance 1e-4 accepts rounding difference
 above except HalfCheetah; a change of the computation smaller than R passes too, hence the default
 0 (only identical values pass).
 
-A run whose summary is not usable is refused before anything trains: an unknown algorithm or env, a
-signature that makes no config of this version, recorded settings that are invalid (an unknown
-observation setting, a noise that is not a finite sigma >= 0, no summary numbers: the report's
-``runs.check_run``) or that disagree with the signature's (env, seed, noise, observation setting).
+A run whose summary is not usable is refused (one line, exit status 2) before anything trains: an
+unknown algorithm or env, a signature that makes no config of this version, recorded settings that
+experiments.mujoco would refuse on its command line (the same check, ``runs.check_settings``: seed,
+steps, a noise in [0, 10], the observation setting, the critic's arguments), a summary the report
+cannot read (``runs.check_run``: an unknown observation setting, an invalid noise, no summary
+numbers) or whose settings disagree with its signature's (env, seed, noise, observation setting).
 A summary's curve may be its columns (as experiments.mujoco writes it) or its rows.
 
 Exit status: 0 every run identical; 3 none differs but at least one is only within tolerance (a
@@ -56,9 +58,9 @@ import time
 from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos
 from rvf_tabular.deep.blas import set_blas_threads
-from rvf_tabular.deep.common import stderr_log
-from rvf_tabular.deep.envs import EnvError, check_env_id
-from rvf_tabular.deep.runs import check_run, observe_of
+from rvf_tabular.deep.common import SettingError, stderr_log
+from rvf_tabular.deep.envs import EnvError, EnvFault, check_env_id
+from rvf_tabular.deep.runs import check_run, check_settings, observe_of
 from rvf_tabular.toolkit.cli import OneLineParser, nonnegative_float
 from rvf_tabular.toolkit.output import library_versions, run_header, to_jsonable
 
@@ -289,6 +291,12 @@ def prepare(run_dir: str, iterations: int) -> dict:
         cfg = algos.config_from_signature(algo, sig)
     except ValueError as e:
         raise ValueError(f"RUN_DIR {run_dir}: {e}") from None
+    try:                          # the recorded settings: the one check experiments.mujoco makes of its own
+        check_settings(algo, sig["env_id"], sig.get("seed"), cfg.noise, cfg.observe, cfg.total_steps,
+                       sig.get("critic"))
+    except SettingError as e:
+        raise ValueError(f"RUN_DIR {run_dir}: results.json records an invalid setting ({e}); it is not "
+                         f"retrained") from None
     why = check_run(d) or settings_mismatch(d, cfg)
     if why:
         raise ValueError(f"RUN_DIR {run_dir}: results.json {why}; it is not retrained")
@@ -355,6 +363,8 @@ def main(argv=None) -> int:
                                     tolerance=args.tolerance)
         except DivergenceError as e:
             status, msg = "differs", f"{run['run_dir']}: diverged ({e})"
+        except EnvFault as e:                  # the run's own env (MODULE:ID, FILE.py:ID) broke
+            status, msg = "differs", f"{run['run_dir']}: its env failed while retraining ({e})"
         except ValueError as e:                # e.g. the env cannot be built here (no MuJoCo)
             p.error(str(e))
         statuses.append(status)

@@ -11,8 +11,11 @@ same output files; its results.json records that command line), in
 the ``dask`` extra). The sweep is resumable: a run whose ``results.json`` says it finished is not
 redone, and a local run that was killed continues from its checkpoint. A remote run trains in a
 temporary folder on its worker and sends its output files back, so the folder layout is the same
-either way. A run that fails or diverges is recorded in the sweep's ``results.json`` and the others
-go on.
+either way. A run that fails or diverges is one line in the log and its record in the sweep's
+``results.json`` (an env or a plugin that breaks is named with the method and what was expected, as
+``experiments.mujoco`` says it), the others go on, and the exit status is 1; ``--debug`` logs the
+failed run's traceback too. Bad arguments are one line and exit status 2 before any run starts; the
+list flags (``--envs``, ``--algos``, ``--noises``) each take one comma-separated list.
 
 Outputs: ``OUT/results.json`` (per run: status; per (task, method, noise): the report of the
 sweep's finished runs, ``rvf_tabular.deep.report``, with Welch tests), ``OUT/sweep.png``
@@ -38,12 +41,14 @@ from pathlib import Path
 from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos, runs
 from rvf_tabular.deep.checkpoint import CheckpointError, load_checkpoint
-from rvf_tabular.deep.envs import EnvError, check_env_id, make_env
+from rvf_tabular.deep.common import ProtocolError, SettingError
+from rvf_tabular.deep.envs import EnvError, EnvFault, check_env_id, make_env
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.report import markdown, plot_beta, plot_table, report
 from rvf_tabular.deep.resume import set_aside
-from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES, check_comma_lists, comma_list
-from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
+from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES
+from rvf_tabular.learners.plugins import is_file_plugin
+from rvf_tabular.toolkit.cli import CommaList, OneLineParser, add_debug_argument, clock_text, load_plugins
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
 
@@ -156,7 +161,8 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
     Without it (a remote worker) it trains in a temporary folder, starting from ``checkpoint``
     (bytes of the sweep folder's checkpoint, if any), ships its checkpoint back while it trains
     (``queue_name``) and returns its output files as bytes. Never raises: failures come back as a
-    status with the message (``debug``: and their traceback goes to stderr).
+    status with a one-line message (an env's or a plugin's fault, ``EnvFault`` / ``ProtocolError``,
+    says itself which and what was expected; ``debug``: the record holds the traceback too).
     """
     t0 = time.time()
     tmp = None
@@ -169,16 +175,17 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
         out = workdir
     log = lambda m: print(m, file=sys.stderr, flush=True)
     resume = _checkpoint_usable(Path(out) / "checkpoint.npz", log)
-    status, message = "finished", ""
+    status, message, trace = "finished", "", None
     ship = _CheckpointShipper(queue_name, run_name(spec), out) if (workdir is None and queue_name) else contextlib.nullcontext()
     try:
         with ship:
             train_spec(spec, out, resume)
     except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
         status = "failed"
-        message = f"diverged: {exc}" if isinstance(exc, DivergenceError) else f"{type(exc).__name__}: {exc}"
-        if debug:
-            log(traceback.format_exc().rstrip())
+        message = (f"diverged: {exc}" if isinstance(exc, DivergenceError) else str(exc)
+                   if isinstance(exc, (EnvFault, ProtocolError)) else f"{type(exc).__name__}: {exc}")
+        message = " ".join(message.split())
+        trace = traceback.format_exc().rstrip() if debug else None
     files = {}
     if workdir is None:
         for name in RUN_FILES:
@@ -186,8 +193,8 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
             if os.path.exists(path):
                 files[name] = Path(path).read_bytes()
         tmp.cleanup()
-    return dict(name=run_name(spec), status=status, message=message, wall_time_s=time.time() - t0,
-                files=files)
+    rec = dict(name=run_name(spec), status=status, message=message, wall_time_s=time.time() - t0, files=files)
+    return rec if trace is None else {**rec, "traceback": trace}
 
 
 def run_finished(run_dir: Path) -> bool:
@@ -249,8 +256,8 @@ def sweep_progress(elapsed: float, done: int, total: int) -> str:
 
 def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,
               log=lambda msg: print(msg, file=sys.stderr, flush=True), debug: bool = False) -> list[dict]:
-    """Run every spec not yet finished; returns one status record per spec (``debug``: a failed local
-    run's traceback goes to stderr)."""
+    """Run every spec not yet finished; returns one status record per spec (``debug``: a failed run's
+    traceback is logged after its line)."""
     records, todo = {}, []
     for spec in specs:
         run_dir = out / "runs" / run_name(spec)
@@ -278,7 +285,7 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
             else:
                 ck = run_dir / "checkpoint.npz"
                 data = ck.read_bytes() if _checkpoint_usable(ck, log) else None
-                futures[executor.submit(execute_run, spec, None, data, qname)] = spec
+                futures[executor.submit(execute_run, spec, None, data, qname, debug=debug)] = spec
         pending = set(futures)
         done_count, t_start = 0, time.perf_counter()
         while pending:
@@ -287,6 +294,7 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
                 _drain(queue, out, log)
             for fut in finished:
                 rec = fut.result()
+                trace = rec.pop("traceback", None)
                 for fname, data in rec.pop("files", {}).items():
                     write_bytes_atomic(out / "runs" / rec["name"] / fname, data)
                 records[rec["name"]] = rec
@@ -294,6 +302,8 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
                 log(f"[sweep] {done_count}/{len(todo)} {rec['name']}: {rec['status']} "
                     f"({rec['wall_time_s']:.0f}s){' ' + rec['message'] if rec['message'] else ''}; "
                     f"{sweep_progress(time.perf_counter() - t_start, done_count, len(todo))}")
+                if trace:
+                    log(trace)
     finally:
         executor.shutdown(wait=True)
         if client is not None:
@@ -327,10 +337,10 @@ def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes
 def build_parser() -> OneLineParser:
     """The command line (module docstring)."""
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
-    p.add_argument("--envs", default="Hopper-v4",
+    p.add_argument("--envs", action=CommaList, default=["Hopper-v4"], metavar="ENVS",
                    help="comma-separated gymnasium ids of continuous-control tasks (Box actions), e.g. "
                         "MuJoCo's, or MODULE:ID / FILE.py:ID as experiments.mujoco --env (default Hopper-v4)")
-    p.add_argument("--algos", default="ppo,rppo", metavar="ALGOS",
+    p.add_argument("--algos", action=CommaList, default=["ppo", "rppo"], metavar="ALGOS",
                    help="comma-separated methods: ppo, rppo (the authors' R-PPO: one joint gradient clip), "
                         "rppo-separate (beta's gradient clipped on its own), the other algorithms of "
                         "experiments.mujoco (ppo_large, gru_ppo_window, gru_ppo_episode, a2c, ra2c) and any a "
@@ -338,7 +348,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
                    help="import this module (or FILE.py), which registers algorithms "
                         "(experiments.mujoco --plugin), here and in every run (repeatable)")
-    p.add_argument("--noises", default="0,0.1",
+    p.add_argument("--noises", action=CommaList, item=float, default=[0.0, 0.1], metavar="SIGMAS",
                    help=f"comma-separated sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0,0.1)")
     p.add_argument("--observe", choices=OBSERVATIONS, default="all",
                    help="what every run's agent observes (experiments.mujoco --observe; default all): "
@@ -352,8 +362,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (e.g. tcp://host:8786): run on that cluster instead")
     p.add_argument("--out", type=Path, default=Path("runs/mujoco_sweep"), help="sweep folder")
-    p.add_argument("--debug", action="store_true",
-                   help="a failed run's traceback on stderr besides its one-line record (local workers)")
+    add_debug_argument(p)
     return p
 
 
@@ -375,21 +384,16 @@ def _check_envs(p, envs, observe: str) -> None:
             p.error(f"--envs: {exc}")
 
 
-LIST_FLAGS = ("--envs", "--algos", "--noises")
-
-
 def check_args(p, args) -> list:
-    """Every check of the command line before any run (p.error: one line, exit 2); the list flags
-    become lists; returns the plugins, .py files as absolute paths (every run imports them)."""
-    args.envs = comma_list(p, "--envs", args.envs)
-    args.algos = comma_list(p, "--algos", args.algos)
-    args.noises = comma_list(p, "--noises", args.noises, float)
+    """Every check of the command line before any run (p.error: one line, exit 2); returns the
+    plugins, .py files as absolute paths (every run imports them)."""
     for name in ("seeds", "workers", "backprop_steps"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     if args.first_seed < 0:
         p.error(f"--first-seed must be >= 0, got {args.first_seed}")
     plugins = [str(Path(x).resolve()) if x.endswith(".py") else x for x in args.plugin]
+    args.envs = [_absolute_file(e) for e in args.envs]
     load_plugins(p, plugins, algos.load_plugin)
     bad = [a for a in args.algos if a not in algos.methods()]
     if bad:
@@ -398,7 +402,7 @@ def check_args(p, args) -> list:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.steps < 2048:
         p.error(f"--steps must be >= 2048 (one rollout), got {args.steps}")
-    bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
+    bad = [n for n in args.noises if not _valid(runs.check_noise, n)]
     if bad:
         p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
     if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
@@ -411,7 +415,30 @@ def check_args(p, args) -> list:
         if dup:
             p.error(f"--{name} lists {dup[0]!r} more than once")
     _check_envs(p, args.envs, args.observe)
+    for env, method in itertools.product(args.envs, args.algos):   # each run's settings: experiments.mujoco's check
+        algo, settings = algos.method_settings(method)
+        kwargs = _critic_kwargs(algo, settings, {"backprop_steps": args.backprop_steps})
+        try:
+            runs.check_settings(algo, env, args.first_seed, args.noises[0], args.observe, args.steps, kwargs)
+        except SettingError as e:
+            p.error(e.flag())
     return plugins
+
+
+def _absolute_file(env_id: str) -> str:
+    """A FILE.py:ID env id with FILE.py as an absolute path (as the sweep records --plugin files: every
+    run imports it, wherever it runs); other ids as they are."""
+    module, _, name = env_id.rpartition(":")
+    return f"{Path(module).resolve()}:{name}" if module and is_file_plugin(module) else env_id
+
+
+def _valid(check, value) -> bool:
+    """True if ``check(value)`` accepts it (raises no ValueError)."""
+    try:
+        check(value)
+    except ValueError:
+        return False
+    return True
 
 
 def write_summary(specs, records, out: Path, argv, wall: float) -> list:
@@ -430,7 +457,6 @@ def write_summary(specs, records, out: Path, argv, wall: float) -> list:
 
 def main(argv=None) -> int:
     p = build_parser()
-    check_comma_lists(p, argv, LIST_FLAGS)
     args = p.parse_args(argv)
     plugins = check_args(p, args)
     specs = build_specs(args.envs, args.algos, args.noises,

@@ -8,14 +8,21 @@ from experiments import cartpole_po
 
 @pytest.mark.parametrize("argv, fragment", [
     (["--noises", "0"], "--noises must all be > 0 (the noise-free case is always run), got [0.0]"),
-    (["--noises", "0.1", "-1"], "--noises must all be > 0"),
+    (["--noises", "0.1,-1"], "--noises must all be > 0"),
     (["--noises", "nan"], "argument --noises: expected a finite number, got 'nan'"),
+    (["--noises", "0.1,,0.3"], "argument --noises: expected items separated by single commas, got an empty item"),
+    (["--noises", "0.1", "0.3"], "argument --noises: takes one comma-separated list (use commas, not spaces): "
+                                 "--noises 0.1,0.3"),
+    (["--noises=0.1", "0.3"], "argument --noises: takes one comma-separated list (use commas, not spaces)"),
+    (["--beta-rates", "0", "0.01"], "argument --beta-rates: takes one comma-separated list (use commas, not "
+                                    "spaces): --beta-rates 0,0.01"),
+    (["--beta-rates", "0.01,-1"], "argument --beta-rates: expected a number >= 0, got '-1' (in '0.01,-1')"),
     (["--features", "tiles"], "invalid choice: 'tiles'"),
     (["--mc-tail", "1e300"], "--mc-tail must be in (0, 0.1]"),
     (["--samples", "1"], "--samples must be at least 2"),
     (["--noises", "1e300"], "--noises must all be at most 1 (the width of the normalised state"),
-    (["--noises", "0.1", "1.5"], "--noises must all be at most 1"),
-    (["--noises", "0.1", "0.1"], "--noises lists 0.1 more than once"),
+    (["--noises", "0.1,1.5"], "--noises must all be at most 1"),
+    (["--noises", "0.1,0.1"], "--noises lists 0.1 more than once"),
 ])
 def test_bad_arguments_exit_2_with_a_one_line_message(argv, fragment, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -49,3 +56,10 @@ def test_a_tiny_run_writes_results_table_and_figure(tmp_path, capsys):
     assert len(table) == 2 + 3 and table[2].startswith("| full state |")
     assert (out / "cartpole_po.png").stat().st_size > 10_000
     assert not list(out.glob(".*.tmp"))
+
+
+def test_the_list_flags_take_commas(tmp_path):
+    a = cartpole_po.parse_args(["--noises", "0.1, 0.3", "--beta-rates", "0,0.01", "--out", str(tmp_path / "po")])
+    assert (a.noises, a.beta_rates) == ([0.1, 0.3], [0.0, 0.01])
+    a = cartpole_po.parse_args(["--noises=0.2", "--out", str(tmp_path / "po")])
+    assert a.noises == [0.2] and a.beta_rates == list(cartpole_po.CARTPOLE_GRID["alpha_beta"])

@@ -241,14 +241,11 @@ def test_a_critic_can_add_a_network_with_its_own_adam_group_and_clip(tmp_path):
 
 
 def test_non_finite_training_raises_a_divergence_error_naming_method_seed_and_episode(monkeypatch):
-    import gymnasium as gym
+    """The learner's own numbers going non-finite (here the built-in critic's value loss) is a divergence;
+    an env returning non-finite numbers for a finite action is the env's fault (tests/test_deep_bad_inputs.py)."""
     from rvf_tabular.core.errors import DivergenceError
 
-    from rvf_tabular.deep import rollout
-
-    real_make_env = rollout.make_env
-    monkeypatch.setattr(rollout, "make_env", lambda env_id, observe="all": gym.wrappers.TransformReward(
-        real_make_env(env_id, observe), lambda r: float("nan")))
+    monkeypatch.setattr(P.MLPCritic, "value_loss_and_grad", lambda self, *args: float("nan"))
     cfg = PPOConfig(total_steps=1024, num_steps=512, num_minibatches=4, update_epochs=1)
     with pytest.raises(DivergenceError, match=r"ppo diverged .* seed 3 in episode \d+: .*iteration 1"):
         algos.train("ppo", "InvertedPendulum-v4", cfg, 3, log=None)

@@ -280,7 +280,9 @@ def test_the_observation_setting_is_read_from_the_config_or_the_top_level_and_ch
 
 @pytest.mark.parametrize("change,needle", [(lambda r: r.pop("episodes"), "no usable 'episodes'"),
                                            (lambda r: r.update(seed="0"), "no usable 'seed'"),
-                                           (lambda r: r.update(noise=-1.0), "finite sigma >= 0"),
+                                           (lambda r: r.update(noise=-1.0),
+                                            "records an invalid setting: noise must be a finite sigma in [0, 10]"),
+                                           (lambda r: r.update(noise=10.5), "noise must be a finite sigma in [0, 10]"),
                                            (lambda r: r["curve"].pop("beta_std"), "beta_mean, beta_std"),
                                            (lambda r: r["signature"].update(critic=[1]), "not shaped like")])
 def test_a_summary_missing_what_the_report_reads_is_unreadable(tmp_path, change, needle):

@@ -90,9 +90,15 @@ def test_bad_arguments_give_one_line_and_status_2(args):
 @pytest.mark.parametrize("args, fragment", [
     (["--noises", "1e300"], "--noises must be finite sigmas in [0, 10] (as in experiments.mujoco), got [1e+300]"),
     (["--noises", "0,10.5"], "--noises must be finite sigmas in [0, 10]"),
-    (["--noises", "0", "0.1"], "--noises takes one comma-separated list: --noises 0,0.1 (use commas, not spaces)"),
-    (["--algos", "ppo", "rppo", "--seeds", "1"], "--algos takes one comma-separated list: --algos ppo,rppo"),
-    (["--envs=Hopper-v4", "Swimmer-v4"], "--envs takes one comma-separated list: --envs Hopper-v4,Swimmer-v4"),
+    (["--noises", "0", "0.1"], "argument --noises: takes one comma-separated list (use commas, not spaces): "
+                               "--noises 0,0.1"),
+    (["--algos", "ppo", "rppo", "--seeds", "1"], "(use commas, not spaces): --algos ppo,rppo"),
+    (["--envs=Hopper-v4", "Swimmer-v4"], "(use commas, not spaces): --envs Hopper-v4,Swimmer-v4"),
+    (["--env", "Hopper-v4", "Swimmer-v4"], "(use commas, not spaces): --envs Hopper-v4,Swimmer-v4"),   # abbreviated
+    (["--noises", "0,,0.1"], "argument --noises: expected items separated by single commas, got an empty item"),
+    (["--noises", "0,x"], "argument --noises: expected comma-separated items of type float, got 'x' in '0,x'"),
+    (["--algos", "rppo", "--backprop-steps", "5000"], "--backprop-steps must be an integer in [1, 1000], got 5000"),
+    (["--observe", "positions", "--envs", "InvertedPendulum-v4"], "--observe 'positions' is defined for the tasks"),
     (["--envs", "CartPole-v1"], "--envs: env must have a bounded 1-D Box action space (continuous control), "
                                 "got 'CartPole-v1' with Discrete(2)"),
 ])
@@ -111,3 +117,13 @@ def test_sweep_progress_gives_elapsed_and_the_eta_at_the_mean_rate():
     assert sweep_progress(600.0, 2, 5) == "sweep elapsed 0:10:00, eta 0:15:00"
     assert sweep_progress(3725.0, 5, 5) == "sweep elapsed 1:02:05, eta 0:00:00"
     assert sweep_progress(1.0, 0, 3) == "sweep elapsed 0:00:01, eta ?"
+
+
+def test_the_list_flags_take_one_comma_separated_word():
+    args = sweep.build_parser().parse_args(["--envs", "Hopper-v4,Walker2d-v4", "--algos", "ppo, rppo-separate",
+                                            "--noises=0,0.1"])
+    assert (args.envs, args.algos, args.noises) == (["Hopper-v4", "Walker2d-v4"], ["ppo", "rppo-separate"], [0.0, 0.1])
+    defaults = sweep.build_parser().parse_args([])
+    assert (defaults.envs, defaults.algos, defaults.noises) == (["Hopper-v4"], ["ppo", "rppo"], [0.0, 0.1])
+    usage = sweep.build_parser().format_usage()
+    assert "[--envs ENVS]" in usage and "[--noises SIGMAS]" in usage and "..." not in usage

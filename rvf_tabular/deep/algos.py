@@ -30,21 +30,24 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Union
 
 import numpy as np
 
+from ..core.errors import DivergenceError
 from ..learners.plugins import PluginError, import_plugin
 from .capacity import large_ppo_config
 from .a2c import A2C, A2CConfig
-from .checkpoint import CheckpointError, join_arrays, load_checkpoint
+from .checkpoint import CheckpointError, CheckpointMismatch, join_arrays, load_checkpoint
 from .common import ProtocolError, frozen_normalizer, stderr_log
 from .critics import MLPCritic
-from .envs import make_env
+from .envs import EnvError, EnvFault, make_env
 from .loop import train_loop
 from .ppo import PPO, PPOConfig, make_agent
 from .recurrent_policy import RecurrentPPO, RecurrentPPOConfig
+from .resume import RunLocked
 from .rppo import RecurrentCritic
 
 __all__ = ["Entry", "Variant", "Style", "OPTIONS", "BUILT_IN", "names", "methods", "entry", "method_settings", "style",
@@ -303,8 +306,61 @@ def train(algo: str, env_id: str, cfg, seed: int, *, critic_kwargs: Optional[dic
                           checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, log=log,
                           stop_after=stop_after)
     except ProtocolError as e:                          # name the algorithm, and the plugin it came from
-        plugin = _PLUGIN_OF.get(algo)
-        raise ProtocolError(f"algo {algo!r}" + (f" of plugin {plugin!r}" if plugin else "") + f": {e}") from e
+        raise ProtocolError(f"{_who(algo)}: {e}") from e
+    except _NOT_A_PLUGINS_FAULT:
+        raise
+    except Exception as e:                              # a registered algorithm's own code failed
+        if algo in BUILT_IN:
+            raise
+        raise ProtocolError(f"{_who(algo)}: {_where(algo, e)}") from e
+
+
+# what training raises on its own account, whatever the algorithm: passed on as it is
+_NOT_A_PLUGINS_FAULT = (DivergenceError, EnvFault, EnvError, CheckpointError, CheckpointMismatch, RunLocked)
+
+
+def _who(algo: str) -> str:
+    """"algo NAME", with the plugin that registered it."""
+    plugin = _PLUGIN_OF.get(algo)
+    return f"algo {algo!r}" + (f" of plugin {plugin!r}" if plugin else "")
+
+
+def _user_files(algo: str) -> set:
+    """The source files of ``algo``'s own code: its plugin's, and those of its config, builder and
+    critic outside this library."""
+    files = set(filter(None, [_PLUGIN_FILE.get(algo)]))
+    e = _TABLE.get(algo)
+    for ref in (() if e is None else (e.config, e.builder, e.critic)):
+        try:
+            path = inspect.getsourcefile(_load(ref)) if ref is not None else None
+        except (TypeError, ValueError, ImportError, AttributeError):
+            path = None
+        if path and not os.path.realpath(path).startswith(_LIBRARY + os.sep):
+            files.add(os.path.realpath(path))
+    return files
+
+
+def _where(algo: str, exc: BaseException) -> str:
+    """Where in ``algo``'s code ``exc`` was raised, and what: "Class.method raised TYPE: message" for
+    the innermost frame of the algorithm's own files (``_user_files``); else the library function it
+    failed in, with what that means (the algorithm or its critic gave training what it cannot use)."""
+    mine, theirs, tb = _user_files(algo), None, exc.__traceback__
+    ours = None
+    while tb is not None:
+        code = tb.tb_frame.f_code
+        path = os.path.realpath(code.co_filename)
+        name = getattr(code, "co_qualname", code.co_name)
+        if path in mine:
+            theirs = name
+        elif path.startswith(_LIBRARY + os.sep) and (ours is None or not name.split(".")[-1].startswith("_")):
+            ours = name                                # the innermost public function of the library
+        tb = tb.tb_next
+    msg = " ".join(str(exc).split())
+    what = type(exc).__name__ + (f": {msg}" if msg else "")
+    if theirs is not None:
+        return f"{theirs} raised {what}"
+    return (f"training failed in {ours or 'training'} with {what} (the algorithm or its critic gave it what "
+            f"it cannot use: see loop.Algorithm and critics.Critic)")
 
 
 def restore_agent(checkpoint_path: str):
@@ -337,6 +393,8 @@ def restore_agent(checkpoint_path: str):
 # ------------------------------------------------------------------------------------ plugins
 _PLUGINS: dict[int, tuple] = {}     # id(module) -> the names it registered
 _PLUGIN_OF: dict[str, str] = {}     # name -> the plugin that registered it
+_PLUGIN_FILE: dict[str, str] = {}   # name -> that plugin's source file
+_LIBRARY = os.path.dirname(os.path.dirname(os.path.realpath(__file__)))   # the rvf_tabular package
 
 
 def load_plugin(spec: str) -> tuple:
@@ -357,4 +415,6 @@ def load_plugin(spec: str) -> tuple:
                           f"algos.register_algorithm in it)")
     _PLUGINS[id(module)] = added
     _PLUGIN_OF.update(dict.fromkeys(added, spec))
+    if getattr(module, "__file__", None):
+        _PLUGIN_FILE.update(dict.fromkeys(added, os.path.realpath(module.__file__)))
     return added

@@ -16,17 +16,37 @@ import numpy as np
 from ..toolkit.cli import clock_text
 from .normalize import ObservationNormalizer
 
-__all__ = ["ProtocolError", "STREAMS", "training_streams", "LATER_FIELDS", "signature_config", "run_signature", "recent_return",
-           "return_text", "stderr_log", "evaluating_text", "progress_text", "training_result",
+__all__ = ["ProtocolError", "SettingError", "is_library_object", "STREAMS", "training_streams", "LATER_FIELDS",
+           "signature_config", "run_signature", "recent_return", "return_text", "stderr_log", "evaluating_text", "progress_text", "training_result",
            "frozen_normalizer", "frozen_copy"]
 
 STREAMS = ("init", "act", "noise", "shuffle", "env", "eval")
 
 
 class ProtocolError(RuntimeError):
-    """What an algorithm's or a critic's code (a plugin's, usually) returned is not what training asks
-    of it (``loop.Algorithm``, ``critics.Critic``): one line naming it, the method and what was
-    expected, instead of an IndexError deep in an update."""
+    """An algorithm's or a critic's code (a plugin's, usually) did not do what training asks of it
+    (``loop.Algorithm``, ``critics.Critic``): it returned something of another type or shape, non-finite
+    numbers from finite inputs, or raised. One line naming it, the method and what was expected,
+    instead of an IndexError deep in an update (``algos.train`` adds the algorithm and its plugin)."""
+
+
+class SettingError(ValueError):
+    """A setting a run may not have (the one validator of each setting: ``runs.check_settings``, a
+    critic's argument check): ``name`` is the setting as a command line spells its flag without the
+    dashes (env, seed, steps, noise, observe, backprop_steps, ...), ``detail`` what it must be, and
+    ``str()`` is "NAME DETAIL"; ``flag()`` the command line's wording, "--NAME DETAIL"."""
+
+    def __init__(self, name: str, detail: str):
+        super().__init__(f"{name} {detail}")
+        self.name, self.detail = name, detail
+
+    def flag(self) -> str:
+        return f"--{self.name.replace('_', '-')} {self.detail}"
+
+
+def is_library_object(obj) -> bool:
+    """True if ``obj``'s class is this library's own (a built-in critic or algorithm), not a user's."""
+    return type(obj).__module__.split(".")[0] == __name__.split(".")[0]
 
 
 def training_streams(seed: int) -> dict:

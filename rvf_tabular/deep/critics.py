@@ -46,6 +46,10 @@ class Critic(Protocol):
       iteration_stats() -> dict   extra columns of the per-iteration curve
       state() / load(d) carried state for checkpoints (floats, lists, arrays)
       config() -> dict  the constructor's keyword arguments (must match on resume)
+      check_args(**kwargs) (optional, a staticmethod)
+                        ``common.SettingError`` naming the first keyword argument out of range:
+                        the check ``runs.check_settings`` makes of a command line's or a recorded
+                        run's critic settings before anything is built
     """
 
     nets: list

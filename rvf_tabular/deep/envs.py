@@ -11,6 +11,7 @@ therefore a trusted file, like a ``torch.save`` file.
 """
 from __future__ import annotations
 
+import numbers
 import pickle
 import warnings
 from typing import Optional
@@ -23,7 +24,7 @@ from ..learners.plugins import PluginError, import_plugin, is_file_plugin
 from .observe import check_observe, select_observation
 
 __all__ = ["make_env", "check_env_id", "env_state", "set_env_state", "is_mujoco_env", "EnvError", "EnvFault",
-           "env_fault", "checked_observation"]
+           "describe", "env_fault", "checked_observation", "checked_step", "checked_reset"]
 
 
 class EnvError(ValueError):
@@ -31,9 +32,24 @@ class EnvError(ValueError):
 
 
 class EnvFault(RuntimeError):
-    """An env that failed while a run used it: its ``step`` or ``reset`` raised, or returned an
-    observation of another shape than its observation space's (one line naming the env, the method
-    and what was expected; the env's fault, not the command line's)."""
+    """An env that failed while a run used it: its ``step`` or ``reset`` raised, or returned what a run
+    cannot use (not the tuple gymnasium's API asks for, an observation of another shape than its
+    observation space's or not numbers, a reward that is not a number, a non-finite observation or
+    reward for a finite action). One line naming the env, the method and what was expected: the
+    env's fault, not the command line's."""
+
+
+def describe(x) -> str:
+    """A returned value as a message shows it: None, an array's shape and dtype, a sequence's length,
+    or a value's type and (short) repr."""
+    if x is None:
+        return "None"
+    if isinstance(x, np.ndarray):
+        return f"an array of shape {x.shape} and dtype {x.dtype}"
+    if isinstance(x, (list, tuple)):
+        return f"a {type(x).__name__} of length {len(x)}"
+    text = repr(x)
+    return f"{type(x).__name__} {text if len(text) <= 40 else text[:37] + '...'}"
 
 
 def env_fault(env_id: str, method: str, exc: BaseException) -> EnvFault:
@@ -43,13 +59,54 @@ def env_fault(env_id: str, method: str, exc: BaseException) -> EnvFault:
 
 
 def checked_observation(env_id: str, method: str, obs, shape: tuple) -> np.ndarray:
-    """``obs`` as an array of ``shape`` (the observation space's); EnvFault naming the env and
-    ``method`` otherwise (a wrong size would otherwise broadcast, or fail deep in the normaliser)."""
-    arr = np.asarray(obs)
-    if arr.shape != tuple(shape) or arr.dtype.kind not in "biuf":
-        raise EnvFault(f"env {env_id!r}: {method} returned an observation of shape {arr.shape} and dtype "
-                       f"{arr.dtype}, expected real numbers of shape {tuple(shape)} (its observation_space)")
+    """``obs`` as an array of ``shape`` (the observation space's) of real numbers; EnvFault naming the
+    env and ``method`` otherwise (a wrong size would otherwise broadcast, or fail deep in the
+    normaliser)."""
+    arr = obs
+    if not isinstance(obs, np.ndarray):
+        try:
+            arr = None if obs is None else np.asarray(obs)
+        except (ValueError, TypeError):                  # ragged, or not array-like
+            arr = None
+    if arr is None or arr.shape != tuple(shape) or arr.dtype.kind not in "biuf":
+        raise EnvFault(f"env {env_id!r}: {method} returned an observation that is {describe(obs)}, expected "
+                       f"{shape[0]} real numbers (an array of shape {tuple(shape)}, its observation_space)")
     return arr
+
+
+def _is_number(x, kinds: str) -> bool:
+    """A Python or NumPy scalar (or a 0-d array) of one of the dtype ``kinds``."""
+    if isinstance(x, (bool, np.bool_)):
+        return "b" in kinds
+    if isinstance(x, np.ndarray):
+        return x.shape == () and x.dtype.kind in kinds
+    return isinstance(x, numbers.Real) and ("b" in kinds and isinstance(x, numbers.Integral) or "f" in kinds)
+
+
+def checked_step(env_id: str, out, shape: tuple) -> tuple:
+    """(observation, reward, terminated, truncated) of what an env's ``step`` returned, checked
+    against gymnasium's API (``(observation, reward, terminated, truncated, info)``): the observation
+    by ``checked_observation``, the reward a real number, the flags booleans; EnvFault naming the env
+    otherwise. The values are returned as they came."""
+    if not (isinstance(out, tuple) and len(out) == 5):
+        raise EnvFault(f"env {env_id!r}: step returned {describe(out)}, expected a tuple (observation, reward, "
+                       f"terminated, truncated, info)")
+    obs, r, te, tr, _ = out
+    obs = checked_observation(env_id, "step", obs, shape)
+    if not _is_number(r, "biuf"):
+        raise EnvFault(f"env {env_id!r}: step returned a reward that is {describe(r)}, expected a real number")
+    for what, flag in (("terminated", te), ("truncated", tr)):
+        if not _is_number(flag, "b"):
+            raise EnvFault(f"env {env_id!r}: step returned {what} that is {describe(flag)}, expected a bool")
+    return obs, r, te, tr
+
+
+def checked_reset(env_id: str, out, shape: tuple) -> np.ndarray:
+    """The observation of what an env's ``reset`` returned (``(observation, info)``), checked by
+    ``checked_observation``; EnvFault naming the env otherwise."""
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise EnvFault(f"env {env_id!r}: reset returned {describe(out)}, expected a tuple (observation, info)")
+    return checked_observation(env_id, "reset", out[0], shape)
 
 
 def _import_prefix(env_id: str, module: str) -> None:

@@ -20,6 +20,7 @@ from ..core.errors import DivergenceError
 from .blas import single_blas_thread
 from .common import (ProtocolError, evaluating_text, progress_text, recent_return, return_text, stderr_log,
                      training_result)
+from .envs import describe
 from .resume import TrainingRun
 from .rollout import evaluate_policy
 
@@ -109,21 +110,43 @@ def _start(run: TrainingRun, algo, resume: bool, log, tag: str) -> dict:
     return st
 
 
+@contextlib.contextmanager
+def _closing(runner):
+    """Close the env runner at the end; quietly if the run is failing (its error is the one to see)."""
+    try:
+        yield
+    except BaseException:
+        with contextlib.suppress(Exception):
+            runner.close(quiet=True)
+        raise
+    runner.close()
+
+
 def _checked_batch(algo, batch):
-    """``algo.collect``'s batch, if it has what the loop reads (rewards, a list of episodes);
-    ProtocolError naming the algorithm otherwise."""
-    if not (hasattr(batch, "rewards") and isinstance(getattr(batch, "episodes", None), list)):
-        raise ProtocolError(f"{type(algo).__name__}.collect returned {type(batch).__name__}, expected a batch "
-                            f"with rewards (an array) and episodes (a list of (step, return, length))")
+    """``algo.collect``'s batch, if it has what the loop reads (rewards, an array; episodes, a list of
+    (step, return, length)); ProtocolError naming the algorithm otherwise."""
+    rewards, episodes = getattr(batch, "rewards", None), getattr(batch, "episodes", None)
+    if not (isinstance(rewards, np.ndarray) and rewards.dtype.kind in "fiu" and isinstance(episodes, list)
+            and all(isinstance(e, (tuple, list)) and len(e) == 3 for e in episodes)):
+        raise ProtocolError(f"{type(algo).__name__}.collect returned {describe(batch)}, expected a batch with "
+                            f"rewards (an array of numbers) and episodes (a list of (step, return, length))")
     return batch
 
 
 def _checked_loss(algo, loss):
-    """``algo.update``'s loss, if it is a number; ProtocolError naming the algorithm otherwise."""
-    if not isinstance(loss, numbers.Real):
-        raise ProtocolError(f"{type(algo).__name__}.update returned {type(loss).__name__}, expected a number "
+    """``algo.update``'s loss, if it is a real number; ProtocolError naming the algorithm otherwise."""
+    if not isinstance(loss, numbers.Real) or isinstance(loss, bool):
+        raise ProtocolError(f"{type(algo).__name__}.update returned {describe(loss)}, expected a real number "
                             f"(the update's loss)")
     return loss
+
+
+def _checked_row(algo, stats):
+    """``algo.row_stats()``, if it is a dict; ProtocolError naming the algorithm otherwise."""
+    if not isinstance(stats, dict):
+        raise ProtocolError(f"{type(algo).__name__}.row_stats returned {describe(stats)}, expected a dict of "
+                            f"the curve row's columns")
+    return stats
 
 
 def _divergence(algo, episodes: list, what: str) -> DivergenceError:
@@ -136,7 +159,7 @@ def _curve_row(algo, i: int, global_step: int, episodes: list, timing: dict, wal
     episodes so far and the mean of the last 10, then the algorithm's own statistics."""
     return {"iteration": i, "global_step": global_step, "wall_time": wall_time,
             **{k: timing[k] for k in algo.time_columns}, "lr": algo.opt.groups[0].lr,
-            "episodes": len(episodes), "return_recent": recent_return(episodes), **algo.row_stats()}
+            "episodes": len(episodes), "return_recent": recent_return(episodes), **_checked_row(algo, algo.row_stats())}
 
 
 def _evaluate(algo, episodes: int, log, tag: str) -> tuple:
@@ -163,7 +186,7 @@ def train_loop(algo, *, run_dir=None, resume: bool = False, checkpoint_every: in
     unit, n = algo.unit, algo.num_updates
     tag, word = f"[{algo.name} {algo.env_id} seed {algo.seed}]", "iter" if unit == "iteration" else unit
     with contextlib.ExitStack() as cleanup:
-        cleanup.callback(algo.runner.close)
+        cleanup.enter_context(_closing(algo.runner))
         run = cleanup.enter_context(TrainingRun(run_dir, signature=algo.signature, opt=algo.opt,
                                                 params=algo.agent.params.data, rngs=algo.rngs, runner=algo.runner,
                                                 counters=(unit, "global_step", "wall_time")))

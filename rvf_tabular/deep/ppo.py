@@ -27,8 +27,9 @@ from typing import Optional
 
 import numpy as np
 
-from .common import ProtocolError, run_signature, training_streams
+from .common import ProtocolError, is_library_object, run_signature, training_streams
 from .critics import MLPCritic
+from .envs import describe
 from .distributions import gaussian_entropy, gaussian_log_prob, gaussian_log_prob_grads
 from .observe import OBSERVATIONS
 from .losses import TRUNCATIONS, clipped_surrogate_loss, explained_variance, normalize_advantages
@@ -37,7 +38,7 @@ from .optim import Adam, ParamGroup
 from .rollout import EnvRunner, Rollout
 
 __all__ = ["PPOConfig", "ADV_NORMS", "GaussianActor", "Agent", "make_agent", "make_optimizer",
-           "ppo_loss_and_grad", "ppo_update", "checked_targets", "PPO"]
+           "ppo_loss_and_grad", "ppo_update", "checked_targets", "checked_value_loss", "PPO"]
 
 MAX_TOTAL_STEPS = 10**9
 
@@ -249,10 +250,8 @@ def ppo_loss_and_grad(agent: Agent, ro: Rollout, idx: np.ndarray, adv_mb: np.nda
     actor.mean.backward(hs, dmean)
     actor.g_log_std[...] = dlog_std - cfg.ent_coef              # dH/dlog_sigma = 1
     entropy = gaussian_entropy(log_std)
-    v_loss = agent.critic.value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg, cfg.vf_coef)
-    if not isinstance(v_loss, numbers.Real):
-        raise ProtocolError(f"critic {type(agent.critic).__name__}.value_loss_and_grad returned "
-                            f"{type(v_loss).__name__}, expected a number (the minibatch's value loss)")
+    v_loss = checked_value_loss(agent, agent.critic.value_loss_and_grad(ro, idx, obs_mb, ret_mb, pred_old_mb, cfg,
+                                                                         cfg.vf_coef), obs_mb, ret_mb, pred_old_mb)
     loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
     sum_logratio = float(np.add.reduce(logratio))
     return {"loss": loss, "policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy,
@@ -297,18 +296,38 @@ def ppo_update(agent: Agent, opt: Adam, ro: Rollout, adv: np.ndarray, ret: np.nd
     return {k: v / n for k, v in sums.items()}
 
 
-def checked_targets(critic, out, T: int) -> tuple:
-    """``critic.targets``'s (advantages, returns, predictions), each of shape (T,); ProtocolError
-    naming the critic and what was expected otherwise."""
-    name = type(critic).__name__
+def checked_targets(critic, out, ro: Rollout) -> tuple:
+    """``critic.targets(ro, cfg)``'s output ``out``: (advantages, returns, predictions), each of shape
+    (T,) for the T steps of ``ro``, returned as they came; ProtocolError naming the critic and what
+    was expected otherwise, and (a user's critic) for non-finite targets of a finite rollout."""
+    name, T = type(critic).__name__, ro.rewards.shape[0]
     if not (isinstance(out, (tuple, list)) and len(out) == 3):
-        raise ProtocolError(f"critic {name}.targets returned {type(out).__name__}, expected "
-                            f"(advantages, returns, predictions)")
+        raise ProtocolError(f"critic {name}.targets returned {describe(out)}, expected a tuple (advantages, "
+                            f"returns, predictions) of arrays of shape ({T},)")
     for what, x in zip(("advantages", "returns", "predictions"), out):
-        if np.shape(x) != (T,):
-            raise ProtocolError(f"critic {name}.targets returned {what} of shape {np.shape(x)}, expected "
-                                f"({T},): one per step of the rollout")
+        if not (isinstance(x, np.ndarray) and x.shape == (T,) and x.dtype.kind in "fiu"):
+            raise ProtocolError(f"critic {name}.targets returned {what} that are {describe(x)}, expected an "
+                                f"array of shape ({T},) of real numbers: one per step of the rollout")
+    if not is_library_object(critic) and not all(np.isfinite(x).all() for x in out):
+        if all(np.isfinite(a).all() for a in (ro.rewards, ro.heads, ro.next_heads)):
+            what = next(w for w, x in zip(("advantages", "returns", "predictions"), out) if not np.isfinite(x).all())
+            raise ProtocolError(f"critic {name}.targets returned non-finite {what} for a rollout of finite "
+                                f"rewards and critic outputs, expected finite numbers")
     return tuple(out)
+
+
+def checked_value_loss(agent: Agent, v_loss, obs_mb, ret_mb, pred_old_mb):
+    """The critic's minibatch value loss ``v_loss`` as it came, if it is a real number (finite, for a
+    user's critic on finite inputs and parameters); ProtocolError naming the critic otherwise."""
+    critic = agent.critic
+    if v_loss.__class__ is not float and not (isinstance(v_loss, numbers.Real) and not isinstance(v_loss, bool)):
+        raise ProtocolError(f"critic {type(critic).__name__}.value_loss_and_grad returned {describe(v_loss)}, "
+                            f"expected a real number (the minibatch's value loss)")
+    if not math.isfinite(v_loss) and not is_library_object(critic) and all(
+            np.isfinite(a).all() for a in (obs_mb, ret_mb, pred_old_mb, agent.params.data)):
+        raise ProtocolError(f"critic {type(critic).__name__}.value_loss_and_grad returned {v_loss!r} for a "
+                            f"finite minibatch and parameters, expected a finite number")
+    return v_loss
 
 
 # ------------------------------------------------------------------------------ the algorithm
@@ -348,11 +367,14 @@ class PPO:
 
     def update(self, ro: Rollout) -> float:
         """The critic's targets, then ``ppo_update``; keeps the row's statistics, returns the mean loss."""
-        adv, ret, pred_old = checked_targets(self.agent.critic, self.agent.critic.targets(ro, self.cfg),
-                                             ro.rewards.shape[0])
+        critic = self.agent.critic
+        adv, ret, pred_old = checked_targets(critic, critic.targets(ro, self.cfg), ro)
         stats = ppo_update(self.agent, self.opt, ro, adv, ret, pred_old, self.cfg, self.rngs["shuffle"])
-        self._row = {"explained_variance": explained_variance(pred_old, ret), **stats,
-                     **self.agent.critic.iteration_stats()}
+        extra = critic.iteration_stats()
+        if not isinstance(extra, dict):
+            raise ProtocolError(f"critic {type(critic).__name__}.iteration_stats returned {describe(extra)}, "
+                                f"expected a dict of the curve row's extra columns")
+        self._row = {"explained_variance": explained_variance(pred_old, ret), **stats, **extra}
         return stats["loss"]
 
     def row_stats(self) -> dict:

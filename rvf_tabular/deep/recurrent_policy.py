@@ -419,8 +419,7 @@ class RecurrentPPO:
 
     def update(self, ro: Rollout) -> float:
         """The critic's targets, then ``recurrent_ppo_update`` from the states the rollout recorded."""
-        adv, ret, pred_old = checked_targets(self.agent.critic, self.agent.critic.targets(ro, self.cfg),
-                                             ro.rewards.shape[0])
+        adv, ret, pred_old = checked_targets(self.agent.critic, self.agent.critic.targets(ro, self.cfg), ro)
         stats = recurrent_ppo_update(self.agent, self.opt, ro, ro.states, adv, ret, pred_old, self.cfg,
                                      self.rngs["shuffle"])
         self._row = {"explained_variance": explained_variance(pred_old, ret), **stats}

@@ -27,7 +27,7 @@ from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch
                          load_checkpoint, save_checkpoint, split_arrays)
 
 __all__ = ["TrainingRun", "save_training_state", "restore_training_state", "write_progress", "set_aside",
-           "set_aside_if_damaged", "RunLock", "RunLocked", "CheckpointError", "CheckpointMismatch"]
+           "set_aside_if_damaged", "RunLock", "RunLocked", "RUN_FOLDER_FILES", "CheckpointError", "CheckpointMismatch"]
 
 
 def _opt_state(opt) -> tuple[dict, dict]:
@@ -133,7 +133,9 @@ def _csv_bytes(header: list, rows: list) -> bytes:
     return buf.getvalue().encode()
 
 
-PROGRESS_FILES = ("checkpoint.npz", "curve.csv", "episodes.csv")     # what a training run keeps in its folder
+#: the files of a run folder: the trainer's (checkpoint, progress CSVs) and the finished run's summary and
+#: figure (``runs.run_experiment``); a rerun removes the temporaries a killed writer of any of them left
+RUN_FOLDER_FILES = ("checkpoint.npz", "curve.csv", "episodes.csv", "results.json", "learning_curve.png")
 
 
 def write_progress(run_dir, curve: list, episodes: list) -> None:
@@ -238,9 +240,10 @@ class TrainingRun:
         """Restore from the checkpoint if ``resume`` and it exists; else the fresh state. A fresh start
         replaces the folder's checkpoint: it is removed now, under the lock, so a run stopped before
         its first checkpoint cannot later be resumed as the old run. Either way the temporary files a
-        killed writer of the folder's files left behind are removed first."""
+        killed writer of the folder's files (``RUN_FOLDER_FILES``) left behind are removed first, under
+        the lock."""
         if self.run_dir is not None:
-            for name in PROGRESS_FILES:
+            for name in RUN_FOLDER_FILES:
                 remove_stale_temporaries(self.run_dir, name)
         if resume and self.checkpoint is not None and self.checkpoint.exists():
             st = restore_training_state(self.checkpoint, signature=self.signature, counters=self.counters,

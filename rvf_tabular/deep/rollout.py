@@ -22,10 +22,12 @@ import numpy as np
 
 from .distributions import gaussian_log_prob
 from .common import frozen_copy
-from .envs import checked_observation, env_fault, env_state, make_env, set_env_state
+from .envs import EnvFault, checked_reset, checked_step, env_fault, env_state, make_env, set_env_state
 from .normalize import ObservationNormalizer, RewardScaler
 
 __all__ = ["Policy", "Rollout", "StepResult", "EnvRunner", "PolicyEpisode", "evaluate_policy"]
+
+_REWARDS, _FLAGS = (float, np.float64), (bool, np.bool_)     # what gymnasium's envs return: no check needed
 
 
 class Policy(Protocol):
@@ -197,19 +199,42 @@ class EnvRunner:
         noise = self.noise * self.noise_rng.standard_normal((1, self.n, self.obs_dim)) if self.noise > 0 else None
         steps = _Steps(1, self.n, self.obs_dim, self.dtype, noise)
         steps.obs[0], steps.starts[0] = self.obs, self.episode_start
-        self._advance(steps, 0, np.minimum(np.maximum(actions, self.low), self.high), step0)
+        acts = np.minimum(np.maximum(actions, self.low), self.high)
+        self._advance(steps, 0, acts, step0)
+        self._check_finite(steps, 1, acts[None], step0)
         self.obs, self.episode_start = steps.obs[1].copy(), steps.starts[1].copy()
         return StepResult(steps.obs[1].copy(), steps.rewards[0], steps.terminated[0], steps.truncated[0],
                           steps.next_obs()[0], steps.episodes)
 
     def _reset(self, i: int, seed=None) -> np.ndarray:
         """Reset env i (with ``seed`` if given); its first observation, checked (``EnvFault`` if the
-        env raises or returns another shape)."""
+        env raises or returns what gymnasium's API does not: ``envs.checked_reset``)."""
         try:
-            raw, _ = self.envs[i].reset() if seed is None else self.envs[i].reset(seed=seed)
+            out = self.envs[i].reset() if seed is None else self.envs[i].reset(seed=seed)
         except Exception as e:                                 # the env's own failure: one line naming it
             raise env_fault(self.env_id, "reset", e) from e
-        return checked_observation(self.env_id, "reset", raw, (self.obs_dim,))
+        raw = checked_reset(self.env_id, out, (self.obs_dim,))
+        if not np.isfinite(raw).all():
+            raise EnvFault(f"env {self.env_id!r}: reset returned a non-finite observation, expected finite numbers")
+        return raw
+
+    def _check_finite(self, steps: _Steps, T: int, acts: np.ndarray, step0: int) -> None:
+        """``EnvFault`` if an env returned a non-finite observation or reward for a finite action in
+        the T steps of ``steps`` (the first such step named); a non-finite action is the policy's
+        (a divergence, which the training loop reports)."""
+        bad_obs = ~np.isfinite(steps.obs[1:T + 1]).all(axis=2)             # [T, n]: obs after step t
+        done = steps.terminated[:T] | steps.truncated[:T]
+        bad_final = done & ~np.isfinite(steps.final_obs[:T]).all(axis=2)
+        bad_reward = ~np.isfinite(steps.rewards[:T])
+        bad = bad_obs | bad_final | bad_reward
+        if not bad.any():
+            return
+        t, i = divmod(int(np.flatnonzero(bad)[0]), self.n)
+        if not np.isfinite(acts[:t + 1]).all():
+            return
+        what = "reward" if bad_reward[t, i] else "observation"
+        raise EnvFault(f"env {self.env_id!r}: step returned a non-finite {what} at step "
+                       f"{int(step0) + self.n * t + i + 1} (after a finite action), expected finite numbers")
 
     def _advance(self, steps: _Steps, t: int, acts: np.ndarray, step0: int) -> list:
         """Step env i with the clipped action acts[i], each in turn: step t of ``steps`` (its obs row
@@ -221,11 +246,17 @@ class EnvRunner:
         ep_return, ep_length, returns, shape = self.ep_return, self.ep_length, self.returns, (self.obs_dim,)
         for i, env in enumerate(self.envs):
             try:
-                raw, r, te, tr, _ = env.step(acts[i])
+                out = env.step(acts[i])
             except Exception as e:                             # the env's own failure: one line naming it
                 raise env_fault(self.env_id, "step", e) from e
-            if raw.__class__ is not np.ndarray or raw.shape != shape:
-                raw = checked_observation(self.env_id, "step", raw, shape)
+            try:
+                raw, r, te, tr, _ = out
+                usual = (raw.__class__ is np.ndarray and raw.shape == shape and raw.dtype.kind == "f"
+                         and r.__class__ in _REWARDS and te.__class__ in _FLAGS and tr.__class__ in _FLAGS)
+            except (TypeError, ValueError, AttributeError):
+                usual = False
+            if not usual:                                      # check it (``envs.checked_step``)
+                raw, r, te, tr = checked_step(self.env_id, out, shape)
             ep_return[i] += r
             ep_length[i] += 1
             scaler.ret = returns[i]
@@ -281,6 +312,7 @@ class EnvRunner:
             ended = advance(steps, t, np.minimum(np.maximum(a, low), high), step0)
             if ended and with_action:                   # V of the true final observations
                 next_heads[t, ended] = policy.heads(steps.final_obs[t, ended])
+        self._check_finite(steps, T, actions, step0)
         self._next_heads(policy, steps, heads, next_heads, with_action)
         self.obs, self.episode_start = steps.obs[T].copy(), steps.starts[T].copy()
         logp = gaussian_log_prob(actions.reshape(T * n, A), means.reshape(T * n, A), log_std)[0].reshape(T, n)
@@ -309,10 +341,17 @@ class EnvRunner:
         if done.any():
             next_heads[done] = policy.heads(steps.final_obs[done])
 
-    def close(self) -> None:
-        """Close every env."""
+    def close(self, quiet: bool = False) -> None:
+        """Close every env; the first env whose ``close`` raises is an ``EnvFault`` afterwards (none
+        with ``quiet``: the runner is closed while another error is on its way)."""
+        fault = None
         for env in self.envs:
-            env.close()
+            try:
+                env.close()
+            except Exception as e:                             # the env's own failure: one line naming it
+                fault = fault or env_fault(self.env_id, "close", e)
+        if fault is not None and not quiet:
+            raise fault
 
     # checkpointing ------------------------------------------------------------------------------
     def state(self) -> tuple[dict, dict]:
@@ -383,7 +422,7 @@ class PolicyEpisode:
         env, policy, norm = self.env, self.policy, self.norm
         dt = policy.params.dtype
         low, high = env.action_space.low, env.action_space.high
-        env_id, shape = getattr(env.spec, "id", type(env).__name__), env.observation_space.shape
+        env_id, shape = getattr(env.spec, "id", None) or type(env).__name__, env.observation_space.shape
         policy.begin()
         state = policy.initial_state(1)
         raw = self._call(env_id, "reset", shape, env.reset, seed=self.seed)[0]
@@ -394,7 +433,7 @@ class PolicyEpisode:
                 z += self.noise * self.rng.standard_normal(z.shape)
             mu, heads, state = policy.act(z.astype(dt)[None], np.array([self.length == 0]), state)
             yield self.length, z, mu[0], None if heads is None else heads[0]
-            raw, r, term, trunc, _ = self._call(env_id, "step", shape, env.step, np.clip(mu[0], low, high))
+            raw, r, term, trunc = self._call(env_id, "step", shape, env.step, np.clip(mu[0], low, high))
             self.rewards.append(float(r))
             self.total += r
             self.length += 1
@@ -402,14 +441,20 @@ class PolicyEpisode:
             done = term or trunc
 
     @staticmethod
-    def _call(env_id: str, method: str, shape: tuple, fn, *args, **kwargs):
-        """``fn(*args, **kwargs)`` (the env's step or reset), its observation checked; ``EnvFault`` if
-        it raises or returns another shape."""
+    def _call(env_id: str, method: str, shape: tuple, fn, *args, **kwargs) -> tuple:
+        """``fn(*args, **kwargs)`` (the env's step or reset): (obs, reward, terminated, truncated) or
+        (obs,), checked (``envs.checked_step`` / ``checked_reset``, finite numbers for a finite action);
+        ``EnvFault`` if it raises or returns what gymnasium's API does not."""
         try:
             out = fn(*args, **kwargs)
         except Exception as e:                                 # the env's own failure: one line naming it
             raise env_fault(env_id, method, e) from e
-        return (checked_observation(env_id, method, out[0], shape), *out[1:])
+        got = checked_step(env_id, out, shape) if method == "step" else (checked_reset(env_id, out, shape),)
+        finite = not args or np.isfinite(args[0]).all()
+        for what, x in zip(("observation", "reward"), got[:2]):
+            if finite and not np.isfinite(x).all():
+                raise EnvFault(f"env {env_id!r}: {method} returned a non-finite {what}, expected finite numbers")
+        return got
 
 
 def evaluate_policy(env, policy: Policy, obs_norm: ObservationNormalizer, episodes: int, seed: int,

@@ -36,12 +36,13 @@ import numpy as np
 from ..core.rvf import (rvf_online, rvf_window_backward, rvf_window_coefficients, rvf_window_forward, sigmoid,
                         window_indices)
 from ..core.returns import gae
+from .common import SettingError
 from .losses import clipped_value_loss
 from .nn import MLP, SQRT2, FlatParams, ParamLayout
 from .optim import SCHEDULES, ParamGroup
 
 # the recursion and its gradients are the RVF core's (rvf_tabular.core.rvf), re-exported here
-__all__ = ["RecurrentCritic", "BETA_INIT_GAIN", "CLIPS", "check_rppo_args", "sigmoid", "rvf_online",
+__all__ = ["RecurrentCritic", "BETA_INIT_GAIN", "CLIPS", "MAX_BETA_SETTING", "check_rppo_args", "sigmoid", "rvf_online",
            "rvf_window_forward", "rvf_window_backward", "rvf_window_coefficients", "window_indices"]
 
 BETA_INIT_GAIN = 1.0          # orthogonal gain of every beta layer (the authors' init)
@@ -72,6 +73,11 @@ class RecurrentCritic:
         self.vb_last = 0.0              # V^beta of the previous rollout's last step
         self._vb_ext = None             # [T+1]: V^beta_{-1}, V^beta_0..V^beta_{T-1} of the current rollout
         self._stats = {}
+
+    @staticmethod
+    def check_args(**kwargs) -> None:
+        """``check_rppo_args`` of the constructor's keyword arguments (``critics.Critic.check_args``)."""
+        check_rppo_args(**kwargs)
 
     def bind(self, params: FlatParams):
         self.v.bind(params)
@@ -219,17 +225,23 @@ class RecurrentCritic:
 MAX_BACKPROP_STEPS = 1000
 
 
+MAX_BETA_SETTING = 1e3      # the largest beta learning rate or beta gradient clip a run may have
+
+
 def check_rppo_args(backprop_steps, beta_lr, beta_max_grad_norm=0.5, clip="joint",
                     beta_lr_schedule="main") -> None:
-    """ValueError (one line, naming the argument) unless 1 <= N <= 1000, the beta lr / clip are
-    finite and > 0, ``clip`` in CLIPS and ``beta_lr_schedule`` in optim.SCHEDULES."""
+    """``common.SettingError`` (a ValueError, one line naming the argument) unless 1 <= N <= 1000,
+    the beta lr and the beta clip are finite numbers in (0, 1000], ``clip`` in CLIPS and
+    ``beta_lr_schedule`` in optim.SCHEDULES: the one check of R-PPO's settings (the constructor's,
+    the command line's and ``mujoco_reproduce``'s, through ``RecurrentCritic.check_args``)."""
     if (isinstance(backprop_steps, bool) or not isinstance(backprop_steps, (int, np.integer))
             or not 1 <= backprop_steps <= MAX_BACKPROP_STEPS):
-        raise ValueError(f"backprop_steps must be an integer in [1, {MAX_BACKPROP_STEPS}], got {backprop_steps!r}")
+        raise SettingError("backprop_steps", f"must be an integer in [1, {MAX_BACKPROP_STEPS}], got {backprop_steps!r}")
     for name, val in (("beta_lr", beta_lr), ("beta_max_grad_norm", beta_max_grad_norm)):
-        if not (isinstance(val, (int, float, np.floating)) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {val!r}")
+        if not (isinstance(val, (int, float, np.floating)) and not isinstance(val, bool) and math.isfinite(val)
+                and 0 < val <= MAX_BETA_SETTING):
+            raise SettingError(name, f"must be a finite number in (0, {MAX_BETA_SETTING:g}], got {val!r}")
     if clip not in CLIPS:
-        raise ValueError(f"clip must be one of {CLIPS}, got {clip!r}")
+        raise SettingError("clip", f"must be one of {CLIPS}, got {clip!r}")
     if beta_lr_schedule not in SCHEDULES:
-        raise ValueError(f"beta_lr_schedule must be one of {SCHEDULES}, got {beta_lr_schedule!r}")
+        raise SettingError("beta_lr_schedule", f"must be one of {SCHEDULES}, got {beta_lr_schedule!r}")

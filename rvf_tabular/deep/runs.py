@@ -2,12 +2,12 @@
 finished runs back for a report.
 
 * Naming: ``run_name`` (ENV_METHOD[_OBSERVE]_noiseSIGMA_seedS), ``default_out``.
+* Settings: ``check_settings``, the one check of a run's settings (algo, seed, steps, noise,
+  observation setting, critic arguments) for the command lines and for a recorded run alike.
 * One run into its folder: ``run_experiment`` trains (``algos.train`` with the folder, so it
   checkpoints and resumes there), evaluates, and writes results.json (``run_header`` first, then the
   signature, versions, summary numbers, curve, episodes and evaluation) and learning_curve.png.
   ``experiments.mujoco`` and the sweep's workers both run it.
-* Command lines: ``check_comma_lists`` / ``comma_list``, the list flags of the deep CLIs (commas,
-  never spaces).
 * Reading: ``read_run`` classifies one results.json, ``scan_runs`` every one under some folders,
   saying why each one that cannot be used is left out; ``method_of`` (the algorithm, or a variant of
   it, ``-HxH`` for other widths), ``observe_of``, ``score_of`` (the paper's score: the mean raw return
@@ -17,23 +17,26 @@ finished runs back for a report.
 from __future__ import annotations
 
 import json
+import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..learners.plugins import is_file_plugin
 from ..toolkit import plotting
-from ..toolkit.output import (library_versions, remove_stale_temporaries, run_header, save_figure_atomic,
-                              write_json_atomic)
+from ..toolkit.output import library_versions, run_header, save_figure_atomic, write_json_atomic
 from . import algos
-from .observe import OBSERVATIONS
+from .common import SettingError
+from .observe import OBSERVATIONS, check_observe
+from .ppo import MAX_TOTAL_STEPS
+from .resume import RUN_FOLDER_FILES
 
-__all__ = ["MAX_NOISE", "RUN_FILES", "OBSERVE", "OBSERVE_TEXT", "run_name", "default_out", "summarize",
+__all__ = ["MAX_NOISE", "RUN_FILES", "OBSERVE", "OBSERVE_TEXT", "run_name", "default_out", "check_noise",
+           "check_settings", "summarize",
            "plot_learning_curve", "run_record", "run_experiment", "method_of", "observe_of", "check_run", "read_run",
            "scan_runs", "find_runs", "run_key", "score_of", "unscored", "pool", "final_beta", "late_score",
-           "return_curve", "check_comma_lists", "comma_list"]
+           "return_curve"]
 
 MAX_NOISE = 10.0          # the largest sensor noise sigma (on the normalised observation) a run may have
 RUN_FILES = ("results.json", "curve.csv", "episodes.csv", "learning_curve.png")   # a finished run's outputs
@@ -151,8 +154,6 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
                       checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, stop_after=stop_after,
                       **kwargs)
     results = run_record(res, env_id, algo, cfg, seed, argv)
-    for name in ("results.json", "learning_curve.png"):        # a killed writer's temporaries go
-        remove_stale_temporaries(out, name)
     write_json_atomic(os.path.join(out, "results.json"), results)
     seen = "" if cfg.observe == "all" else f", observing {cfg.observe} only"
     title = f"{algos.style(algo).label} on {env_id}, seed {seed}, noise {cfg.noise:g}{seen}"
@@ -161,37 +162,43 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
     return results
 
 
-# ------------------------------------------------------------------------------ command lines
-def check_comma_lists(parser, argv, flags) -> None:
-    """The deep command lines' list flags (``flags``) take one comma-separated word: a space-separated
-    list is ``parser.error``, one line saying to use commas (argparse would only call the rest of it
-    unrecognised)."""
-    words = list(sys.argv[1:] if argv is None else argv)
-    for i, w in enumerate(words):
-        flag = w.split("=", 1)[0]
-        if flag not in flags:
-            continue
-        j = i + (1 if "=" in w else 2)
-        rest = []
-        while j < len(words) and not words[j].startswith("--"):
-            rest.append(words[j])
-            j += 1
-        if rest:
-            given = [w.split("=", 1)[1]] if "=" in w else words[i + 1:i + 2]
-            parser.error(f"{flag} takes one comma-separated list: {flag} {','.join(given + rest)} "
-                         f"(use commas, not spaces)")
+# ------------------------------------------------------------------------------------ settings
+def check_noise(noise) -> None:
+    """The one check of a run's sensor noise: ``SettingError`` unless a finite sigma in [0, MAX_NOISE]."""
+    if (isinstance(noise, bool) or not isinstance(noise, (int, float, np.integer, np.floating))
+            or not (math.isfinite(noise) and 0 <= noise <= MAX_NOISE)):
+        raise SettingError("noise", f"must be a finite sigma in [0, {MAX_NOISE:g}], got {noise!r}")
 
 
-def comma_list(parser, flag: str, text: str, kind=str) -> list:
-    """The items of a comma-separated list flag, each converted by ``kind``; ``parser.error`` (one
-    line) for an empty item or one ``kind`` refuses."""
-    items = [x.strip() for x in str(text).split(",")]
-    if any(not x for x in items):
-        parser.error(f"{flag} takes items separated by single commas, got an empty item in {text!r}")
+def check_settings(algo: str, env_id: str, seed, noise, observe: str, steps, critic_kwargs=None) -> None:
+    """The one check of a run's settings, whether a command line gives them (``experiments.mujoco``,
+    the sweep's runs) or a finished run recorded them (``experiments.mujoco_reproduce``):
+    ``SettingError`` (one line naming the setting) unless ``algo`` is in the table, ``seed`` an
+    integer >= 0, ``steps`` an integer in [1, MAX_TOTAL_STEPS], ``noise`` a sigma (``check_noise``),
+    ``observe`` a setting ``env_id``'s task has (``observe.check_observe``) and ``critic_kwargs``
+    arguments of the algorithm's critic (``algos.critic_defaults``) that its ``check_args`` accepts.
+    The env id itself is ``envs.check_env_id``'s to check."""
+    if algo not in algos.names():
+        raise SettingError("algo", f"must be one of {', '.join(algos.names())}, got {algo!r}")
+    for name, v, lo, hi in (("seed", seed, 0, None), ("steps", steps, 1, MAX_TOTAL_STEPS)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo or (hi is not None and v > hi):
+            within = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise SettingError(name, f"must be an integer {within}, got {v!r}")
+    check_noise(noise)
     try:
-        return [kind(x) for x in items]
-    except ValueError:
-        parser.error(f"{flag} takes comma-separated {kind.__name__}s, got {text!r}")
+        check_observe(observe, env_id)
+    except ValueError as e:
+        raise SettingError("observe", str(e).removeprefix("observe ")) from None
+    defaults = algos.critic_defaults(algo)
+    kwargs = dict(critic_kwargs or {})
+    for k in kwargs:
+        if k not in defaults:
+            raise SettingError(k, f"does not apply to algo {algo} (its critic takes "
+                                  f"{', '.join(defaults) or 'no settings'})")
+    if defaults:
+        check = getattr(algos.critic_class(algo), "check_args", None)
+        if check is not None:
+            check(**{**defaults, **kwargs})
 
 
 # ------------------------------------------------------------------------------------- reading
@@ -224,8 +231,10 @@ def observe_of(res: dict) -> str:
     if inner is not None and outer is not None and inner != outer:
         raise ValueError(f"records observe {inner!r} in its config but {outer!r} at the top level")
     obs = inner if inner is not None else outer if outer is not None else "all"
-    if obs not in OBSERVE:
-        raise ValueError(f"has an unknown observation setting {obs!r} (known: {', '.join(OBSERVE)})")
+    try:
+        check_observe(obs)
+    except ValueError:
+        raise ValueError(f"has an unknown observation setting {obs!r} (known: {', '.join(OBSERVE)})") from None
     return obs
 
 
@@ -236,8 +245,7 @@ def check_run(res: dict) -> str | None:
             v = res.get(key)
             if not isinstance(v, kinds) or isinstance(v, bool):
                 return f"has no usable {key!r} (got {v!r})"
-        if not (np.isfinite(res["noise"]) and res["noise"] >= 0):
-            return f"has a noise that is not a finite sigma >= 0 (got {res['noise']!r})"
+        check_noise(res["noise"])
         for key in ("signature", "curve"):
             if not isinstance(res.get(key, {}), dict):
                 return f"has a {key!r} that is not an object"
@@ -256,6 +264,8 @@ def check_run(res: dict) -> str | None:
             return f"is a run of an unknown algo {algo!r} (known: {', '.join(algos.names())})"
         method_of(res)
         observe_of(res)
+    except SettingError as e:
+        return f"records an invalid setting: {e}"
     except ValueError as e:
         return str(e)
     except (AttributeError, TypeError, KeyError) as e:
@@ -290,8 +300,9 @@ def read_run(path: Path) -> tuple[str, object]:
 
 def scan_runs(dirs) -> dict:
     """Every run under the given folders: each results.json classified by ``read_run``, and each run
-    folder with a checkpoint but no results.json (a run that never finished). {"runs": [(path,
-    results)] sorted by path, "unreadable": [(path, reason)], "unfinished": [(path, reason)]}; a file
+    folder without one (it holds a checkpoint or another of a run's files, ``RUN_FOLDER_FILES``: a run
+    killed or still training). {"runs": [(path, results)] sorted by path, "unreadable": [(path,
+    reason)], "unfinished": [(path, reason)]} (the results.json, or the folder without one); a file
     reached twice is counted once."""
     found, bad, unfinished = {}, {}, {}
     for d in dirs:
@@ -304,9 +315,15 @@ def scan_runs(dirs) -> dict:
                 bad[key] = (path, what)
             elif kind == "unfinished":
                 unfinished[key] = (path, what)
-        for ck in sorted(Path(d).rglob("checkpoint.npz")):
-            if not (ck.parent / "results.json").exists():
-                unfinished[ck.resolve()] = (ck, "unfinished: a checkpoint but no results.json")
+        held: dict = {}
+        for name in (*(n for n in RUN_FOLDER_FILES if n != "results.json"), "checkpoint.npz.damaged"):
+            for f in Path(d).rglob(name):
+                if f.is_file() and not (f.parent / "results.json").exists():
+                    held.setdefault(f.parent, []).append(name)
+        for folder, names in held.items():
+            what = ("a checkpoint but no results.json (killed, or still training)" if "checkpoint.npz" in names
+                    else f"no results.json, only {', '.join(names)}")
+            unfinished[folder.resolve()] = (folder, f"unfinished: {what}")
     return {"runs": [found[k] for k in sorted(found)], "unreadable": [bad[k] for k in sorted(bad)],
             "unfinished": [unfinished[k] for k in sorted(unfinished)]}
 

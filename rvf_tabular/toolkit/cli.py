@@ -1,5 +1,7 @@
 """Shared command-line plumbing: an argparse parser whose errors are one line and exit status 2,
-argparse types for the usual ranges, and checks of name and value lists (no empty name, none twice)."""
+argparse types for the usual ranges, list flags of one comma-separated word (``CommaList``), checks of
+name and value lists (no empty name, none twice), and ``--debug`` for a run that fails (one line, exit
+status 1, or its traceback)."""
 from __future__ import annotations
 
 import argparse
@@ -7,33 +9,118 @@ import math
 import os
 import sys
 import tempfile
+import traceback
 from pathlib import Path
 
 from ..learners import EARLIER_NAMES, LEARNERS, learner_names, method_key, parse_method, resolve_alias
 from ..learners import settings as st
 from ..learners.plugins import PluginError, load_plugin
 
-__all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
+__all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "CommaList", "add_debug_argument",
+           "report_failure", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
            "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem", "parse_methods",
            "note_aliases", "setting_flag"]
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """The description as written; a ``CommaList`` flag shown with its one word (``--envs ENVS``)."""
+
+    def _format_args(self, action, default_metavar):  # argparse API
+        if isinstance(action, CommaList):
+            return self._metavar_formatter(action, default_metavar)(1)[0]
+        return super()._format_args(action, default_metavar)
 
 
 class OneLineParser(argparse.ArgumentParser):
     """``argparse.ArgumentParser`` whose errors are a single stderr line and exit status 2.
 
     The stock ``error`` prints the multi-line usage first; here the usage stays on ``--help``, so a bad
-    argument gives exactly ``prog: error: message (see --help)`` and no traceback.
+    argument gives exactly ``prog: error: message (see --help)`` and no traceback. A ``CommaList``
+    flag given as ``--flag=a b`` (its list continued after a space) is said to take commas too.
     """
 
     def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.RawDescriptionHelpFormatter)
+        kwargs.setdefault("formatter_class", _Formatter)
         super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # argparse API
         message = " ".join(str(message).split())
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
         sys.exit(2)
+
+    def parse_known_args(self, args=None, namespace=None):  # argparse API
+        args = list(sys.argv[1:] if args is None else args)
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:                         # "--flag=a b": argparse calls b unrecognised; say to use commas
+            for i, word in enumerate(args[:-1]):
+                flag, eq, value = word.partition("=")
+                lists = [a for a in self._actions if isinstance(a, CommaList)
+                         and any(s.startswith(flag) for s in a.option_strings)]
+                if eq and flag.startswith("--") and len(lists) == 1 and args[i + 1] == extras[0]:
+                    rest = []
+                    for w in args[i + 1:]:
+                        if w not in extras or w.startswith("-"):
+                            break
+                        rest.append(w)
+                    lists[0].refuse(self, lists[0].option_strings[0], [value, *rest])
+        return namespace, extras
+
+
+class CommaList(argparse.Action):
+    """A list flag of one word, its items separated by commas (``--envs Hopper-v4,Walker2d-v4``): the
+    value is the list of the items, each converted by ``item`` (a function such as ``float``, or an
+    argparse type). A list separated by spaces is one line (``parser.error``, exit status 2) saying to
+    use commas, as are an empty item (``a,,b``) and an item ``item`` refuses. Give ``default`` as a list.
+
+        p.add_argument("--noises", action=CommaList, item=float, default=[0.0, 0.1], metavar="SIGMAS")
+    """
+
+    def __init__(self, option_strings, dest, item=str, **kwargs):
+        kwargs["nargs"] = "+"             # argparse gathers the words; more than one is refused
+        super().__init__(option_strings, dest, **kwargs)
+        self.item = item
+
+    @staticmethod
+    def refuse(parser, flag: str, words) -> None:
+        parser.error(f"argument {flag}: takes one comma-separated list (use commas, not spaces): "
+                     f"{flag} {','.join(words)}")
+
+    def __call__(self, parser, namespace, values, option_string=None):  # argparse API
+        flag = option_string or self.option_strings[0]
+        if len(values) > 1:
+            self.refuse(parser, flag, values)
+        text = values[0]
+        items = [x.strip() for x in text.split(",")]
+        if any(not x for x in items):
+            parser.error(f"argument {flag}: expected items separated by single commas, got an empty item in {text!r}")
+        out = []
+        for x in items:
+            try:
+                out.append(self.item(x))
+            except argparse.ArgumentTypeError as exc:           # the item type's own one-line message
+                parser.error(f"argument {flag}: {exc}" + (f" (in {text!r})" if len(items) > 1 else ""))
+            except (ValueError, TypeError):
+                what = getattr(self.item, "__name__", "item")
+                parser.error(f"argument {flag}: expected comma-separated items of type {what}, got {x!r} in {text!r}")
+        setattr(namespace, self.dest, out)
+
+
+def add_debug_argument(parser) -> None:
+    """``--debug``: a run that fails shows its traceback before its one line (``report_failure``)."""
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of a run that fails (an env or a plugin that breaks, a "
+                             "divergence), not only its one-line error")
+
+
+def report_failure(exc: BaseException, debug: bool = False) -> int:
+    """A run that failed on its way (not a bad argument): its traceback on stderr with ``debug``, then
+    one line ``error: message``; returns exit status 1."""
+    if debug:
+        traceback.print_exception(exc)
+    message = " ".join(str(exc).split()) or type(exc).__name__
+    print(f"error: {message}", file=sys.stderr, flush=True)
+    return 1
 
 
 def clock_text(seconds: float, hours: bool = False) -> str:

@@ -40,21 +40,37 @@ def _umask() -> int:
     return mask
 
 
+def _temporary_affixes(name: str) -> tuple[str, str]:
+    """(prefix, suffix) of the temporary files an atomic write of a file ``name`` makes: ``.NAME.`` and
+    ``.tmp`` around ``tempfile.mkstemp``'s random part. ``remove_stale_temporaries`` finds them by the
+    same two, so the two cannot drift apart."""
+    return f".{name}.", ".tmp"
+
+
 def _atomic_target(path: Path):
     """A temporary file beside ``path``, readable as a normal new file would be (0666 & ~umask)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    prefix, suffix = _temporary_affixes(path.name)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=prefix, suffix=suffix)
     os.fchmod(fd, 0o666 & ~_umask())
     os.close(fd)
     return Path(tmp)
 
 
 def remove_stale_temporaries(folder, name: str) -> int:
-    """Delete the temporary files a killed writer of ``folder/name`` left behind; returns how many."""
+    """Delete the temporary files a killed writer of ``folder/name`` (``write_json_atomic``,
+    ``write_bytes_atomic``, ``save_figure_atomic``) left behind; returns how many. Call it only where
+    no other process may be writing that file (a run folder under its lock)."""
+    prefix, suffix = _temporary_affixes(name)
     n = 0
-    for tmp in Path(folder).glob(f".{name}.*.tmp"):
-        tmp.unlink(missing_ok=True)
-        n += 1
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    for tmp in folder.iterdir():
+        stale = tmp.name.startswith(prefix) and tmp.name.endswith(suffix) and len(tmp.name) > len(prefix + suffix)
+        if stale and tmp.is_file():
+            tmp.unlink(missing_ok=True)
+            n += 1
     return n
 
 

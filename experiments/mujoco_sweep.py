@@ -1,6 +1,6 @@
 """The paper's MuJoCo comparison: {ppo, rppo} x {noise 0, 0.1} x environments x seeds.
 
-    python -m experiments.mujoco_sweep --envs Hopper-v4 Walker2d-v4 --seeds 3 --steps 1000000 \\
+    python -m experiments.mujoco_sweep --envs Hopper-v4,Walker2d-v4 --seeds 3 --steps 1000000 \\
         --workers 2 --out runs/sweep
     python -m experiments.mujoco_sweep ... --scheduler tcp://HOST:8786     # on a Dask cluster
 
@@ -11,8 +11,11 @@ same output files; its results.json records that command line), in
 the ``dask`` extra). The sweep is resumable: a run whose ``results.json`` says it finished is not
 redone, and a local run that was killed continues from its checkpoint. A remote run trains in a
 temporary folder on its worker and sends its output files back, so the folder layout is the same
-either way. A run that fails or diverges is recorded in the sweep's ``results.json`` and the others
-go on.
+either way. A run that fails or diverges is one line in the log and its record in the sweep's
+``results.json`` (an env or a plugin that breaks is named with the method and what was expected, as
+``experiments.mujoco`` says it), the others go on, and the exit status is 1; ``--debug`` logs the
+failed run's traceback too. Bad arguments are one line and exit status 2 before any run starts; the
+list flags (``--envs``, ``--algos``, ``--noises``) each take one comma-separated list.
 
 Outputs: ``OUT/results.json`` (per run: status; per (task, method, noise): the report of the
 sweep's finished runs, ``rvf_tabular.deep.report``, with Welch tests), ``OUT/sweep.png``
@@ -32,17 +35,20 @@ import re
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos, runs
 from rvf_tabular.deep.checkpoint import CheckpointError, load_checkpoint
-from rvf_tabular.deep.envs import EnvError, check_env_id, make_env
+from rvf_tabular.deep.common import ProtocolError, SettingError
+from rvf_tabular.deep.envs import EnvError, EnvFault, check_env_id, make_env
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.report import markdown, plot_beta, plot_table, report
 from rvf_tabular.deep.resume import set_aside
 from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES
-from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
+from rvf_tabular.learners.plugins import is_file_plugin
+from rvf_tabular.toolkit.cli import CommaList, OneLineParser, add_debug_argument, clock_text, load_plugins
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
 
@@ -148,16 +154,16 @@ class _CheckpointShipper:
 
 
 def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None = None,
-                queue_name: str | None = None) -> dict:
+                queue_name: str | None = None, debug: bool = False) -> dict:
     """Run one configuration; the function a worker (local process or Dask worker) executes.
 
     With ``workdir`` (a local sweep) the run writes there directly and resumes a checkpoint it finds.
     Without it (a remote worker) it trains in a temporary folder, starting from ``checkpoint``
     (bytes of the sweep folder's checkpoint, if any), ships its checkpoint back while it trains
     (``queue_name``) and returns its output files as bytes. Never raises: failures come back as a
-    status with the message.
+    status with a one-line message (an env's or a plugin's fault, ``EnvFault`` / ``ProtocolError``,
+    says itself which and what was expected; ``debug``: the record holds the traceback too).
     """
-
     t0 = time.time()
     tmp = None
     if workdir is None:
@@ -169,15 +175,17 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
         out = workdir
     log = lambda m: print(m, file=sys.stderr, flush=True)
     resume = _checkpoint_usable(Path(out) / "checkpoint.npz", log)
-    status, message = "finished", ""
+    status, message, trace = "finished", "", None
     ship = _CheckpointShipper(queue_name, run_name(spec), out) if (workdir is None and queue_name) else contextlib.nullcontext()
     try:
         with ship:
             train_spec(spec, out, resume)
-    except DivergenceError as exc:
-        status, message = "failed", f"diverged: {exc}"
     except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
-        status, message = "failed", f"{type(exc).__name__}: {exc}"
+        status = "failed"
+        message = (f"diverged: {exc}" if isinstance(exc, DivergenceError) else str(exc)
+                   if isinstance(exc, (EnvFault, ProtocolError)) else f"{type(exc).__name__}: {exc}")
+        message = " ".join(message.split())
+        trace = traceback.format_exc().rstrip() if debug else None
     files = {}
     if workdir is None:
         for name in RUN_FILES:
@@ -185,8 +193,8 @@ def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None
             if os.path.exists(path):
                 files[name] = Path(path).read_bytes()
         tmp.cleanup()
-    return dict(name=run_name(spec), status=status, message=message, wall_time_s=time.time() - t0,
-                files=files)
+    rec = dict(name=run_name(spec), status=status, message=message, wall_time_s=time.time() - t0, files=files)
+    return rec if trace is None else {**rec, "traceback": trace}
 
 
 def run_finished(run_dir: Path) -> bool:
@@ -247,8 +255,9 @@ def sweep_progress(elapsed: float, done: int, total: int) -> str:
 
 
 def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,
-              log=lambda msg: print(msg, file=sys.stderr, flush=True)) -> list[dict]:
-    """Run every spec not yet finished; returns one status record per spec."""
+              log=lambda msg: print(msg, file=sys.stderr, flush=True), debug: bool = False) -> list[dict]:
+    """Run every spec not yet finished; returns one status record per spec (``debug``: a failed run's
+    traceback is logged after its line)."""
     records, todo = {}, []
     for spec in specs:
         run_dir = out / "runs" / run_name(spec)
@@ -272,11 +281,11 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
             run_dir = out / "runs" / run_name(spec)
             run_dir.mkdir(parents=True, exist_ok=True)
             if client is None:
-                futures[executor.submit(execute_run, spec, str(run_dir))] = spec
+                futures[executor.submit(execute_run, spec, str(run_dir), debug=debug)] = spec
             else:
                 ck = run_dir / "checkpoint.npz"
                 data = ck.read_bytes() if _checkpoint_usable(ck, log) else None
-                futures[executor.submit(execute_run, spec, None, data, qname)] = spec
+                futures[executor.submit(execute_run, spec, None, data, qname, debug=debug)] = spec
         pending = set(futures)
         done_count, t_start = 0, time.perf_counter()
         while pending:
@@ -285,6 +294,7 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
                 _drain(queue, out, log)
             for fut in finished:
                 rec = fut.result()
+                trace = rec.pop("traceback", None)
                 for fname, data in rec.pop("files", {}).items():
                     write_bytes_atomic(out / "runs" / rec["name"] / fname, data)
                 records[rec["name"]] = rec
@@ -292,6 +302,8 @@ def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | N
                 log(f"[sweep] {done_count}/{len(todo)} {rec['name']}: {rec['status']} "
                     f"({rec['wall_time_s']:.0f}s){' ' + rec['message'] if rec['message'] else ''}; "
                     f"{sweep_progress(time.perf_counter() - t_start, done_count, len(todo))}")
+                if trace:
+                    log(trace)
     finally:
         executor.shutdown(wait=True)
         if client is not None:
@@ -325,18 +337,19 @@ def build_specs(envs, algos, noises, seeds, steps, backprop_steps, eval_episodes
 def build_parser() -> OneLineParser:
     """The command line (module docstring)."""
     p = OneLineParser(prog="python -m experiments.mujoco_sweep", description=__doc__)
-    p.add_argument("--envs", nargs="+", default=["Hopper-v4"],
-                   help="gymnasium ids of continuous-control tasks (Box actions), e.g. MuJoCo's (default Hopper-v4)")
-    p.add_argument("--algos", nargs="+", default=["ppo", "rppo"], metavar="ALGO",
-                   help="ppo, rppo (the authors' R-PPO: one joint gradient clip), rppo-separate "
-                        "(beta's gradient clipped on its own), the other algorithms of experiments.mujoco "
-                        "(ppo_large, gru_ppo_episode, gru_ppo_window, a2c, ra2c) and any a --plugin "
-                        "registers (default ppo rppo)")
+    p.add_argument("--envs", action=CommaList, default=["Hopper-v4"], metavar="ENVS",
+                   help="comma-separated gymnasium ids of continuous-control tasks (Box actions), e.g. "
+                        "MuJoCo's, or MODULE:ID / FILE.py:ID as experiments.mujoco --env (default Hopper-v4)")
+    p.add_argument("--algos", action=CommaList, default=["ppo", "rppo"], metavar="ALGOS",
+                   help="comma-separated methods: ppo, rppo (the authors' R-PPO: one joint gradient clip), "
+                        "rppo-separate (beta's gradient clipped on its own), the other algorithms of "
+                        "experiments.mujoco (ppo_large, gru_ppo_window, gru_ppo_episode, a2c, ra2c) and any a "
+                        "--plugin registers (default ppo,rppo)")
     p.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
                    help="import this module (or FILE.py), which registers algorithms "
                         "(experiments.mujoco --plugin), here and in every run (repeatable)")
-    p.add_argument("--noises", nargs="+", type=float, default=[0.0, 0.1],
-                   help=f"sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0 0.1)")
+    p.add_argument("--noises", action=CommaList, item=float, default=[0.0, 0.1], metavar="SIGMAS",
+                   help=f"comma-separated sensor noise sigmas in [0, {MAX_NOISE:g}] (default 0,0.1)")
     p.add_argument("--observe", choices=OBSERVATIONS, default="all",
                    help="what every run's agent observes (experiments.mujoco --observe; default all): "
                         "positions hides the joint velocities")
@@ -349,6 +362,7 @@ def build_parser() -> OneLineParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (e.g. tcp://host:8786): run on that cluster instead")
     p.add_argument("--out", type=Path, default=Path("runs/mujoco_sweep"), help="sweep folder")
+    add_debug_argument(p)
     return p
 
 
@@ -379,6 +393,7 @@ def check_args(p, args) -> list:
     if args.first_seed < 0:
         p.error(f"--first-seed must be >= 0, got {args.first_seed}")
     plugins = [str(Path(x).resolve()) if x.endswith(".py") else x for x in args.plugin]
+    args.envs = [_absolute_file(e) for e in args.envs]
     load_plugins(p, plugins, algos.load_plugin)
     bad = [a for a in args.algos if a not in algos.methods()]
     if bad:
@@ -387,7 +402,7 @@ def check_args(p, args) -> list:
         p.error(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
     if args.steps < 2048:
         p.error(f"--steps must be >= 2048 (one rollout), got {args.steps}")
-    bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
+    bad = [n for n in args.noises if not _valid(runs.check_noise, n)]
     if bad:
         p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
     if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
@@ -400,7 +415,30 @@ def check_args(p, args) -> list:
         if dup:
             p.error(f"--{name} lists {dup[0]!r} more than once")
     _check_envs(p, args.envs, args.observe)
+    for env, method in itertools.product(args.envs, args.algos):   # each run's settings: experiments.mujoco's check
+        algo, settings = algos.method_settings(method)
+        kwargs = _critic_kwargs(algo, settings, {"backprop_steps": args.backprop_steps})
+        try:
+            runs.check_settings(algo, env, args.first_seed, args.noises[0], args.observe, args.steps, kwargs)
+        except SettingError as e:
+            p.error(e.flag())
     return plugins
+
+
+def _absolute_file(env_id: str) -> str:
+    """A FILE.py:ID env id with FILE.py as an absolute path (as the sweep records --plugin files: every
+    run imports it, wherever it runs); other ids as they are."""
+    module, _, name = env_id.rpartition(":")
+    return f"{Path(module).resolve()}:{name}" if module and is_file_plugin(module) else env_id
+
+
+def _valid(check, value) -> bool:
+    """True if ``check(value)`` accepts it (raises no ValueError)."""
+    try:
+        check(value)
+    except ValueError:
+        return False
+    return True
 
 
 def write_summary(specs, records, out: Path, argv, wall: float) -> list:
@@ -426,7 +464,7 @@ def main(argv=None) -> int:
                         args.backprop_steps, args.eval_episodes, args.observe, plugins)
     t0 = time.time()
     try:
-        records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
+        records = run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler, debug=args.debug)
     except (ValueError, OSError) as exc:
         p.error(str(exc))
     print("wrote " + ", ".join(write_summary(specs, records, args.out, argv, time.time() - t0)))

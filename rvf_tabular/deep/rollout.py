@@ -22,10 +22,12 @@ import numpy as np
 
 from .distributions import gaussian_log_prob
 from .common import frozen_copy
-from .envs import env_state, make_env, set_env_state
+from .envs import EnvFault, checked_reset, checked_step, env_fault, env_state, make_env, set_env_state
 from .normalize import ObservationNormalizer, RewardScaler
 
 __all__ = ["Policy", "Rollout", "StepResult", "EnvRunner", "PolicyEpisode", "evaluate_policy"]
+
+_REWARDS, _FLAGS = (float, np.float64), (bool, np.bool_)     # what gymnasium's envs return: no check needed
 
 
 class Policy(Protocol):
@@ -157,7 +159,7 @@ class EnvRunner:
         except ValueError:
             self.close()
             raise
-        self.n = int(n_envs)
+        self.n, self.env_id = int(n_envs), env_id
         sp = self.envs[0]
         self.obs_dim = sp.observation_space.shape[0]
         self.act_dim = sp.action_space.shape[0]
@@ -170,9 +172,8 @@ class EnvRunner:
         self.returns = [0.0] * self.n                          # each env's discounted return G
         seeds = env_rng.integers(2**31 - 1, size=self.n)
         self.obs = np.empty((self.n, self.obs_dim), self.dtype)
-        for i, env in enumerate(self.envs):
-            raw, _ = env.reset(seed=int(seeds[i]))
-            self.obs[i] = self.obs_norm(raw)                   # an episode's first obs: no noise
+        for i in range(self.n):
+            self.obs[i] = self.obs_norm(self._reset(i, seed=int(seeds[i])))   # an episode's first obs: no noise
         self.episode_start = np.ones(self.n, bool)
         self.ep_return = [0.0] * self.n
         self.ep_length = [0] * self.n
@@ -198,20 +199,64 @@ class EnvRunner:
         noise = self.noise * self.noise_rng.standard_normal((1, self.n, self.obs_dim)) if self.noise > 0 else None
         steps = _Steps(1, self.n, self.obs_dim, self.dtype, noise)
         steps.obs[0], steps.starts[0] = self.obs, self.episode_start
-        self._advance(steps, 0, np.minimum(np.maximum(actions, self.low), self.high), step0)
+        acts = np.minimum(np.maximum(actions, self.low), self.high)
+        self._advance(steps, 0, acts, step0)
+        self._check_finite(steps, 1, acts[None], step0)
         self.obs, self.episode_start = steps.obs[1].copy(), steps.starts[1].copy()
         return StepResult(steps.obs[1].copy(), steps.rewards[0], steps.terminated[0], steps.truncated[0],
                           steps.next_obs()[0], steps.episodes)
 
+    def _reset(self, i: int, seed=None) -> np.ndarray:
+        """Reset env i (with ``seed`` if given); its first observation, checked (``EnvFault`` if the
+        env raises or returns what gymnasium's API does not: ``envs.checked_reset``)."""
+        try:
+            out = self.envs[i].reset() if seed is None else self.envs[i].reset(seed=seed)
+        except Exception as e:                                 # the env's own failure: one line naming it
+            raise env_fault(self.env_id, "reset", e) from e
+        raw = checked_reset(self.env_id, out, (self.obs_dim,))
+        if not np.isfinite(raw).all():
+            raise EnvFault(f"env {self.env_id!r}: reset returned a non-finite observation, expected finite numbers")
+        return raw
+
+    def _check_finite(self, steps: _Steps, T: int, acts: np.ndarray, step0: int) -> None:
+        """``EnvFault`` if an env returned a non-finite observation or reward for a finite action in
+        the T steps of ``steps`` (the first such step named); a non-finite action is the policy's
+        (a divergence, which the training loop reports)."""
+        bad_obs = ~np.isfinite(steps.obs[1:T + 1]).all(axis=2)             # [T, n]: obs after step t
+        done = steps.terminated[:T] | steps.truncated[:T]
+        bad_final = done & ~np.isfinite(steps.final_obs[:T]).all(axis=2)
+        bad_reward = ~np.isfinite(steps.rewards[:T])
+        bad = bad_obs | bad_final | bad_reward
+        if not bad.any():
+            return
+        t, i = divmod(int(np.flatnonzero(bad)[0]), self.n)
+        if not np.isfinite(acts[:t + 1]).all():
+            return
+        what = "reward" if bad_reward[t, i] else "observation"
+        raise EnvFault(f"env {self.env_id!r}: step returned a non-finite {what} at step "
+                       f"{int(step0) + self.n * t + i + 1} (after a finite action), expected finite numbers")
+
     def _advance(self, steps: _Steps, t: int, acts: np.ndarray, step0: int) -> list:
         """Step env i with the clipped action acts[i], each in turn: step t of ``steps`` (its obs row
         t + 1 is written); an ended episode is recorded and its env reset at once. Env i's step is
-        global step step0 + n t + i + 1. Returns the envs whose episode ended, in order."""
+        global step step0 + n t + i + 1. Returns the envs whose episode ended, in order. An env that
+        raises, or returns an observation of another shape, is an ``EnvFault``."""
         nxt, rewards, scaler, norm, ended = steps.obs[t + 1], steps.rewards[t], self.rew_scale, self.obs_norm, []
         noise = None if steps.noise is None else steps.noise[t]
-        ep_return, ep_length, returns = self.ep_return, self.ep_length, self.returns
+        ep_return, ep_length, returns, shape = self.ep_return, self.ep_length, self.returns, (self.obs_dim,)
         for i, env in enumerate(self.envs):
-            raw, r, te, tr, _ = env.step(acts[i])
+            try:
+                out = env.step(acts[i])
+            except Exception as e:                             # the env's own failure: one line naming it
+                raise env_fault(self.env_id, "step", e) from e
+            try:
+                raw, r, te, tr, _ = out
+                usual = (raw.__class__ is np.ndarray and raw.shape == shape and raw.dtype.kind == "f"
+                         and r.__class__ in _REWARDS and te.__class__ in _FLAGS and tr.__class__ in _FLAGS)
+            except (TypeError, ValueError, AttributeError):
+                usual = False
+            if not usual:                                      # check it (``envs.checked_step``)
+                raw, r, te, tr = checked_step(self.env_id, out, shape)
             ep_return[i] += r
             ep_length[i] += 1
             scaler.ret = returns[i]
@@ -226,8 +271,7 @@ class EnvRunner:
                 steps.terminated[t, i], steps.truncated[t, i] = te, tr
                 steps.episodes.append((int(step0) + self.n * t + i + 1, float(ep_return[i]), ep_length[i]))
                 ep_return[i], ep_length[i] = 0.0, 0
-                raw, _ = env.reset()
-                nxt[i] = norm(raw)                             # an episode's first obs: no noise
+                nxt[i] = norm(self._reset(i))                  # an episode's first obs: no noise
                 steps.starts[t + 1, i] = True
             else:
                 nxt[i] = z
@@ -268,6 +312,7 @@ class EnvRunner:
             ended = advance(steps, t, np.minimum(np.maximum(a, low), high), step0)
             if ended and with_action:                   # V of the true final observations
                 next_heads[t, ended] = policy.heads(steps.final_obs[t, ended])
+        self._check_finite(steps, T, actions, step0)
         self._next_heads(policy, steps, heads, next_heads, with_action)
         self.obs, self.episode_start = steps.obs[T].copy(), steps.starts[T].copy()
         logp = gaussian_log_prob(actions.reshape(T * n, A), means.reshape(T * n, A), log_std)[0].reshape(T, n)
@@ -296,10 +341,17 @@ class EnvRunner:
         if done.any():
             next_heads[done] = policy.heads(steps.final_obs[done])
 
-    def close(self) -> None:
-        """Close every env."""
+    def close(self, quiet: bool = False) -> None:
+        """Close every env; the first env whose ``close`` raises is an ``EnvFault`` afterwards (none
+        with ``quiet``: the runner is closed while another error is on its way)."""
+        fault = None
         for env in self.envs:
-            env.close()
+            try:
+                env.close()
+            except Exception as e:                             # the env's own failure: one line naming it
+                fault = fault or env_fault(self.env_id, "close", e)
+        if fault is not None and not quiet:
+            raise fault
 
     # checkpointing ------------------------------------------------------------------------------
     def state(self) -> tuple[dict, dict]:
@@ -340,9 +392,8 @@ class EnvRunner:
             self.ep_return = [float(x) for x in meta["ep_return"]]
             self.ep_length = [int(x) for x in meta["ep_length"]]
         else:
-            for i, env in enumerate(self.envs):
-                raw, _ = env.reset()
-                self.obs[i] = self.obs_norm(raw)
+            for i in range(self.n):
+                self.obs[i] = self.obs_norm(self._reset(i))
             self.episode_start = np.ones(self.n, bool)
             self.ep_return, self.ep_length = [0.0] * self.n, [0] * self.n
 
@@ -371,9 +422,10 @@ class PolicyEpisode:
         env, policy, norm = self.env, self.policy, self.norm
         dt = policy.params.dtype
         low, high = env.action_space.low, env.action_space.high
+        env_id, shape = getattr(env.spec, "id", None) or type(env).__name__, env.observation_space.shape
         policy.begin()
         state = policy.initial_state(1)
-        raw, _ = env.reset(seed=self.seed)
+        raw = self._call(env_id, "reset", shape, env.reset, seed=self.seed)[0]
         done = False
         while not done and (self.max_steps is None or self.length < self.max_steps):
             z = norm(raw)
@@ -381,12 +433,28 @@ class PolicyEpisode:
                 z += self.noise * self.rng.standard_normal(z.shape)
             mu, heads, state = policy.act(z.astype(dt)[None], np.array([self.length == 0]), state)
             yield self.length, z, mu[0], None if heads is None else heads[0]
-            raw, r, term, trunc, _ = env.step(np.clip(mu[0], low, high))
+            raw, r, term, trunc = self._call(env_id, "step", shape, env.step, np.clip(mu[0], low, high))
             self.rewards.append(float(r))
             self.total += r
             self.length += 1
             self.terminated = bool(term)
             done = term or trunc
+
+    @staticmethod
+    def _call(env_id: str, method: str, shape: tuple, fn, *args, **kwargs) -> tuple:
+        """``fn(*args, **kwargs)`` (the env's step or reset): (obs, reward, terminated, truncated) or
+        (obs,), checked (``envs.checked_step`` / ``checked_reset``, finite numbers for a finite action);
+        ``EnvFault`` if it raises or returns what gymnasium's API does not."""
+        try:
+            out = fn(*args, **kwargs)
+        except Exception as e:                                 # the env's own failure: one line naming it
+            raise env_fault(env_id, method, e) from e
+        got = checked_step(env_id, out, shape) if method == "step" else (checked_reset(env_id, out, shape),)
+        finite = not args or np.isfinite(args[0]).all()
+        for what, x in zip(("observation", "reward"), got[:2]):
+            if finite and not np.isfinite(x).all():
+                raise EnvFault(f"env {env_id!r}: {method} returned a non-finite {what}, expected finite numbers")
+        return got
 
 
 def evaluate_policy(env, policy: Policy, obs_norm: ObservationNormalizer, episodes: int, seed: int,

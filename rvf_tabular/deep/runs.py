@@ -2,6 +2,8 @@
 finished runs back for a report.
 
 * Naming: ``run_name`` (ENV_METHOD[_OBSERVE]_noiseSIGMA_seedS), ``default_out``.
+* Settings: ``check_settings``, the one check of a run's settings (algo, seed, steps, noise,
+  observation setting, critic arguments) for the command lines and for a recorded run alike.
 * One run into its folder: ``run_experiment`` trains (``algos.train`` with the folder, so it
   checkpoints and resumes there), evaluates, and writes results.json (``run_header`` first, then the
   signature, versions, summary numbers, curve, episodes and evaluation) and learning_curve.png.
@@ -15,17 +17,23 @@ finished runs back for a report.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from ..learners.plugins import is_file_plugin
 from ..toolkit import plotting
 from ..toolkit.output import library_versions, run_header, save_figure_atomic, write_json_atomic
 from . import algos
-from .observe import OBSERVATIONS
+from .common import SettingError
+from .observe import OBSERVATIONS, check_observe
+from .ppo import MAX_TOTAL_STEPS
+from .resume import RUN_FOLDER_FILES
 
-__all__ = ["MAX_NOISE", "RUN_FILES", "OBSERVE", "OBSERVE_TEXT", "run_name", "default_out", "summarize",
+__all__ = ["MAX_NOISE", "RUN_FILES", "OBSERVE", "OBSERVE_TEXT", "run_name", "default_out", "check_noise",
+           "check_settings", "summarize",
            "plot_learning_curve", "run_record", "run_experiment", "method_of", "observe_of", "check_run", "read_run",
            "scan_runs", "find_runs", "run_key", "score_of", "unscored", "pool", "final_beta", "late_score",
            "return_curve"]
@@ -41,9 +49,11 @@ OBSERVE_TEXT = {"all": "full observations", "positions": "positions only (joint 
 # ------------------------------------------------------------------------------------- naming
 def run_name(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
     """ENV_ALGO_noiseSIGMA_seedS, with _OBSERVE after ALGO when the run does not observe everything
-    (a MODULE:ID env is named MODULE_ID)."""
+    (a MODULE:ID env is named MODULE_ID, a FILE.py:ID env by the file's name: STEM_ID)."""
     obs = "" if observe == "all" else f"_{observe}"
-    return f"{env_id.replace(':', '_')}_{algo}{obs}_noise{noise:g}_seed{seed}"
+    module, _, name = env_id.rpartition(":")
+    env = f"{Path(module).stem}_{name}" if module and is_file_plugin(module) else env_id.replace(":", "_")
+    return f"{env}_{algo}{obs}_noise{noise:g}_seed{seed}"
 
 
 def default_out(env_id: str, algo: str, noise: float, seed: int, observe: str = "all") -> str:
@@ -152,6 +162,45 @@ def run_experiment(env_id: str, algo: str, cfg, seed: int, out: str, *, critic_k
     return results
 
 
+# ------------------------------------------------------------------------------------ settings
+def check_noise(noise) -> None:
+    """The one check of a run's sensor noise: ``SettingError`` unless a finite sigma in [0, MAX_NOISE]."""
+    if (isinstance(noise, bool) or not isinstance(noise, (int, float, np.integer, np.floating))
+            or not (math.isfinite(noise) and 0 <= noise <= MAX_NOISE)):
+        raise SettingError("noise", f"must be a finite sigma in [0, {MAX_NOISE:g}], got {noise!r}")
+
+
+def check_settings(algo: str, env_id: str, seed, noise, observe: str, steps, critic_kwargs=None) -> None:
+    """The one check of a run's settings, whether a command line gives them (``experiments.mujoco``,
+    the sweep's runs) or a finished run recorded them (``experiments.mujoco_reproduce``):
+    ``SettingError`` (one line naming the setting) unless ``algo`` is in the table, ``seed`` an
+    integer >= 0, ``steps`` an integer in [1, MAX_TOTAL_STEPS], ``noise`` a sigma (``check_noise``),
+    ``observe`` a setting ``env_id``'s task has (``observe.check_observe``) and ``critic_kwargs``
+    arguments of the algorithm's critic (``algos.critic_defaults``) that its ``check_args`` accepts.
+    The env id itself is ``envs.check_env_id``'s to check."""
+    if algo not in algos.names():
+        raise SettingError("algo", f"must be one of {', '.join(algos.names())}, got {algo!r}")
+    for name, v, lo, hi in (("seed", seed, 0, None), ("steps", steps, 1, MAX_TOTAL_STEPS)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo or (hi is not None and v > hi):
+            within = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise SettingError(name, f"must be an integer {within}, got {v!r}")
+    check_noise(noise)
+    try:
+        check_observe(observe, env_id)
+    except ValueError as e:
+        raise SettingError("observe", str(e).removeprefix("observe ")) from None
+    defaults = algos.critic_defaults(algo)
+    kwargs = dict(critic_kwargs or {})
+    for k in kwargs:
+        if k not in defaults:
+            raise SettingError(k, f"does not apply to algo {algo} (its critic takes "
+                                  f"{', '.join(defaults) or 'no settings'})")
+    if defaults:
+        check = getattr(algos.critic_class(algo), "check_args", None)
+        if check is not None:
+            check(**{**defaults, **kwargs})
+
+
 # ------------------------------------------------------------------------------------- reading
 def method_of(res: dict) -> str:
     """A run's method: its algorithm, or the table's variant of it whose critic settings the run has
@@ -182,8 +231,10 @@ def observe_of(res: dict) -> str:
     if inner is not None and outer is not None and inner != outer:
         raise ValueError(f"records observe {inner!r} in its config but {outer!r} at the top level")
     obs = inner if inner is not None else outer if outer is not None else "all"
-    if obs not in OBSERVE:
-        raise ValueError(f"has an unknown observation setting {obs!r} (known: {', '.join(OBSERVE)})")
+    try:
+        check_observe(obs)
+    except ValueError:
+        raise ValueError(f"has an unknown observation setting {obs!r} (known: {', '.join(OBSERVE)})") from None
     return obs
 
 
@@ -194,8 +245,7 @@ def check_run(res: dict) -> str | None:
             v = res.get(key)
             if not isinstance(v, kinds) or isinstance(v, bool):
                 return f"has no usable {key!r} (got {v!r})"
-        if not (np.isfinite(res["noise"]) and res["noise"] >= 0):
-            return f"has a noise that is not a finite sigma >= 0 (got {res['noise']!r})"
+        check_noise(res["noise"])
         for key in ("signature", "curve"):
             if not isinstance(res.get(key, {}), dict):
                 return f"has a {key!r} that is not an object"
@@ -214,6 +264,8 @@ def check_run(res: dict) -> str | None:
             return f"is a run of an unknown algo {algo!r} (known: {', '.join(algos.names())})"
         method_of(res)
         observe_of(res)
+    except SettingError as e:
+        return f"records an invalid setting: {e}"
     except ValueError as e:
         return str(e)
     except (AttributeError, TypeError, KeyError) as e:
@@ -223,9 +275,9 @@ def check_run(res: dict) -> str | None:
 
 def read_run(path: Path) -> tuple[str, object]:
     """Classify one results.json: ("run", results) for a finished experiments.mujoco run that can be
-    reported, ("unfinished", None), ("other", None) for another tool's results.json, or
-    ("unreadable", reason) for one that cannot be used (not JSON, truncated, not an object, fields
-    missing, an unknown algo or observation setting)."""
+    reported, ("unfinished", reason), ("other", None) for another tool's results.json (its
+    ``experiment`` another), or ("unreadable", reason) for one that cannot be used (not JSON,
+    truncated, not an object, fields missing, an unknown algo or observation setting)."""
     try:
         text = Path(path).read_text()
     except (OSError, UnicodeDecodeError) as e:
@@ -236,17 +288,22 @@ def read_run(path: Path) -> tuple[str, object]:
         return "unreadable", f"is not valid JSON ({e.msg} at line {e.lineno} column {e.colno}; truncated?)"
     if not isinstance(res, dict):
         return "unreadable", f"holds a JSON {type(res).__name__}, not a run summary (a JSON object)"
+    if "experiment" not in res:
+        return "unreadable", "has no 'experiment' field (every results.json starts with one)"
     if res.get("experiment") != EXPERIMENT:
         return "other", None
     if not res.get("finished"):
-        return "unfinished", None
+        return "unfinished", "unfinished (its results.json says finished: false)"
     why = check_run(res)
     return ("unreadable", why) if why else ("run", res)
 
 
 def scan_runs(dirs) -> dict:
-    """Every results.json under the given folders, classified by ``read_run``: {"runs": [(path, results)]
-    sorted by path, "unreadable": [(path, reason)], "unfinished": [path]} (a file reached twice counted once)."""
+    """Every run under the given folders: each results.json classified by ``read_run``, and each run
+    folder without one (it holds a checkpoint or another of a run's files, ``RUN_FOLDER_FILES``: a run
+    killed or still training). {"runs": [(path, results)] sorted by path, "unreadable": [(path,
+    reason)], "unfinished": [(path, reason)]} (the results.json, or the folder without one); a file
+    reached twice is counted once."""
     found, bad, unfinished = {}, {}, {}
     for d in dirs:
         for path in sorted(Path(d).rglob("results.json")):
@@ -257,7 +314,16 @@ def scan_runs(dirs) -> dict:
             elif kind == "unreadable":
                 bad[key] = (path, what)
             elif kind == "unfinished":
-                unfinished[key] = path
+                unfinished[key] = (path, what)
+        held: dict = {}
+        for name in (*(n for n in RUN_FOLDER_FILES if n != "results.json"), "checkpoint.npz.damaged"):
+            for f in Path(d).rglob(name):
+                if f.is_file() and not (f.parent / "results.json").exists():
+                    held.setdefault(f.parent, []).append(name)
+        for folder, names in held.items():
+            what = ("a checkpoint but no results.json (killed, or still training)" if "checkpoint.npz" in names
+                    else f"no results.json, only {', '.join(names)}")
+            unfinished[folder.resolve()] = (folder, f"unfinished: {what}")
     return {"runs": [found[k] for k in sorted(found)], "unreadable": [bad[k] for k in sorted(bad)],
             "unfinished": [unfinished[k] for k in sorted(unfinished)]}
 

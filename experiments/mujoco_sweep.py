@@ -4,15 +4,16 @@
         --workers 2 --out runs/sweep
     python -m experiments.mujoco_sweep ... --scheduler tcp://HOST:8786     # on a Dask cluster
 
-Every run is one ``experiments.mujoco`` run (the same library path, ``runs.run_experiment``, the
-same output files; its results.json records that command line), in
-``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes, or, with
-``--scheduler``, to a Dask distributed cluster through its ``concurrent.futures`` executor (install
-the ``dask`` extra). The sweep is resumable: a run whose ``results.json`` says it finished is not
-redone, and a local run that was killed continues from its checkpoint. A remote run trains in a
-temporary folder on its worker and sends its output files back, so the folder layout is the same
-either way. A run that fails or diverges is recorded in the sweep's ``results.json`` and the others
-go on.
+Every run is one ``experiments.mujoco`` run (the same library path, ``deep.sweep.execute_run`` on
+``runs.run_experiment``, the same output files; its results.json records that command line), in
+``OUT/runs/ENV_ALGO_noiseSIGMA_seedS/``. Runs go to ``--workers`` local worker processes (1: one
+after another in this process), or, with ``--scheduler``, to a Dask cluster (``local``: one of
+``--workers`` processes on this machine; an address: a running scheduler's workers; install the
+``dask`` extra; docs/cluster.md). The sweep is resumable: a run whose ``results.json`` says it
+finished is not redone, and a run that was stopped continues from its checkpoint (on a cluster,
+from the last checkpoint its worker sent back). A run on a Dask worker trains in a temporary folder
+there and sends its output files back, so the folder layout is the same either way. A run that
+fails or diverges is recorded in the sweep's ``results.json`` and the others go on.
 
 Outputs: ``OUT/results.json`` (per run: status; per (task, method, noise): the report of the
 sweep's finished runs, ``rvf_tabular.deep.report``, with Welch tests), ``OUT/sweep.png``
@@ -21,217 +22,28 @@ and ``OUT/beta.png`` (mean and standard deviation of beta over training, R-PPO r
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
-import contextlib
 import itertools
-import json
 import math
-import multiprocessing
 import os
-import re
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-from rvf_tabular.core.errors import DivergenceError
 from rvf_tabular.deep import algos, runs
-from rvf_tabular.deep.checkpoint import CheckpointError, load_checkpoint
 from rvf_tabular.deep.envs import EnvError, check_env_id, make_env
 from rvf_tabular.deep.observe import OBSERVATIONS, check_observe
 from rvf_tabular.deep.report import markdown, plot_beta, plot_table, report
-from rvf_tabular.deep.resume import set_aside
-from rvf_tabular.deep.runs import MAX_NOISE, RUN_FILES
-from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins
+from rvf_tabular.deep.runs import MAX_NOISE
+from rvf_tabular.deep.sweep import checkpoint_usable, execute_run, run_argv, run_finished, run_name
+from rvf_tabular.toolkit.cli import OneLineParser, clock_text, load_plugins, plugin_sources
+from rvf_tabular.toolkit.cluster import JobPool, add_scheduler_argument, check_scheduler
 from rvf_tabular.toolkit.output import run_header, write_bytes_atomic, write_json_atomic
 
-
-def run_name(spec: dict) -> str:
-    """The run's folder name (``runs.run_name``, by its method)."""
-    return runs.run_name(spec["env"], spec["algo"], spec["noise"], spec["seed"], spec.get("observe", "all"))
-
-
-def _critic_kwargs(algo: str, settings: dict, spec: dict) -> dict:
-    """The critic's arguments of a run: the algorithm's defaults, its method's settings, the sweep's
-    --backprop-steps where the critic has that argument (as experiments.mujoco fills them)."""
-    kw = {**algos.critic_defaults(algo), **settings}
-    if "backprop_steps" in kw:
-        kw["backprop_steps"] = int(spec["backprop_steps"])
-    return kw
-
-
-def run_argv(spec: dict, out: str, resume: bool) -> list[str]:
-    """The ``experiments.mujoco`` command line of one run (``--resume`` or ``--restart``): what the
-    run's results.json records and what reruns it alone. The spec's plugins must be loaded."""
-    argv = [a for p in spec.get("plugins", ()) for a in ("--plugin", p)]
-    algo, settings = algos.method_settings(spec["algo"])
-    argv += ["--env", spec["env"], "--algo", algo, "--steps", str(spec["steps"]),
-             "--seed", str(spec["seed"]), "--noise", repr(float(spec["noise"])), "--out", out,
-             "--eval-episodes", str(spec["eval_episodes"])]
-    argv += [a for k, v in settings.items() for a in (f"--{k.replace('_', '-')}", str(v))]
-    if spec.get("observe", "all") != "all":
-        argv += ["--observe", spec["observe"]]
-    if "backprop_steps" in algos.critic_defaults(algo):
-        argv += ["--backprop-steps", str(spec["backprop_steps"])]
-    return argv + (["--resume"] if resume else ["--restart"])
-
-
-def train_spec(spec: dict, out: str, resume: bool) -> dict:
-    """Train one run of the sweep into ``out`` (``runs.run_experiment``, as experiments.mujoco does),
-    after loading the spec's plugins; returns its record. Raises what the run raises."""
-    for p in spec.get("plugins", ()):
-        algos.load_plugin(p)
-    algo, settings = algos.method_settings(spec["algo"])
-    observe = spec.get("observe", "all")
-    cfg = algos.make_config(algo, total_steps=int(spec["steps"]), noise=float(spec["noise"]),
-                            **({} if observe == "all" else {"observe": observe}))
-    return runs.run_experiment(spec["env"], algo, cfg, int(spec["seed"]), out,
-                               critic_kwargs=_critic_kwargs(algo, settings, spec), resume=resume,
-                               eval_episodes=int(spec["eval_episodes"]), argv=run_argv(spec, out, resume))
-
-
-def _checkpoint_usable(path: Path, log) -> bool:
-    """True if ``path`` is a readable checkpoint; a damaged one is set aside (and logged)."""
-    if not path.exists():
-        return False
-    try:
-        load_checkpoint(str(path))
-        return True
-    except CheckpointError as e:
-        log(f"[sweep] {e}; starting that run over (damaged file kept as {set_aside(path)})")
-        return False
-
-
-class _CheckpointShipper:
-    """On a remote worker: send the run's checkpoint to the client whenever it changes (Dask Queue).
-
-    A thread polls OUT/checkpoint.npz every ``period`` seconds and puts (run name, iteration line,
-    checkpoint bytes) on the sweep's ``distributed.Queue``; the client writes the checkpoint into
-    the sweep folder and prints the progress, so a killed remote run resumes from it.
-    """
-
-    def __init__(self, queue_name: str, name: str, out: str, period: float = 20.0):
-        import threading
-
-        self.name, self.path, self.period = name, Path(out) / "checkpoint.npz", period
-        self.queue_name, self._stop = queue_name, threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def __enter__(self):
-        from distributed import Queue
-
-        self._queue = Queue(self.queue_name)          # made in the task's thread (it has the worker's client)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
-        self._ship()                                 # the final state
-
-    def _ship(self):
-        try:
-            mtime = self.path.stat().st_mtime_ns
-        except FileNotFoundError:
-            return
-        if mtime == getattr(self, "_sent", None):
-            return
-        data = self.path.read_bytes()
-        progress = (Path(self.path.parent) / "curve.csv")
-        line = progress.read_text().strip().splitlines()[-1] if progress.exists() else ""
-        self._queue.put({"name": self.name, "checkpoint": data, "curve_row": line})
-        self._sent = mtime
-
-    def _run(self):
-        while not self._stop.wait(self.period):
-            self._ship()
-
-
-def execute_run(spec: dict, workdir: str | None = None, checkpoint: bytes | None = None,
-                queue_name: str | None = None) -> dict:
-    """Run one configuration; the function a worker (local process or Dask worker) executes.
-
-    With ``workdir`` (a local sweep) the run writes there directly and resumes a checkpoint it finds.
-    Without it (a remote worker) it trains in a temporary folder, starting from ``checkpoint``
-    (bytes of the sweep folder's checkpoint, if any), ships its checkpoint back while it trains
-    (``queue_name``) and returns its output files as bytes. Never raises: failures come back as a
-    status with the message.
-    """
-
-    t0 = time.time()
-    tmp = None
-    if workdir is None:
-        tmp = tempfile.TemporaryDirectory(prefix="rvf_sweep_")
-        out = tmp.name
-        if checkpoint:
-            Path(out, "checkpoint.npz").write_bytes(checkpoint)
-    else:
-        out = workdir
-    log = lambda m: print(m, file=sys.stderr, flush=True)
-    resume = _checkpoint_usable(Path(out) / "checkpoint.npz", log)
-    status, message = "finished", ""
-    ship = _CheckpointShipper(queue_name, run_name(spec), out) if (workdir is None and queue_name) else contextlib.nullcontext()
-    try:
-        with ship:
-            train_spec(spec, out, resume)
-    except DivergenceError as exc:
-        status, message = "failed", f"diverged: {exc}"
-    except Exception as exc:  # noqa: BLE001 - one run's failure must not stop the sweep
-        status, message = "failed", f"{type(exc).__name__}: {exc}"
-    files = {}
-    if workdir is None:
-        for name in RUN_FILES:
-            path = os.path.join(out, name)
-            if os.path.exists(path):
-                files[name] = Path(path).read_bytes()
-        tmp.cleanup()
-    return dict(name=run_name(spec), status=status, message=message, wall_time_s=time.time() - t0,
-                files=files)
-
-
-def run_finished(run_dir: Path) -> bool:
-    """True if RUN_DIR/results.json says the run finished."""
-    path = run_dir / "results.json"
-    if not path.exists():
-        return False
-    try:
-        return bool(json.loads(path.read_text()).get("finished"))
-    except (json.JSONDecodeError, OSError):
-        return False
-
-
-def _exit_with_parent(parent: int) -> None:
-    """Worker initializer: a thread that ends this worker when the sweep process that started it dies."""
-    import threading
-
-    def watch():
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(3)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
-def make_executor(workers: int, scheduler: str | None):
-    """A ``concurrent.futures`` executor: local processes (which exit with the sweep), or a Dask cluster's."""
-    if scheduler is None:
-        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                      initializer=_exit_with_parent, initargs=(os.getpid(),)), None
-    try:
-        from distributed import Client
-    except ImportError as exc:
-        raise ValueError("--scheduler needs Dask: pip install -e '.[dask]'") from exc
-    try:
-        client = Client(scheduler, timeout="20s")
-    except (OSError, ValueError, TypeError) as exc:
-        raise ValueError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler there "
-                         f"({type(exc).__name__})") from None
-    return client.get_executor(pure=False), client
+__all__ = ["run_name", "run_argv", "build_specs", "run_sweep", "summarise", "sweep_progress", "main"]
 
 
 def _drain(queue, out: Path, log) -> None:
-    """Client side of ``_CheckpointShipper``: write shipped checkpoints, print per-run progress."""
+    """Client side of ``deep.sweep.CheckpointShipper``: write shipped checkpoints, print per-run progress."""
     while queue.qsize() > 0:
         msg = queue.get()
         write_bytes_atomic(out / "runs" / msg["name"] / "checkpoint.npz", msg["checkpoint"])
@@ -246,56 +58,57 @@ def sweep_progress(elapsed: float, done: int, total: int) -> str:
     return f"sweep elapsed {clock_text(elapsed, hours=True)}, eta {clock_text(eta, hours=True) if math.isfinite(eta) else '?'}"
 
 
-def run_sweep(specs: list[dict], out: Path, workers: int = 1, scheduler: str | None = None,
+def sweep_jobs(todo: list[dict], out: Path, queue_name: str | None, log) -> list[dict]:
+    """The ``execute_run`` keyword arguments of each spec to run: locally its folder in the sweep; on
+    a cluster (``queue_name``) the bytes of its usable checkpoint, if any, and that folder's name."""
+    jobs = []
+    for spec in todo:
+        run_dir = out / "runs" / run_name(spec)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if queue_name is None:
+            jobs.append(dict(spec=spec, workdir=str(run_dir)))
+        else:
+            ck = run_dir / "checkpoint.npz"
+            data = ck.read_bytes() if checkpoint_usable(ck, log) else None
+            jobs.append(dict(spec=spec, checkpoint=data, queue_name=queue_name, record_out=str(run_dir)))
+    return jobs
+
+
+def run_sweep(specs: list[dict], out: Path, workers: int | None = 1, scheduler: str | None = None,
               log=lambda msg: print(msg, file=sys.stderr, flush=True)) -> list[dict]:
-    """Run every spec not yet finished; returns one status record per spec."""
+    """Run every spec not yet finished (``toolkit.cluster.JobPool``: this process, ``workers``
+    spawned processes, or a Dask cluster); returns one status record per spec."""
     records, todo = {}, []
     for spec in specs:
-        run_dir = out / "runs" / run_name(spec)
-        if run_finished(run_dir):
+        if run_finished(out / "runs" / run_name(spec)):
             records[run_name(spec)] = dict(name=run_name(spec), status="finished", message="already done")
         else:
             todo.append(spec)
     log(f"[sweep] {len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to run")
     if not todo:
         return [records[run_name(s)] for s in specs]
-    executor, client = make_executor(workers, scheduler)
-    queue = None
-    try:
-        futures = {}
-        if client is not None:
+    t_start = time.perf_counter()
+
+    def finished(_, rec):
+        for fname, data in rec.pop("files", {}).items():
+            write_bytes_atomic(out / "runs" / rec["name"] / fname, data)
+        records[rec["name"]] = rec
+        n = len(records) - (len(specs) - len(todo))
+        log(f"[sweep] {n}/{len(todo)} {rec['name']}: {rec['status']} ({rec['wall_time_s']:.0f}s)"
+            f"{' ' + rec['message'] if rec['message'] else ''}; "
+            f"{sweep_progress(time.perf_counter() - t_start, n, len(todo))}")
+
+    with JobPool(workers, scheduler, start="spawn") as pool:
+        queue = qname = None
+        if pool.client is not None:
             from distributed import Queue
 
             qname = f"rvf-sweep-{os.getpid()}-{time.time_ns()}"
-            queue = Queue(qname, client=client)
-        for spec in todo:
-            run_dir = out / "runs" / run_name(spec)
-            run_dir.mkdir(parents=True, exist_ok=True)
-            if client is None:
-                futures[executor.submit(execute_run, spec, str(run_dir))] = spec
-            else:
-                ck = run_dir / "checkpoint.npz"
-                data = ck.read_bytes() if _checkpoint_usable(ck, log) else None
-                futures[executor.submit(execute_run, spec, None, data, qname)] = spec
-        pending = set(futures)
-        done_count, t_start = 0, time.perf_counter()
-        while pending:
-            finished, pending = cf.wait(pending, timeout=2.0, return_when=cf.FIRST_COMPLETED)
-            if queue is not None:
-                _drain(queue, out, log)
-            for fut in finished:
-                rec = fut.result()
-                for fname, data in rec.pop("files", {}).items():
-                    write_bytes_atomic(out / "runs" / rec["name"] / fname, data)
-                records[rec["name"]] = rec
-                done_count += 1
-                log(f"[sweep] {done_count}/{len(todo)} {rec['name']}: {rec['status']} "
-                    f"({rec['wall_time_s']:.0f}s){' ' + rec['message'] if rec['message'] else ''}; "
-                    f"{sweep_progress(time.perf_counter() - t_start, done_count, len(todo))}")
-    finally:
-        executor.shutdown(wait=True)
-        if client is not None:
-            client.close()
+            queue = Queue(qname, client=pool.client)
+        pool.run(execute_run, sweep_jobs(todo, out, qname, log), on_result=finished,
+                 waiting=None if queue is None else (lambda: _drain(queue, out, log)))
+        if queue is not None:
+            _drain(queue, out, log)
     return [records[run_name(s)] for s in specs]
 
 
@@ -345,9 +158,10 @@ def build_parser() -> OneLineParser:
     p.add_argument("--steps", type=int, default=1_000_000, help="environment steps per run (default 1M)")
     p.add_argument("--backprop-steps", type=int, default=5, help="R-PPO's truncation window N (default 5)")
     p.add_argument("--eval-episodes", type=int, default=10, help="deterministic evaluation episodes per run")
-    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)), help="local worker processes")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="Dask scheduler address (e.g. tcp://host:8786): run on that cluster instead")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes, alone or as the cluster of --scheduler local (default: the cores "
+                        "available; 1 without --scheduler runs every run in this process)")
+    add_scheduler_argument(p)
     p.add_argument("--out", type=Path, default=Path("runs/mujoco_sweep"), help="sweep folder")
     return p
 
@@ -374,11 +188,11 @@ def check_args(p, args) -> list:
     """Every check of the command line before any run (p.error: one line, exit 2); returns the
     plugins, .py files as absolute paths (every run imports them)."""
     for name in ("seeds", "workers", "backprop_steps"):
-        if getattr(args, name) < 1:
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     if args.first_seed < 0:
         p.error(f"--first-seed must be >= 0, got {args.first_seed}")
-    plugins = [str(Path(x).resolve()) if x.endswith(".py") else x for x in args.plugin]
+    plugins = plugin_sources(args.plugin)
     load_plugins(p, plugins, algos.load_plugin)
     bad = [a for a in args.algos if a not in algos.methods()]
     if bad:
@@ -390,8 +204,6 @@ def check_args(p, args) -> list:
     bad = [n for n in args.noises if not (math.isfinite(n) and 0 <= n <= MAX_NOISE)]
     if bad:
         p.error(f"--noises must be finite sigmas in [0, {MAX_NOISE:g}] (as in experiments.mujoco), got {bad}")
-    if args.scheduler is not None and not re.match(r"^(tcp|tls|ws|wss|inproc|ucx)://[^\s/]+$", args.scheduler):
-        p.error(f"--scheduler must be a Dask scheduler address such as tcp://HOST:8786, got {args.scheduler!r}")
     if args.out.exists() and not args.out.is_dir():
         p.error(f"--out {args.out} exists and is not a folder")
     for name in ("envs", "algos", "noises"):
@@ -400,6 +212,7 @@ def check_args(p, args) -> list:
         if dup:
             p.error(f"--{name} lists {dup[0]!r} more than once")
     _check_envs(p, args.envs, args.observe)
+    check_scheduler(p, args)                  # last: it may connect to a scheduler
     return plugins
 
 

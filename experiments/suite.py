@@ -21,10 +21,11 @@ the PTD paper's state-dependent one is ``td_lambda_sd``.
 
 Tasks are ``name`` or ``name:length`` (``ychain``, ``elevator``, ``random_walk``; ``rvf_ychain`` and
 ``two_corridors`` have no length), lengths in [2, 1000].
-Jobs, one per (task, method), run in ``--workers`` local processes (default: the cores this process
-may use, at most one per job; the longest kinds first: the GRU, then RTD's forward view), or with
-``--scheduler ADDRESS`` on a Dask cluster (``local`` starts one on this machine). Every job computes
-the same numbers wherever it runs, so the results do not depend on either.
+Jobs (``toolkit.jobs.suite_job``), one per (task, method), run in ``--workers`` local processes
+(default: the cores this process may use, at most one per job; the longest kinds first: the GRU, then
+RTD's forward view), or on a Dask cluster with ``--scheduler`` (``local``: one of ``--workers``
+processes on this machine; an address: a running scheduler's workers; docs/cluster.md). Every job
+computes the same numbers wherever it runs, so the results do not depend on either.
 
     python -m experiments.suite --out runs/suite
     python -m experiments.suite --tasks ychain:5,elevator:5 --methods ptd,rtd --seeds 5 --out /tmp/s
@@ -32,74 +33,26 @@ the same numbers wherever it runs, so the results do not depend on either.
 """
 from __future__ import annotations
 
-import functools
 import sys
-import time
-from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 
-from rvf_tabular.evaluate import run_task
-from rvf_tabular.learners import load_plugin, method
+from rvf_tabular.learners import method
 from rvf_tabular.learners.driver import takes_steps
-from rvf_tabular.processes.tasks import MAX_LENGTH, TASKS, make_task, sample_feature_streams
+from rvf_tabular.processes.tasks import make_task, sample_feature_streams
 from rvf_tabular.toolkit import plotting
 from rvf_tabular.toolkit.cli import (OneLineParser, add_plugin_argument, check_out_dir, load_plugins, nonnegative_int,
-                                     note_aliases, parse_methods, positive_int)
+                                     note_aliases, parse_methods, plugin_sources, positive_int)
+from rvf_tabular.toolkit.cluster import add_scheduler_argument, check_scheduler, run_jobs
+from rvf_tabular.toolkit.jobs import parse_task, suite_job
 from rvf_tabular.toolkit.output import run_header, save_figure_atomic, write_json_atomic, write_text_atomic
-from rvf_tabular.toolkit.pool import available_cores, worker_pool
 from rvf_tabular.toolkit.progress import Progress
-from rvf_tabular.toolkit.search import search_task
-from rvf_tabular.toolkit.summary import error_curves, summarize
 
 DEFAULT_TASKS = ("ychain:10", "elevator:10", "random_walk:19", "rvf_ychain", "two_corridors")
 DEFAULT_METHODS = ("ptd", "td_lambda_sd", "etd:interest=variable", "etd:interest=fixed", "td0",
                    "true_online_td_lambda", "lstd_lambda", "ortd", "rtd", "rtd:beta_features=observation_type",
                    "ortd:lam=0.9:view=offline", "rtd:lam=0.9:view=offline", "gru")
-
-
-def parse_task(text: str) -> tuple[str, int | None]:
-    """``"name"`` or ``"name:length"`` -> ``(name, length)``; ValueError naming the allowed tasks."""
-    name, _, length = text.partition(":")
-    if name not in TASKS:
-        raise ValueError(f"task must be one of {sorted(TASKS)} (optionally name:length), got {text!r}")
-    if length == "" and not _:
-        return name, None
-    if name in ("rvf_ychain", "two_corridors"):
-        raise ValueError(f"task {name} has no length, got {text!r}")
-    if not length.isdigit() or not 2 <= int(length) <= MAX_LENGTH:
-        raise ValueError(f"task length must be an integer in [2, {MAX_LENGTH}], got {text!r}")
-    return name, int(length)
-
-
-@functools.lru_cache(maxsize=None)
-def _task(task_text: str):
-    """One task object per task text in a process, so that every job of a task shares its sampled
-    streams (``ptd_tasks.sample_feature_streams`` keeps the last few per task object)."""
-    return make_task(*parse_task(task_text))
-
-
-def run_job(task_text: str, spec: str, seeds: int, seed: int, search_seeds: int, search_seed: int,
-            episodes: int | None, plugins=()) -> dict:
-    """One (task, method) job: the search on its seeds, then the evaluation; a plain dict (picklable).
-    ``plugins`` are loaded first (a Dask worker starts without them)."""
-    for p in plugins:
-        load_plugin(p)
-    t0 = time.perf_counter()
-    task = _task(task_text)
-    found = search_task(spec, task, seed=search_seed, seeds=search_seeds, episodes=episodes)
-    row = dict(task=task_text, task_name=task.name, method=spec, label=method(spec).label)
-    if found["best"] is None:
-        row.update(seeds=0, diverged=seeds, final_mean=None, note="every searched setting diverged")
-        return dict(row=row, curve=None, search=found, seconds=time.perf_counter() - t0)
-    hyper = dict(found["best"]["setting"])
-    streams = sample_feature_streams(task, seed=seed, seeds=seeds, episodes=episodes)
-    out = run_task(task, spec, streams, hyper, on_divergence="mark")[0]
-    s = summarize(error_curves(task, out), out.diverged_at)
-    curve = dict(mean=s.pop("curve_mean"), se=s.pop("curve_se"))
-    row.update(s, hyper=hyper)
-    return dict(row=row, curve=curve, search=found, seconds=time.perf_counter() - t0)
 
 
 def table_markdown(rows) -> str:
@@ -159,10 +112,9 @@ def build_parser() -> OneLineParser:
                    help="integer seed of the searches (default --seed + 1000)")
     p.add_argument("--episodes", type=positive_int, default=None, help="episodes per seed (default: each task's)")
     p.add_argument("--workers", type=positive_int, default=None,
-                   help="local worker processes (default: the cores available, at most one per job; 1 runs "
-                        "every job in this process)")
-    p.add_argument("--scheduler", default=None,
-                   help="Dask scheduler address for the jobs, or 'local' for a cluster on this machine")
+                   help="local worker processes, alone or as the cluster of --scheduler local (default: the cores "
+                        "available, at most one per job; 1 without --scheduler runs every job in this process)")
+    add_scheduler_argument(p)
     p.add_argument("--out", type=Path, default=Path("runs/suite"), help="output folder (default runs/suite)")
     return p
 
@@ -185,19 +137,7 @@ def parse_args(argv=None):
         args.search_seed = args.seed + 1000
     if args.search_seed == args.seed:
         parser.error("--search-seed must differ from --seed (the search runs on separate seeds)")
-    if args.scheduler is not None:
-        import re
-        if args.scheduler != "local" and not re.fullmatch(r"([a-z]+://)?[\w.\-\[\]:]+:\d+", args.scheduler):
-            parser.error(f"--scheduler must be 'local' or a Dask scheduler address such as tcp://host:8786, "
-                         f"got {args.scheduler!r}")
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError:
-            parser.error("--scheduler needs dask.distributed, which is not installed (pip install 'dask[distributed]')")
-    if args.scheduler is not None and args.workers not in (None, 1):
-        parser.error("--workers and --scheduler exclude each other (the cluster has its own workers)")
-    if args.workers is None:
-        args.workers = available_cores()
+    check_scheduler(parser, args)
     args.out = check_out_dir(parser, args.out)
     note_aliases(methods_text)
     return args
@@ -217,52 +157,18 @@ def longest_first(jobs):
     return sorted(jobs, key=kind)
 
 
-def _client(address: str):
-    from dask.distributed import Client, LocalCluster
-
-    if address == "local":
-        return Client(LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None))
-    return Client(address)
-
-
 def main(argv=None) -> int:
     args = parse_args(argv)
     jobs = [(t, m) for t in args.tasks for m in args.methods]
-    common = (args.seeds, args.seed, args.search_seeds, args.search_seed, args.episodes, tuple(args.plugin))
+    common = dict(seeds=args.seeds, seed=args.seed, search_seeds=args.search_seeds, search_seed=args.search_seed,
+                  episodes=args.episodes, plugins=plugin_sources(args.plugin))
     progress = Progress("suite", len(jobs))
-    done = []
-    workers = min(args.workers, len(jobs))
-    if args.scheduler is None and workers == 1:
-        for t, m in jobs:
-            r = run_job(t, m, *common)
-            done.append(r)
-            _report(progress, r)
-    elif args.scheduler is None:
-        by_key = {}
-        with worker_pool(workers) as pool:
-            futures = [pool.submit(run_job, t, m, *common) for t, m in longest_first(jobs)]
-            for fut in as_completed(futures):
-                r = fut.result()
-                by_key[(r["row"]["task"], r["row"]["method"])] = r
-                _report(progress, r)
-        done = [by_key[j] for j in jobs]
-    else:
-        from dask.distributed import as_completed as dask_completed
-
-        try:
-            client = _client(args.scheduler)
-        except (OSError, TimeoutError, ValueError) as exc:
-            build_parser().error(f"--scheduler {args.scheduler!r}: cannot connect ({type(exc).__name__}: {exc})")
-        try:
-            futures = [client.submit(run_job, t, m, *common, pure=False) for t, m in jobs]
-            by_key = {}
-            for fut in dask_completed(futures):
-                r = fut.result()
-                by_key[(r["row"]["task"], r["row"]["method"])] = r
-                _report(progress, r)
-            done = [by_key[j] for j in jobs]
-        finally:
-            client.close()
+    workers = args.workers and min(args.workers, len(jobs))    # None: the cluster's at an address
+    order = longest_first(jobs)
+    found = run_jobs(suite_job, [dict(task=t, spec=m, **common) for t, m in order], workers=workers,
+                     scheduler=args.scheduler, on_result=lambda i, r: _report(progress, r))
+    by_key = dict(zip(order, found))
+    done = [by_key[j] for j in jobs]
     rows = [r["row"] for r in done]
     results = dict(**run_header("experiments.suite", args.argv, args.seed),
                    rows=rows, curves={}, searches={}, wall_time_s=progress.elapsed,

@@ -252,10 +252,11 @@ def _children(pid):
 
 
 def test_sweep_workers_exit_when_the_sweep_process_is_killed(tmp_path):
+    """With --workers 2 (--workers 1 runs in the sweep process itself), the spawned worker ends with it."""
     psutil = pytest.importorskip("psutil")
     proc = subprocess.Popen([sys.executable, "-m", "experiments.mujoco_sweep", "--envs", ENV, "--algos", "ppo",
                              "--noises", "0", "--seeds", "1", "--steps", "400000", "--eval-episodes", "0",
-                             "--workers", "1", "--out", str(tmp_path)], cwd=ROOT,
+                             "--workers", "2", "--out", str(tmp_path)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 120

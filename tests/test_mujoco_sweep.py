@@ -36,7 +36,7 @@ def test_dask_local_cluster_writes_the_same_folder_layout_as_a_local_sweep(tmp_p
     local = tmp_path / "local"
     sweep.run_sweep(specs, local, workers=1, log=lambda m: None)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0") as cluster:
         remote = tmp_path / "remote"
         records = sweep.run_sweep(specs, remote, scheduler=cluster.scheduler_address, log=lambda m: None)
     assert records[0]["status"] == "finished"
@@ -60,7 +60,7 @@ def test_a_dask_run_killed_remotely_resumes_from_the_checkpoint_it_sent_back(tmp
     train("ppo", spec["env"], PPOConfig(total_steps=4096), 0, run_dir=run_dir, log=None, stop_after=1)
     logs = []
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0") as cluster:
         records = sweep.run_sweep([spec], tmp_path, scheduler=cluster.scheduler_address, log=logs.append)
     assert records[0]["status"] == "finished", records
     assert "resumed at iteration 1" in capfd.readouterr().err

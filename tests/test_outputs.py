@@ -18,8 +18,8 @@ CLIS = {
     "experiments.ychain": (["--seeds", "2", "--episodes", "3"], "run"),
     "experiments.random_walk": (["--runs", "2", "--alphas", "2", "--episodes", "1", "--lambdas", "0.5"], "sweep"),
     "experiments.ptd_figure": (["--tasks", "ychain", "--lengths", "2", "--methods", "td_lambda", "--seeds", "1",
-                                "--search-seeds", "1"], "run_cell"),
-    "experiments.suite": (["--tasks", "ychain:2", "--methods", "td0", "--seeds", "1", "--search-seeds", "1"], "run_job"),
+                                "--search-seeds", "1"], "run_jobs"),
+    "experiments.suite": (["--tasks", "ychain:2", "--methods", "td0", "--seeds", "1", "--search-seeds", "1"], "run_jobs"),
     "theory.verify": (["--instances", "2", "--search-iters", "1", "--search-population", "2", "--rtd-steps", "5"], "run"),
     "theory.verify_peers": (["--instances", "2", "--iters", "1", "--population", "2", "--simulate-episodes", "0"], "run"),
 }

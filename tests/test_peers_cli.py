@@ -53,7 +53,9 @@ def test_suite_writes_table_and_grid_and_matches_a_rerun(tmp_path):
     ("experiments.suite", ["--seed", "3", "--search-seed", "3"]),
     ("experiments.suite", ["--workers", "0"]),
     ("experiments.ptd_figure", ["--workers", "0"]),
-    ("experiments.suite", ["--workers", "2", "--scheduler", "local"]),
+    ("experiments.suite", ["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"]),
+    ("experiments.ptd_figure", ["--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"]),
+    ("experiments.ptd_figure", ["--scheduler", "notaurl"]),
 ])
 def test_bad_arguments_exit_2_with_one_line(module, args, tmp_path, capsys):
     mod = {"experiments.ptd_figure": ptd_figure, "experiments.suite": suite}[module]

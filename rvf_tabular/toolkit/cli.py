@@ -11,9 +11,9 @@ from pathlib import Path
 
 from ..learners import EARLIER_NAMES, LEARNERS, learner_names, method_key, parse_method, resolve_alias
 from ..learners import settings as st
-from ..learners.plugins import PluginError, load_plugin
+from ..learners.plugins import PluginError, is_file_plugin, load_plugin
 
-__all__ = ["add_plugin_argument", "load_plugins", "clock_text", "OneLineParser", "finite_float",
+__all__ = ["add_plugin_argument", "load_plugins", "plugin_sources", "clock_text", "OneLineParser", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
            "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem", "parse_methods",
            "note_aliases", "setting_flag"]
@@ -208,6 +208,12 @@ def load_plugins(parser, plugins, load=None) -> list:
         except PluginError as exc:
             parser.error(f"--plugin: {exc}")
     return names
+
+
+def plugin_sources(plugins) -> list[str]:
+    """The ``--plugin`` values as a job's worker loads them: a file by its absolute path (a worker may
+    start in another folder), a module by its name."""
+    return [str(Path(p).resolve()) if is_file_plugin(p) else p for p in plugins or []]
 
 
 def parse_methods(parser, text: str, *, driver: str = "task") -> list[str]:

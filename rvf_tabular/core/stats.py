@@ -180,80 +180,22 @@ def _balanced_iqm_last_axis(tasks: list[np.ndarray]) -> np.ndarray:
 
 def _weighted_iqm(values: np.ndarray, sizes: list[int]) -> np.ndarray:
     """The interquartile mean of ``values (..., N)`` (the tasks' runs side by side, ``sizes`` runs each)
-    in which every task weighs the same: a run of task t weighs 1/n_t, the T tasks weigh T in all, and
-    a quarter of that weight (rounded down to a multiple of 1/L, L the least common multiple of the
-    counts: the floor(m/4) of ``iqm`` over the m = T L values of the runs each repeated L/n_t times)
-    is cut off each end of the sorted runs, a boundary run keeping the part of its weight inside.
-
-    Computed directly, for any counts: in units of 1/L a run weighs c_t = L/n_t, the runs up to sorted
-    position i weigh U_i, and with k = floor(m/4) run i keeps ``clip(min(U_i, m - k) - max(U_i - c_i,
-    k), 0)``: nothing before the first position p with U_p > k (4 U_p > m), c_i strictly between p and
-    the first position q with U_q >= m - k (4 U_q >= 3 m), and at p and q the parts inside. Only p, q
-    and the two boundary weights need exact arithmetic; they are found from the float cumulative weights
-    of the runs and, where a float is too close to call, the exact integer weight (Python integers, so
-    L may be any size). The floats summed are those of the runs repeated L/n_t times (each kept weight
-    as a float, in the sorted order, one sum and one division), so the result is that IQM to the bit."""
-    T, N = len(sizes), values.shape[-1]
-    L = math.lcm(*sizes)                      # Python integers: exact for any counts
-    m = L * T
+    in which every task weighs the same, as an exact weighted trim: in units of 1/L (L the least common
+    multiple of the counts) a run of task t weighs c_t = L / n_t, the T tasks weigh m = T L, k =
+    floor(m/4) is cut off each end of the sorted runs, and a run whose cumulative weight is U_i keeps
+    ``clip(min(U_i, m - k) - max(U_i - c_i, k), 0)`` (a boundary run the part of its weight inside).
+    This is the IQM of the m values of the runs each repeated L / n_t times, without the repeats.
+    The weights are int64 while m fits, Python integers beyond (any counts)."""
+    L = math.lcm(*sizes)
+    m = L * len(sizes)
     k = m // 4
-    per_task = [L // n for n in sizes]        # a run's weight, in units of 1/L
-    task = np.repeat(np.arange(T), sizes)
+    dt = np.int64 if m < 2**62 else object
+    counts = np.concatenate([np.full(n, L // n, dtype=dt) for n in sizes])
     order = np.argsort(values, axis=-1, kind="stable")
-    v = np.take_along_axis(values, order, axis=-1)
-    tk = task[order].reshape(-1, N)           # the task of each sorted run, one row per sample
-    # Q: the cumulative weight in task units (float); |4 Q - 4 Q_exact| <= tol (a bound on the rounding)
-    Q = np.cumsum((1.0 / np.asarray(sizes, dtype=np.float64))[tk], axis=-1)
-    tol = 16.0 * (N + 2) * np.finfo(np.float64).eps * T
-    exact = _ExactWeights(tk, per_task)
-    p = exact.first(4.0 * Q - T, tol, lambda U: 4 * U > m)             # U_p > k
-    q = exact.first(4.0 * Q - 3 * T, tol, lambda U: 4 * U >= 3 * m)    # U_q >= m - k
-    kept = np.zeros(tk.shape)
-    col = np.arange(N)
-    inside = (col > p[:, None]) & (col < q[:, None])
-    kept[inside] = np.array([float(c) for c in per_task])[tk][inside]
-    rows = np.arange(tk.shape[0])
-    same = p == q
-    at_p = exact.weight(rows, p)
-    kept[rows, p] = [float(m - 2 * k) if s_ else float(u - k) for s_, u in zip(same, at_p)]
-    r = rows[~same]
-    if r.size:
-        kept[r, q[r]] = [float(m - k - u) for u in exact.weight(r, q[r] - 1)]
-    return (v * kept.reshape(v.shape)).sum(axis=-1) / float(m - 2 * k)
-
-
-class _ExactWeights:
-    """Exact cumulative weights ``U`` (Python integers, units of 1/L) of sorted runs, ``tk (R, N)`` their
-    tasks and ``per_task`` a run's weight per task."""
-
-    def __init__(self, tk: np.ndarray, per_task: list[int]):
-        self.tk, self.per_task = tk, np.array(per_task, dtype=object)
-
-    def weight(self, rows: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """``U`` at ``pos`` of each of ``rows``: the weight of the runs up to and including it."""
-        sub = self.tk[rows]
-        upto = np.arange(sub.shape[1]) <= pos[:, None]
-        counts = np.stack([((sub == t) & upto).sum(axis=1) for t in range(self.per_task.size)], axis=1)
-        return (counts.astype(object) * self.per_task).sum(axis=1)
-
-    def first(self, d: np.ndarray, tol: float, holds) -> np.ndarray:
-        """Per row, the first position where ``holds(U)`` (monotone in the position, true at the end),
-        given its float estimate ``d`` (> 0 where it holds, < 0 where not, off by at most ``tol``): the
-        first position whose ``d`` is beyond ``-tol``, or the first where the exact weight says so."""
-        lo = np.argmax(d >= -tol, axis=1)
-        hi = np.argmax(d > tol, axis=1)               # holds for certain at hi
-        pos = hi.copy()
-        open_ = lo < hi
-        step = 0
-        while open_.any():
-            r = np.flatnonzero(open_)
-            at = lo[r] + step
-            yes = np.array([bool(holds(u)) for u in self.weight(r, at)], dtype=bool)
-            pos[r[yes]] = at[yes]
-            open_[r[yes]] = False
-            step += 1
-            open_ &= lo + step < hi
-        return pos
+    v, c = np.take_along_axis(values, order, axis=-1), counts[order]
+    upper = np.cumsum(c, axis=-1)
+    kept = np.clip(np.minimum(upper, m - k) - np.maximum(upper - c, k), 0, None)
+    return (v * kept.astype(np.float64)).sum(axis=-1) / float(m - 2 * k)
 
 
 def balanced_iqm(samples) -> float:

@@ -60,7 +60,7 @@ class LearnerInput:
         """The number of learner rows."""
         return int(self.data.shape[0] if self.rows is None else self.rows.size)
 
-    @property
+    @cached_property
     def one_hot(self) -> np.ndarray | None:
         """The column of each state's 1 if ``features`` is a one-hot table (``one_hot_columns``), else None."""
         return one_hot_columns(self.features) if isinstance(self.features, np.ndarray) else None
@@ -91,15 +91,13 @@ def one_hot_columns(phi: np.ndarray) -> np.ndarray | None:
     return cols
 
 
-def check_episode_inputs(episodes: Episodes, phi, w0, batch: int | None = None):
-    """Validate an episode kernel's inputs; return ``(phi, w (B, F), W (B, E + 1, F))`` with ``W[:, 0] = w``.
-
-    ``B`` is the number of episode rows, or ``batch`` learner rows when given (kernels with ``rows``)."""
+def check_episode_inputs(episodes: Episodes, phi, w0):
+    """Validate an episode kernel's inputs; return ``(phi, w (B, F), W (B, E + 1, F))`` with ``W[:, 0] = w``
+    (``B`` episode rows)."""
     if not isinstance(episodes, Episodes):
         raise TypeError(f"episodes must be an Episodes batch, got {type(episodes).__name__}")
     phi = check_features("phi", phi, episodes.n_states)
     B, E, _ = episodes.shape
-    B = B if batch is None else int(batch)
     return phi, *initial_weights(w0, B, E, phi.shape[1])
 
 

@@ -25,10 +25,10 @@ class LSTDCarry:
 def lstd_accumulate(A, b, z, x, r, discount, x_next, decay, active):
     """LSTD(lambda) statistics (Boyan 2002): ``z_t = gamma lambda_t z_{t-1} + x_t``,
     ``A <- A + z_t (x_t - discount x_{t+1})^T``, ``b <- b + z_t r_{t+1}`` on active rows.
-    ``A (B, F, F)``, ``b, z (B, F)``, ``decay = gamma lambda_t (B,)``. Returns ``(A, b, z)``."""
+    ``A (B, F, F)`` (updated in place), ``b, z (B, F)``, ``decay = gamma lambda_t (B,)``. Returns ``(A, b, z)``."""
     z = decay[:, None] * z + x
     zm = np.where(active[:, None], z, 0.0)
-    A = A + np.einsum("bf,bg->bfg", zm, x - discount[:, None] * x_next)
+    A += np.einsum("bf,bg->bfg", zm, x - discount[:, None] * x_next)
     return A, b + zm * r[:, None], z
 
 

@@ -1,10 +1,13 @@
 """What every learner returns, and the check every driver applies to it."""
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.errors import beyond_bound
 from .registry import learner_fault
 
 __all__ = ["LearnerOutput", "checked_output"]
@@ -74,10 +77,6 @@ def checked_output(name: str, predicts: str, out, B: int, F: int, probe=None) ->
             raise learner_fault(name, "predicts along paths and returned " + (
                 f"extras['probe_predictions'] of shape {got}" if "probe_predictions" in out.extras else
                 "no extras['probe_predictions']") + f"; expected {want} (rows, checkpoints, paths, steps)")
-    if predicts == "values":
-        with np.errstate(invalid="ignore"):
-            bad = ~np.isfinite(W).all(axis=(1, 2)) & (d < 0)
-        if bad.any():
-            first = np.argmax(~np.isfinite(W).all(axis=2), axis=1)
-            out.diverged_at = np.where(bad, np.maximum(first - 1, 0), d)
+    if predicts == "values":                       # a row of NaN weights the learner did not mark
+        out.diverged_at = np.where(d < 0, beyond_bound(W, d, math.inf), d)
     return out

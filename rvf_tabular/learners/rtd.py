@@ -264,12 +264,11 @@ def _trace_episode(state, X, XB, Bt, R, D, M, L, G, cfg):
     for t in range(L):
         first = np.full(B, t == 0)
         grad_th = None
-        if elig is not None:
-            bt = np.ones(B) if t == 0 else Bt(state.omega, t)
-            elig[:, :t] *= (1.0 - bt)[:, None]
-            elig[:, t] = bt
-            grad_th = _thresholded_trace(elig, X, t, cfg.threshold)
         beta_t = np.ones(B) if t == 0 else Bt(state.omega, t)
+        if elig is not None:
+            elig[:, :t] *= (1.0 - beta_t)[:, None]
+            elig[:, t] = beta_t
+            grad_th = _thresholded_trace(elig, X, t, cfg.threshold)
         online = G is None
         inp = RTDStepInput(X[:, t], XB[:, t], beta_t, X[:, t + 1], Bt(state.omega, t + 1) if online else zeros,
                            R[:, t], R[:, t - 1] if t > 0 else zeros, D[:, t], first,

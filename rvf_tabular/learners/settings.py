@@ -8,7 +8,6 @@ per-row setting an array of them), ``Integer(lo, hi)``, ``Choice(*values)``, ``B
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -162,8 +161,6 @@ def check_settings(method: str, allowed: dict, settings: dict) -> None:
         kind = allowed.get(key)
         if kind is None:
             continue
-        if isinstance(value, float) and math.isnan(value):
-            raise ValueError(f"method {method}: {key} must be {kind.describe()}, got nan")
         try:
             kind.check(key, value)
         except ValueError as exc:

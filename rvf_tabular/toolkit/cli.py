@@ -21,7 +21,7 @@ from ..learners.plugins import PluginError, is_file_plugin, load_plugin
 __all__ = ["add_plugin_argument", "load_plugins", "plugin_sources", "clock_text", "OneLineParser", "CommaList", "add_debug_argument",
            "report_failure", "finite_float",
            "nonnegative_float", "unit_float", "positive_int", "nonnegative_int", "int_in", "name_list",
-           "parse_names", "check_names", "check_distinct", "check_out_dir", "out_dir_problem", "parse_methods",
+           "check_names", "check_distinct", "check_out_dir", "out_dir_problem", "parse_methods",
            "check_methods", "note_aliases", "setting_flag", "one_line_errors", "run_main", "EXIT_STATUS", "DEBUG_HELP"]
 
 #: the exit statuses of every experiment, for its --help
@@ -45,7 +45,7 @@ class OneLineParser(argparse.ArgumentParser):
 
     The stock ``error`` prints the multi-line usage first; here the usage stays on ``--help``, so a bad
     argument gives exactly ``prog: error: message (see --help)`` and no traceback.
-    ``add_debug_argument`` adds ``--debug``, which ``one_line_errors`` reads. A ``CommaList``
+    ``add_debug_argument(parser)`` adds ``--debug``, which ``one_line_errors`` reads. A ``CommaList``
     flag given as ``--flag=a b`` (its list continued after a space) is said to take commas too.
     """
 
@@ -74,10 +74,6 @@ class OneLineParser(argparse.ArgumentParser):
                         rest.append(w)
                     lists[0].refuse(self, lists[0].option_strings[0], [value, *rest])
         return namespace, extras
-
-    def add_debug_argument(self) -> None:
-        """``--debug`` (once): an error raised while the run goes shows its traceback."""
-        add_debug_argument(self)
 
 
 class CommaList(argparse.Action):
@@ -130,9 +126,13 @@ def report_failure(exc: BaseException, debug: bool = False) -> int:
     one line ``error: message``; returns exit status 1."""
     if debug:
         traceback.print_exception(exc)
-    message = " ".join(str(exc).split()) or type(exc).__name__
-    print(f"error: {message}", file=sys.stderr, flush=True)
+    print(f"error: {_one_line(exc)}", file=sys.stderr, flush=True)
     return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (its type's name if it has none)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _debug_asked(argv) -> bool:
@@ -153,8 +153,7 @@ def one_line_errors(main):
     """Decorate an experiment's ``main(argv=None) -> int``: a ``LearnerError`` (a learner that broke its
     contract: it raised, or returned something other than the protocol asks) or a ``PluginError``
     raised while it runs becomes one stderr line ``prog: error: message`` and exit status 1, unless
-    ``argv`` holds ``--debug`` (``OneLineParser.add_debug_argument``; ``add_plugin_argument`` adds
-    it), which lets the exception through with its traceback. Bad arguments stay exit status 2 (the
+    ``argv`` holds ``--debug`` (``add_debug_argument``; ``add_plugin_argument`` adds it), which lets the exception through with its traceback. Bad arguments stay exit status 2 (the
     parser's)."""
     @functools.wraps(main)
     def wrapped(argv=None):
@@ -164,8 +163,7 @@ def one_line_errors(main):
         except (LearnerError, PluginError) as exc:
             if _debug_asked(args):
                 raise
-            message = " ".join(str(exc).split())
-            sys.stderr.write(f"{_prog(main)}: error: {message} (--debug shows the traceback)\n")
+            sys.stderr.write(f"{_prog(main)}: error: {_one_line(exc)} (--debug shows the traceback)\n")
             return 1
     return wrapped
 
@@ -200,10 +198,7 @@ def finite_float(text: str) -> float:
 
 def nonnegative_float(text: str) -> float:
     """argparse type: a finite float >= 0."""
-    value = _number(text, float)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-    return value
+    return _at_least(text, float, 0)
 
 
 def unit_float(text: str) -> float:
@@ -216,17 +211,21 @@ def unit_float(text: str) -> float:
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
-    value = _number(text, int)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
+    return _at_least(text, int, 1)
 
 
 def nonnegative_int(text: str) -> int:
     """argparse type: an integer >= 0."""
-    value = _number(text, int)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return _at_least(text, int, 0)
+
+
+def _at_least(text: str, kind, lo):
+    """``text`` as a ``kind`` (int or finite float) >= ``lo``; the error quotes an integer's value and a
+    float's text, as the flags always have."""
+    value = _number(text, kind)
+    if value < lo:
+        what = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"expected {what} >= {lo}, got {value if kind is int else repr(text)}")
     return value
 
 
@@ -280,16 +279,6 @@ def name_list(allowed, aliases=None, what: str = "names"):
     return parse
 
 
-def parse_names(parser, flag: str, text: str, allowed, aliases=None, what: str = "names") -> list:
-    """``name_list``'s check after parsing, for a list whose allowed names are known only then (the
-    ``--methods`` of an experiment, once its ``--plugin`` modules have registered their learners):
-    the names as a list, or ``parser.error`` (one line, exit 2) naming ``flag``."""
-    try:
-        return name_list(allowed, aliases, what)(text)
-    except argparse.ArgumentTypeError as exc:
-        parser.error(f"argument {flag}: {exc}")
-
-
 def check_distinct(parser, flag: str, values) -> list:
     """``values`` (of an ``nargs`` flag) as a list, or ``parser.error`` (one line, exit 2) naming ``flag``
     and the first value given more than once."""
@@ -335,7 +324,7 @@ def add_plugin_argument(parser) -> None:
                              "(rvf_tabular.learners.register_learner); their names then work in --methods "
                              "(repeatable)")
     if isinstance(parser, OneLineParser):
-        parser.add_debug_argument()
+        add_debug_argument(parser)
 
 
 def load_plugins(parser, plugins, load=None) -> list:

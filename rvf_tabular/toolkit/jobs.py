@@ -20,7 +20,7 @@ from ..evaluate import run_task, run_task_batch
 from ..learners import load_plugin, method
 from ..processes.tasks import MAX_LENGTH, PTD_LENGTHS, TASKS, make_task, sample_feature_streams
 from .search import search_task, search_tasks
-from .summary import error_curves, learned_beta_summary, summarize
+from .summary import learned_beta_summary, summarize
 
 __all__ = ["parse_task", "task_of", "suite_job", "PTD_FIGURE_PROTOCOL", "paper_alpha", "paper_alphas", "paper_runs",
            "ptd_figure_cell", "ptd_figure_job", "load_plugins"]
@@ -73,8 +73,8 @@ def suite_job(task: str, spec: str, seeds: int, seed: int, search_seeds: int, se
         return dict(row=row, curve=None, search=found, seconds=time.perf_counter() - t0)
     hyper = dict(found["best"]["setting"])
     streams = sample_feature_streams(task_obj, seed=seed, seeds=seeds, episodes=episodes)
-    out = run_task(task_obj, spec, streams, hyper, on_divergence="mark")[0]
-    s = summarize(error_curves(task_obj, out), out.diverged_at)
+    out, err = run_task(task_obj, spec, streams, hyper, on_divergence="mark")
+    s = summarize(err, out.diverged_at)
     curve = dict(mean=s.pop("curve_mean"), se=s.pop("curve_se"))
     row.update(s, hyper=hyper)
     return dict(row=row, curve=curve, search=found, seconds=time.perf_counter() - t0)
@@ -126,8 +126,7 @@ def ptd_figure_cell(task_name: str, length: int, methods, task, streams, paper: 
         if (length, m) in paper:
             out, err = paper[(length, m)]
         else:
-            out = run_task(task, m, streams, hyper, on_divergence="mark")[0]
-            err = error_curves(task, out)
+            out, err = run_task(task, m, streams, hyper, on_divergence="mark")
         s = summarize(err, out.diverged_at)
         rows.append(dict(task=task_name, length=length, method=m, final_mean=s["final_mean"], final_se=s["final_se"],
                          seeds=s["seeds"], diverged=s["diverged"], final_median=s["final_median"],

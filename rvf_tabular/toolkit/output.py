@@ -328,8 +328,6 @@ def library_versions(packages=("numpy", "gymnasium", "mujoco")) -> dict:
     is not installed)}: what a deep run's results.json records as its ``versions``."""
     import importlib
 
-    from .._version import __version__
-
     out = {"rvf": __version__}
     for name in packages:
         try:

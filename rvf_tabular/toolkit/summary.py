@@ -7,15 +7,7 @@ import numpy as np
 from ..core import stats
 from ..core.rvf import sigmoid
 
-__all__ = ["summarize", "learned_beta_summary", "error_curves"]
-
-
-def error_curves(task, out) -> np.ndarray:
-    """``(B, E + 1)`` the task's error (MSE over its observed states) before and after each episode;
-    a learner scored on evaluation episodes of its own (the GRU) gives ``extras["observed_error"]``."""
-    if "observed_error" in out.extras:
-        return out.extras["observed_error"]
-    return task.error(out.weights)
+__all__ = ["summarize", "learned_beta_summary"]
 
 
 def summarize(err: np.ndarray, diverged_at: np.ndarray) -> dict:

@@ -218,8 +218,8 @@ def run_methods(a, stream, features, hyper, truth, gamma, bound, scale, logger=l
                  "diverged_samples": np.flatnonzero(~ok).tolist(),
                  "diverged_at_transition": ev.diverged_at[0, ~ok].tolist()}
         entry.update(_curve(ev.rmsve[0], ok, "rmsve"))
-        if "bootstrap" in method(m).learner.defaults:
-            entry["bootstrap"] = a.rtd_bootstrap
+        if "bootstrap" in method(m).learner.defaults:      # a spec's own bootstrap wins, as in the run
+            entry["bootstrap"] = method(m).fixed.get("bootstrap", a.rtd_bootstrap)
         if ev.rmsve_vbeta is not None:
             entry["vbeta"] = {"transitions": vb_ck.tolist(), **_curve(ev.rmsve_vbeta[0], ok, "rmsve"),
                               "window": a.window,

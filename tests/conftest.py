@@ -57,15 +57,15 @@ def top_entries(root) -> set:
 
 @pytest.fixture(scope="session", autouse=True)
 def the_checkout_stays_clean():
-    """Fail the session if its tests left new files in the checkout (``new_files``)."""
-    before = new_files(ROOT)
-    listed = top_entries(ROOT) if before is None else None
+    """Fail the session if its tests left new files in the checkout (``new_files``) or new entries in
+    its root (``top_entries``: git does not list an empty folder such as a default ``runs/``)."""
+    before, listed = new_files(ROOT), top_entries(ROOT)
     yield
+    left = set(top_entries(ROOT) - listed)
     if before is not None:
-        left = sorted((new_files(ROOT) or set()) - before)
-    else:
-        left = sorted(top_entries(ROOT) - listed)
+        left |= (new_files(ROOT) or set()) - before
     if left:
+        left = sorted(left)
         pytest.fail(f"the tests left {len(left)} new file(s) in the checkout (run them in tmp_path): "
                     + ", ".join(left[:10]), pytrace=False)
 

@@ -7,6 +7,13 @@ import pytest
 from experiments import cartpole
 
 
+@pytest.fixture(autouse=True)
+def _in_tmp_path(tmp_path, monkeypatch):
+    """Run in tmp_path: a command line without --out checks (and makes) its default runs/cartpole/
+    folder, which must not appear in the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 @pytest.mark.parametrize("argv, fragment", [
     (["--features", "rbf"], "invalid choice: 'rbf'"),
     (["--order", "12"], "--order: order must be an integer in [1, 8]"),
@@ -169,3 +176,15 @@ def test_verdicts_read_better_worse_or_no_clear_difference():
         == "RVF vs TD(0): -0.016 +- 0.000, better"
     assert verdict("A", "B", {"mean": 0.01, "stderr": 0.004, "samples": 9}) == "A vs B: +0.010 +- 0.004, worse"
     assert verdict("A", "B", {"mean": -0.01, "stderr": 0.006, "samples": 9}).endswith("no clear difference")
+
+
+def test_a_spec_that_fixes_the_bootstrap_is_recorded_with_the_bootstrap_it_ran_with(tmp_path):
+    out = tmp_path / "run"
+    code = cartpole.main(["--out", str(out), "--samples", "2", "--transitions", "100", "--gt-states", "20",
+                          "--rollouts", "10", "--eval-every", "50", "--vbeta-every", "50", "--features", "fourier",
+                          "--order", "1", "--no-search", "--methods", "rtd,rtd:bootstrap=vbeta",
+                          "--rtd-bootstrap", "v"])
+    assert code == 0
+    r = json.loads((out / "results.json").read_text())
+    assert r["methods"]["rtd"]["bootstrap"] == "v"
+    assert r["methods"]["rtd:bootstrap=vbeta"]["bootstrap"] == "vbeta"

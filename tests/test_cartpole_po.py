@@ -6,6 +6,13 @@ import pytest
 from experiments import cartpole_po
 
 
+@pytest.fixture(autouse=True)
+def _in_tmp_path(tmp_path, monkeypatch):
+    """Run in tmp_path: a command line without --out checks (and makes) its default runs/cartpole_po/ folder,
+    which must not appear in the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 @pytest.mark.parametrize("argv, fragment", [
     (["--noises", "0"], "--noises must all be > 0 (the noise-free case is always run), got [0.0]"),
     (["--noises", "0.1,-1"], "--noises must all be > 0"),

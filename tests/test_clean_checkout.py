@@ -2,7 +2,6 @@
 compares sees a new file, ignored or not, and leaves the tools' caches aside; and MuJoCo's log, the
 file the suite used to leave behind, goes to the working folder, so the tests that compile such a
 model run in a temporary one."""
-import os
 import shutil
 import subprocess
 
@@ -35,9 +34,13 @@ def test_mujoco_writes_its_log_into_the_working_folder(tmp_path, monkeypatch):
     from rvf_tabular.deep.envs import make_env
 
     monkeypatch.chdir(tmp_path)
-    had = (ROOT / "MUJOCO_LOG.TXT").exists()
+    before = _state(ROOT / "MUJOCO_LOG.TXT")
     make_env("HalfCheetah-v4").close()
     if not (tmp_path / "MUJOCO_LOG.TXT").exists():
         pytest.skip("this MuJoCo compiles HalfCheetah's model without a warning")
-    assert (ROOT / "MUJOCO_LOG.TXT").exists() == had
-    assert os.getcwd() == str(tmp_path)
+    assert _state(ROOT / "MUJOCO_LOG.TXT") == before          # not created, not appended to
+
+
+def _state(path):
+    """(size, modification time) of a file, None if it does not exist."""
+    return (path.stat().st_size, path.stat().st_mtime_ns) if path.exists() else None

@@ -104,15 +104,15 @@ def test_the_environment_diff_names_versions_cpu_simd_and_blas():
     here = {"versions": {"numpy": "2.4.6", "mujoco": "4.1.0"}, "machine": _machine(), "git_commit": "b" * 40}
     assert R.environment_differences({"versions": dict(here["versions"]), "machine": _machine()}, here) == []
     old = {"versions": {"numpy": "2.4.6", "mujoco": "4.0.1"}, "git_commit": "a" * 40,
-           "machine": _machine(cpu="Some Other CPU", python="3.10.1", simd__dispatched=["X86_V4"],
-                               simd__cpu_features=["SSE", "NO_SUCH_FEATURE"], blas__core="SkylakeX")}
+           "machine": _machine(cpu="Some Other CPU", python="3.10.1", simd__dispatched=["NO_SUCH_TARGET"],
+                               simd__cpu_features=["SSE", "NO_SUCH_FEATURE"], blas__core="NO_SUCH_CORE")}
     diffs = R.environment_differences(old, here)
     assert "mujoco 4.0.1 -> 4.1.0" in diffs and not any(d.startswith("numpy") for d in diffs)
     cur = here["machine"]
     assert f"CPU Some Other CPU -> {cur['cpu']}" in diffs and f"python 3.10.1 -> {cur['python']}" in diffs
-    assert any(d.startswith("NumPy SIMD dispatched [X86_V4] -> ") for d in diffs)
+    assert any(d.startswith("NumPy SIMD dispatched [NO_SUCH_TARGET] -> ") for d in diffs)
     assert any(d.startswith("CPU features ") and "now without NO_SUCH_FEATURE" in d for d in diffs)
-    assert f"BLAS core SkylakeX -> {cur['blas']['core']}" in diffs
+    assert f"BLAS core NO_SUCH_CORE -> {cur['blas']['core']}" in diffs
     line = R.environment_line("RUN", old, here)
     assert line.startswith("RUN: recorded at commit aaaaaaa, retrained at bbbbbbb; environment differs: ")
     assert R.environment_line("RUN", {**old, "versions": here["versions"], "machine": cur, "git_commit": "b" * 40},

@@ -127,3 +127,18 @@ def test_the_list_flags_take_one_comma_separated_word():
     assert (defaults.envs, defaults.algos, defaults.noises) == (["Hopper-v4"], ["ppo", "rppo"], [0.0, 0.1])
     usage = sweep.build_parser().format_usage()
     assert "[--envs ENVS]" in usage and "[--noises SIGMAS]" in usage and "..." not in usage
+
+
+def test_a_checkpoint_without_the_training_state_is_set_aside_not_resumed(tmp_path):
+    """The sweep's test of a checkpoint is the resume's own (``resume.checkpoint_problem``): a file that
+    loads but lacks an entry every training state has is not resumable."""
+    import numpy as np
+
+    from rvf_tabular.deep.checkpoint import save_checkpoint
+    from rvf_tabular.deep.sweep import checkpoint_usable
+
+    path = tmp_path / "checkpoint.npz"
+    save_checkpoint(str(path), {"version": 1}, {"params": np.zeros(2)})
+    said = []
+    assert checkpoint_usable(path, said.append) is False
+    assert not path.exists() and len(said) == 1 and "entry 'signature' is missing" in said[0]

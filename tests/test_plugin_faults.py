@@ -182,11 +182,6 @@ def _cli(module, *argv):
                           text=True, timeout=600)
 
 
-def _one_line(module) -> bool:
-    """Whether the experiment turns a learner's error into one line (``toolkit.cli.one_line_errors``)."""
-    return hasattr(importlib.import_module(f"experiments.{module}").main, "__wrapped__")
-
-
 @pytest.mark.parametrize("module, name", [(m, n) for m in ARGS for n in
                                            (STEP_FAULTS if m.startswith("cartpole") else list(FAULTS))])
 def test_every_experiment_names_a_faulty_plugin_in_one_line_and_exits_1(module, name, tmp_path):
@@ -194,16 +189,13 @@ def test_every_experiment_names_a_faulty_plugin_in_one_line_and_exits_1(module, 
     assert proc.returncode == 1, proc.stderr[-3000:]
     line = proc.stderr.strip().splitlines()[-1]
     expected = rf"learner '{name}' \(registered by tests/plugins/faulty.py\): " + FAULTS[name]
-    if _one_line(module):
-        assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
-        assert line.startswith(f"python -m experiments.{module}: error: learner '{name}'"), line
-        assert line.endswith("(--debug shows the traceback)")
-    else:                          # without one_line_errors on its main: the traceback ends with the same line
-        assert line.startswith("rvf_tabular.learners.registry.LearnerError: ")
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert line.startswith(f"python -m experiments.{module}: error: learner '{name}'"), line
+    assert line.endswith("(--debug shows the traceback)")
     assert re.search(expected, line), line
 
 
-@pytest.mark.parametrize("module", [m for m in ARGS if _one_line(m)])
+@pytest.mark.parametrize("module", list(ARGS))
 def test_debug_shows_the_traceback(module, tmp_path):
     proc = _cli(module, "--plugin", FAULTY, *_methods(module, "step_raises"), *ARGS[module], "--debug",
                 "--out", str(tmp_path / "o"))

@@ -27,7 +27,7 @@ from .checkpoint import (CHECKPOINT_VERSION, CheckpointError, CheckpointMismatch
                          load_checkpoint, save_checkpoint, split_arrays)
 
 __all__ = ["TrainingRun", "save_training_state", "restore_training_state", "write_progress", "set_aside",
-           "set_aside_if_damaged", "RunLock", "RunLocked", "RUN_FOLDER_FILES", "CheckpointError", "CheckpointMismatch"]
+           "checkpoint_problem", "set_aside_if_damaged", "RunLock", "RunLocked", "RUN_FOLDER_FILES", "CheckpointError", "CheckpointMismatch"]
 
 
 def _opt_state(opt) -> tuple[dict, dict]:
@@ -116,13 +116,18 @@ def set_aside_if_damaged(path) -> Optional[Path]:
     return the new path; an intact checkpoint (or none) stays where it is, for the new run to
     replace, and None is returned."""
     path = Path(path)
-    if not os.path.lexists(path):
-        return None
+    return set_aside(path) if os.path.lexists(path) and checkpoint_problem(path) else None
+
+
+def checkpoint_problem(path) -> Optional[str]:
+    """Why the checkpoint PATH cannot resume a run (``load_checkpoint``'s CheckpointError, or an entry
+    every training state has is missing), in one line; None if it can."""
     try:
         meta, _ = load_checkpoint(str(path))
-    except CheckpointError:
-        return set_aside(path)
-    return set_aside(path) if any(k not in meta for k in _ENTRIES) else None
+    except CheckpointError as e:
+        return str(e)
+    missing = [k for k in _ENTRIES if k not in meta]
+    return f"checkpoint {path} cannot be read (entry {missing[0]!r} is missing)" if missing else None
 
 
 def _csv_bytes(header: list, rows: list) -> bytes:

@@ -30,10 +30,9 @@ from pathlib import Path
 
 from ..core.errors import DivergenceError
 from . import algos, runs
-from .checkpoint import CheckpointError, load_checkpoint
 from .common import ProtocolError
 from .envs import EnvFault
-from .resume import set_aside
+from .resume import checkpoint_problem, set_aside
 
 __all__ = ["run_name", "critic_kwargs", "run_argv", "train_spec", "checkpoint_usable", "CheckpointShipper",
            "execute_run", "run_finished", "SHIP_EVERY_S"]
@@ -89,15 +88,14 @@ def train_spec(spec: dict, out: str, resume: bool, record_out: str | None = None
 
 
 def checkpoint_usable(path: Path, log) -> bool:
-    """True if ``path`` is a readable checkpoint; a damaged one is set aside (and logged)."""
+    """True if ``path`` is a checkpoint a run can resume from (``resume.checkpoint_problem``); a
+    damaged one is set aside (and logged)."""
     if not path.exists():
         return False
-    try:
-        load_checkpoint(str(path))
-        return True
-    except CheckpointError as e:
-        log(f"[sweep] {e}; starting that run over (damaged file kept as {set_aside(path)})")
-        return False
+    why = checkpoint_problem(path)
+    if why:
+        log(f"[sweep] {why}; starting that run over (damaged file kept as {set_aside(path)})")
+    return not why
 
 
 class CheckpointShipper:

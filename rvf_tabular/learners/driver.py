@@ -118,16 +118,21 @@ def takes_steps(learner: Learner, stream: TransitionStream, hyper: dict) -> bool
     return pick_kernel(learner, inp)[0] is None
 
 
+def _check_given(learner, given: dict) -> None:
+    """The settings a caller gives are the learner's and within what it allows (one line otherwise)."""
+    unknown = sorted(set(given) - set(learner.defaults))
+    if unknown:
+        raise ValueError(f"method {learner.name!r} does not take {unknown}; it takes {sorted(learner.defaults)}")
+    check_settings(learner.name, learner.allowed, given)
+
+
 def _input(learner, data, features, w0, gamma, checkpoints, rows, on_divergence, check_every, probe, mdp, seed,
            row_seeds, evaluation, given) -> LearnerInput:
     """The checked ``LearnerInput`` of ``run``."""
     check_policy(on_divergence)
     if not isinstance(data, (Episodes, TransitionStream)):
         raise TypeError(f"data must be an Episodes batch or a TransitionStream, got {type(data).__name__}")
-    unknown = sorted(set(given) - set(learner.defaults))
-    if unknown:
-        raise ValueError(f"method {learner.name!r} does not take {unknown}; it takes {sorted(learner.defaults)}")
-    check_settings(learner.name, learner.allowed, given)
+    _check_given(learner, given)
     if isinstance(data, Episodes):
         features = check_features("phi", features, data.n_states)
     gamma = (data.gamma if isinstance(data, TransitionStream) else None) if gamma is None else gamma
@@ -488,6 +493,8 @@ def run_stacked(parts, stream: TransitionStream, features=None, *, gamma: float 
     if plain:
         traced = [n for n in LEARNERS if LEARNERS[n].trace is not None]
         raise ValueError(f"run_stacked takes linear-trace learners ({','.join(traced)}), got {plain[0]!r}")
+    for lr, (_, h, _) in zip(learners, parts):
+        _check_given(lr, h)
     sizes = [n for _, _, n in parts]
     rows = _rows(rows, stream.shape[0])
     n_rows = stream.shape[0] if rows is None else rows.size

@@ -23,7 +23,7 @@ import numpy as np
 from .core.errors import DIVERGENCE_FACTOR, current_bound, divergence_bound, value_bound
 from .core.checks import PER_STATE_UPPER, check_features, state_table
 from .learners import LearnerOutput, get_learner, parse_method, run, run_stacked
-from .learners.driver import takes_steps
+from .learners.driver import check_rows, takes_steps
 from .processes.mdp import TabularMDP
 from .processes.tasks import NoisyTask, sample_feature_streams
 from .processes.sampling import (Episodes, Paths, TransitionStream, as_paths, check_paths, evaluation_stream,
@@ -220,24 +220,28 @@ def evaluate(mdp, method: str, *, episodes: int | None = None, seeds: int = 1, s
                             out.diverged_at, out.extras, paths, unvisited)
 
 
-def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, on_divergence: str = "mark"):
+def run_task(task, method: str, streams: TransitionStream, hyper: dict, *, rows=None, on_divergence: str = "mark"):
     """Run ``method`` on streams of ``task`` (a ``NoisyTask``) with ``hyper`` (scalars or ``(B,)``
     arrays; per-state parameters ``(B, 1)`` for one constant per row), the task's per-state parameters
     (``Learner.task_params``; a string value names one, ``NoisyTask.parameter``) and the task's
-    divergence bound. Returns ``(LearnerOutput, error (B, E + 1))``: the task's error before and after
-    each episode (the GRU's: of its mean prediction along evaluation episodes, ``gru.gru_stream``)."""
+    divergence bound. ``rows``: the stream row of each of the ``B`` learner rows (None: one per
+    stream row), read in place (``learners.run``): the numbers of ``streams.select(rows)``, learner
+    row ``b`` scored on evaluation stream ``b`` (the GRU's). Returns ``(LearnerOutput, error (B, E +
+    1))``: the task's error before and after each episode (the GRU's: of its mean prediction along
+    evaluation episodes, ``gru.gru_stream``)."""
     if not isinstance(streams, TransitionStream):
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
+    rows = check_rows(rows, streams.shape[0])
+    B = streams.shape[0] if rows is None else rows.size
     name, fixed = parse_method(method)
     learner = get_learner(name)
     kw = _task_kwargs(task, learner, fixed, hyper)
 
-    def evaluation():   # for a learner scored on evaluation episodes of its own (the GRU)
-        return dict(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=streams.shape[0],
-                                                        episodes=GRU_EVAL_EPISODES),
+    def evaluation():   # for a learner scored on evaluation episodes of its own (the GRU): one per learner row
+        return dict(eval_streams=sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=B, episodes=GRU_EVAL_EPISODES),
                     observed=task.observed, v_true=task.true_values())
     with divergence_bound(task.divergence_bound):
-        out = run(name, streams, on_divergence=on_divergence, evaluation=evaluation, **kw)
+        out = run(name, streams, rows=rows, on_divergence=on_divergence, evaluation=evaluation, **kw)
     err = out.extras["observed_error"] if "observed_error" in out.extras else task.error(out.weights)
     return out, err
 
@@ -255,13 +259,16 @@ def _task_kwargs(task, learner, fixed: dict, hyper: dict) -> dict:
     return kw
 
 
-def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool = False):
+def run_task_batch(items, method, *, rows=None, on_divergence: str = "mark", records: bool = False):
     """``run_task`` for several ``(task, streams, hyper)`` items in one lock-step batch.
 
-    ``method``: one method spec for every item, or a list of one spec per item. Items of one method
+    ``method``: one method spec for every item, or a list of one spec per item. ``rows``: the stream
+    row of each learner row, the same for every item (``run_task``'s; a grid of settings on shared
+    streams), or None. Items of one method
     on tasks of different sizes (a chain at several lengths) with the same feature count, number of
     episodes and divergence bound are stacked (states renumbered so that every item's terminal state
-    is the largest one's, per-state parameters padded with zeros, streams padded at the end); items
+    is the largest one's, per-state parameters padded with zeros, streams padded at the end; each
+    item's streams once, however many learner rows read them); items
     of different linear-trace methods (PTD, ETD(lambda), TD(lambda) with a state-dependent lambda:
     ``Learner.trace``) share that batch too (``learners.run_stacked``). Rows are independent, so every
     item's numbers are those of ``run_task`` on it alone. Returns the list of ``(LearnerOutput,
@@ -278,6 +285,8 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
     kws = [_task_kwargs(t, lr, fixed, h) for (t, _, h), lr, (_, fixed) in zip(items, learners, parsed)]
     tasks = [t for t, _, _ in items]
     streams = [s for _, s, _ in items]
+    item_rows = [check_rows(rows, s.shape[0]) for s in streams]
+    sizes = [s.shape[0] if r is None else r.size for s, r in zip(streams, item_rows)]   # learner rows per item
     groups: dict = {}   # method spec -> item indices, in order of first appearance
     for i, m in enumerate(methods):
         groups.setdefault(m, []).append(i)
@@ -288,12 +297,13 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
     if len(groups) > 1 and not (stackable and all(lr.trace is not None for lr in learners)):
         res = [None] * len(items)
         for m, idx in groups.items():
-            for i, r in zip(idx, run_task_batch([items[i] for i in idx], m, on_divergence=on_divergence,
+            for i, r in zip(idx, run_task_batch([items[i] for i in idx], m, rows=rows, on_divergence=on_divergence,
                                                 records=records)):
                 res[i] = r
         return res
     if len(items) == 1 or not stackable:
-        res = [run_task(t, m, s, h, on_divergence=on_divergence) for (t, s, h), m in zip(items, methods)]
+        res = [run_task(t, m, s, h, rows=r, on_divergence=on_divergence)
+               for (t, s, h), m, r in zip(items, methods, item_rows)]
         return res if records else [_without_records(r, lr) for r, lr in zip(res, learners)]
     # one part per learner where its specs' per-batch settings agree (ETD's two interests), else per spec
     by_name: dict = {}
@@ -306,31 +316,39 @@ def run_task_batch(items, method, *, on_divergence: str = "mark", records: bool 
             else idxs
     order = [i for idx in part_idx for i in idx]
     N = max(t.n_states for t in tasks)
-    K = max(s.shape[1] for s in streams)
-    unique = list({id(streams[i]): streams[i] for i in order}.values())   # items sharing streams share rows
-    first = np.cumsum([0] + [u.shape[0] for u in unique])
-    at = {id(u): int(f) for u, f in zip(unique, first)}
-    rows = np.concatenate([at[id(streams[i])] + np.arange(streams[i].shape[0]) for i in order])
-    merged = _stack_streams(unique, N, K)
+    merged, merged_rows = _merged_data(streams, item_rows, order, N, max(s.shape[1] for s in streams))
     parts = [(parsed[idx[0]][0], _merged_kw(learners[idx[0]], [kws[i] for i in idx], [tasks[i] for i in idx],
-                                            [streams[i].shape[0] for i in idx], N),
-              sum(streams[i].shape[0] for i in idx)) for idx in part_idx]
+                                            [sizes[i] for i in idx], N),
+              sum(sizes[i] for i in idx)) for idx in part_idx]
     with divergence_bound(tasks[0].divergence_bound):
         if len(parts) == 1:
-            out = run(parts[0][0], merged, rows=rows, on_divergence=on_divergence, **parts[0][1])
+            out = run(parts[0][0], merged, rows=merged_rows, on_divergence=on_divergence, **parts[0][1])
         else:
-            out = run_stacked(parts, merged, rows=rows, records=records, on_divergence=on_divergence)
+            out = run_stacked(parts, merged, rows=merged_rows, records=records, on_divergence=on_divergence)
     res, lo = [None] * len(items), 0
     for i in order:
         t, s, lr = tasks[i], streams[i], learners[i]
-        sl = slice(lo, lo + s.shape[0])
-        lo += s.shape[0]
+        sl = slice(lo, lo + sizes[i])
+        lo += sizes[i]
         keep = out.extras if len(parts) == 1 else \
             {k: v for k, v in out.extras.items() if k in getattr(lr.trace, "records", ())}
         extras = {k: (v[sl, : s.shape[1]] if v.ndim == 2 else v[sl]) for k, v in keep.items()}
         o = LearnerOutput(out.weights[sl], out.diverged_at[sl], extras)
         res[i] = (o, t.error(o.weights))
     return res if records else [_without_records(r, lr) for r, lr in zip(res, learners)]
+
+
+def _merged_data(streams, item_rows, order, N: int, K: int):
+    """``(merged, rows)``: the streams of the items in ``order`` as one batch (``_stack_streams``), each
+    streams object once (items sharing streams share its rows), and the merged row of each learner
+    row, item after item: its ``item_rows`` (None: each row of its streams once) offset by where its
+    streams lie in ``merged``."""
+    unique = list({id(streams[i]): streams[i] for i in order}.values())
+    first = np.cumsum([0] + [u.shape[0] for u in unique])
+    at = {id(u): int(f) for u, f in zip(unique, first)}
+    rows = np.concatenate([at[id(streams[i])] + (np.arange(streams[i].shape[0]) if item_rows[i] is None
+                                                 else item_rows[i]) for i in order])
+    return _stack_streams(unique, N, K), rows
 
 
 def _without_records(result, learner):

@@ -37,7 +37,7 @@ from .settings import check_settings
 from .specs import parse_method
 from .traces import stacked_trace
 
-__all__ = ["run", "run_stacked", "pick_kernel", "takes_steps", "step_hyper", "drive_steps", "RATE_UPPER"]
+__all__ = ["run", "run_stacked", "pick_kernel", "takes_steps", "step_hyper", "drive_steps", "check_rows", "RATE_UPPER"]
 
 RATE_UPPER = {"lam": 1.0}   # upper bounds of per-row rates (alpha, alpha_beta: >= 0)
 #: the step keywords of off-policy data: the importance ratio, and the second sample of double sampling
@@ -146,7 +146,7 @@ def _input(learner, data, features, w0, gamma, checkpoints, rows, on_divergence,
     if gamma is None:
         raise ValueError(f"method {learner.name!r} needs gamma= (or mdp=, or a stream that records it)")
     n = data.shape[0]
-    rows = _rows(rows, n)
+    rows = check_rows(rows, n)
     T = data.shape[1] if isinstance(data, TransitionStream) else None
     if checkpoints is not None:
         if T is None:
@@ -160,7 +160,9 @@ def _input(learner, data, features, w0, gamma, checkpoints, rows, on_divergence,
                         probe, mdp, int(seed), None if row_seeds is None else np.asarray(row_seeds), evaluation)
 
 
-def _rows(rows, n):
+def check_rows(rows, n: int):
+    """``rows`` (the data row of each learner row) checked against ``n`` data rows: a non-empty 1-d
+    integer array in ``[0, n)`` as int64, or None for None or ``0 .. n - 1`` (every row once, in order)."""
     if rows is None:
         return None
     rows = np.asarray(rows)
@@ -573,7 +575,7 @@ def run_stacked(parts, stream: TransitionStream, features=None, *, gamma: float 
     for lr, (_, h, _) in zip(learners, parts):
         _check_given(lr, h)
     sizes = [n for _, _, n in parts]
-    rows = _rows(rows, stream.shape[0])
+    rows = check_rows(rows, stream.shape[0])
     n_rows = stream.shape[0] if rows is None else rows.size
     if any(isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 for n in sizes) \
             or sum(sizes) != n_rows:

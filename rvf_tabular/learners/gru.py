@@ -508,7 +508,7 @@ def gru(episodes: Episodes, phi=None, w0=0.0, *, alpha, lam, hidden=10, loss="me
 
 # ---- the GRU on streams of per-visit features (tasks with noisy observations) ------------------------
 def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eval_streams=None, observed=None,
-               v_true=None, on_divergence="raise") -> LearnerOutput:
+               v_true=None, on_divergence="raise", rows=None) -> LearnerOutput:
     """The RVF paper's GRU baseline on streams of per-visit features: the GRU reads the feature vector seen at each
     step (``gru.gru_forward`` with feature inputs) and, after each episode, takes one SGD step on
     ``1/2 mean_t (G^lambda_t - v_t)^2`` with lambda-returns from its own predictions (``gru.gru``).
@@ -520,15 +520,16 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
     each state in the evaluation episodes (states no evaluation episode visits are left out and
     counted in ``extras["unvisited"]``), before training and after each episode. Divergence: the one
     rule (``rvf_tabular.core.errors``) over every parameter, with the bound in effect. The loss is the
-    mean over an episode's steps.
+    mean over an episode's steps. ``rows``: the stream row of each of the ``B`` rows (None: every row
+    once), read in place (``sampling.episodes_of``): ``gru_stream(streams.select(rows))``'s numbers, row
+    ``b`` initialised as row ``b`` and scored on evaluation row ``b``.
     """
     if not isinstance(streams, TransitionStream):
         raise TypeError(f"streams must be a TransitionStream, got {type(streams).__name__}")
-    B = streams.shape[0]
+    X, R, D, M, _, lengths = episodes_of(streams, rows)
+    B, E = lengths.shape
     alpha = check_rate("alpha", alpha, B)
     lam = check_rate("lam", lam, B, upper=1.0)
-    X, R, D, M, _, lengths = episodes_of(streams)
-    E = streams.n_episodes
     params = gru_init(_init_streams(init_seed, np.arange(B)), streams.n_features, hidden)
     err_curve = unvisited = None
     if eval_streams is not None:
@@ -594,14 +595,16 @@ def _run(inp) -> LearnerOutput:
     ``gru_stream`` on a stream (with the task's evaluation episodes, if any)."""
     h = inp.hyper
     if inp.episodes is not None:
+        inp = inp.selected()                           # an Episodes batch: each learner row's own
         return gru(inp.episodes, inp.features, inp.w0, alpha=h["alpha"], lam=h["lam"], hidden=h["hidden"],
                    loss=h["loss"], init_seed=inp.seed, init_rows=inp.seeds_of_rows(), probe=inp.probe, mdp=inp.mdp,
                    on_divergence=inp.on_divergence)
     stream = per_visit(inp.stream, inp.features)
     evaluation = inp.evaluation() if inp.evaluation is not None else {}
     return gru_stream(stream, alpha=h["alpha"], lam=h["lam"], hidden=h["hidden"], init_seed=inp.seed,
-                      on_divergence=inp.on_divergence, **evaluation)
+                      on_divergence=inp.on_divergence, rows=inp.rows, **evaluation)
 
 
-#: the GRU's one way to run: backpropagation through each episode (it has no step form)
-GRU_KERNEL = Kernel("backpropagation through episodes", _accepts, _run)
+#: the GRU's one way to run: backpropagation through each episode (it has no step form); shared rows
+#: of a stream are read in place
+GRU_KERNEL = Kernel("backpropagation through episodes", _accepts, _run, rows=True)

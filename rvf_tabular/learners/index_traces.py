@@ -213,10 +213,13 @@ def _columns_of(inp):
 
 def trace_index_kernel(rule, per_state) -> Kernel:
     """The one-hot index kernel of the linear-trace learner with trace rule ``rule`` (``traces``) and
-    per-state parameters ``per_state`` (tables ``(B, n_states + 1)``, as the step path gets them)."""
+    per-state parameters ``per_state`` (tables ``(B, n_states + 1)``, as the step path gets them). It
+    reads shared rows (``inp.rows``) by their state indices: the features are never gathered, and the
+    columns are those of the data (``visit_columns``, kept per stream)."""
     def run(inp) -> LearnerOutput:
-        stream, B = inp.stream, inp.n_rows
-        F = inp.features.shape[1] if inp.features is not None else stream.x.shape[2]
+        cols, B = _columns_of(inp), inp.n_rows
+        F = inp.features.shape[1] if inp.features is not None else inp.stream.x.shape[2]
+        stream = inp.stream if inp.rows is None else inp.stream.select(inp.rows, features=False)
         hyper = dict(inp.hyper, alpha=check_rate("alpha", inp.hyper["alpha"], B))
         for k in per_state:
             if hyper.get(k) is not None:
@@ -224,9 +227,9 @@ def trace_index_kernel(rule, per_state) -> Kernel:
         coefficients, alpha, kept = stacked_coefficients([(rule, hyper, B)], B, inp.gamma, stream.states,
                                                          stream.starts, stream.valid, records=True)
         w, W = initial_weights(inp.w0, B, stream.n_episodes, F)
-        out = trace_index(inp.method, stream, _columns_of(inp), coefficients, alpha, w, W, inp.gamma,
+        out = trace_index(inp.method, stream, cols, coefficients, alpha, w, W, inp.gamma,
                           inp.on_divergence, inp.check_every)
         for k, v in kept.items():        # the rule's records, as the driver keeps them: 0 on padding
             out.extras[k] = np.where(stream.valid, v.T, 0.0)
         return out
-    return Kernel("one-hot index", _accepts, run)
+    return Kernel("one-hot index", _accepts, run, rows=True)

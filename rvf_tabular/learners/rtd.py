@@ -680,23 +680,25 @@ def _feature_table(name, table, n):
 
 
 # ---- RTD on streams of per-visit features, whole episodes at a time (forward view, exact gradient) -------
-def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) -> LearnerOutput:
+def rtd_stream(stream, *, rows=None, on_divergence="raise", beta_features=None, **options) -> LearnerOutput:
     """RTD / O-RTD over a ``sampling.TransitionStream`` of per-visit features, one episode at a time, so
     every option of ``RTDConfig`` applies: ``view="offline"`` (the forward view: lambda-return targets
     from the episode's starting parameters) and ``grad="exact"`` included (``_episode``, as ``rtd``).
 
     ``beta_features``: None (beta learned on the value's features at each visit), an
     ``(n_states + 1, F_beta)`` table indexed by state; ``beta``: a fixed emphasis per state (scalar or
-    ``(n_states,)``, O-RTD). Returns ``LearnerOutput(weights (B, E + 1, F), diverged_at, extras)``
-    with ``omega (B, E + 1, F_beta)`` (learned beta) and ``beta (B, K)``: the emphasis of each step
-    with the parameters of its episode's start (1 at a start, 0 on padding).
+    ``(n_states,)``, O-RTD). ``rows``: the stream row of each of the ``B`` rows (None: every row once),
+    whose features are read in place: ``rtd_stream(stream.select(rows))``'s numbers. Returns
+    ``LearnerOutput(weights (B, E + 1, F), diverged_at, extras)`` with ``omega (B, E + 1, F_beta)``
+    (learned beta) and ``beta (B, K)``: the emphasis of each step with the parameters of its
+    episode's start (1 at a start, 0 on padding).
     """
     options = {k: v for k, v in options.items() if k in CONFIG_FIELDS or k == "w0"}
     w0 = options.pop("w0", 0.0)
     if stream.gamma is not None:
         options.setdefault("gamma", stream.gamma)
     cfg = RTDConfig(**options)
-    src, lengths = episode_slots(stream)
+    src, lengths = episode_slots(stream, rows)
     (B, E, T), F = src.shape, stream.n_features
     n = stream.n_states
     cfg = cfg.for_batch(B)
@@ -722,7 +724,7 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
     with np.errstate(over="ignore", invalid="ignore"):
         for e in range(E):
             L = max(int(lengths[:, e].max()), 1)
-            X, Ob, R, D, M = episode_arrays(stream, src[:, e], L)
+            X, Ob, R, D, M = episode_arrays(stream, src[:, e], L, rows)
             XB = X if em.table is None else em.table[Ob]
             BT[:, e, :L] = np.where(np.arange(L) == 0, 1.0, em.of(omega, XB, Ob)[:, :L])
             th, om_ = _episode(theta, omega, X, XB, Ob, R, D, M & monitor.alive[:, None], L, cfg, em)
@@ -730,23 +732,27 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
             monitor.check(e, both, np.concatenate([W[:, e], Om[:, e]], axis=1), finite_only=om_.shape[1])
             theta, omega = both[:, :F], both[:, F:]
             W[:, e + 1], Om[:, e + 1] = theta, omega
-    K = stream.shape[1]
+    own = stream if rows is None else stream.select(rows, features=False)   # the rows' flags
+    K = own.shape[1]
     idx = np.broadcast_to(np.arange(K), (B, K))
-    pos = idx - np.maximum.accumulate(np.where(stream.starts, idx, 0), axis=1)
-    ep = np.maximum(stream.episode, 0)
-    beta = np.where(stream.valid, BT[np.arange(B)[:, None], ep, np.minimum(pos, T - 1)], 0.0)
+    pos = idx - np.maximum.accumulate(np.where(own.starts, idx, 0), axis=1)
+    ep = np.maximum(own.episode, 0)
+    beta = np.where(own.valid, BT[np.arange(B)[:, None], ep, np.minimum(pos, T - 1)], 0.0)
     extras = {"beta": beta}
     if cfg.learn_beta:
         extras["omega"] = Om
     return LearnerOutput(W, monitor.diverged_at, extras)
 
 
-def episode_slots(stream):
+def episode_slots(stream, rows=None):
     """Where each row's episodes lie in ``stream``: ``src (B, E, T)``, the stream position of step ``t`` of
     episode ``e`` (-1 on padding; ``sampling.episodes_of``'s layout without copying the features) and
-    ``lengths (B, E)``."""
+    ``lengths (B, E)``; with ``rows``, those of ``stream.select(rows)`` (row ``b`` lies in stream row
+    ``rows[b]``, at the same positions)."""
     if stream.x is None or stream.n_states is None:
         raise ValueError("rtd_stream needs a stream of per-visit features (stream.x) and state indices")
+    if rows is not None:
+        stream = stream.select(rows, features=False)
     B, K = stream.shape
     idx = np.broadcast_to(np.arange(K), (B, K))
     pos = idx - np.maximum.accumulate(np.where(stream.starts, idx, 0), axis=1)
@@ -759,13 +765,14 @@ def episode_slots(stream):
     return src, lengths
 
 
-def episode_arrays(stream, src_e, L):
+def episode_arrays(stream, src_e, L, rows=None):
     """One episode of every row from its slots ``src_e (B, T)`` (``episode_slots``): features ``X (B, L + 1, F)``
     and states ``Ob (B, L + 1)`` with the terminal state after the last step (zero features, ``n_states``),
-    rewards, discounts and mask ``(B, L)`` (0 / False on padding): ``episodes_of``'s numbers."""
+    rewards, discounts and mask ``(B, L)`` (0 / False on padding): ``episodes_of``'s numbers. ``rows``:
+    row ``b`` is read from stream row ``rows[b]`` (None: row ``b``)."""
     B = src_e.shape[0]
     k = np.concatenate([src_e[:, :L], np.full((B, 1), -1)], axis=1)
-    m, b = k >= 0, np.arange(B)[:, None]
+    m, b = k >= 0, (np.arange(B) if rows is None else np.asarray(rows, dtype=np.int64))[:, None]
     k = np.maximum(k, 0)
     f64 = lambda a: a.astype(np.float64, copy=False)  # noqa: E731
     X = f64(stream.x[b, k])                          # a new array: its padding is set to 0 in place
@@ -915,6 +922,7 @@ def _run(inp, learned: bool) -> LearnerOutput:
     """``rtd`` (``learned``) / ``ortd`` on an ``Episodes`` batch (every option, probes), ``rtd_stream`` on a stream."""
     h = {k: v for k, v in inp.hyper.items() if k in CONFIG_FIELDS}
     if inp.episodes is not None:
+        inp = inp.selected()                                    # an Episodes batch: each learner row's own
         kw = dict(gamma=inp.gamma, probe=inp.probe, mdp=inp.mdp, on_divergence=inp.on_divergence)
         if learned:
             return rtd(inp.episodes, inp.features, inp.w0, beta_features=inp.hyper.get("beta_features"), **kw,
@@ -923,15 +931,15 @@ def _run(inp, learned: bool) -> LearnerOutput:
     if not learned and h.get("beta") is None:
         ortd_steps(inp.hyper, 0, inp.gamma)                     # the one message for a missing beta
     stream = per_visit(inp.stream, inp.features)
-    return rtd_stream(stream, on_divergence=inp.on_divergence, beta_features=inp.hyper.get("beta_features"),
-                      w0=inp.w0, **{**h, "gamma": inp.gamma})
+    return rtd_stream(stream, rows=inp.rows, on_divergence=inp.on_divergence,
+                      beta_features=inp.hyper.get("beta_features"), w0=inp.w0, **{**h, "gamma": inp.gamma})
 
 
 def rtd_kernel(learned: bool) -> Kernel:
     """RTD's (``learned``) or O-RTD's whole-episode kernel: every option (the forward view, the exact
     gradient, the threshold, the reward-adjusted recursion), and on an ``Episodes`` batch the
-    predictions along probe paths."""
-    return Kernel("whole episodes", _accepts, lambda inp: _run(inp, learned))
+    predictions along probe paths. It reads shared rows (``inp.rows``) of a stream in place."""
+    return Kernel("whole episodes", _accepts, lambda inp: _run(inp, learned), rows=True)
 
 
 def window_values(out: LearnerOutput, X, valid):

@@ -192,16 +192,19 @@ class TransitionStream:
         """The largest number of episodes any row starts."""
         return int(self.starts.sum(axis=1).max()) if self.starts.size else 0
 
-    def select(self, rows) -> "TransitionStream":
-        """The streams of the given rows (e.g. ``np.tile(arange(S), H)``: S seeds for H settings)."""
+    def select(self, rows, *, features: bool = True) -> "TransitionStream":
+        """The streams of the given rows (e.g. ``np.tile(arange(S), H)``: S seeds for H settings).
+        ``features=False`` leaves the per-visit features out (``x``, ``x_next`` None): the rows' states,
+        flags, rewards and discounts, for a reader that gathers the features from this stream itself."""
         idx = np.atleast_1d(np.asarray(rows, dtype=np.int64))
         B = self.shape[0]
         if idx.size == 0 or idx.min() < -B or idx.max() >= B:
             raise ValueError(f"rows must be a non-empty list of rows in [0, {B}), got {np.asarray(rows).tolist()!r:.60}")
         take = lambda a: None if a is None else a[idx]  # noqa: E731
+        x, x_next = (take(self.x), take(self.x_next)) if features else (None, None)
         return TransitionStream._derived(take(self.states), take(self.next_states), take(self.rewards),
                                          take(self.terminated), take(self.starts), take(self.valid),
-                                         take(self.discounts), take(self.x), take(self.x_next), self.n_states,
+                                         take(self.discounts), x, x_next, self.n_states,
                                          self.gamma, take(self.rho), take(self.next_states2), take(self.rewards2),
                                          take(self.rho2), take(self.discounts2))
 
@@ -389,28 +392,31 @@ def check_stream(s: "TransitionStream") -> None:
                              f"state {n} (on valid transitions), got otherwise at {_first_bad_row(wrong)}")
 
 
-def episodes_of(streams):
+def episodes_of(streams, rows=None):
     """Each row's episodes as padded arrays: ``x (B, E, T, F)``, ``rewards``, ``discounts``, ``mask``
-    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``."""
-    B, K = streams.shape
-    E, F, n = streams.n_episodes, streams.n_features, streams.n_states
+    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``. ``rows``:
+    the stream row of each of the ``B`` rows (None: every row once), read in place: the arrays of
+    ``streams.select(rows)``, without copying its features first."""
+    F, n = streams.n_features, streams.n_states
     if streams.x is None or n is None:
         raise ValueError("episodes_of needs a stream of per-visit features (stream.x) and state indices")
+    s = streams if rows is None else streams.select(rows, features=False)
+    (B, K), E = s.shape, s.n_episodes
     idx = np.broadcast_to(np.arange(K), (B, K))
-    start = np.maximum.accumulate(np.where(streams.starts, idx, 0), axis=1)
+    start = np.maximum.accumulate(np.where(s.starts, idx, 0), axis=1)
     pos = idx - start
-    v = streams.valid
+    v = s.valid
     lengths = np.zeros((B, E), dtype=np.int64)
     b_idx = np.broadcast_to(np.arange(B)[:, None], (B, K))
-    np.add.at(lengths, (b_idx[v], streams.episode[v]), 1)
+    np.add.at(lengths, (b_idx[v], s.episode[v]), 1)
     T = max(int(lengths.max()), 1)
     x = np.zeros((B, E, T, F))
     rewards, discounts = np.zeros((B, E, T)), np.zeros((B, E, T))
     mask = np.zeros((B, E, T), dtype=bool)
     states = np.full((B, E, T), n, dtype=np.int64)
-    at = (b_idx[v], streams.episode[v], pos[v])
-    x[at], rewards[at], discounts[at], mask[at], states[at] = (streams.x[v], streams.rewards[v],
-                                                               streams.discounts[v], True, streams.states[v])
+    at = (b_idx[v], s.episode[v], pos[v])
+    xv = streams.x[v] if rows is None else streams.x[np.asarray(rows, dtype=np.int64)[b_idx[v]], idx[v]]
+    x[at], rewards[at], discounts[at], mask[at], states[at] = xv, s.rewards[v], s.discounts[v], True, s.states[v]
     return x, rewards, discounts, mask, states, lengths
 
 

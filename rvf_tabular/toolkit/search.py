@@ -76,19 +76,19 @@ def search_tasks(spec: str, tasks: dict, *, seed: int, seeds: int, episodes: int
     """Grid search of the method spec ``spec`` on tasks (``{key: NoisyTask}``, e.g. a chain at several
     lengths), on ``seeds`` seeds spawned from ``seed`` (keep it apart from the evaluation seed), over its
     grid (``Method.grid``, less the settings the spec fixes; or ``grid``). Each lock-step batch runs
-    over every task, setting and seed at once (``evaluate.run_task_batch``); the results are those of
-    a search on each task alone. Returns ``{key: {method, seed, seeds, criterion, best, settings}}``,
-    ``best`` the setting with the smallest mean area under the curve among those with no diverged seed."""
+    over every task, setting and seed at once (``evaluate.run_task_batch``, learner row ``p * seeds + i``
+    reading seed ``i``'s streams in place); the results are those of a search on each task alone.
+    Returns ``{key: {method, seed, seeds, criterion, best, settings}}``, ``best`` the setting with the
+    smallest mean area under the curve among those with no diverged seed."""
     m = method(spec)
     points = grid_points(m.grid() if grid is None else grid)
     streams = {k: sample_feature_streams(t, seed=seed, seeds=seeds, episodes=episodes) for k, t in tasks.items()}
     scores = {k: [None] * len(points) for k in tasks}
     for idx in lock_step_batches(m.learner, points):
         hyper = row_settings(m.learner, [points[i] for i in idx], seeds)
-        subs = {k: (st.select(np.tile(np.arange(seeds), len(idx))) if len(idx) > 1 else st)
-                for k, st in streams.items()}
-        items = [(tasks[k], subs[k], hyper) for k in tasks]
-        for k, (out, err) in zip(tasks, run_task_batch(items, spec, on_divergence="mark")):
+        rows = np.tile(np.arange(seeds), len(idx)) if len(idx) > 1 else None   # each point reads the seeds' streams
+        items = [(tasks[k], streams[k], hyper) for k in tasks]
+        for k, (out, err) in zip(tasks, run_task_batch(items, spec, rows=rows, on_divergence="mark")):
             err = err.reshape(len(idx), seeds, -1)
             div = out.diverged_at.reshape(len(idx), seeds)
             for j, i in enumerate(idx):

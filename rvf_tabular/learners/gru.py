@@ -31,6 +31,7 @@ from ..core.errors import DivergenceMonitor
 from ..core.returns import lambda_returns
 from ..core.checks import check_rate
 from ..processes.sampling import Episodes, TransitionStream, as_paths, check_paths, episodes_of, per_visit
+from .index_traces import visit_columns
 from .output import LearnerOutput
 from .registry import Kernel
 
@@ -60,9 +61,13 @@ _CHUNK_BYTES = 1 << 23  # per-step gradient terms held at once by the backward p
 
 
 def _stacked(params: dict) -> dict:
-    """The gates' parameters side by side: ``W (B, 3H, I)`` (z, r, n), ``U_zr (B, 2H, H)``, ``b_zr (B, 2H)``."""
-    return dict(W=np.concatenate([params["W_z"], params["W_r"], params["W_n"]], axis=1),
-                U_zr=np.concatenate([params["U_z"], params["U_r"]], axis=1),
+    """The gates' parameters side by side: ``W (B, 3H, I)`` (z, r, n), ``U_zr (B, 2H, H)``, ``b_zr (B, 2H)``;
+    and ``Wt (B, I + 1, 3H)``, the columns of ``W`` as rows (what an id reads), row ``I`` +0 (id ``I``:
+    the zero vector, whose ``einsum`` is +0, ``_input_block``)."""
+    W = np.concatenate([params["W_z"], params["W_r"], params["W_n"]], axis=1)
+    Wt = np.zeros((W.shape[0], W.shape[2] + 1, W.shape[1]))
+    Wt[:, :-1] = W.transpose(0, 2, 1)
+    return dict(W=W, Wt=Wt, U_zr=np.concatenate([params["U_z"], params["U_r"]], axis=1),
                 b_zr=np.concatenate([params["b_z"], params["b_r"]], axis=1), U_n=params["U_n"], b_n=params["b_n"],
                 w=params["w"], c=params["c"], H=params["b_z"].shape[1])
 
@@ -75,11 +80,14 @@ def _prefix(d: dict, m: int) -> dict:
 def _input_block(S: dict, obs: np.ndarray) -> np.ndarray:
     """``W x_t`` of the three gates for a block of steps: ``obs (B, N, T)`` ids or ``(B, N, T, I)``
     features -> ``(B, N, T, 3H)``. Each entry is the same sum over the input axis as a per-step, per-gate
-    ``einsum`` (it reduces over ``i`` only; ids select a column exactly)."""
+    ``einsum`` (it reduces over ``i`` only). Id ``c < I`` reads column ``c`` of ``W`` exactly, id ``I``
+    reads +0: the ``einsum`` of the one-hot ``1_c`` (of the zero vector), for finite ``W`` whose entries
+    are never -0.0 (``gru_stream`` says why its parameters are so)."""
     if obs.dtype.kind == "f":
         return np.einsum("bhi,bnti->bnth", S["W"], obs)
-    B = obs.shape[0]
-    return S["W"].transpose(0, 2, 1)[np.arange(B)[:, None, None], obs]
+    Wt = S["Wt"]
+    B, R = Wt.shape[:2]
+    return np.take(Wt.reshape(B * R, -1), obs + R * np.arange(B)[:, None, None], axis=0)
 
 
 def _sigmoid_into(x, out, e, mask) -> None:
@@ -357,12 +365,12 @@ def _sum_terms(flat, cache, da, g_values, running, off) -> None:
 def _id_input_grads(gW, da, obs, running) -> None:
     """Add each step's ``da`` into column ``obs`` of ``gW (B, 3H, I)``, from the last step to the first
     and within a step sequence by sequence (the rows running at that step): ``W x_t`` reads column
-    ``x_t`` exactly."""
+    ``x_t`` exactly. Id ``I`` (the zero vector) reads no column and adds nothing."""
     T, B, N = da.shape[:3]
     rev = slice(None, None, -1)
     rows = np.broadcast_to(np.arange(B), (T, N, B))
-    live = rows < running[:, None, None]
     cols = obs.transpose(2, 1, 0)
+    live = (rows < running[:, None, None]) & (cols < gW.shape[2])
     vals = da.reshape(T, B, N, -1).transpose(0, 2, 1, 3)
     np.add.at(gW.transpose(0, 2, 1), (rows[rev][live[rev]], cols[rev][live[rev]]), vals[rev][live[rev]])
 
@@ -527,7 +535,7 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
     B = streams.shape[0]
     alpha = check_rate("alpha", alpha, B)
     lam = check_rate("lam", lam, B, upper=1.0)
-    X, R, D, M, _, lengths = episodes_of(streams)
+    X, R, D, M, _, lengths = _episodes(streams, streams.n_features)
     E = streams.n_episodes
     params = gru_init(_init_streams(init_seed, np.arange(B)), streams.n_features, hidden)
     err_curve = unvisited = None
@@ -536,7 +544,7 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
             raise ValueError(f"eval_streams must have {B} rows (one per row of streams), got {eval_streams.shape[0]}")
         obs_idx = np.asarray(observed, dtype=np.int64)
         v_obs = np.asarray(v_true, dtype=np.float64)[obs_idx]
-        Xe, _, _, Me, Se, Le = episodes_of(eval_streams)
+        Xe, _, _, Me, Se, Le = _episodes(eval_streams, streams.n_features)
         visit = (Se[..., None] == obs_idx) & Me[..., None]                 # (B, Ne, Te, n_obs)
         counts = visit.sum(axis=(1, 2))
         unvisited = (counts == 0).sum(axis=1)
@@ -577,6 +585,38 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
     if err_curve is not None:
         extras.update(observed_error=err_curve, unvisited=unvisited, state_predictions=state_pred)
     return LearnerOutput(W, monitor.diverged_at, extras)
+
+
+def _episodes(stream, n_in: int):
+    """``sampling.episodes_of(stream)`` as ``gru_stream`` reads it: if the per-visit features are one-hot
+    of the state (``index_traces.visit_columns``), ids ``(B, E, T)`` in place of the features ``(B, E, T,
+    F)`` (each step's column; ``F`` on padding, the zero vector) and no float layout. ``n_in``: the
+    number of features the GRU reads.
+
+    Every float is that of the features: the values, the error curve, the parameters, ``diverged_at``.
+    (1) The forward passes read finite parameters, never -0.0: ``gru_init``'s ``-k + 2k u`` is not
+    -0.0 (in round-to-nearest a sum is -0.0 only if both terms are), nor is ``p - alpha g`` unless ``p``
+    is; ``DivergenceMonitor.check`` gives a row with a non-finite entry its previous parameters (or
+    raises) before any pass reads them. (2) Forward: ``einsum`` adds the products into its zero-filled
+    output; for ``x = 1_c`` they are ``W_hc * 1`` and ``W_hi * 0 = +-0`` (W finite), a sum of ``W_hc``
+    exactly (``W_hc + +-0 = W_hc`` for ``W_hc != 0``, and +0 for ``W_hc = +0``): the gather of column
+    ``c``; for the zero vector (the successor step ``_episode`` runs past an episode's end, every padded
+    step with nonzero padding) a sum of zeros onto +0, +0: id ``F``'s row of ``Wt``. (3) Backward: each
+    entry of ``W``'s gradient is ``((+0 + term_{T-1}) + ...) + term_0`` (``_sum_terms``), ``term_t = +0 +
+    da_t x_t,i`` (one sequence per row): ``+-0`` but at ``i = c_t``, where it is ``da_t`` (or +0 for
+    ``da_t = -0``). The sum is never -0.0 (+0 to start), so a zero term leaves it as it was: the sum of
+    the ``da_t`` at their column, from the last step to the first, which is what ``_id_input_grads``
+    adds (``add.at`` in that order, id ``F`` skipped). A non-finite ``da_t`` (``* 0``: NaN) also makes
+    the row's ``b`` gradient (the sum of the same ``da_t``) and so its new parameters non-finite in both
+    forms: the row is marked at the same episode and gets the same previous parameters back. The other
+    gradients are the same code on the same values."""
+    if stream.n_features != n_in:
+        raise ValueError(f"the streams must have {n_in} features, got {stream.n_features}")
+    cols = visit_columns(stream)
+    if cols is None:
+        return episodes_of(stream)
+    _, R, D, M, S, lengths = episodes_of(stream, features=False)
+    return np.where(M, cols[S], n_in), R, D, M, S, lengths
 
 
 def _accepts(inp):

@@ -389,9 +389,10 @@ def check_stream(s: "TransitionStream") -> None:
                              f"state {n} (on valid transitions), got otherwise at {_first_bad_row(wrong)}")
 
 
-def episodes_of(streams):
+def episodes_of(streams, features: bool = True):
     """Each row's episodes as padded arrays: ``x (B, E, T, F)``, ``rewards``, ``discounts``, ``mask``
-    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``."""
+    ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``; ``x`` is None
+    with ``features=False`` (a caller that reads the states only)."""
     B, K = streams.shape
     E, F, n = streams.n_episodes, streams.n_features, streams.n_states
     if streams.x is None or n is None:
@@ -404,13 +405,15 @@ def episodes_of(streams):
     b_idx = np.broadcast_to(np.arange(B)[:, None], (B, K))
     np.add.at(lengths, (b_idx[v], streams.episode[v]), 1)
     T = max(int(lengths.max()), 1)
-    x = np.zeros((B, E, T, F))
     rewards, discounts = np.zeros((B, E, T)), np.zeros((B, E, T))
     mask = np.zeros((B, E, T), dtype=bool)
     states = np.full((B, E, T), n, dtype=np.int64)
     at = (b_idx[v], streams.episode[v], pos[v])
-    x[at], rewards[at], discounts[at], mask[at], states[at] = (streams.x[v], streams.rewards[v],
-                                                               streams.discounts[v], True, streams.states[v])
+    rewards[at], discounts[at], mask[at], states[at] = streams.rewards[v], streams.discounts[v], True, streams.states[v]
+    x = None
+    if features:
+        x = np.zeros((B, E, T, F))
+        x[at] = streams.x[v]
     return x, rewards, discounts, mask, states, lengths
 
 

@@ -220,13 +220,15 @@ def test_gru_with_nonzero_padding_runs_every_step(monkeypatch):
                                                       ("ychain", 4, 0.5)])
 def test_gru_on_feature_streams_gives_the_reference_floats(monkeypatch, task_name, length, alpha):
     """The suite's path (``evaluate.run_task``): training on per-visit features, the error curve along
-    evaluation episodes, divergence marks."""
+    evaluation episodes, divergence marks. The random walk's features are one-hot, so the learner reads
+    ids there; the reference reads the feature vectors."""
     task = make_task(task_name, length)
     streams = sample_feature_streams(task, seed=2, seeds=4, episodes=15)
     hyper = dict(alpha=alpha, lam=0.9)
     new, err_new = run_task(task, "gru", streams, hyper, on_divergence="mark")
     monkeypatch.setattr(G, "_episode", _ref_episode)
     monkeypatch.setattr(G, "gru_predict", ref_predict)
+    monkeypatch.setattr(G, "visit_columns", lambda stream: None)   # the reference reads the feature vectors
     ref, err_ref = run_task(task, "gru", streams, hyper, on_divergence="mark")
     assert same(err_ref, err_new)
     assert all(same(a, b) for a, b in zip(_bits_of_output(ref), _bits_of_output(new)))

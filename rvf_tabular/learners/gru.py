@@ -1,8 +1,9 @@
 """GRU value predictor with manual backpropagation through time: the Y-chain's recurrent baseline.
 
 A GRU (Cho et al. 2014; Chung et al. 2014) reads the observations ``x_t`` of an episode (one-hot ids,
-or feature vectors: ``gru_stream`` on tasks with noisy observations) and a linear head predicts
-the value at each step:
+or feature vectors: ``gru_stream`` on tasks with noisy observations; on streams whose features are
+one-hot of the state it reads ids, with the same floats) and a linear head predicts the value at each
+step:
 
     z_t = sigmoid(W_z x_t + U_z h_{t-1} + b_z)          update gate
     r_t = sigmoid(W_r x_t + U_r h_{t-1} + b_r)          reset gate
@@ -82,7 +83,7 @@ def _input_block(S: dict, obs: np.ndarray) -> np.ndarray:
     features -> ``(B, N, T, 3H)``. Each entry is the same sum over the input axis as a per-step, per-gate
     ``einsum`` (it reduces over ``i`` only). Id ``c < I`` reads column ``c`` of ``W`` exactly, id ``I``
     reads +0: the ``einsum`` of the one-hot ``1_c`` (of the zero vector), for finite ``W`` whose entries
-    are never -0.0 (``gru_stream`` says why its parameters are so)."""
+    are never -0.0 (``_episodes`` says why ``gru_stream``'s are so)."""
     if obs.dtype.kind == "f":
         return np.einsum("bhi,bnti->bnth", S["W"], obs)
     Wt = S["Wt"]

@@ -148,3 +148,22 @@ def test_einsum_of_a_one_hot_or_zero_vector_is_the_gather():
         ids = rng.integers(0, I + 1, (3, 2, 70))
         X = np.eye(I + 1)[:, :I][ids]
         assert same(G._input_block(S, ids), G._input_block(S, X))
+
+
+def test_rows_that_overflow_are_marked_alike_without_a_bound(monkeypatch):
+    """With no bound (only non-finite parameters diverge) rates up to 1e300 take parameters to inf and
+    gradients to inf or NaN, where the features' ``da * 0`` is NaN and the ids add nothing: the rows
+    are marked at the same episode with the same parameters."""
+    task = make_task("random_walk", 19)
+    streams = sample_feature_streams(task, seed=2, seeds=4, episodes=6)
+    ev = sample_feature_streams(task, seed=5, seeds=4, episodes=3)
+    kw = dict(alpha=np.array([0.5, 1e150, 1e300, 40.0]), lam=0.9, eval_streams=ev, observed=task.observed,
+              v_true=task.true_values(), on_divergence="mark")
+    with divergence_bound(np.inf):
+        ids = G.gru_stream(streams, **kw)
+        monkeypatch.setattr(G, "visit_columns", lambda stream: None)
+        floats = G.gru_stream(streams, **kw)
+    assert (ids.diverged_at[1:3] >= 0).all()
+    a, b = _outputs(ids, ids.extras["observed_error"]), _outputs(floats, floats.extras["observed_error"])
+    for k in a:
+        assert same(a[k], b[k]), k

@@ -392,11 +392,12 @@ def check_stream(s: "TransitionStream") -> None:
                              f"state {n} (on valid transitions), got otherwise at {_first_bad_row(wrong)}")
 
 
-def episodes_of(streams, rows=None):
+def episodes_of(streams, rows=None, features: bool = True):
     """Each row's episodes as padded arrays: ``x (B, E, T, F)``, ``rewards``, ``discounts``, ``mask``
     ``(B, E, T)``, ``states (B, E, T)`` (``n_states`` on padding) and ``lengths (B, E)``. ``rows``:
     the stream row of each of the ``B`` rows (None: every row once), read in place: the arrays of
-    ``streams.select(rows)``, without copying its features first."""
+    ``streams.select(rows)``, without copying its features first. ``x`` is None with
+    ``features=False`` (a caller that reads the states only)."""
     F, n = streams.n_features, streams.n_states
     if streams.x is None or n is None:
         raise ValueError("episodes_of needs a stream of per-visit features (stream.x) and state indices")
@@ -410,13 +411,15 @@ def episodes_of(streams, rows=None):
     b_idx = np.broadcast_to(np.arange(B)[:, None], (B, K))
     np.add.at(lengths, (b_idx[v], s.episode[v]), 1)
     T = max(int(lengths.max()), 1)
-    x = np.zeros((B, E, T, F))
     rewards, discounts = np.zeros((B, E, T)), np.zeros((B, E, T))
     mask = np.zeros((B, E, T), dtype=bool)
     states = np.full((B, E, T), n, dtype=np.int64)
     at = (b_idx[v], s.episode[v], pos[v])
-    xv = streams.x[v] if rows is None else streams.x[np.asarray(rows, dtype=np.int64)[b_idx[v]], idx[v]]
-    x[at], rewards[at], discounts[at], mask[at], states[at] = xv, s.rewards[v], s.discounts[v], True, s.states[v]
+    rewards[at], discounts[at], mask[at], states[at] = s.rewards[v], s.discounts[v], True, s.states[v]
+    x = None
+    if features:
+        x = np.zeros((B, E, T, F))
+        x[at] = streams.x[v] if rows is None else streams.x[np.asarray(rows, dtype=np.int64)[b_idx[v]], idx[v]]
     return x, rewards, discounts, mask, states, lengths
 
 

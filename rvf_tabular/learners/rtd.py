@@ -37,7 +37,8 @@ from ..core.rvf import (BOOTSTRAPS, rvf_window_recursion, omega_trace_step, rtd_
                         rvf_values, rvf_weights, sigmoid, omega_local_gradient)
 from ..core.checks import check_rate
 from ..processes.sampling import Episodes, as_paths, check_paths, per_visit
-from .inputs import check_episode_inputs
+from .index_traces import visit_columns
+from .inputs import check_episode_inputs, one_hot_columns
 from .output import LearnerOutput
 from .registry import Kernel
 from .settings import Boolean, Choice, Optional, PerState, Real, Table
@@ -425,6 +426,105 @@ class Stacked:
             self.P[:, 1] -= reg[:, None] * x
 
 
+class Indexed:
+    """RTD's parameters and traces for one-hot features ``x_t = 1_{c_t}``, by state index: theta and, with a
+    learned beta, omega side by side in ``P (B, n, W)`` (``n`` 2 or 1, ``W = max(F, F_beta) + 2``), the
+    traces ``E``, ``Z`` the same way. ``positions`` turns columns into flat positions: the read of
+    ``c_t`` (column ``F`` / ``F_beta`` is a zero feature vector's and stays 0) and the trace's write
+    (column ``W - 1`` takes a zero vector's, and is never read). A step is ``Stacked``'s::
+
+        [V_t, omega . x_beta] = P[c_t, c^beta_t],   E <- (1 - beta_t) E + [beta_t, g_t] 1_{c_t},
+        P += [alpha, alpha_beta] delta_t E      (g_t = beta_t (1 - beta_t)(V_t - V^beta_{t-1}))
+
+    with ``Stacked``'s floats while theta and omega are finite and hold no -0.0 (w0 and omega0 holding
+    -0.0 run densely; ``x + y`` is -0.0 only if both are, so the updates never make one):
+
+    * a dot product with a one-hot vector is its one product, ``P[c] * 1``: ``einsum`` starts its sum
+      at +0 and adds the other products, +-0, which leave a number that is not -0.0 as it is (a zero
+      vector gives +0, the zero column's 0);
+    * the dense trace adds ``K x_f = K * 0`` to every other entry. theta's ``K = beta >= +0`` and its
+      entries are ``>= +0`` and never -0.0, so that changes nothing; omega's ``g_t`` and entries can
+      be negative or -0.0 (beta = 1 makes ``1 - beta = +0``; small products underflow) and
+      ``-0 + (+0) = +0``, so omega's row gets ``g_t * 0`` as the dense path adds it (NaN where ``g_t``
+      is not finite: ``V^beta`` may overflow), and ``c_t``'s entry its own ``a + g_t`` (``a`` before
+      that; the dense ``g_t * 1 = g_t`` there, so an inf stays inf);
+    * the decay of the traces and ``P += ...`` stay dense, over the extra columns too (a zero vector's
+      column gets ``c * (+-0)`` and stays +0).
+
+    Where a weight is not finite, a dense dot product is NaN (``0 * inf``) and this one need not be:
+    the row is non-finite in both (a sum with a non-finite term is not finite) until a divergence
+    check restores it; the callers say why that gives the same output."""
+
+    def __init__(self, s: RTDState, cfg: RTDConfig):
+        (B, F), Fb = s.theta.shape, s.omega.shape[1]
+        n, self.W = (2 if cfg.learn_beta else 1), max(F, Fb) + 2
+        self.cfg, self.F, self.Fb, self.vbeta = cfg, F, Fb, s.vbeta
+        self.P, self.E, self.Z = (np.zeros((B, n, self.W)) for _ in range(3))
+        for a, (th, om) in zip((self.P, self.E, self.Z), ((s.theta, s.omega), (s.e_theta, s.e_omega),
+                                                         (s.z_theta, s.z_omega))):
+            a[:, 0, :F] = th
+            if n == 2:
+                a[:, 1, :Fb] = om
+        self.Pf, self.Ef = self.P.reshape(-1), self.E.reshape(-1)
+        self.A = np.stack([cfg.alpha, cfg.alpha_beta][:n], axis=1)
+        self.K, self.fixed = np.empty((B, n)), s.omega if n == 1 else None
+        self.base = (np.arange(B)[:, None] * n + np.arange(n)) * self.W
+
+    def positions(self, C, Cb):
+        """``(read, write)``: flat positions ``(K, B, n)`` (time first) of columns ``C``, ``Cb (B, K)``."""
+        cols = np.stack([C, Cb][:self.P.shape[1]], axis=-1).transpose(1, 0, 2)
+        zero = np.array([self.F, self.Fb][:self.P.shape[1]])
+        return self.base + cols, self.base + np.where(cols == zero, self.W - 1, cols)
+
+    def state(self) -> RTDState:
+        """The state as an ``RTDState`` of views."""
+        F, Fb, fixed = self.F, self.Fb, self.fixed
+        P, E, Z = ((a[:, 0, :F], a[:, 1, :Fb] if fixed is None else fixed) for a in (self.P, self.E, self.Z))
+        return RTDState(P[0], P[1], E[0], E[1], Z[0], Z[1], self.vbeta)
+
+    def forward(self, at, put, bt, r_prev, target, active):
+        """``Stacked.forward`` (``bt`` None: ``sigmoid(omega . x_beta)``), ``_forward_step`` and
+        ``_forward_fixed``'s step (``bt``: beta given) at the positions ``at`` / ``put`` (``positions``)."""
+        vl = self.Pf[at]
+        v = vl[:, 0]
+        if bt is None:
+            bt = sigmoid(vl[:, 1])
+        prev = self.vbeta if r_prev is None else self.vbeta - r_prev
+        omb = 1.0 - bt
+        self.vbeta = vb = bt * v + omb * prev
+        self._traces(put, bt, omb, v, prev)
+        self._update(np.where(active, target - vb, 0.0), bt, active, put, self.E)
+
+    def _traces(self, put, bt, omb, v, prev):
+        K, E = self.K, self.E
+        K[:, 0] = bt
+        E *= omb[:, None, None]
+        a = self.Ef[put]
+        if K.shape[1] == 2:
+            np.multiply(bt * omb, v - prev, out=K[:, 1])              # omega_local_gradient
+            E[:, 1] += (K[:, 1] * 0.0)[:, None]
+        self.Ef[put] = a + K
+
+    def _update(self, d, bt, live, put, Z):
+        self.P += (self.A * d[:, None])[:, :, None] * Z
+        if self.cfg.beta_reg > 0.0:                                   # omega -= reg x_beta: one entry
+            reg = self.cfg.alpha_beta * self.cfg.beta_reg * np.where(live, bt * (1.0 - bt), 0.0)
+            self.Pf[put[:, 1]] -= reg
+
+
+def _index_forward(s: RTDState, cols, Bt, R, M, L, G, cfg: RTDConfig):
+    """The forward view's steps ``1 .. L - 1`` (``Stacked.forward``, ``_forward_step``, ``_forward_fixed``)
+    by state index (``Indexed``): ``cols = (C, Cb)``, the columns ``(B, L + 1)`` of ``x_t`` and
+    ``x_beta(s_t)``; ``Bt(omega, 0, L)``: a fixed beta."""
+    ix = Indexed(s, cfg)
+    at, put = ix.positions(cols[0][:, :L], cols[1][:, :L] if cfg.learn_beta else cols[0][:, :L])
+    bt = None if cfg.learn_beta else np.ascontiguousarray(Bt(s.omega, 0, L).T)
+    for t in range(1, L):
+        ix.forward(at[t], put[t], None if bt is None else bt[t], R[:, t - 1] if cfg.reward_adjust else None,
+                   G[:, t], M[:, t])
+    return ix.state()
+
+
 def _forward_fixed(s: RTDState, X, Bt, R, M, L, G, cfg: RTDConfig):
     """``_forward_step`` for steps ``1 .. L - 1`` with beta fixed (``Bt (B, L)``): the parameter-free
     parts, ``beta_t x_t`` and ``1 - beta_t``, for the whole episode at once; then per step
@@ -446,10 +546,11 @@ def _owned(s: RTDState) -> RTDState:
     return RTDState(*(a.copy() for a in s[:6]), s.vbeta)
 
 
-def _fused_episode(state, X, XB, Bt, R, D, M, L, G, cfg):
+def _fused_episode(state, X, XB, Bt, R, D, M, L, G, cfg, cols=None):
     """``_trace_episode`` (threshold 0; the online view without reward adjustment) by the fused steps:
-    step 0 by ``rtd_step``, the forward view's later steps by ``_forward_step``, the online view's by
-    ``fused_step``. ``Bt(omega, t, k)``: beta at steps ``t .. t + k - 1``, ``(B, k)``."""
+    step 0 by ``rtd_step``, the forward view's later steps by ``_forward_step`` (``_index_forward`` with
+    one-hot columns ``cols``), the online view's by ``fused_step``. ``Bt(omega, t, k)``: beta at steps
+    ``t .. t + k - 1``, ``(B, k)``."""
     B = X.shape[0]
     s = RTDState.start(state.theta, state.omega)
     stack = cfg.learn_beta and XB is X
@@ -469,6 +570,8 @@ def _fused_episode(state, X, XB, Bt, R, D, M, L, G, cfg):
     inp = RTDStepInput(X[:, 0], XB[:, 0], np.ones(B), X[:, 1], zeros, R[:, 0], zeros, D[:, 0], np.ones(B, bool),
                        M[:, 0], G[:, 0])
     s = rtd_step(s, inp, cfg)[0]
+    if cols is not None:
+        return _index_forward(s, cols, Bt, R, M, L, G, cfg)
     if stack:
         st = Stacked(s, cfg)
         for t in range(1, L):
@@ -570,7 +673,10 @@ def rtd(episodes: Episodes, phi, w0=0.0, config: RTDConfig | None = None, *, gam
 class Emphasis:
     """beta of every state: learned, ``sigmoid(omega . x_beta(s))`` on the table ``table``
     (``beta_features``, default ``phi``), or fixed per observation (O-RTD; ``table`` is a dummy
-    ``(n + 1, 1)`` zero table and omega a dummy zero)."""
+    ``(n + 1, 1)`` zero table and omega a dummy zero). ``cols``, ``beta_cols``: for one-hot features of
+    the value and of beta, the column of each state (``visit_columns``; None: dense dot products)."""
+
+    cols = beta_cols = None
 
     def __init__(self, cfg: RTDConfig, phi, beta_features, episodes: Episodes, mdp=None):
         n = episodes.n_states
@@ -587,7 +693,10 @@ class Emphasis:
 
     def of(self, omega, XB, Ob):
         """``(B, K)`` beta from ``XB (B, K, F_beta)`` features (learned) or ``Ob (B, K)`` observations."""
-        return sigmoid(np.einsum("bkf,bf->bk", XB, omega)) if self.learn else self.beta_tab[Ob]
+        if not self.learn:
+            return self.beta_tab[Ob]
+        return sigmoid(np.einsum("bkf,bf->bk", XB, omega) if self.beta_cols is None else
+                       _at_columns(omega, self.beta_cols[Ob]))
 
     def extras(self, Om, mdp, n, n_obs) -> dict:
         """``omega`` (learned beta), ``beta_states (B, K, n)`` and, with ``mdp``, ``beta_obs (B, K, n_obs)``."""
@@ -617,23 +726,44 @@ def _path_vbeta(paths, phi, theta, omega, em: Emphasis, cfg):
     return np.where(paths.valid, vb, np.nan)
 
 
+def _at_columns(w, C):
+    """``w . x`` for one-hot ``x = 1_C`` (``C (B, K)``; column ``F``: a zero vector) with its floats while
+    ``w (B, F)`` is finite and holds no -0.0 (``Indexed``): ``w[b, C]``, +0 for column ``F``."""
+    return np.concatenate([w, np.zeros((w.shape[0], 1))], axis=1)[np.arange(w.shape[0])[:, None], C]
+
+
 def _episode(theta, omega, X, XB, Ob, R, D, M, L, cfg, em: Emphasis):
-    """One episode of RTD for every row: ``(theta, omega)`` after it (``grad`` / ``view`` of ``cfg``)."""
+    """One episode of RTD for every row: ``(theta, omega)`` after it (``grad`` / ``view`` of ``cfg``).
+
+    With one-hot features (``em.cols``) the forward view's values and steps go by state index
+    (``_at_columns``, ``Indexed``). Every row starts an episode with finite parameters without -0.0
+    (the divergence check after each episode restores a bad row), so an episode's floats are the
+    dense path's up to a row's first non-finite weight; from there that row stays non-finite on
+    both (a sum with a non-finite term is not finite), so the check restores it the same."""
     if cfg.grad == "exact":
         bt = em.of(omega, XB, Ob)[:, : L + 1]
         return rtd_exact_update(theta, omega, X[:, : L + 1], XB[:, : L + 1], bt, R[:, :L], D[:, :L], M[:, :L], cfg)
     G = None
     if cfg.view == "offline":                                # forward view: lambda-returns at the start
-        v = np.einsum("bkf,bf->bk", X, theta)
+        v = np.einsum("bkf,bf->bk", X, theta) if em.cols is None else _at_columns(theta, em.cols[Ob])
         vb = rvf_values(v, em.of(omega, XB, Ob), R if cfg.reward_adjust else None)
         G = lambda_returns(R, D, (vb if cfg.bootstrap == "vbeta" else v)[:, 1:], cfg.lam.reshape(-1, 1))
     start = RTDState.start(theta, omega)
     if fusable(cfg):
-        s = _fused_episode(start, X, XB, lambda om, t, k: em.of(om, XB[:, t:t + k], Ob[:, t:t + k]), R, D, M, L, G, cfg)
+        cols = None if em.cols is None or G is None or not _one_hot_episode(X, XB, em) else \
+            (em.cols[Ob], None if em.beta_cols is None else em.beta_cols[Ob])
+        s = _fused_episode(start, X, XB, lambda om, t, k: em.of(om, XB[:, t:t + k], Ob[:, t:t + k]), R, D, M, L, G,
+                           cfg, cols)
     else:
         s = _trace_episode(start, X, XB, lambda om, t: em.of(om, XB[:, t:t + 1], Ob[:, t:t + 1])[:, 0],
                            R, D, M, L, G, cfg)
     return s.theta, s.omega
+
+
+def _one_hot_episode(X, XB, em: Emphasis) -> bool:
+    """Whether an episode's steps can go by index: a learned beta needs its columns and features without
+    -0.0 (omega's trace adds ``g x``, whose sign a -0.0 would flip)."""
+    return not em.learn or (em.beta_cols is not None and (XB is not X or not np.signbit(X).any()))
 
 
 def ortd(episodes: Episodes, phi, w0=0.0, config: RTDConfig | None = None, *, beta=None, gamma=None, probe=None,
@@ -713,6 +843,7 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
         b = np.full(n, float(b)) if b.ndim == 0 else b
         em.beta_tab = np.append(_check_beta_array(b, n), 1.0)
         em.table, em.omega0 = None, np.zeros(0)
+    em.cols, em.beta_cols = _stream_columns(stream, em, theta)
     monitor = DivergenceMonitor("rtd" if cfg.learn_beta else "ortd", B, on_divergence)
     W = np.empty((B, E + 1, F))
     W[:, 0] = theta
@@ -739,6 +870,22 @@ def rtd_stream(stream, *, on_divergence="raise", beta_features=None, **options) 
     if cfg.learn_beta:
         extras["omega"] = Om
     return LearnerOutput(W, monitor.diverged_at, extras)
+
+
+def _stream_columns(stream, em: Emphasis, theta):
+    """``(cols, beta_cols)`` of ``Emphasis`` on a stream: the column of each state for one-hot per-visit
+    features (``visit_columns``; the terminal state's is a zero vector's, as ``episode_arrays`` gives
+    it) and beta's (the value's, or a one-hot ``beta_features`` table's without -0.0); None where the
+    features are not one-hot, or the initial theta or omega hold -0.0."""
+    cols = visit_columns(stream)
+    if cols is None or any(np.any(np.signbit(a) & (a == 0.0)) for a in (theta, em.omega0)):
+        return None, None
+    cols = cols.copy()
+    cols[stream.n_states] = stream.n_features
+    if not em.learn or em.table is None:
+        return cols, None if not em.learn else cols
+    table = one_hot_columns(em.table)
+    return cols, None if table is None or np.signbit(em.table).any() else table
 
 
 def episode_slots(stream):

@@ -92,7 +92,8 @@ def episode(stream, e):
 
 @pytest.mark.parametrize("omega0", [0.0, 36.8, 37.0])
 def test_the_traces_are_the_dense_ones_too(omega0):
-    """The state after an episode, traces included (signed zeros of omega's trace where beta = 1)."""
+    """The state after each episode: the parameters and V^beta bit for bit, the traces up to the sign of a
+    zero (``Indexed``: omega's trace where beta saturates at 1 is where the two differ)."""
     stream = feature_stream()
     cols = R.visit_columns(stream).copy()
     cols[-1] = stream.n_features
@@ -109,7 +110,9 @@ def test_the_traces_are_the_dense_ones_too(omega0):
         fast = R._fused_episode(start, X, X, Bt, Rw, D, M, L, G, cfg, (cols[Ob], cols[Ob]))
         slow = R._fused_episode(start, X, X, Bt, Rw, D, M, L, G, cfg)
         for name, a, b in zip(R.RTDState._fields, fast, slow):
-            assert np.array_equal(bits(a), bits(b)), (e, name)
+            assert np.array_equal(a, b) and np.array_equal(np.isnan(a), np.isnan(b)), (e, name)
+            if name in ("theta", "omega", "vbeta"):
+                assert np.array_equal(bits(a), bits(b)), (e, name)
         theta, omega = slow.theta.copy(), slow.omega.copy()
 
 

@@ -427,88 +427,82 @@ class Stacked:
 
 
 class Indexed:
-    """RTD's parameters and traces for one-hot features ``x_t = 1_{c_t}``, by state index: theta and, with a
-    learned beta, omega side by side in ``P (B, n, W)`` (``n`` 2 or 1, ``W = max(F, F_beta) + 2``), the
-    traces ``E``, ``Z`` the same way. ``positions`` turns columns into flat positions: the read of
-    ``c_t`` (column ``F`` / ``F_beta`` is a zero feature vector's and stays 0) and the trace's write
-    (column ``W - 1`` takes a zero vector's, and is never read). A step is ``Stacked``'s::
+    """RTD's forward view for one-hot features ``x_t = 1_{c_t}``, by state index: theta and, with a learned
+    beta, omega side by side in ``P (B, n, W)`` (``n`` 2 or 1, ``W = max(F, F_beta) + 2``), their traces in
+    ``E`` the same way. ``positions`` turns columns into flat positions: the read of ``c_t`` (column ``F``
+    / ``F_beta``, a zero feature vector's, stays 0) and the trace's write (column ``W - 1`` takes a zero
+    vector's and is never read). A step is ``Stacked.forward``'s (``_forward_step``'s, ``_forward_fixed``'s)::
 
         [V_t, omega . x_beta] = P[c_t, c^beta_t],   E <- (1 - beta_t) E + [beta_t, g_t] 1_{c_t},
-        P += [alpha, alpha_beta] delta_t E      (g_t = beta_t (1 - beta_t)(V_t - V^beta_{t-1}))
+        P += [alpha, alpha_beta] (G_t - V^beta_t) E      (g_t = beta_t (1 - beta_t)(V_t - V^beta_{t-1}))
 
-    with ``Stacked``'s floats while theta and omega are finite and hold no -0.0 (w0 and omega0 holding
-    -0.0 run densely; ``x + y`` is -0.0 only if both are, so the updates never make one):
+    Its parameters are the dense path's bit for bit while they are finite, given theta and omega
+    without -0.0 at the start (w0, omega0 holding -0.0 run densely; ``x + y`` is -0.0 only if both are,
+    so no update makes one):
 
-    * a dot product with a one-hot vector is its one product, ``P[c] * 1``: ``einsum`` starts its sum
-      at +0 and adds the other products, +-0, which leave a number that is not -0.0 as it is (a zero
-      vector gives +0, the zero column's 0);
-    * the dense trace adds ``K x_f = K * 0`` to every other entry. theta's ``K = beta >= +0`` and its
-      entries are ``>= +0`` and never -0.0, so that changes nothing; omega's ``g_t`` and entries can
-      be negative or -0.0 (beta = 1 makes ``1 - beta = +0``; small products underflow) and
-      ``-0 + (+0) = +0``, so omega's row gets ``g_t * 0`` as the dense path adds it (NaN where ``g_t``
-      is not finite: ``V^beta`` may overflow), and ``c_t``'s entry its own ``a + g_t`` (``a`` before
-      that; the dense ``g_t * 1 = g_t`` there, so an inf stays inf);
-    * the decay of the traces and ``P += ...`` stay dense, over the extra columns too (a zero vector's
-      column gets ``c * (+-0)`` and stays +0).
+    * a dot product with a one-hot vector is its one product ``P[c] * 1``: ``einsum`` starts its sum at
+      +0 and adds the other products, +-0, which leave a number that is not -0.0 as it is (a zero vector
+      gives +0, the zero column's 0);
+    * the dense trace adds ``K x_f = K * 0 = +-0`` to every other entry, which leaves it as it is except
+      that ``-0 + (+0) = +0``: theta's entries are never -0.0 (sums and products of numbers >= +0 that
+      are not -0), omega's can be (``1 - beta = +0`` once beta saturates at 1, or an underflow). A trace
+      entry that differs from the dense one only in the sign of a zero stays so (``x * m``, ``x + y``
+      with the same other operand) and reaches the parameters only as ``P + c * (+-0) = P`` (P is not
+      -0.0; ``c`` not finite gives the same NaN): the parameters, V and V^beta are the dense ones;
+    * the decay of the traces and ``P += ...`` stay dense.
 
-    Where a weight is not finite, a dense dot product is NaN (``0 * inf``) and this one need not be:
-    the row is non-finite in both (a sum with a non-finite term is not finite) until a divergence
-    check restores it; the callers say why that gives the same output."""
+    With a weight that is not finite a dense dot product is NaN (``0 * inf``) and this one need not be,
+    and where ``g_t`` is not finite (``V^beta`` overflowed) the dense trace is NaN off ``c_t`` and this
+    one is not: in both cases the row is non-finite on both paths (a sum with a non-finite term is not
+    finite) up to the end of the episode, which is all ``_episode`` needs."""
 
     def __init__(self, s: RTDState, cfg: RTDConfig):
         (B, F), Fb = s.theta.shape, s.omega.shape[1]
         n, self.W = (2 if cfg.learn_beta else 1), max(F, Fb) + 2
-        self.cfg, self.F, self.Fb, self.vbeta = cfg, F, Fb, s.vbeta
-        self.P, self.E, self.Z = (np.zeros((B, n, self.W)) for _ in range(3))
-        for a, (th, om) in zip((self.P, self.E, self.Z), ((s.theta, s.omega), (s.e_theta, s.e_omega),
-                                                         (s.z_theta, s.z_omega))):
+        self.cfg, self.F, self.Fb, self.s = cfg, F, Fb, s
+        self.P, self.E = np.zeros((B, n, self.W)), np.zeros((B, n, self.W))
+        for a, th, om in ((self.P, s.theta, s.omega), (self.E, s.e_theta, s.e_omega)):
             a[:, 0, :F] = th
             if n == 2:
                 a[:, 1, :Fb] = om
         self.Pf, self.Ef = self.P.reshape(-1), self.E.reshape(-1)
         self.A = np.stack([cfg.alpha, cfg.alpha_beta][:n], axis=1)
-        self.K, self.fixed = np.empty((B, n)), s.omega if n == 1 else None
         self.base = (np.arange(B)[:, None] * n + np.arange(n)) * self.W
 
     def positions(self, C, Cb):
         """``(read, write)``: flat positions ``(K, B, n)`` (time first) of columns ``C``, ``Cb (B, K)``."""
-        cols = np.stack([C, Cb][:self.P.shape[1]], axis=-1).transpose(1, 0, 2)
-        zero = np.array([self.F, self.Fb][:self.P.shape[1]])
-        return self.base + cols, self.base + np.where(cols == zero, self.W - 1, cols)
+        n = self.P.shape[1]
+        cols = np.stack([C, Cb][:n], axis=-1).transpose(1, 0, 2)
+        return self.base + cols, self.base + np.where(cols == np.array([self.F, self.Fb][:n]), self.W - 1, cols)
 
     def state(self) -> RTDState:
-        """The state as an ``RTDState`` of views."""
-        F, Fb, fixed = self.F, self.Fb, self.fixed
-        P, E, Z = ((a[:, 0, :F], a[:, 1, :Fb] if fixed is None else fixed) for a in (self.P, self.E, self.Z))
-        return RTDState(P[0], P[1], E[0], E[1], Z[0], Z[1], self.vbeta)
+        """The state as an ``RTDState`` (views; omega and its trace as given with a fixed beta, the lambda
+        traces as given: the forward view does not use them)."""
+        s, F, Fb = self.s, self.F, self.Fb
+        two = self.P.shape[1] == 2
+        return s._replace(theta=self.P[:, 0, :F], omega=self.P[:, 1, :Fb] if two else s.omega,
+                          e_theta=self.E[:, 0, :F], e_omega=self.E[:, 1, :Fb] if two else s.e_omega,
+                          vbeta=self.vbeta)
 
-    def forward(self, at, put, bt, r_prev, target, active):
-        """``Stacked.forward`` (``bt`` None: ``sigmoid(omega . x_beta)``), ``_forward_step`` and
-        ``_forward_fixed``'s step (``bt``: beta given) at the positions ``at`` / ``put`` (``positions``)."""
+    def forward(self, at, put, bt, omb, r_prev, target, active):
+        """One step at the positions ``at`` / ``put``; ``bt``, ``omb``: a fixed beta and ``1 - beta``
+        (None: ``sigmoid(omega . x_beta)``)."""
         vl = self.Pf[at]
         v = vl[:, 0]
         if bt is None:
             bt = sigmoid(vl[:, 1])
+            omb = 1.0 - bt
         prev = self.vbeta if r_prev is None else self.vbeta - r_prev
-        omb = 1.0 - bt
         self.vbeta = vb = bt * v + omb * prev
-        self._traces(put, bt, omb, v, prev)
-        self._update(np.where(active, target - vb, 0.0), bt, active, put, self.E)
-
-    def _traces(self, put, bt, omb, v, prev):
-        K, E = self.K, self.E
-        K[:, 0] = bt
-        E *= omb[:, None, None]
-        a = self.Ef[put]
-        if K.shape[1] == 2:
-            np.multiply(bt * omb, v - prev, out=K[:, 1])              # omega_local_gradient
-            E[:, 1] += (K[:, 1] * 0.0)[:, None]
-        self.Ef[put] = a + K
-
-    def _update(self, d, bt, live, put, Z):
-        self.P += (self.A * d[:, None])[:, :, None] * Z
+        self.E *= omb[:, None, None]
+        a = self.Ef[put]                                              # E[c_t] += [beta_t, g_t]
+        a[:, 0] += bt
+        if a.shape[1] == 2:
+            a[:, 1] += np.multiply(bt * omb, v - prev)               # omega_local_gradient
+        self.Ef[put] = a
+        self.P += (self.A * np.where(active, target - vb, 0.0)[:, None])[:, :, None] * self.E
         if self.cfg.beta_reg > 0.0:                                   # omega -= reg x_beta: one entry
-            reg = self.cfg.alpha_beta * self.cfg.beta_reg * np.where(live, bt * (1.0 - bt), 0.0)
+            reg = self.cfg.alpha_beta * self.cfg.beta_reg * np.where(active, bt * (1.0 - bt), 0.0)
             self.Pf[put[:, 1]] -= reg
 
 
@@ -517,11 +511,14 @@ def _index_forward(s: RTDState, cols, Bt, R, M, L, G, cfg: RTDConfig):
     by state index (``Indexed``): ``cols = (C, Cb)``, the columns ``(B, L + 1)`` of ``x_t`` and
     ``x_beta(s_t)``; ``Bt(omega, 0, L)``: a fixed beta."""
     ix = Indexed(s, cfg)
+    ix.vbeta = s.vbeta
     at, put = ix.positions(cols[0][:, :L], cols[1][:, :L] if cfg.learn_beta else cols[0][:, :L])
-    bt = None if cfg.learn_beta else np.ascontiguousarray(Bt(s.omega, 0, L).T)
+    bt = omb = [None] * L
+    if not cfg.learn_beta:
+        bt = np.ascontiguousarray(Bt(s.omega, 0, L).T)
+        omb = 1.0 - bt
     for t in range(1, L):
-        ix.forward(at[t], put[t], None if bt is None else bt[t], R[:, t - 1] if cfg.reward_adjust else None,
-                   G[:, t], M[:, t])
+        ix.forward(at[t], put[t], bt[t], omb[t], R[:, t - 1] if cfg.reward_adjust else None, G[:, t], M[:, t])
     return ix.state()
 
 

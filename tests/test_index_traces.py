@@ -14,7 +14,7 @@ from rvf_tabular.core.errors import DivergenceError, divergence_bound
 from rvf_tabular.evaluate import _task_kwargs
 from rvf_tabular.learners import run
 from rvf_tabular.learners.driver import pick_kernel
-from rvf_tabular.learners.index_traces import visit_columns
+from rvf_tabular.learners.inputs import visit_columns
 from rvf_tabular.learners.inputs import LearnerInput
 from rvf_tabular.learners.registry import get_learner
 from rvf_tabular.learners.td import trace_td_step

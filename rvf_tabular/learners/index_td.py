@@ -19,8 +19,8 @@ import numpy as np
 
 from ..core.checks import check_rate
 from ..core.errors import DivergenceMonitor
-from .index import trace_groups
-from .inputs import initial_weights
+from .index import current_episode, divergence_error, stream_steps, trace_groups
+from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
 
@@ -203,60 +203,53 @@ LAMBDA_RETURN_INDEX_KERNEL = Kernel("one-hot visits", _lambda_return_accepts, _l
 # ---- true online TD(lambda) -----------------------------------------------------------------------------------
 class _Dutch:
     """The state of true online TD(lambda) on the grid: weights ``w`` and dutch trace ``z``
-    ``(U, F + 1, A)``, ``v_old (U, A)``, the step size ``alpha`` (0 on frozen rows) and ``alpha gamma lambda``
-    per cell, and a buffer for ``c * z``."""
+    ``(U, F + 1, A)`` (and their views ``wf``, ``zf`` ``(U (F + 1), A)``: entry ``(u, c)`` of ``w`` is row
+    ``u (F + 1) + c`` of ``wf``), ``v_old (U, A)``, the step size ``alpha`` (0 on frozen rows) and
+    ``alpha gamma lambda`` per cell, and a buffer for ``c * z``."""
 
     def __init__(self, grid, w, F, alpha, decay):
         self.w, self.z = grid.weights(w, F), np.zeros((grid.U, F + 1, grid.A))
+        self.wf, self.zf = self.w.reshape(-1, grid.A), self.z.reshape(-1, grid.A)
         self.v_old = np.zeros((grid.U, grid.A))
         self.alpha, self.decay = grid.put(alpha), grid.put(decay)
         self.alpha_decay = self.alpha * self.decay
         self.tmp = np.empty_like(self.z)
 
 
-def _dutch_step(st, m, s, s1, r, d, start):
-    """One step of the first ``m`` runs of the grid (``true_online_td_lambda_step`` by index): at an
-    episode start ``z = 0, v_old = 0``; ``v = w[s], v' = w[s'], delta = r + discount v' - v``;
-    ``z <- gamma lambda z``, ``z[s] += 1 - alpha gamma lambda z_prev[s]``;
-    ``w <- w + alpha (delta + v - v_old) z``, ``w[s] -= alpha (v - v_old)``; ``v_old <- v'``."""
-    ar = np.arange(m)
+def _dutch_step(st, m, p, p1, r, d, start):
+    """One step of the first ``m`` runs of the grid (``true_online_td_lambda_step`` by index; ``p``, ``p1``:
+    the rows of ``s_t``'s and ``s_{t+1}``'s columns in ``st.wf``): at an episode start ``z = 0, v_old = 0``;
+    ``v = w[s], v' = w[s'], delta = r + discount v' - v``; ``z <- gamma lambda z``,
+    ``z[s] += 1 - alpha gamma lambda z_prev[s]``; ``w <- w + alpha (delta + v - v_old) z``,
+    ``w[s] -= alpha (v - v_old)``; ``v_old <- v'``."""
     w, z, v_old = st.w[:m], st.z[:m], st.v_old[:m]
     if start is not None:
         z[start] = 0.0
         v_old[start] = 0.0
-    v, v_next = w[ar, s], w[ar, s1]
+    v, v_next = st.wf.take(p, axis=0), st.wf.take(p1, axis=0)
     delta = r[:, None] + d[:, None] * v_next - v
-    coef = 1.0 - st.alpha_decay[:m] * z[ar, s]
+    coef = 1.0 - st.alpha_decay[:m] * st.zf.take(p, axis=0)
     z *= st.decay[:m, None, :]
-    z[ar, s] += coef
+    st.zf[p] += coef                              # one row per run: p holds no row twice
     alpha = st.alpha[:m]
     tmp = np.multiply((alpha * (delta + v - v_old))[:, None, :], z, out=st.tmp[:m])
     w += tmp
-    w[ar, s] -= alpha * (v - v_old)
+    st.wf[p] -= alpha * (v - v_old)
     v_old[...] = v_next
 
 
-
-def _stream_steps(stream, runs, cols, gamma):
-    """Time-first ``(K, U)`` arrays of the runs' streams: columns of ``s_t`` and ``s_{t+1}``, rewards,
-    discounts (stored, else ``gamma`` unless terminal; the general path's), starts, ends and episodes."""
-    t = lambda a: np.ascontiguousarray(a[runs].T)  # noqa: E731
-    D = stream.discounts if stream.discounts is not None else gamma * ~stream.terminated
-    return (t(cols[stream.states]), t(cols[stream.next_states]), t(stream.rewards), t(D), t(stream.starts),
-            t(stream.last), t(stream.episode))
-
-
-def _freeze(monitor, st, grid, W, F, episode_now):
+def _freeze(monitor, st, grid, W, F, cur):
     """The driver's divergence rule (``driver._check_episodes``) on the grid: a bad row goes back to its
-    first bad episode snapshot's predecessor (or its current episode's start), ``diverged_at`` that
-    episode, and learns no more (step size 0; its trace and ``v_old`` cleared, which it no longer uses)."""
+    first bad episode snapshot's predecessor among ``1 .. cur[u]`` (or its current episode's start),
+    ``diverged_at`` that episode, and learns no more (step size 0; its trace and ``v_old`` cleared,
+    which it no longer uses)."""
     w = grid.rows(st.w, F)
     for b in np.flatnonzero(monitor.bad_rows(w) & monitor.alive):
-        cur = int(episode_now(b))
-        snapped = monitor.bad_rows(W[b, 1:cur + 1])
-        j = int(np.argmax(snapped)) + 1 if snapped.any() else cur + 1
+        cur_b = int(cur[grid.u[b]])
+        snapped = monitor.bad_rows(W[b, 1:cur_b + 1])
+        j = int(np.argmax(snapped)) + 1 if snapped.any() else cur_b + 1
         if monitor.policy == "raise":
-            raise monitor._error(int(b), j - 1)
+            raise divergence_error(monitor, int(b), j - 1)
         monitor.diverged_at[b] = j - 1
         W[b, j:] = W[b, j - 1]
         u, a = grid.u[b], grid.a[b]
@@ -271,12 +264,14 @@ def true_online_index(name, stream, cols, run, w, W, alpha, decay, gamma, on_div
     """True online TD(lambda) (``td.true_online_td_lambda_step``) by state index, every learner row ``b``
     reading stream row ``run[b]``; runs longest first, so step ``k`` updates only the runs whose stream
     is longer than ``k`` (``_dutch_step``). Snapshots at each episode's end, and the driver's divergence
-    rule every ``check_every`` transitions and at the end (``_freeze``)."""
+    rule every ``check_every`` transitions and at the end (``_freeze``). ``cols``: the column of each
+    state (``LearnerInput.columns``)."""
     B, F = w.shape
     length = stream.valid.sum(axis=1)
     grid = _Grid(run, order_by=length)
     st = _Dutch(grid, w, F, alpha, decay)
-    S, S1, R, D, first, last, ep = _stream_steps(stream, grid.runs, cols, gamma)
+    S, S1, R, D, first, last, ended = stream_steps(stream, grid.runs, cols, gamma)
+    S, S1 = (c + np.arange(grid.U) * (F + 1) for c in (S, S1))              # rows of st.wf
     length = length[grid.runs]
     K, E = int(length[0]) if grid.U else 0, W.shape[1] - 1
     live = np.searchsorted(-length, -np.arange(K), side="right")           # runs with length > k
@@ -292,28 +287,24 @@ def true_online_index(name, stream, cols, run, w, W, alpha, decay, gamma, on_div
             if ends.size:
                 b = cells[ends].reshape(-1)
                 b = b[b >= 0]
-                W[b, ep[k, grid.u[b]] + 1] = st.w[grid.u[b], :F, grid.a[b]]
-            if (k + 1) % check_every == 0 or k + 1 == K:
-                _freeze(monitor, st, grid, W, F,
-                        lambda b: ep[k, grid.u[b]] if grid.u[b] < m else E - 1)
+                W[b, ended[k, grid.u[b]] + 1] = st.w[grid.u[b], :F, grid.a[b]]
+            if (k + 1) % check_every == 0:
+                _freeze(monitor, st, grid, W, F, current_episode(ended, length, k, E))
+        _freeze(monitor, st, grid, W, F, current_episode(ended, length, R.shape[0] - 1, E))
     return LearnerOutput(W, monitor.diverged_at)
 
 
 def _true_online_accepts(inp):
-    if inp.one_hot is None:
-        return "its features are not a one-hot table"
-    if inp.stream.x is not None:
-        return "it needs a stream of state indices"
-    return None if inp.checkpoints is None else "it records per episode (checkpoints=None)"
+    return index_reason(inp, visits_have_a_column=True)
 
 
 def _true_online_run(inp) -> LearnerOutput:
     stream, B = inp.stream, inp.n_rows
-    w, W = initial_weights(inp.w0, B, stream.n_episodes, inp.features.shape[1])
+    w, W = initial_weights(inp.w0, B, stream.n_episodes, inp.n_columns)
     run = np.arange(B) if inp.rows is None else inp.rows
     alpha = check_rate("alpha", inp.hyper["alpha"], B)
     decay = inp.gamma * check_rate("lam", inp.hyper["lam"], B, upper=1.0)
-    return true_online_index(inp.method, stream, inp.one_hot, run, w, W, alpha, decay, inp.gamma,
+    return true_online_index(inp.method, stream, inp.columns, run, w, W, alpha, decay, inp.gamma,
                              inp.on_divergence, inp.check_every)
 
 

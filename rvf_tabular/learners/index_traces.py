@@ -5,7 +5,7 @@ feature vectors, with the floats of the general path (``traces.trace_td_step_int
 ``driver.drive_steps``; tested against ``run(..., kernels=False)``).
 
 The features may be a one-hot table indexed by state or a stream's per-visit features that are one-hot
-of the state at every visit (the suite's tabular tasks: ``visit_columns``).
+of the state at every visit (the suite's tabular tasks: ``inputs.visit_columns``).
 
 Why the floats are the general path's: a dot product with a one-hot vector is its one nonzero product,
 exactly (the weights are never -0.0: a ``w0`` holding -0.0 runs on the general path); the trace
@@ -18,72 +18,18 @@ with the same ``diverged_at``.
 """
 from __future__ import annotations
 
-import weakref
-from collections import OrderedDict
-
 import numpy as np
 
 from ..core.checks import PER_STATE_UPPER, check_rate, state_table
 from ..core.errors import DivergenceError, DivergenceMonitor
-from .inputs import initial_weights
+from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
 from .traces import stacked_coefficients
 
-__all__ = ["visit_columns", "trace_index", "trace_index_kernel"]
+__all__ = ["trace_index", "trace_index_kernel"]
 
 _BLOCK = 256   # steps read ahead at a time (time first)
-
-
-def visit_columns(stream) -> np.ndarray | None:
-    """For a stream whose per-visit features are one-hot of the state (``x_t = 1_{col(s_t)}``, and
-    ``x'_t = 1_{col(s'_t)}``, a zero vector counting as column ``F``), the column of each state
-    ``(n_states + 1,)``; None for any other stream (noisy features, a feature that is not 0 or 1, two
-    columns for one state). The answer for the last few streams is kept (a stream is not changed once
-    built)."""
-    if stream.x is None or stream.n_states is None:
-        return None
-    kept = _SEEN.get(id(stream))
-    if kept is not None and kept[0]() is stream:
-        return kept[1]
-    cols = _visit_columns(stream)
-    _SEEN[id(stream)] = (weakref.ref(stream), cols)
-    while len(_SEEN) > 8:
-        _SEEN.popitem(last=False)
-    return cols
-
-
-_SEEN: OrderedDict = OrderedDict()   # id(stream) -> (weakref(stream), visit_columns(stream))
-
-
-def _visit_columns(stream):
-    """``visit_columns``: each state's column read at one of its visits, then every visit checked
-    against it, a block of steps at a time (a noisy stream fails at its first noisy visit read)."""
-    (B, K), F = stream.shape, stream.x.shape[2]
-    cols = np.full(stream.n_states + 1, F, dtype=np.int64)
-    pairs = ((stream.x, stream.states), (stream.x_next, stream.next_states))
-    for x, s in pairs:
-        at = np.full(stream.n_states + 1, -1, dtype=np.int64)
-        at[s.reshape(-1)] = np.arange(s.size)             # one visit of each state that occurs
-        seen = np.flatnonzero(at >= 0)
-        c = _columns(x[at[seen] // K, at[seen] % K], F)
-        if c is None:
-            return None
-        cols[seen] = c
-    one_hot = np.eye(F + 1)[:, :F]                        # row F: the zero vector
-    for lo in range(0, K, _BLOCK):
-        if not all(np.array_equal(x[:, lo:lo + _BLOCK], one_hot[cols[s[:, lo:lo + _BLOCK]]]) for x, s in pairs):
-            return None
-    return cols
-
-
-def _columns(x, F) -> np.ndarray | None:
-    """The column of each row's one 1 in ``x (n, F)`` (``F`` for a zero row), or None."""
-    nz = x != 0.0
-    count = nz.sum(axis=1)
-    if count.max(initial=0) > 1 or not np.all(x[nz] == 1.0):
-        return None
-    return np.where(count == 1, nz.argmax(axis=1), F)
 
 
 def _time_first(a, lo, hi):
@@ -185,38 +131,12 @@ def trace_index(name, stream, cols, coefficients, alpha, w, W, gamma, on_diverge
     return LearnerOutput(W, st.monitor.diverged_at)
 
 
-def _accepts(inp):
-    if inp.checkpoints is not None:
-        return "it records per episode (checkpoints=None)"
-    if inp.stream.n_states is None:
-        return "it needs a stream of state indices"
-    if _columns_of(inp) is None:
-        return "its features are not one-hot (a one-hot table, or per-visit features one-hot of the state)"
-    w0 = np.asarray(inp.w0, dtype=np.float64) if not isinstance(inp.w0, str) else None
-    if w0 is not None and np.any(np.signbit(w0) & (w0 == 0.0)):
-        return "w0 holds -0.0"
-    return None
-
-
-def _columns_of(inp):
-    """The column of each state: of a one-hot feature table (``(n_states + 1, F)``, on a stream without
-    per-visit features), or of one-hot per-visit features; None otherwise (the general path says why
-    an input is wrong)."""
-    if inp.features is None:
-        return visit_columns(inp.stream)
-    table = inp.features
-    if inp.stream.x is not None or not isinstance(table, np.ndarray) or table.ndim != 2 \
-            or table.shape[0] != inp.stream.n_states + 1:
-        return None
-    return inp.one_hot
-
-
 def trace_index_kernel(rule, per_state) -> Kernel:
     """The one-hot index kernel of the linear-trace learner with trace rule ``rule`` (``traces``) and
     per-state parameters ``per_state`` (tables ``(B, n_states + 1)``, as the step path gets them)."""
     def run(inp) -> LearnerOutput:
         stream, B = inp.stream, inp.n_rows
-        F = inp.features.shape[1] if inp.features is not None else stream.x.shape[2]
+        F = inp.n_columns
         hyper = dict(inp.hyper, alpha=check_rate("alpha", inp.hyper["alpha"], B))
         for k in per_state:
             if hyper.get(k) is not None:
@@ -224,9 +144,9 @@ def trace_index_kernel(rule, per_state) -> Kernel:
         coefficients, alpha, kept = stacked_coefficients([(rule, hyper, B)], B, inp.gamma, stream.states,
                                                          stream.starts, stream.valid, records=True)
         w, W = initial_weights(inp.w0, B, stream.n_episodes, F)
-        out = trace_index(inp.method, stream, _columns_of(inp), coefficients, alpha, w, W, inp.gamma,
+        out = trace_index(inp.method, stream, inp.columns, coefficients, alpha, w, W, inp.gamma,
                           inp.on_divergence, inp.check_every)
         for k, v in kept.items():        # the rule's records, as the driver keeps them: 0 on padding
             out.extras[k] = np.where(stream.valid, v.T, 0.0)
         return out
-    return Kernel("one-hot index", _accepts, run)
+    return Kernel("one-hot index", index_reason, run)

@@ -1,6 +1,8 @@
 """What a learner runs on: one ``LearnerInput`` for its kernels and its step path alike."""
 from __future__ import annotations
 
+import weakref
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Callable
@@ -11,7 +13,10 @@ from ..core.checks import check_features
 from ..core.errors import DEFAULT_POLICY
 from ..processes.sampling import Episodes, Paths, TransitionStream
 
-__all__ = ["LearnerInput", "one_hot_columns", "check_episode_inputs", "initial_weights"]
+__all__ = ["LearnerInput", "one_hot_columns", "visit_columns", "index_reason", "check_episode_inputs",
+           "initial_weights"]
+
+_BLOCK = 256   # steps of every row compared at a time (visit_columns)
 
 
 @dataclass
@@ -65,6 +70,24 @@ class LearnerInput:
         """The column of each state's 1 if ``features`` is a one-hot table (``one_hot_columns``), else None."""
         return one_hot_columns(self.features) if isinstance(self.features, np.ndarray) else None
 
+    @cached_property
+    def columns(self) -> np.ndarray | None:
+        """The column of each state ``(n_states + 1,)`` where the features are one-hot: of a one-hot
+        table (``one_hot``, on a stream without per-visit features) or of per-visit features one-hot of
+        the state (``visit_columns``); None otherwise (the general path says why an input is wrong)."""
+        stream, table = self.stream, self.features
+        if table is None:
+            return visit_columns(stream)
+        if stream.x is not None or stream.n_states is None or not isinstance(table, np.ndarray) \
+                or table.ndim != 2 or table.shape[0] != stream.n_states + 1:
+            return None
+        return self.one_hot
+
+    @property
+    def n_columns(self) -> int:
+        """``F`` of a feature table or of the stream's per-visit features."""
+        return self.features.shape[1] if isinstance(self.features, np.ndarray) else int(self.stream.n_features)
+
     def selected(self) -> "LearnerInput":
         """The same input with ``rows`` made explicit: the data of each learner row, ``rows=None``
         and ``row_seeds`` the rows (a kernel that does not read shared rows gets this)."""
@@ -89,6 +112,79 @@ def one_hot_columns(phi: np.ndarray) -> np.ndarray | None:
     cols = np.argmax(nz, axis=1)
     cols[-1] = phi.shape[1]
     return cols
+
+
+def visit_columns(stream) -> np.ndarray | None:
+    """For a stream whose per-visit features are one-hot of the state (``x_t = 1_{col(s_t)}``, and
+    ``x'_t = 1_{col(s'_t)}``, a zero vector counting as column ``F``), the column of each state
+    ``(n_states + 1,)`` (``F`` for a state never visited); None for any other stream (noisy features, a
+    feature that is not 0 or 1, two columns for one state). The answer for the last few streams is
+    kept (a stream is not changed once built)."""
+    if stream.x is None or stream.n_states is None:
+        return None
+    kept = _SEEN.get(id(stream))
+    if kept is not None and kept[0]() is stream:
+        return kept[1]
+    cols = _visit_columns(stream)
+    _SEEN[id(stream)] = (weakref.ref(stream), cols)
+    while len(_SEEN) > 8:
+        _SEEN.popitem(last=False)
+    return cols
+
+
+_SEEN: OrderedDict = OrderedDict()   # id(stream) -> (weakref(stream), visit_columns(stream))
+
+
+def _visit_columns(stream):
+    """``visit_columns``: each state's column read at one of its visits, then every visit checked
+    against it, a block of steps at a time (a noisy stream fails at its first noisy visit read)."""
+    (B, K), F = stream.shape, stream.x.shape[2]
+    cols = np.full(stream.n_states + 1, F, dtype=np.int64)
+    pairs = ((stream.x, stream.states), (stream.x_next, stream.next_states))
+    for x, s in pairs:
+        at = np.full(stream.n_states + 1, -1, dtype=np.int64)
+        at[s.reshape(-1)] = np.arange(s.size)             # one visit of each state that occurs
+        seen = np.flatnonzero(at >= 0)
+        c = _columns(x[at[seen] // K, at[seen] % K], F)
+        if c is None:
+            return None
+        cols[seen] = c
+    one_hot = np.eye(F + 1)[:, :F]                        # row F: the zero vector
+    for lo in range(0, K, _BLOCK):
+        if not all(np.array_equal(x[:, lo:lo + _BLOCK], one_hot[cols[s[:, lo:lo + _BLOCK]]]) for x, s in pairs):
+            return None
+    return cols
+
+
+def _columns(x, F) -> np.ndarray | None:
+    """The column of each row's one 1 in ``x (n, F)`` (``F`` for a zero row), or None."""
+    nz = x != 0.0
+    count = nz.sum(axis=1)
+    if count.max(initial=0) > 1 or not np.all(x[nz] == 1.0):
+        return None
+    return np.where(count == 1, nz.argmax(axis=1), F)
+
+
+def index_reason(inp: LearnerInput, visits_have_a_column: bool = False) -> str | None:
+    """Why a one-hot index kernel cannot run ``inp``, or None: it records per episode, reads state
+    indices and one-hot features (``LearnerInput.columns``), and ``w0`` holds no -0.0 (an index update
+    leaves an entry it does not touch as it was; the general path's dense update adds ``+-0`` to it,
+    which turns -0.0 into +0.0). ``visits_have_a_column``: also no zero feature vector at a state
+    ``s_t`` (for a kernel whose column ``F``, that of the zero vector, holds the terminal value 0)."""
+    if inp.checkpoints is not None:
+        return "it records per episode (checkpoints=None)"
+    if inp.stream.n_states is None:
+        return "it needs a stream of state indices"
+    cols = inp.columns
+    if cols is None:
+        return "its features are not one-hot (a one-hot table, or per-visit features one-hot of the state)"
+    w0 = np.asarray(inp.w0, dtype=np.float64) if not isinstance(inp.w0, str) else None
+    if w0 is not None and np.any(np.signbit(w0) & (w0 == 0.0)):
+        return "w0 holds -0.0"
+    stream = inp.stream
+    if visits_have_a_column and np.any(cols[stream.states[stream.valid]] == inp.n_columns):
+        return "a state it visits has a zero feature vector"
+    return None
 
 
 def check_episode_inputs(episodes: Episodes, phi, w0):

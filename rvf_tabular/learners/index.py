@@ -14,7 +14,12 @@ from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
 
-__all__ = ["trace_groups", "stream_steps", "current_episode", "divergence_error", "run_online_index", "index_kernel"]
+__all__ = ["TABLE_CHECK_EVERY", "trace_groups", "stream_steps", "current_episode", "divergence_error", "run_online_index", "index_kernel"]
+
+#: the transitions between two checks of the divergence rule on a feature table: the cadence this kernel
+#: has always had there, whatever ``check_every`` (the random-walk results were made with it); on per-visit
+#: features the rule runs every ``check_every`` transitions, as on the general path
+TABLE_CHECK_EVERY = 32
 
 
 def trace_groups(run, decay):
@@ -218,8 +223,9 @@ def _run(inp, lam_key):
     alpha = check_rate("alpha", inp.hyper["alpha"], B)
     decay = None if lam_key is None else inp.gamma * check_rate("lam", inp.hyper[lam_key], B, upper=1.0)
     trace = None if lam_key is None else inp.hyper.get("trace", "accumulating")
+    every = inp.check_every if inp.features is None else TABLE_CHECK_EVERY
     return run_online_index(inp.method, stream, inp.rows, inp.columns, w, W, alpha, decay, trace, inp.gamma,
-                            inp.on_divergence, inp.check_every)
+                            inp.on_divergence, every)
 
 
 def index_kernel(lam_key: str | None) -> Kernel:

@@ -2,7 +2,14 @@
 update touches one weight (TD(0)) or the trace's block, by state index instead of feature vectors, with
 the step path's floats (``td.td0_step``, ``td.td_lambda_step``; tested). A grid of step sizes and
 lambdas on shared episodes (``rows``) runs as one batch, rows that share an episode and a lambda
-sharing one trace (``trace_groups``)."""
+sharing one trace (``trace_groups``).
+
+The features are a one-hot table or a stream's per-visit features one-hot of the state
+(``LearnerInput.columns``; two states may share a column); column ``F`` (the zero vector) holds the
+terminal value 0, so a zero feature vector at a visited state is declined, as is a ``w0`` holding
+-0.0 (``inputs.index_reason``). Why the floats are the general path's: ``index_traces``' module
+docstring. Snapshots and the divergence rule are the driver's (``_freeze``), every ``check_every``
+transitions on per-visit features and every ``TABLE_CHECK_EVERY`` on a table."""
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +21,8 @@ from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
 
-__all__ = ["TABLE_CHECK_EVERY", "trace_groups", "stream_steps", "current_episode", "divergence_error", "run_online_index", "index_kernel"]
+__all__ = ["TABLE_CHECK_EVERY", "trace_groups", "stream_steps", "current_episode", "divergence_error",
+           "run_online_index", "index_kernel"]
 
 #: the transitions between two checks of the divergence rule on a feature table: the cadence this kernel
 #: has always had there, whatever ``check_every`` (the random-walk results were made with it); on per-visit

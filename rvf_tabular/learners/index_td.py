@@ -1,7 +1,9 @@
 """One-hot index kernels of the offline lambda-return and true online TD(lambda): with one-hot features
 ``V(s) = w[col(s)]``, an update touches the weight of one column (and true online TD's trace) by index
 instead of through feature vectors, with the floats of the general path (``td.lambda_return_update``,
-``td.true_online_td_lambda_step``; tested against ``run(..., kernels=False)``).
+``td.true_online_td_lambda_step``; tested against ``run(..., kernels=False)``). True online TD(lambda)
+takes a one-hot table or per-visit features one-hot of the state (``LearnerInput.columns``); the
+lambda-return an ``Episodes`` batch with a one-hot table.
 
 Learner rows are laid out by ``index.trace_groups`` with no trace sharing: ``(U, A)`` cells, the ``A``
 learner rows that read episode row ``u`` side by side (padding cells have step size 0), so a gather of

@@ -138,7 +138,7 @@ _SEEN: OrderedDict = OrderedDict()   # id(stream) -> (weakref(stream), visit_col
 def _visit_columns(stream):
     """``visit_columns``: each state's column read at one of its visits, then every visit checked
     against it, a block of steps at a time (a noisy stream fails at its first noisy visit read)."""
-    (B, K), F = stream.shape, stream.x.shape[2]
+    (_, K), F = stream.shape, stream.x.shape[2]
     cols = np.full(stream.n_states + 1, F, dtype=np.int64)
     pairs = ((stream.x, stream.states), (stream.x_next, stream.next_states))
     for x, s in pairs:

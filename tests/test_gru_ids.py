@@ -1,7 +1,7 @@
 """``gru_stream`` on streams whose per-visit features are one-hot of the state reads observation ids,
 with the floats of the feature vectors, bit for bit.
 
-The float path is forced by making ``index_traces.visit_columns`` (as ``learners.gru`` sees it) answer
+The float path is forced by making ``inputs.visit_columns`` (as ``learners.gru`` sees it) answer
 None; the id path must then give the same error curve, state predictions, parameters and divergence
 marks (``gru._episodes`` says why: a one-hot ``einsum`` is its one product, the zero vector's +0,
 the gradient sums skip zero terms only).

@@ -32,7 +32,7 @@ from ..core.errors import DivergenceMonitor
 from ..core.returns import lambda_returns
 from ..core.checks import check_rate
 from ..processes.sampling import Episodes, TransitionStream, as_paths, check_paths, episodes_of, per_visit
-from .index_traces import visit_columns
+from .inputs import visit_columns
 from .output import LearnerOutput
 from .registry import Kernel
 
@@ -591,7 +591,7 @@ def gru_stream(streams, *, alpha, lam, hidden: int = 10, init_seed: int = 0, eva
 
 def _episodes(stream, n_in: int, rows=None):
     """``sampling.episodes_of(stream, rows)`` as ``gru_stream`` reads it: if the per-visit features are one-hot
-    of the state (``index_traces.visit_columns``), ids ``(B, E, T)`` in place of the features ``(B, E, T,
+    of the state (``inputs.visit_columns``), ids ``(B, E, T)`` in place of the features ``(B, E, T,
     F)`` (each step's column; ``F`` on padding, the zero vector) and no float layout. ``n_in``: the
     number of features the GRU reads.
 

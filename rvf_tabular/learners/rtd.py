@@ -37,8 +37,7 @@ from ..core.rvf import (BOOTSTRAPS, rvf_window_recursion, omega_trace_step, rtd_
                         rvf_values, rvf_weights, sigmoid, omega_local_gradient)
 from ..core.checks import check_rate
 from ..processes.sampling import Episodes, as_paths, check_paths, per_visit
-from .index_traces import visit_columns
-from .inputs import check_episode_inputs, one_hot_columns
+from .inputs import check_episode_inputs, one_hot_columns, visit_columns
 from .output import LearnerOutput
 from .registry import Kernel
 from .settings import Boolean, Choice, Optional, PerState, Real, Table

@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 
 from rvf_tabular import evaluate
 from rvf_tabular.processes.envs import random_episodic_chain, random_walk, y_chain
-from rvf_tabular.core.errors import DivergenceError
+from rvf_tabular.core.errors import DivergenceError, divergence_bound
 from rvf_tabular.core.returns import lambda_returns
 from rvf_tabular.processes.sampling import sample_episodes, seed_streams
 from tests.learner_calls import lambda_return, td0, td_lambda, true_online_td_lambda
@@ -281,3 +281,26 @@ def test_index_path_equals_the_feature_path_on_any_row_layout(seed, n_rows, trac
     slow = run("td_lambda", ep, mdp.one_hot_features(), kernels=False, **kw)
     np.testing.assert_array_equal(fast.weights, slow.weights)
     np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)
+
+
+@pytest.mark.bitwise
+def test_index_path_on_a_table_checks_divergence_every_check_every_transitions():
+    """TD(lambda)'s one-hot kernel on a feature table applies the divergence rule at the general path's
+    checks: on a grid where a finite bound is crossed, every ``check_every`` gives the general path's
+    floats and ``diverged_at``, and the cadence matters there (16 and 32 mark some row differently)."""
+    mdp = random_walk(19)
+    ep = sample_episodes(mdp, seed_streams(3, 10), 10)
+    phi = mdp.one_hot_features()
+    alphas, lams = np.linspace(0.0, 2.0, 11), [0.0, 0.8, 0.95, 1.0]
+    hyper = dict(alpha=np.tile(np.repeat(alphas, 10), len(lams)), lam=np.repeat(lams, alphas.size * 10),
+                 rows=np.tile(np.arange(10), alphas.size * len(lams)), on_divergence="mark", gamma=1.0)
+    marked = {}
+    with divergence_bound(1.2):
+        for every in (1, 16, 32):
+            fast = run("td_lambda", ep, phi, check_every=every, **hyper)
+            slow = run("td_lambda", ep, phi, check_every=every, kernels=False, **hyper)
+            np.testing.assert_array_equal(fast.diverged_at, slow.diverged_at)
+            np.testing.assert_array_equal(fast.weights.view(np.int64), slow.weights.view(np.int64))
+            marked[every] = fast.diverged_at
+    assert (marked[32] >= 0).any() and (marked[32] < 0).any()
+    assert not np.array_equal(marked[16], marked[32])

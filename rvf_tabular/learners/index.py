@@ -9,7 +9,7 @@ The features are a one-hot table or a stream's per-visit features one-hot of the
 terminal value 0, so a zero feature vector at a visited state is declined, as is a ``w0`` holding
 -0.0 (``inputs.index_reason``). Why the floats are the general path's: ``index_traces``' module
 docstring. Snapshots and the divergence rule are the driver's (``_freeze``), every ``check_every``
-transitions on per-visit features and every ``TABLE_CHECK_EVERY`` on a table."""
+transitions and at the end."""
 from __future__ import annotations
 
 import numpy as np
@@ -21,14 +21,8 @@ from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
 
-__all__ = ["TABLE_CHECK_EVERY", "trace_groups", "stream_steps", "current_episode", "divergence_error",
+__all__ = ["trace_groups", "stream_steps", "current_episode", "divergence_error",
            "run_online_index", "index_kernel"]
-
-#: the transitions between two checks of the divergence rule on a feature table: the cadence this kernel
-#: has always had there, whatever ``check_every`` (the random-walk results were made with it); on per-visit
-#: features the rule runs every ``check_every`` transitions, as on the general path
-TABLE_CHECK_EVERY = 32
-
 
 def trace_groups(run, decay):
     """Lay learner rows out on a grid ``(U, L, A)`` of episode rows x trace groups x rows per group.
@@ -231,9 +225,8 @@ def _run(inp, lam_key):
     alpha = check_rate("alpha", inp.hyper["alpha"], B)
     decay = None if lam_key is None else inp.gamma * check_rate("lam", inp.hyper[lam_key], B, upper=1.0)
     trace = None if lam_key is None else inp.hyper.get("trace", "accumulating")
-    every = inp.check_every if inp.features is None else TABLE_CHECK_EVERY
     return run_online_index(inp.method, stream, inp.rows, inp.columns, w, W, alpha, decay, trace, inp.gamma,
-                            inp.on_divergence, every)
+                            inp.on_divergence, inp.check_every)
 
 
 def index_kernel(lam_key: str | None) -> Kernel:

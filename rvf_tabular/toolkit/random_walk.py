@@ -14,12 +14,15 @@ from ..processes.envs import random_walk
 from ..processes.sampling import Episodes, sample_episodes, seed_streams
 
 __all__ = ["DEFAULT_LAMBDAS", "DEFAULT_ALPHAS", "DEFAULT_RUNS", "DEFAULT_EPISODES", "N_STATES", "alpha_grid",
-           "sample", "bound", "grid_rows"]
+           "CHECK_EVERY", "sample", "bound", "grid_rows"]
 
 DEFAULT_LAMBDAS = (0.0, 0.4, 0.8, 0.9, 0.95, 0.975, 0.99, 1.0)
 DEFAULT_ALPHAS = 21          # alphas on a grid over [0, 1]
 DEFAULT_RUNS, DEFAULT_EPISODES = 100, 10
 N_STATES = 19
+#: transitions between two checks of the divergence rule in the sweep (``learners.run``'s ``check_every``):
+#: the cadence its committed results were made with
+CHECK_EVERY = 32
 
 
 def alpha_grid(n: int = DEFAULT_ALPHAS) -> np.ndarray:
@@ -39,8 +42,9 @@ def bound(gamma: float = 1.0) -> float:
 
 
 def grid_rows(lambdas, alphas, runs: int) -> dict:
-    """``alpha``, ``lam`` and ``rows`` of every learner row of the grid (module docstring)."""
+    """``learners.run``'s keywords for the grid: ``alpha``, ``lam`` and ``rows`` of every learner row
+    (module docstring), and the sweep's ``check_every`` (``CHECK_EVERY``)."""
     alpha_rows = np.repeat(np.asarray(alphas, dtype=np.float64), runs)
     return dict(alpha=np.tile(alpha_rows, len(lambdas)),
                 lam=np.repeat(np.asarray(lambdas, dtype=np.float64), alpha_rows.size),
-                rows=np.tile(np.arange(runs), len(lambdas) * len(alphas)))
+                rows=np.tile(np.arange(runs), len(lambdas) * len(alphas)), check_every=CHECK_EVERY)

@@ -172,7 +172,9 @@ def _noise_streams(seed: int, seeds: int) -> tuple[list, list]:
 
 
 _RECENT_STREAMS: "OrderedDict" = OrderedDict()  # (id(task), seed, seeds, episodes) -> (weakref(task), streams)
-_RECENT_MAX = 4
+#: enough for the suite: the search and evaluation streams of its five tasks and some of the GRU's evaluation
+#: streams (a worker that runs jobs of several tasks in turn then draws each of them once)
+_RECENT_MAX = 16
 
 
 def _copy_streams(s: TransitionStream) -> TransitionStream:

@@ -10,6 +10,11 @@ Parameters ``P = (W_z, W_r, W_n, U_z, U_r, U_n, b_z, b_r, b_n, w, c)`` with a le
 their states ``Se`` and lengths ``Le``; ``observed`` states and their true values ``v_obs``.
 Returns the error curve ``(B, E + 1)``.
 
+On streams whose features are one-hot of the state the loop reads ids, as rvf does (``gru._episodes``):
+``C (B, E, T)`` and ``Ce (B, N, Te)`` give each step's input column ``c``, ``W x_t`` is column ``c`` of
+``W`` (+0 for ``c = I``, the zero vector) and ``W``'s gradient adds ``da`` into column ``c`` only
+(nothing for ``c = I``); ``c = -1`` reads the features ``X``, ``Xe`` (the noisy tasks).
+
 rvf batches every row through ``np.einsum`` (its own summation order) and NumPy's ``exp``/``tanh``;
 this loop sums in index order and calls the C library's: the two agree to rounding, which the
 training then carries along (a tolerance, not bit for bit).
@@ -32,28 +37,44 @@ def _sigmoid(x):
 
 
 @njit(cache=False)
-def _cell(Wz, Wr, Wn, Uz, Ur, Un, bz, br, bn, x, hp, z, r, n, h):
-    """One GRU step into ``z, r, n, h``: ``z = sig(W_z x + U_z h' + b_z)``, ``r`` alike,
-    ``n = tanh(W_n x + U_n (r h') + b_n)``, ``h = (1 - z) h' + z n``."""
-    H, I = Wz.shape
+def _input(W, x, col, a):
+    """``a = W x``: column ``col`` of ``W`` if ``col >= 0`` (+0 for ``col = I``, the zero vector), as
+    rvf reads an id; else the sum over the inputs of ``x``, in index order."""
+    H, I = W.shape
+    if col >= I:
+        a[:] = 0.0
+    elif col >= 0:
+        for k in range(H):
+            a[k] = W[k, col]
+    else:
+        for k in range(H):
+            s = 0.0
+            for i in range(I):
+                s += W[k, i] * x[i]
+            a[k] = s
+
+
+@njit(cache=False)
+def _cell(Wz, Wr, Wn, Uz, Ur, Un, bz, br, bn, x, col, hp, a, z, r, n, h):
+    """One GRU step into ``z, r, n, h`` (``a (3, H)`` scratch for ``W x``, ``_input``):
+    ``z = sig(W_z x + U_z h' + b_z)``, ``r`` alike, ``n = tanh(W_n x + U_n (r h') + b_n)``,
+    ``h = (1 - z) h' + z n``."""
+    H = hp.size
+    _input(Wz, x, col, a[0])
+    _input(Wr, x, col, a[1])
+    _input(Wn, x, col, a[2])
     for k in range(H):
-        az, ar = 0.0, 0.0
-        for i in range(I):
-            az += Wz[k, i] * x[i]
-            ar += Wr[k, i] * x[i]
         uz, ur = 0.0, 0.0
         for j in range(H):
             uz += Uz[k, j] * hp[j]
             ur += Ur[k, j] * hp[j]
-        z[k] = _sigmoid(az + uz + bz[k])
-        r[k] = _sigmoid(ar + ur + br[k])
+        z[k] = _sigmoid(a[0, k] + uz + bz[k])
+        r[k] = _sigmoid(a[1, k] + ur + br[k])
     for k in range(H):
-        an, un = 0.0, 0.0
-        for i in range(I):
-            an += Wn[k, i] * x[i]
+        un = 0.0
         for j in range(H):
             un += Un[k, j] * (r[j] * hp[j])
-        n[k] = math.tanh(an + un + bn[k])
+        n[k] = math.tanh(a[2, k] + un + bn[k])
         h[k] = (1.0 - z[k]) * hp[k] + z[k] * n[k]
 
 
@@ -67,12 +88,13 @@ def _head(w, c, h):
 
 
 @njit(cache=False)
-def _forward(P, x, L, hs, zs, rs, ns, v):
-    """The episode's forward pass: states ``hs[0 .. L]`` (``hs[0] = 0``), gates, values ``v[:L]``."""
+def _forward(P, x, cols, L, hs, a, zs, rs, ns, v):
+    """The episode's forward pass: states ``hs[0 .. L]`` (``hs[0] = 0``), gates, values ``v[:L]``; step
+    ``t`` reads input column ``cols[t]`` (-1: the features ``x[t]``)."""
     Wz, Wr, Wn, Uz, Ur, Un, bz, br, bn, w, c = P
     hs[0] = 0.0
     for t in range(L):
-        _cell(Wz, Wr, Wn, Uz, Ur, Un, bz, br, bn, x[t], hs[t], zs[t], rs[t], ns[t], hs[t + 1])
+        _cell(Wz, Wr, Wn, Uz, Ur, Un, bz, br, bn, x[t], cols[t], hs[t], a, zs[t], rs[t], ns[t], hs[t + 1])
         v[t] = _head(w, c[0], hs[t + 1])
 
 
@@ -87,18 +109,25 @@ def _targets(R, D, v, L, lam, gv):
 
 
 @njit(cache=False)
-def _gate_grads(da, x, hin, Gw, Gu, Gb):
-    """``Gw += da x^T``, ``Gu += da hin^T``, ``Gb += da``."""
+def _gate_grads(da, x, col, hin, Gw, Gu, Gb):
+    """``Gw += da x^T`` (for an id ``col >= 0``: ``da`` into column ``col``, nothing for ``col = I``, the
+    zero vector), ``Gu += da hin^T``, ``Gb += da``."""
+    I = Gw.shape[1]
+    if 0 <= col < I:
+        for k in range(da.size):
+            Gw[k, col] += da[k]
+    elif col < 0:
+        for k in range(da.size):
+            for i in range(I):
+                Gw[k, i] += da[k] * x[i]
     for k in range(da.size):
-        for i in range(x.size):
-            Gw[k, i] += da[k] * x[i]
         for j in range(hin.size):
             Gu[k, j] += da[k] * hin[j]
         Gb[k] += da[k]
 
 
 @njit(cache=False)
-def _backward(P, G, x, L, hs, zs, rs, ns, gv):
+def _backward(P, G, x, cols, L, hs, zs, rs, ns, gv):
     """Backpropagation through the episode into the gradients ``G`` (``gru.gru_backward``)."""
     Wz, Wr, Wn, Uz, Ur, Un, bz, br, bn, w, c = P
     gWz, gWr, gWn, gUz, gUr, gUn, gbz, gbr, gbn, gw, gc = G
@@ -126,20 +155,20 @@ def _backward(P, G, x, L, hs, zs, rs, ns, gv):
             for k in range(H):
                 s += Uz[k, j] * daz[k] + Ur[k, j] * dar[k]
             dhp[j] += s
-        _gate_grads(daz, x[t], hp, gWz, gUz, gbz)
-        _gate_grads(dar, x[t], hp, gWr, gUr, gbr)
-        _gate_grads(dan, x[t], rh, gWn, gUn, gbn)
+        _gate_grads(daz, x[t], cols[t], hp, gWz, gUz, gbz)
+        _gate_grads(dar, x[t], cols[t], hp, gWr, gUr, gbr)
+        _gate_grads(dan, x[t], cols[t], rh, gWn, gUn, gbn)
         dh_next[:] = dhp
 
 
 @njit(cache=False)
-def _error(P, Xe, Se, Le, b, observed, v_obs, hs, zs, rs, ns, v):
+def _error(P, Xe, Ce, Se, Le, b, observed, v_obs, hs, a, zs, rs, ns, v):
     """The mean over ``observed`` (visited ones) of ``(mean prediction over its visits - v_pi)^2``."""
     K = observed.size
     sums, counts = np.zeros(K), np.zeros(K)
     for j in range(Xe.shape[1]):
         L = Le[b, j]
-        _forward(P, Xe[b, j], L, hs, zs, rs, ns, v)
+        _forward(P, Xe[b, j], Ce[b, j], L, hs, a, zs, rs, ns, v)
         for t in range(L):
             for o in range(K):
                 if Se[b, j, t] == observed[o]:
@@ -189,35 +218,36 @@ def _sgd(P, G, i, alpha):
 
 
 @njit(cache=False)
-def _row(P0, b, X, R, D, lengths, alpha, lam, Xe, Se, Le, observed, v_obs, out):
+def _row(P0, b, X, C, R, D, lengths, alpha, lam, Xe, Ce, Se, Le, observed, v_obs, out):
     """Row ``b``: its parameters from ``P0``, trained episode by episode, its error curve into ``out``."""
     P = (P0[0][b].copy(), P0[1][b].copy(), P0[2][b].copy(), P0[3][b].copy(), P0[4][b].copy(), P0[5][b].copy(),
          P0[6][b].copy(), P0[7][b].copy(), P0[8][b].copy(), P0[9][b].copy(), P0[10][b:b + 1].copy())
     H = P[9].size
     T = max(X.shape[2], Xe.shape[2])
     hs, zs, rs, ns = np.zeros((T + 1, H)), np.zeros((T, H)), np.zeros((T, H)), np.zeros((T, H))
-    v, gv = np.zeros(T), np.zeros(T)
-    out[0] = _error(P, Xe, Se, Le, b, observed, v_obs, hs, zs, rs, ns, v)
+    a, v, gv = np.zeros((3, H)), np.zeros(T), np.zeros(T)
+    out[0] = _error(P, Xe, Ce, Se, Le, b, observed, v_obs, hs, a, zs, rs, ns, v)
     for e in range(X.shape[1]):
         L = lengths[b, e]
-        _forward(P, X[b, e], L, hs, zs, rs, ns, v)
+        _forward(P, X[b, e], C[b, e], L, hs, a, zs, rs, ns, v)
         _targets(R[b, e], D[b, e], v, L, lam, gv)
         G = (np.zeros_like(P[0]), np.zeros_like(P[1]), np.zeros_like(P[2]), np.zeros_like(P[3]),
              np.zeros_like(P[4]), np.zeros_like(P[5]), np.zeros_like(P[6]), np.zeros_like(P[7]),
              np.zeros_like(P[8]), np.zeros_like(P[9]), np.zeros(1))
-        _backward(P, G, X[b, e], L, hs, zs, rs, ns, gv)
+        _backward(P, G, X[b, e], C[b, e], L, hs, zs, rs, ns, gv)
         for i in range(11):
             _sgd(P, G, i, alpha)
-        out[e + 1] = _error(P, Xe, Se, Le, b, observed, v_obs, hs, zs, rs, ns, v)
+        out[e + 1] = _error(P, Xe, Ce, Se, Le, b, observed, v_obs, hs, a, zs, rs, ns, v)
 
 
 @njit(cache=False)
-def gru_loop(P0, X, R, D, lengths, alpha, lam, Xe, Se, Le, observed, v_obs):
-    """The GRU's training and error curve, row by row (``_row``)."""
+def gru_loop(P0, X, C, R, D, lengths, alpha, lam, Xe, Ce, Se, Le, observed, v_obs):
+    """The GRU's training and error curve, row by row (``_row``); ``C (B, E, T)``, ``Ce (B, N, Te)``:
+    each step's input column (-1: its features in ``X``, ``Xe``)."""
     B, E = lengths.shape
     out = np.zeros((B, E + 1))
     for b in range(B):
-        _row(P0, b, X, R, D, lengths, alpha[b], lam[b], Xe, Se, Le, observed, v_obs, out[b])
+        _row(P0, b, X, C, R, D, lengths, alpha[b], lam[b], Xe, Ce, Se, Le, observed, v_obs, out[b])
     return out
 
 
@@ -229,5 +259,6 @@ def warm_up() -> None:
     X = rng.normal(size=(1, 1, 2, I))
     R, D = np.array([[[0.0, 1.0]]]), np.array([[[1.0, 0.0]]])
     S, lengths = np.array([[[0, 1]]], dtype=np.int64), np.array([[2]], dtype=np.int64)
-    gru_loop(P0, X, R, D, lengths, np.array([0.1]), np.array([0.9]), X, S, lengths, np.array([0, 1]),
+    C = np.array([[[-1, -1]]], dtype=np.int64)
+    gru_loop(P0, X, C, R, D, lengths, np.array([0.1]), np.array([0.9]), X, C, S, lengths, np.array([0, 1]),
              np.array([0.5, 1.0]))

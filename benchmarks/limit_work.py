@@ -21,6 +21,7 @@ import numpy as np
 from rvf_tabular.evaluate import GRU_EVAL_EPISODES, GRU_EVAL_SEED, _task_kwargs, run_task, run_task_batch
 from rvf_tabular.learners import get_learner, gru, parse_method
 from rvf_tabular.learners.driver import step_hyper
+from rvf_tabular.learners.inputs import visit_columns
 from rvf_tabular.processes.sampling import episodes_of
 from rvf_tabular.processes.tasks import PTD_LENGTHS, make_task, sample_feature_streams
 from rvf_tabular.toolkit.jobs import paper_alpha, parse_task
@@ -174,17 +175,28 @@ def _rtd(loops, name, h, kw, task, st, g, data):
 
 
 def _gru(loops, name, h, kw, task, st, g, data):
-    X, R, D, S, lengths = data
     B = st.shape[0]
     params = gru.gru_init(gru._init_streams(0, np.arange(B)), st.n_features, kw["hidden"])
     P0 = tuple(np.ascontiguousarray(params[k]) for k in gru.PARAM_NAMES)
     ev = sample_feature_streams(task, seed=GRU_EVAL_SEED, seeds=B, episodes=GRU_EVAL_EPISODES)
-    Xe, _, _, _, Se, Le = episodes_of(ev)
+    X, C, R, D, _, lengths = _gru_inputs(st)
+    Xe, Ce, _, _, Se, Le = _gru_inputs(ev)
     alpha = np.broadcast_to(np.asarray(kw["alpha"], dtype=np.float64), (B,)).copy()
     lam = np.broadcast_to(np.asarray(kw["lam"], dtype=np.float64), (B,)).copy()
     obs = np.array(task.observed, dtype=np.int64)             # writable: one compiled signature
     v_obs = task.true_values()[obs]
-    return lambda: loops.gru.gru_loop(P0, X, R, D, lengths, alpha, lam, Xe, Se, Le, obs, v_obs)
+    return lambda: loops.gru.gru_loop(P0, X, C, R, D, lengths, alpha, lam, Xe, Ce, Se, Le, obs, v_obs)
+
+
+def _gru_inputs(stream):
+    """``(X, C, R, D, S, lengths)``: ``sampling.episodes_of(stream)`` as the GRU loop reads it. On one-hot
+    features (``inputs.visit_columns``, the check of ``gru._episodes``) no features ``(B, E, T, 0)`` and
+    each step's column ``C`` (``F`` on padding, the zero vector); else the features and ``C = -1``."""
+    cols = visit_columns(stream)
+    X, R, D, M, S, lengths = episodes_of(stream, features=cols is None)
+    if cols is None:
+        return X, np.full(S.shape, -1, dtype=np.int64), R, D, S, lengths
+    return np.zeros(S.shape + (0,)), np.where(M, cols[S], stream.n_features), R, D, S, lengths
 
 
 _CALLS = {"td0": _td0, "true_online_td_lambda": _true_online, "ptd": _trace, "etd": _trace, "td_lambda_sd": _trace,

@@ -77,8 +77,17 @@ def parse_args(argv=None):
                    help="random walk: integer seed of the episodes (default 0)")
     p.add_argument("--seeds", type=int_in(1, 10_000), default=None,
                    help="suite and ptd_figure: evaluation seeds (default the experiments', 25)")
+    p.add_argument("--repeat", type=int_in(1, 100), default=1,
+                   help="time each side this many times and keep the fastest, as timeit does (default 1)")
     p.add_argument("--json", type=str, default=None, metavar="PATH", help="also write the table as JSON to PATH")
     return p.parse_args(argv)
+
+
+def fastest(timed, repeat: int):
+    """``(seconds, result)``: the fastest of ``repeat`` calls of ``timed()`` (which returns ``(seconds,
+    result)``; the results are the same each time), the least disturbed by other work."""
+    runs = [timed() for _ in range(repeat)]
+    return min(t for t, _ in runs), runs[-1][1]
 
 
 def cpu() -> str:
@@ -133,12 +142,14 @@ def random_walk_rows(a, loops) -> list[dict]:
     B, transitions = grid["rows"].size, int(length[grid["rows"]].sum())
     loops.rw.warm_up()
     rows = []
-    for name in names:
+    def timed_rvf(name):
         with divergence_bound(protocol.bound(mdp.gamma)):
             t0 = time.perf_counter()
             out = run(name, ep, phi, gamma=mdp.gamma, on_divergence="mark", **grid)
-            t_rvf = time.perf_counter() - t0
-        t_c, W = random_walk_compiled(name, loops.rw, episodes, streams, grid, phi.shape[1])
+        return time.perf_counter() - t0, out
+    for name in names:
+        t_rvf, out = fastest(lambda: timed_rvf(name), a.repeat)
+        t_c, W = fastest(lambda: random_walk_compiled(name, loops.rw, episodes, streams, grid, phi.shape[1]), a.repeat)
         rows.append(_row(name, "random_walk", B, transitions, t_rvf, t_c,
                          *_agreement([(out.weights,)], [(W,)], [out.diverged_at], TOLERANCE[name])))
     return rows
@@ -168,7 +179,7 @@ def _agreement(rvf_sets, compiled_sets, diverged, tol) -> tuple[str, bool]:
     return f"{part}{'within' if good else 'BEYOND'} {tol:g} (largest relative difference {worst:.1e}), {rows}", good
 
 
-def case_rows(cases, loops) -> list[dict]:
+def case_rows(cases, loops, repeat: int = 1) -> list[dict]:
     """One table row per (method spec, work): rvf's calls and the compiled loops over its cases."""
     by_spec: dict = {}
     for c in cases:
@@ -178,10 +189,10 @@ def case_rows(cases, loops) -> list[dict]:
         t_rvf = t_c = 0.0
         rs, ks, divs = [], [], []
         for c in cs:
-            t, res = limit_work.run_rvf(c)
+            t, res = fastest(lambda: limit_work.run_rvf(c), repeat)
             t_rvf += t
             for item, (out, err) in zip(c.items, res):
-                t, arrays = limit_work.compiled(loops, c, item)
+                t, arrays = fastest(lambda: limit_work.compiled(loops, c, item), repeat)
                 t_c += t
                 rs.append(limit_work.rvf_arrays(c, out, err))
                 ks.append(arrays)
@@ -239,7 +250,7 @@ def main(argv=None) -> int:
             if cases:
                 for m in (loops.linear, loops.rtd, loops.gru):
                     m.warm_up()
-                part = case_rows(cases, loops)
+                part = case_rows(cases, loops, a.repeat)
                 rows += part + ([_together(part, work)] if len(part) > 1 else [])
     where = machine(numba.__version__)
     print(f"rvf against a compiled loop of the same arithmetic (numba); machine: {where}")

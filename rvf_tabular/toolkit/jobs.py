@@ -23,7 +23,7 @@ from .search import search_task, search_tasks
 from .summary import learned_beta_summary, summarize
 
 __all__ = ["parse_task", "task_of", "suite_job", "PTD_FIGURE_PROTOCOL", "paper_alpha", "paper_alphas", "paper_runs",
-           "ptd_figure_cell", "ptd_figure_job", "load_plugins"]
+           "searched_runs", "ptd_figure_cell", "ptd_figure_job", "load_plugins"]
 
 PTD_FIGURE_PROTOCOL = "ptd_figure"
 PTD_TASK_NAMES = ("ychain", "elevator")
@@ -108,10 +108,32 @@ def paper_runs(task_name: str, tasks: dict, streams: dict, methods) -> dict:
     return dict(zip(keys, run_task_batch(items, [m for _, m in keys])))
 
 
+def searched_runs(task_name: str, tasks: dict, streams: dict, methods, found: dict) -> dict:
+    """The searched methods at the setting each length's search chose (``found[length][method]``), the
+    lengths whose choices agree but for the per-row rates (``Learner.stream_hyper``) as one lock-step
+    batch (``evaluate.run_task_batch``, as ``paper_runs``). Returns ``{(length, method): (out, err)}``;
+    every number is that of ``run_task`` per length and method (rows are independent)."""
+    runs = {}
+    for m in methods:
+        if paper_alpha(task_name, m, next(iter(tasks))) is not None:
+            continue
+        rates, groups = method(m).learner.stream_hyper, {}
+        for n in tasks:
+            best = found[n][m]["best"]
+            if best is not None:
+                key = repr(sorted((k, v) for k, v in best["setting"].items() if k not in rates))
+                groups.setdefault(key, []).append(n)
+        for lengths in groups.values():
+            items = [(tasks[n], streams[n], dict(found[n][m]["best"]["setting"])) for n in lengths]
+            runs.update(zip([(n, m) for n in lengths], run_task_batch(items, m)))
+    return runs
+
+
 def ptd_figure_cell(task_name: str, length: int, methods, task, streams, paper: dict, found: dict) -> dict:
-    """One task and length: every method on the same seeds (common random numbers), from the runs at
-    the paper's rates (``paper``, by ``(length, method)``) and the searches (``found``, by method)
-    already done. Returns ``{length, rows, curves, searches, learned_beta}``."""
+    """One task and length: every method on the same seeds (common random numbers), from the runs
+    already done (``paper``, by ``(length, method)``: at the paper's rates, ``paper_runs``, and at the
+    searched settings, ``searched_runs``; a method missing there runs here) and the searches (``found``,
+    by method). Returns ``{length, rows, curves, searches, learned_beta}``."""
     rows, curves, searches, betas = [], {}, {}, {}
     for m in methods:
         if paper_alpha(task_name, m, length) is not None:
@@ -140,7 +162,8 @@ def ptd_figure_cell(task_name: str, length: int, methods, task, streams, paper: 
 def ptd_figure_job(task: str, lengths, methods, seeds: int, seed: int, search_seeds: int, search_seed: int,
                    episodes: int | None = None, plugins=()) -> list[dict]:
     """One task of ptd_figure at ``lengths``: the paper-rate runs as one batch (``paper_runs``), each
-    search as one batch over the lengths (``search_tasks``), then ``ptd_figure_cell`` per length.
+    search as one batch over the lengths (``search_tasks``), the searched methods' runs batched over
+    the lengths that chose alike (``searched_runs``), then ``ptd_figure_cell`` per length.
     Returns one cell per length, in order; the numbers do not depend on which lengths run together."""
     load_plugins(plugins)
     lengths, methods = [int(n) for n in lengths], list(methods)
@@ -152,4 +175,5 @@ def ptd_figure_job(task: str, lengths, methods, seeds: int, seed: int, search_se
         if paper_alpha(task, m, lengths[0]) is None:
             for n, f in search_tasks(m, tasks, seed=search_seed, seeds=search_seeds, episodes=episodes).items():
                 found[n][m] = f
-    return [ptd_figure_cell(task, n, methods, tasks[n], streams[n], paper, found[n]) for n in lengths]
+    runs = {**paper, **searched_runs(task, tasks, streams, methods, found)}
+    return [ptd_figure_cell(task, n, methods, tasks[n], streams[n], runs, found[n]) for n in lengths]

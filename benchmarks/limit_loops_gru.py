@@ -184,37 +184,16 @@ def _error(P, Xe, Ce, Se, Le, b, observed, v_obs, hs, a, zs, rs, ns, v):
 
 @njit(cache=False)
 def _step(p, g, alpha):
-    """``p <- p - alpha g``, in place."""
-    pf, gf = p.reshape(-1), g.reshape(-1)
-    for i in range(pf.size):
-        pf[i] = pf[i] - alpha * gf[i]
+    """``p <- p - alpha g``, in place (one-dimensional)."""
+    for i in range(p.size):
+        p[i] = p[i] - alpha * g[i]
 
 
 @njit(cache=False)
-def _sgd(P, G, i, alpha):
-    """The SGD step of parameter ``i`` (a heterogeneous tuple is indexed by constants only)."""
-    if i == 0:
-        _step(P[0], G[0], alpha)
-    elif i == 1:
-        _step(P[1], G[1], alpha)
-    elif i == 2:
-        _step(P[2], G[2], alpha)
-    elif i == 3:
-        _step(P[3], G[3], alpha)
-    elif i == 4:
-        _step(P[4], G[4], alpha)
-    elif i == 5:
-        _step(P[5], G[5], alpha)
-    elif i == 6:
-        _step(P[6], G[6], alpha)
-    elif i == 7:
-        _step(P[7], G[7], alpha)
-    elif i == 8:
-        _step(P[8], G[8], alpha)
-    elif i == 9:
-        _step(P[9], G[9], alpha)
-    else:
-        _step(P[10], G[10], alpha)
+def _flat(P):
+    """The 11 parameters as one-dimensional views (one type, so a loop can index them)."""
+    return (P[0].reshape(-1), P[1].reshape(-1), P[2].reshape(-1), P[3].reshape(-1), P[4].reshape(-1),
+            P[5].reshape(-1), P[6].reshape(-1), P[7].reshape(-1), P[8].reshape(-1), P[9].reshape(-1), P[10])
 
 
 @njit(cache=False)
@@ -235,8 +214,9 @@ def _row(P0, b, X, C, R, D, lengths, alpha, lam, Xe, Ce, Se, Le, observed, v_obs
              np.zeros_like(P[4]), np.zeros_like(P[5]), np.zeros_like(P[6]), np.zeros_like(P[7]),
              np.zeros_like(P[8]), np.zeros_like(P[9]), np.zeros(1))
         _backward(P, G, X[b, e], C[b, e], L, hs, zs, rs, ns, gv)
+        Pf, Gf = _flat(P), _flat(G)
         for i in range(11):
-            _sgd(P, G, i, alpha)
+            _step(Pf[i], Gf[i], alpha)
         out[e + 1] = _error(P, Xe, Ce, Se, Le, b, observed, v_obs, hs, a, zs, rs, ns, v)
 
 

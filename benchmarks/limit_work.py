@@ -21,7 +21,6 @@ import numpy as np
 from rvf_tabular.evaluate import GRU_EVAL_EPISODES, GRU_EVAL_SEED, _task_kwargs, run_task, run_task_batch
 from rvf_tabular.learners import get_learner, gru, parse_method
 from rvf_tabular.learners.driver import step_hyper
-from rvf_tabular.learners.inputs import visit_columns
 from rvf_tabular.processes.sampling import episodes_of
 from rvf_tabular.processes.tasks import PTD_LENGTHS, make_task, sample_feature_streams
 from rvf_tabular.toolkit.jobs import paper_alpha, parse_task
@@ -189,14 +188,13 @@ def _gru(loops, name, h, kw, task, st, g, data):
 
 
 def _gru_inputs(stream):
-    """``(X, C, R, D, S, lengths)``: ``sampling.episodes_of(stream)`` as the GRU loop reads it. On one-hot
-    features (``inputs.visit_columns``, the check of ``gru._episodes``) no features ``(B, E, T, 0)`` and
-    each step's column ``C`` (``F`` on padding, the zero vector); else the features and ``C = -1``."""
-    cols = visit_columns(stream)
-    X, R, D, M, S, lengths = episodes_of(stream, features=cols is None)
-    if cols is None:
+    """``(X, C, R, D, S, lengths)``: the episodes as rvf's GRU reads them (``gru._episodes``), for the loop.
+    On one-hot features no features ``(B, E, T, 0)`` and each step's column ``C`` (``F`` on padding, the
+    zero vector); else the features and ``C = -1``."""
+    X, R, D, _, S, lengths = gru._episodes(stream, stream.n_features)
+    if X.dtype.kind == "f":
         return X, np.full(S.shape, -1, dtype=np.int64), R, D, S, lengths
-    return np.zeros(S.shape + (0,)), np.where(M, cols[S], stream.n_features), R, D, S, lengths
+    return np.zeros(S.shape + (0,)), X, R, D, S, lengths
 
 
 _CALLS = {"td0": _td0, "true_online_td_lambda": _true_online, "ptd": _trace, "etd": _trace, "td_lambda_sd": _trace,

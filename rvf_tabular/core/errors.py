@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 __all__ = ["DIVERGENCE_FACTOR", "DEFAULT_POLICY", "POLICIES", "check_policy", "DivergenceError", "DivergenceMonitor", "value_bound", "divergence_bound",
-           "current_bound", "beyond_bound"]
+           "current_bound", "beyond_bound", "restore_point"]
 
 DIVERGENCE_FACTOR = 10.0
 POLICIES = ("raise", "mark")
@@ -128,6 +128,13 @@ def beyond_bound(weights: np.ndarray, diverged_at: np.ndarray, bound: float | No
     return np.where((old >= 0) & ((first < 0) | (old <= first)), old, first)
 
 
+def restore_point(bad_snapshots) -> int:
+    """The step path's rule for a row found bad at a check: of its episode snapshots ``1 .. n`` (flags
+    ``bad_snapshots (n,)``, ``n`` its current episode), the first bad one, or ``n + 1`` if none; the row
+    goes back to the snapshot before it and ``diverged_at`` is that snapshot's episode."""
+    return int(np.argmax(bad_snapshots)) + 1 if bad_snapshots.any() else bad_snapshots.size + 1
+
+
 class DivergenceMonitor:
     """Tracks which batch rows have diverged, episode by episode.
 
@@ -159,6 +166,12 @@ class DivergenceMonitor:
             return _bad(flat, self.bound)
         k = flat.shape[1] - finite_only
         return _bad(flat[:, :k], self.bound) | ~np.isfinite(flat[:, k:]).all(axis=1)
+
+    def step_error(self, row, episode) -> DivergenceError:
+        """The error of the step path's rule (``learners.driver``) and of the kernels that follow it:
+        learner row ``row`` diverged in ``episode``, the bound named in the message."""
+        return DivergenceError(self.method, row, episode, f"values non-finite or above the bound {self.bound:g}; "
+                                                          "try a smaller learning rate")
 
     def _error(self, seed, episode):
         detail = "" if math.isinf(self.bound) else \

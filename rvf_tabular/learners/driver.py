@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.checks import PER_STATE_UPPER, check_features, check_rate, check_scalar, state_table
-from ..core.errors import DEFAULT_POLICY, DivergenceError, DivergenceMonitor, check_policy
+from ..core.errors import DEFAULT_POLICY, DivergenceMonitor, check_policy, restore_point
 from ..processes.sampling import Episodes, Paths, TransitionStream
 from .inputs import LearnerInput
 from .output import LearnerOutput, checked_output
@@ -303,7 +303,7 @@ class _Snapshots:
 
     def __init__(self, learner, inp, carry, theta0, n_ck):
         B, F = theta0.shape
-        self.name, self.inp, self.theta0 = learner.name, inp, theta0
+        self.inp, self.theta0 = inp, theta0
         omega = getattr(carry, "omega", None)
         self.has_omega = omega is not None and omega.shape[-1] > 0
         self.W = np.empty((B, n_ck, F))
@@ -336,9 +336,7 @@ class _Snapshots:
         if self.monitor.policy == "raise":
             row = int(b if inp.rows is None else inp.rows[b])
             ep = int(when) if by_episode else int(np.cumsum(inp.stream.starts[row])[max(int(when) - 1, 0)] - 1)
-            raise DivergenceError(self.name, int(b), ep,
-                                  f"values non-finite or above the bound {self.monitor.bound:g}; "
-                                  "try a smaller learning rate")
+            raise self.monitor.step_error(int(b), ep)
         self.monitor.diverged_at[b] = j - 1 if by_episode else when
         carry.theta[b] = self.W[b, j - 1] if j > 0 else self.theta0[b]
         if self.has_omega:
@@ -532,8 +530,7 @@ def _check_episodes(snaps, carry, c, j, done, alive, E):
     bad = snaps.bad(carry)
     for b in np.flatnonzero(bad):   # cur: the episode of step t (the last one past the end)
         cur = int(done[b] - c.last[j, b]) if c.valid[j, b] else E - 1
-        snapped = snaps.bad_snapshots(b, cur)
-        jj = int(np.argmax(snapped)) + 1 if snapped.any() else cur + 1
+        jj = restore_point(snaps.bad_snapshots(b, cur))
         snaps.freeze(carry, b, jj, jj - 1, True)
     alive &= ~bad
 

@@ -15,13 +15,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.checks import check_rate
-from ..core.errors import DivergenceError, DivergenceMonitor
+from ..core.errors import DivergenceMonitor, restore_point
 from ..processes.sampling import TransitionStream
 from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
 
-__all__ = ["trace_groups", "stream_steps", "current_episode", "divergence_error",
+__all__ = ["trace_groups", "stream_steps", "current_episode",
            "run_online_index", "index_kernel"]
 
 def trace_groups(run, decay):
@@ -200,19 +200,12 @@ def _freeze(monitor, wx, Wb, ab, cur, rows):
         bad = bad[np.argsort(rows[bad], kind="stable")[:1]]
     for c in bad.tolist():
         u, g, now = c // G, c % G, int(cur[c // G])
-        snapped = monitor.bad_rows(W[c, 1:now + 1])
-        j = int(np.argmax(snapped)) + 1 if snapped.any() else now + 1
+        j = restore_point(monitor.bad_rows(W[c, 1:now + 1]))
         if monitor.policy == "raise":
-            raise divergence_error(monitor, int(rows[c]), j - 1)
+            raise monitor.step_error(int(rows[c]), j - 1)
         monitor.diverged_at[c] = j - 1
         W[c, j:] = W[c, j - 1]
         wx[u, g, :F], wx[u, g, F], ab[u, g] = W[c, j - 1], 0.0, 0.0
-
-
-def divergence_error(monitor, row, episode) -> DivergenceError:
-    """The general path's error for learner row ``row`` diverging in ``episode`` (``driver._Snapshots``)."""
-    return DivergenceError(monitor.method, row, episode, f"values non-finite or above the bound {monitor.bound:g}; "
-                                                         "try a smaller learning rate")
 
 
 def _accepts(inp):

@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.checks import check_rate
-from ..core.errors import DivergenceMonitor
-from .index import current_episode, divergence_error, stream_steps, trace_groups
+from ..core.errors import DivergenceMonitor, restore_point
+from .index import current_episode, stream_steps, trace_groups
 from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
@@ -248,10 +248,9 @@ def _freeze(monitor, st, grid, W, F, cur):
     w = grid.rows(st.w, F)
     for b in np.flatnonzero(monitor.bad_rows(w) & monitor.alive):
         cur_b = int(cur[grid.u[b]])
-        snapped = monitor.bad_rows(W[b, 1:cur_b + 1])
-        j = int(np.argmax(snapped)) + 1 if snapped.any() else cur_b + 1
+        j = restore_point(monitor.bad_rows(W[b, 1:cur_b + 1]))
         if monitor.policy == "raise":
-            raise divergence_error(monitor, int(b), j - 1)
+            raise monitor.step_error(int(b), j - 1)
         monitor.diverged_at[b] = j - 1
         W[b, j:] = W[b, j - 1]
         u, a = grid.u[b], grid.a[b]

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.checks import PER_STATE_UPPER, check_rate, state_table
-from ..core.errors import DivergenceError, DivergenceMonitor
+from ..core.errors import DivergenceMonitor, restore_point
 from .inputs import index_reason, initial_weights
 from .output import LearnerOutput
 from .registry import Kernel
@@ -84,11 +84,9 @@ def _check(st, last, valid, E):
     bad = mon.bad_rows(st.w) & mon.alive
     for b in np.flatnonzero(bad):
         cur = int(st.done[b] - last[b]) if valid[b] else E - 1
-        snapped = mon.bad_rows(st.W[b, 1:cur + 1])
-        j = int(np.argmax(snapped)) + 1 if snapped.any() else cur + 1
+        j = restore_point(mon.bad_rows(st.W[b, 1:cur + 1]))
         if mon.policy == "raise":
-            raise DivergenceError(mon.method, int(b), j - 1, f"values non-finite or above the bound {mon.bound:g}; "
-                                                            "try a smaller learning rate")
+            raise mon.step_error(int(b), j - 1)
         mon.diverged_at[b] = j - 1
         st.w[b] = st.W[b, j - 1]
         st.W[b, j:] = st.W[b, j - 1]

@@ -13,8 +13,8 @@ from ..core.checks import check_features
 from ..core.errors import DEFAULT_POLICY
 from ..processes.sampling import Episodes, Paths, TransitionStream
 
-__all__ = ["LearnerInput", "one_hot_columns", "visit_columns", "index_reason", "check_episode_inputs",
-           "initial_weights"]
+__all__ = ["LearnerInput", "one_hot_columns", "visit_columns", "holds_negative_zero", "index_reason",
+           "check_episode_inputs", "initial_weights"]
 
 _BLOCK = 256   # steps of every row compared at a time (visit_columns)
 
@@ -165,6 +165,13 @@ def _columns(x, F) -> np.ndarray | None:
     return np.where(count == 1, nz.argmax(axis=1), F)
 
 
+def holds_negative_zero(a) -> bool:
+    """Whether ``a`` holds -0.0 (an index kernel declines it: the dense update's ``+ 0`` would make it
+    +0.0, the index update leaves it as it is)."""
+    a = np.asarray(a, dtype=np.float64)
+    return bool(np.any(np.signbit(a) & (a == 0.0)))
+
+
 def index_reason(inp: LearnerInput, visits_have_a_column: bool = False) -> str | None:
     """Why a one-hot index kernel cannot run ``inp``, or None: it records per episode, reads state
     indices and one-hot features (``LearnerInput.columns``), and ``w0`` holds no -0.0 (an index update
@@ -178,8 +185,7 @@ def index_reason(inp: LearnerInput, visits_have_a_column: bool = False) -> str |
     cols = inp.columns
     if cols is None:
         return "its features are not one-hot (a one-hot table, or per-visit features one-hot of the state)"
-    w0 = np.asarray(inp.w0, dtype=np.float64) if not isinstance(inp.w0, str) else None
-    if w0 is not None and np.any(np.signbit(w0) & (w0 == 0.0)):
+    if not isinstance(inp.w0, str) and holds_negative_zero(inp.w0):
         return "w0 holds -0.0"
     stream = inp.stream
     if visits_have_a_column and np.any(cols[stream.states[stream.valid]] == inp.n_columns):

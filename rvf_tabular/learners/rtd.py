@@ -37,7 +37,7 @@ from ..core.rvf import (BOOTSTRAPS, rvf_window_recursion, omega_trace_step, rtd_
                         rvf_values, rvf_weights, sigmoid, omega_local_gradient)
 from ..core.checks import check_rate
 from ..processes.sampling import Episodes, as_paths, check_paths, per_visit
-from .inputs import check_episode_inputs, one_hot_columns, visit_columns
+from .inputs import check_episode_inputs, holds_negative_zero, one_hot_columns, visit_columns
 from .output import LearnerOutput
 from .registry import Kernel
 from .settings import Boolean, Choice, Optional, PerState, Real, Table
@@ -759,7 +759,7 @@ def _episode(theta, omega, X, XB, Ob, R, D, M, L, cfg, em: Emphasis):
 def _one_hot_episode(X, XB, em: Emphasis) -> bool:
     """Whether an episode's steps can go by index: a learned beta needs its columns and features without
     -0.0 (omega's trace adds ``g x``, whose sign a -0.0 would flip)."""
-    return not em.learn or (em.beta_cols is not None and (XB is not X or not np.signbit(X).any()))
+    return not em.learn or (em.beta_cols is not None and (XB is not X or not holds_negative_zero(X)))
 
 
 def ortd(episodes: Episodes, phi, w0=0.0, config: RTDConfig | None = None, *, beta=None, gamma=None, probe=None,
@@ -877,14 +877,14 @@ def _stream_columns(stream, em: Emphasis, theta):
     it) and beta's (the value's, or a one-hot ``beta_features`` table's without -0.0); None where the
     features are not one-hot, or the initial theta or omega hold -0.0."""
     cols = visit_columns(stream)
-    if cols is None or any(np.any(np.signbit(a) & (a == 0.0)) for a in (theta, em.omega0)):
+    if cols is None or holds_negative_zero(theta) or holds_negative_zero(em.omega0):
         return None, None
     cols = cols.copy()
     cols[stream.n_states] = stream.n_features
     if not em.learn or em.table is None:
         return cols, None if not em.learn else cols
     table = one_hot_columns(em.table)
-    return cols, None if table is None or np.signbit(em.table).any() else table
+    return cols, None if table is None or holds_negative_zero(em.table) else table
 
 
 def episode_slots(stream, rows=None):

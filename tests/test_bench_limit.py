@@ -27,6 +27,7 @@ def no_numba(monkeypatch):
     (["--learners", "td0,sarsa"], "--learners"),
     (["--runs", "0"], "--runs"),
     (["--seeds", "many"], "--seeds"),
+    (["--repeat", "0"], "--repeat"),
     (["--frobnicate"], "unrecognized"),
 ])
 def test_a_bad_argument_is_one_line_and_exit_status_2(argv, words, no_numba):
@@ -76,3 +77,13 @@ def test_the_kept_settings_cover_every_default_method_of_both_experiments():
     assert len(s["suite"]["settings"]) == 5 and all(len(m) == 13 for m in s["suite"]["settings"].values())
     assert sorted(s["ptd_figure"]["settings"]) == ["elevator", "ychain"]
     assert all(sorted(map(int, by_n)) == list(PTD_LENGTHS) for by_n in s["ptd_figure"]["settings"].values())
+
+
+def test_fastest_keeps_the_smallest_time_and_the_result():
+    times = iter([0.3, 0.1, 0.2])
+    calls = []
+
+    def timed():
+        calls.append(1)
+        return next(times), len(calls)
+    assert bench_limit.fastest(timed, 3) == (0.1, 3) and len(calls) == 3
